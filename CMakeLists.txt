@@ -1,0 +1,47 @@
+cmake_minimum_required(VERSION 3.18)
+project(merlfit VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+# x86-64-v3 (AVX2, FMA) by default: -march=native enables AVX-512 on these CPUs,
+# which is slower here and not portable to the CI machine.
+option(MERLFIT_NATIVE "Compile with -march=native" OFF)
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  if(MERLFIT_NATIVE)
+    add_compile_options(-march=native)
+  else()
+    add_compile_options(-march=x86-64-v3)
+  endif()
+endif()
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+
+option(MERLFIT_BUILD_TESTS "Build the tests" ON)
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(MerlfitDependencies)
+
+# Where the library finds the bundled OCIO config when neither --colorconfig
+# nor $OCIO is given.
+set(MERLFIT_OCIO_CONFIG ${CMAKE_CURRENT_SOURCE_DIR}/ocio_configs/merlfit.ocio)
+
+add_subdirectory(lib)
+add_subdirectory(plugin)
+if(MERLFIT_BUILD_TESTS)
+  enable_testing()
+  # Environment of every test: the bundled config, the built plugin, quiet OIIO.
+  set(MERLFIT_TEST_ENV
+    "OCIO=${MERLFIT_OCIO_CONFIG}"
+    "OIIO_LIBRARY_PATH=$<TARGET_FILE_DIR:merl.imageio>"
+    "OPENIMAGEIO_DEBUG=0"
+    "MERLFIT_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
+    "MERLTOOL=$<TARGET_FILE:merltool>"
+    "MERLFIT_CACHE=${CMAKE_BINARY_DIR}/test_cache")
+  add_subdirectory(tests)
+  add_subdirectory(samples)
+endif()
+

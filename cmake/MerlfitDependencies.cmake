@@ -1,0 +1,44 @@
+# MerlfitDependencies: finds the Debian 12 packages merlfit builds on and
+# repairs their broken CMake exports in one place.
+#
+#   include(MerlfitDependencies)
+#   target_link_libraries(x PRIVATE OpenImageIO::OpenImageIO PkgConfig::OCIO
+#                         Eigen3::Eigen PkgConfig::XXHASH nlohmann_json::nlohmann_json)
+#
+# Fix-ups:
+# - OpenImageIO::OpenImageIO lists /usr/include/opencv4, which does not exist on
+#   a machine without OpenCV: missing include directories are stripped.
+# - OpenColorIO's CMake config is broken on Debian 12: pkg-config is used.
+# - xxHash ships only a pkg-config file.
+
+find_package(PkgConfig REQUIRED)
+find_package(OpenImageIO CONFIG REQUIRED)
+find_package(Eigen3 3.3 CONFIG REQUIRED)
+find_package(nlohmann_json CONFIG REQUIRED)
+find_package(Threads REQUIRED)
+pkg_check_modules(OCIO REQUIRED IMPORTED_TARGET OpenColorIO)
+pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
+
+function(_merlfit_strip_missing_includes target)
+  get_target_property(dirs ${target} INTERFACE_INCLUDE_DIRECTORIES)
+  if(NOT dirs)
+    return()
+  endif()
+  set(kept "")
+  foreach(d IN LISTS dirs)
+    if(d MATCHES "^\\$<" OR EXISTS "${d}")
+      list(APPEND kept "${d}")
+    endif()
+  endforeach()
+  set_target_properties(${target} PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${kept}")
+endfunction()
+
+foreach(t OpenImageIO::OpenImageIO OpenImageIO::OpenImageIO_Util)
+  if(TARGET ${t})
+    _merlfit_strip_missing_includes(${t})
+  endif()
+endforeach()
+
+if(MERLFIT_BUILD_TESTS)
+  find_package(GTest REQUIRED)
+endif()

@@ -1,0 +1,69 @@
+#pragma once
+/// \file basis.h
+/// A basis database: n materials giving 3n single-channel basis BRDFs in
+/// material-major order (m0.R, m0.G, m0.B, m1.R, …), SPEC §3.
+/// Sources: a directory of *.binary files (sorted by name), a text file listing
+/// paths, "builtin:synth[:count=N]" (procedural, no files), or tables in memory.
+
+#include <merlfit/merl.h>
+
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace merlfit {
+
+class Basis {
+public:
+    virtual ~Basis() = default;
+
+    /// Opens a basis from `spec` (directory, list file or builtin:synth[:count=N])
+    /// and drops the materials named in `exclude` (an unknown name is an error,
+    /// as is an empty result). Returns nullptr and sets `error` on failure.
+    static std::shared_ptr<Basis> open(const std::string& spec,
+                                       const std::vector<std::string>& exclude,
+                                       std::string& error);
+
+    /// A basis over tables already in memory (e.g. one file for --render).
+    static std::shared_ptr<Basis> from_tables(std::vector<MerlTable> tables);
+
+    /// Number of materials n.
+    std::size_t materials() const { return m_names.size(); }
+    /// Number of single-channel basis BRDFs, 3n.
+    std::size_t brdfs() const { return 3 * m_names.size(); }
+    /// Material names in basis order.
+    const std::vector<std::string>& names() const { return m_names; }
+    /// Hex digest of everything the basis values depend on (see basis.cpp).
+    const std::string& digest() const { return m_digest; }
+    /// Human-readable origin ("builtin:synth:count=100", a directory, …).
+    const std::string& source() const { return m_source; }
+
+    /// Physical values of material m at `nbins` bins: out[c·nbins + k] for
+    /// channel c of bins[k]; missing measurements as -1. Holds at most one
+    /// material in double precision at a time. Thread-safe.
+    virtual bool gather(std::size_t m, const uint32_t* bins, std::size_t nbins, float* out,
+                        std::string& error) const = 0;
+
+protected:
+    std::vector<std::string> m_names;
+    std::string m_digest;
+    std::string m_source;
+};
+
+/// Names of the synthetic analytic materials of a count-N database, in order.
+std::vector<std::string> synth_material_names(int count = 100);
+
+/// Analytic value (1/sr, linear Rec.709) of synthetic material `index` (of a
+/// count-N database), channel c, at Rusinkiewicz angles; < 0 marks a missing
+/// (below-horizon) measurement as in measured MERL files.
+double synth_value(int index, int count, int c, double theta_h, double theta_d, double phi_d);
+
+/// Writes the count-N synthetic database as MERL files DIR/<name>.binary.
+/// `progress` (may be null) is called with (done, total).
+bool write_synth_basis(const std::string& dir, int count, std::string& error,
+                       void (*progress)(int done, int total, void* user) = nullptr,
+                       void* user = nullptr);
+
+}  // namespace merlfit

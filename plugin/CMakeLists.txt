@@ -1,0 +1,2 @@
+add_subdirectory(merl.imageio)
+add_subdirectory(merltool)

@@ -1,0 +1,30 @@
+# Two layers, as in OpenImageIO: unit tests (one GoogleTest program per library
+# concern, registered as one ctest each so OIIO loads once per program) and
+# end-to-end scripts that run merltool as a user would.
+# MERLFIT_TEST_ENV (top-level CMakeLists) points the programs at the bundled
+# config and the built plugin.
+
+file(GLOB MERLFIT_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/test_*.cpp)
+foreach(src IN LISTS MERLFIT_UNIT_TESTS)
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/unit)
+  target_link_libraries(${name} PRIVATE merlfit::merlfit GTest::gtest GTest::gtest_main
+                        nlohmann_json::nlohmann_json Threads::Threads)
+  target_compile_definitions(${name} PRIVATE MERLFIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_test(NAME unit.${name} COMMAND ${name})
+  set_tests_properties(unit.${name} PROPERTIES ENVIRONMENT "${MERLFIT_TEST_ENV}")
+endforeach()
+
+# End-to-end: each tests/e2e/*.sh runs in its own scratch directory.
+file(GLOB MERLFIT_E2E_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/e2e/*.sh)
+foreach(script IN LISTS MERLFIT_E2E_TESTS)
+  get_filename_component(name ${script} NAME_WE)
+  set(work ${CMAKE_CURRENT_BINARY_DIR}/e2e_work/${name})
+  add_test(NAME e2e.${name}
+    COMMAND ${CMAKE_COMMAND} -E env ${MERLFIT_TEST_ENV} "WORK=${work}"
+            bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e/run_case.sh ${script})
+  set_tests_properties(e2e.${name} PROPERTIES LABELS e2e)
+endforeach()
+
+add_subdirectory(bench)
