@@ -46,6 +46,7 @@ struct BasisImages {
     std::size_t pixels = 0;  ///< used pixels of the map (its order)
     std::size_t brdfs = 0;   ///< 3n
     std::vector<float> values;  ///< [(c·brdfs + k)·pixels + p]
+    std::string digest;         ///< key of everything the values depend on (cache key)
 
     const float* column(int c, std::size_t k) const { return values.data() + (c * brdfs + k) * pixels; }
     float* column(int c, std::size_t k) { return values.data() + (c * brdfs + k) * pixels; }
