@@ -1,0 +1,585 @@
+// Regularised least squares on Gram matrices (see solver.h). The only file,
+// with the rest of this directory's .cpp files, that sees Eigen.
+
+#include "solver.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
+#include <Eigen/Eigenvalues>
+#include <Eigen/QR>
+#include <Eigen/SVD>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <sstream>
+#include <thread>
+
+namespace merlfit {
+namespace solver {
+
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+
+namespace {
+
+bool all_finite(const std::vector<double>& v)
+{
+    for (double x : v)
+        if (!std::isfinite(x))
+            return false;
+    return true;
+}
+
+// Squared column norms below this fraction of the largest count as zero
+// columns: a column 1e-14 times smaller than the largest carries nothing a
+// float image can resolve.
+constexpr double kZeroColumn = 1e-28;
+
+/// The equilibrated regularised system Ã x = r̃ over the kept unknowns.
+struct Equilibrated {
+    std::vector<int> keep; // original index of each kept unknown
+    VectorXd scale; // w = scale ∘ x
+    MatrixXd A;
+    VectorXd r;
+};
+
+Equilibrated equilibrate(const NormalSystem& sys, const Regulariser& reg, int& excluded)
+{
+    const int k = sys.k;
+    std::vector<double> diag(k);
+    double amax = 0;
+    for (int i = 0; i < k; ++i) {
+        double d = reg.diag.empty() ? 0.0 : reg.diag[i];
+        diag[i] = sys.gram[std::size_t(i) * k + i] + d;
+        amax = std::max(amax, diag[i]);
+    }
+    Equilibrated e;
+    for (int i = 0; i < k; ++i)
+        if (diag[i] > 0 && diag[i] > kZeroColumn * amax)
+            e.keep.push_back(i);
+    excluded = k - int(e.keep.size());
+    const int n = int(e.keep.size());
+    e.scale.resize(n);
+    e.A.resize(n, n);
+    e.r.resize(n);
+    for (int a = 0; a < n; ++a)
+        e.scale[a] = 1.0 / std::sqrt(diag[e.keep[a]]);
+    for (int a = 0; a < n; ++a) {
+        int i = e.keep[a];
+        double d = reg.diag.empty() ? 0.0 : reg.diag[i];
+        double mu = reg.mean.empty() ? 0.0 : reg.mean[i];
+        e.r[a] = (sys.rhs[i] + d * mu) * e.scale[a];
+        for (int c = 0; c < n; ++c) {
+            int j = e.keep[c];
+            double v = sys.gram[std::size_t(i) * k + j];
+            if (i == j)
+                v += d;
+            e.A(a, c) = v * e.scale[a] * e.scale[c];
+        }
+    }
+    return e;
+}
+
+/// Truncated pseudo-inverse solve of a symmetric PSD system through its
+/// eigen-decomposition (= its SVD). Eigenvalues below rel·max are dropped.
+VectorXd eigen_solve(const MatrixXd& A, const VectorXd& r, double rel, double& condition, int& rank)
+{
+    Eigen::SelfAdjointEigenSolver<MatrixXd> es(A);
+    const VectorXd& ev = es.eigenvalues();
+    const MatrixXd& Q = es.eigenvectors();
+    double emax = ev.size() ? std::max(ev.maxCoeff(), 0.0) : 0.0;
+    double emin = ev.size() ? ev.minCoeff() : 0.0;
+    condition = emin > 0 ? emax / emin : std::numeric_limits<double>::infinity();
+    VectorXd qr = Q.transpose() * r;
+    rank = 0;
+    for (int i = 0; i < ev.size(); ++i) {
+        if (ev[i] > rel * emax && ev[i] > 0) {
+            qr[i] /= ev[i];
+            ++rank;
+        } else {
+            qr[i] = 0;
+        }
+    }
+    return Q * qr;
+}
+
+/// Cholesky of an equilibrated system with condition estimate; falls back
+/// to the truncated eigen solve. Returns x.
+VectorXd factor_solve(const MatrixXd& A, const VectorXd& r, SolveReport& report)
+{
+    const int n = int(A.rows());
+    if (n == 0) {
+        report.condition = 1;
+        report.rank = 0;
+        return VectorXd();
+    }
+    Eigen::LLT<MatrixXd> llt(A);
+    if (llt.info() == Eigen::Success) {
+        double rc = llt.rcond();
+        double cond = rc > 0 ? 1.0 / rc : std::numeric_limits<double>::infinity();
+        if (cond <= kMaxCondition) {
+            VectorXd x = llt.solve(r);
+            if (x.allFinite()) {
+                report.condition = cond;
+                report.rank = n;
+                return x;
+            }
+        }
+    }
+    report.fell_back = true;
+    double cond = 0;
+    int rank = 0;
+    VectorXd x = eigen_solve(A, r, 1.0 / kMaxCondition, cond, rank);
+    report.condition = cond;
+    report.rank = rank;
+    return x;
+}
+
+std::string fmt(double v)
+{
+    std::ostringstream s;
+    s.precision(4);
+    s << v;
+    return s.str();
+}
+
+bool check_input(
+    const char* fn, const NormalSystem& sys, const Regulariser& reg, std::string& error)
+{
+    const std::size_t k = std::size_t(std::max(sys.k, 0));
+    if (sys.gram.size() != k * k || sys.rhs.size() != k
+        || (!reg.mean.empty() && reg.mean.size() != k)
+        || (!reg.diag.empty() && reg.diag.size() != k)) {
+        error = std::string(fn) + ": inconsistent sizes (k " + std::to_string(k) + ", gram "
+            + std::to_string(sys.gram.size()) + ", rhs " + std::to_string(sys.rhs.size())
+            + ", mean " + std::to_string(reg.mean.size()) + ", diag "
+            + std::to_string(reg.diag.size()) + ")";
+        return false;
+    }
+    if (!all_finite(sys.gram) || !all_finite(sys.rhs) || !std::isfinite(sys.yy)
+        || !all_finite(reg.mean) || !all_finite(reg.diag)) {
+        error = std::string(fn) + ": non-finite value in the normal equations";
+        return false;
+    }
+    for (double d : reg.diag)
+        if (d < 0) {
+            error = std::string(fn) + ": negative regulariser weight " + fmt(d);
+            return false;
+        }
+    return true;
+}
+
+} // namespace
+
+void gram_from_columns(const float* Y, std::size_t m, int k, std::vector<double>& gram)
+{
+    gram.assign(std::size_t(k) * k, 0.0);
+    if (k == 0 || m == 0)
+        return;
+    // Rows split over threads; each converts row blocks to double and adds
+    // its block's YᵀY (exact float products, double sums).
+    unsigned hw = std::max(1u, std::thread::hardware_concurrency());
+    int nt = int(std::min<std::size_t>(hw, std::max<std::size_t>(1, m / 2048)));
+    std::vector<MatrixXd> partial(nt, MatrixXd::Zero(k, k));
+    auto work = [&](int t) {
+        std::size_t r0 = m * t / nt, r1 = m * (t + 1) / nt;
+        const std::size_t block = 1024;
+        MatrixXd Yd;
+        for (std::size_t a = r0; a < r1; a += block) {
+            std::size_t rows = std::min(block, r1 - a);
+            Yd.resize(Eigen::Index(rows), k);
+            for (int j = 0; j < k; ++j) {
+                const float* col = Y + std::size_t(j) * m + a;
+                for (std::size_t i = 0; i < rows; ++i)
+                    Yd(Eigen::Index(i), j) = col[i];
+            }
+            partial[t].selfadjointView<Eigen::Lower>().rankUpdate(Yd.transpose());
+        }
+    };
+    std::vector<std::thread> threads;
+    for (int t = 1; t < nt; ++t)
+        threads.emplace_back(work, t);
+    work(0);
+    for (auto& th : threads)
+        th.join();
+    for (int t = 1; t < nt; ++t)
+        partial[0] += partial[t];
+    for (int i = 0; i < k; ++i)
+        for (int j = 0; j <= i; ++j) {
+            double v = partial[0](i, j);
+            gram[std::size_t(i) * k + j] = v;
+            gram[std::size_t(j) * k + i] = v;
+        }
+}
+
+void rhs_from_columns(const float* Y, std::size_t m, int k, const double* y, std::vector<double>& b)
+{
+    b.assign(std::size_t(k), 0.0);
+    for (int j = 0; j < k; ++j) {
+        const float* col = Y + std::size_t(j) * m;
+        double s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+        std::size_t i = 0;
+        for (; i + 4 <= m; i += 4) {
+            s0 += double(col[i]) * y[i];
+            s1 += double(col[i + 1]) * y[i + 1];
+            s2 += double(col[i + 2]) * y[i + 2];
+            s3 += double(col[i + 3]) * y[i + 3];
+        }
+        for (; i < m; ++i)
+            s0 += double(col[i]) * y[i];
+        b[j] = (s0 + s1) + (s2 + s3);
+    }
+}
+
+NormalSystem restrict_system(const NormalSystem& sys, const std::vector<int>& index)
+{
+    NormalSystem out;
+    out.k = int(index.size());
+    out.yy = sys.yy;
+    out.rhs.resize(index.size());
+    out.gram.resize(index.size() * index.size());
+    for (std::size_t a = 0; a < index.size(); ++a) {
+        out.rhs[a] = sys.rhs[index[a]];
+        for (std::size_t c = 0; c < index.size(); ++c)
+            out.gram[a * index.size() + c] = sys.gram[std::size_t(index[a]) * sys.k + index[c]];
+    }
+    return out;
+}
+
+double residual(const NormalSystem& sys, const std::vector<double>& w)
+{
+    const int k = sys.k;
+    double wgw = 0, bw = 0;
+    for (int i = 0; i < k; ++i) {
+        if (w[i] == 0)
+            continue;
+        double gi = 0;
+        const double* row = sys.gram.data() + std::size_t(i) * k;
+        for (int j = 0; j < k; ++j)
+            gi += row[j] * w[j];
+        wgw += w[i] * gi;
+        bw += sys.rhs[i] * w[i];
+    }
+    return std::max(0.0, wgw - 2 * bw + sys.yy);
+}
+
+double objective(const NormalSystem& sys, const Regulariser& reg, const std::vector<double>& w)
+{
+    double f = residual(sys, w);
+    if (!reg.diag.empty())
+        for (int i = 0; i < sys.k; ++i) {
+            double d = w[i] - (reg.mean.empty() ? 0.0 : reg.mean[i]);
+            f += reg.diag[i] * d * d;
+        }
+    return f;
+}
+
+bool solve_regularised(const NormalSystem& sys, const Regulariser& reg, std::vector<double>& w,
+    SolveReport& report, std::string& error)
+{
+    report = SolveReport();
+    if (!check_input("solve_regularised", sys, reg, error))
+        return false;
+    Equilibrated e = equilibrate(sys, reg, report.excluded);
+    VectorXd x = factor_solve(e.A, e.r, report);
+    report.path = e.keep.empty() ? "none" : (report.fell_back ? "svd" : "cholesky");
+    w.assign(std::size_t(sys.k), 0.0);
+    for (std::size_t a = 0; a < e.keep.size(); ++a)
+        w[e.keep[a]] = x[Eigen::Index(a)] * e.scale[Eigen::Index(a)];
+    if (!all_finite(w)) {
+        error = "solve_regularised: non-finite solution (condition " + fmt(report.condition) + ")";
+        return false;
+    }
+    return true;
+}
+
+bool solve_nonnegative(const NormalSystem& sys, const Regulariser& reg, std::vector<double>& w,
+    SolveReport& report, std::string& error)
+{
+    report = SolveReport();
+    if (!check_input("solve_nonnegative", sys, reg, error))
+        return false;
+    Equilibrated e = equilibrate(sys, reg, report.excluded);
+    const int n = int(e.keep.size());
+    VectorXd x = VectorXd::Zero(n);
+    std::vector<char> passive(n, 0);
+    double rmax = n ? e.r.cwiseAbs().maxCoeff() : 0.0;
+    // KKT tolerance on the equilibrated gradient (unit-diagonal Ã).
+    const double tol = 1e-11 * rmax;
+    int blocked = -1; // an index that just failed to enter (anti-cycling)
+    const int max_outer = 3 * n + 10;
+    SolveReport sub;
+    bool any_fallback = false;
+    double last_cond = 1;
+    int outer = 0;
+    for (; outer < max_outer && rmax > 0; ++outer) {
+        VectorXd g = e.r - e.A * x;
+        int j = -1;
+        double best = tol;
+        for (int i = 0; i < n; ++i)
+            if (!passive[i] && i != blocked && g[i] > best) {
+                best = g[i];
+                j = i;
+            }
+        if (j < 0)
+            break;
+        passive[j] = 1;
+        for (int inner = 0; inner < 3 * n + 10; ++inner) {
+            std::vector<int> P;
+            for (int i = 0; i < n; ++i)
+                if (passive[i])
+                    P.push_back(i);
+            const int p = int(P.size());
+            MatrixXd App(p, p);
+            VectorXd rp(p);
+            for (int a = 0; a < p; ++a) {
+                rp[a] = e.r[P[a]];
+                for (int c = 0; c < p; ++c)
+                    App(a, c) = e.A(P[a], P[c]);
+            }
+            sub = SolveReport();
+            VectorXd z = factor_solve(App, rp, sub);
+            any_fallback = any_fallback || sub.fell_back;
+            last_cond = sub.condition;
+            bool feasible = true;
+            for (int a = 0; a < p; ++a)
+                if (!(z[a] > 0)) {
+                    feasible = false;
+                    break;
+                }
+            if (feasible) {
+                for (int a = 0; a < p; ++a)
+                    x[P[a]] = z[a];
+                break;
+            }
+            // Step from x toward z until the first passive variable hits 0;
+            // that one (and any other at or below 0) leaves the passive set.
+            double alpha = 1;
+            int hit = -1;
+            for (int a = 0; a < p; ++a)
+                if (!(z[a] > 0)) {
+                    double xi = x[P[a]];
+                    double den = xi - z[a];
+                    double t = den > 0 ? xi / den : 0.0;
+                    if (t < alpha || hit < 0) {
+                        alpha = std::min(alpha, t);
+                        hit = a;
+                    }
+                }
+            alpha = std::max(0.0, alpha);
+            for (int a = 0; a < p; ++a) {
+                x[P[a]] += alpha * (z[a] - x[P[a]]);
+                if (a == hit || x[P[a]] <= 0) {
+                    x[P[a]] = 0;
+                    passive[P[a]] = 0;
+                }
+            }
+        }
+        if (!passive[j]) {
+            // j could not stay positive: skip it until another variable enters.
+            blocked = j;
+        } else {
+            blocked = -1;
+        }
+    }
+    report.iterations = outer;
+    report.fell_back = any_fallback;
+    report.condition = last_cond;
+    int active = 0;
+    for (int i = 0; i < n; ++i)
+        active += passive[i] ? 1 : 0;
+    report.rank = active;
+    report.path = n == 0 ? "none" : (any_fallback ? "nnls+svd" : "nnls");
+    w.assign(std::size_t(sys.k), 0.0);
+    for (int a = 0; a < n; ++a)
+        w[e.keep[a]] = std::max(0.0, x[a]) * e.scale[a];
+    if (!all_finite(w)) {
+        error = "solve_nonnegative: non-finite solution (condition " + fmt(report.condition) + ")";
+        return false;
+    }
+    return true;
+}
+
+bool solve_min_norm(
+    const NormalSystem& sys, std::vector<double>& w, SolveReport& report, std::string& error)
+{
+    report = SolveReport();
+    Regulariser none;
+    if (!check_input("solve_min_norm", sys, none, error))
+        return false;
+    const int k = sys.k;
+    w.assign(std::size_t(k), 0.0);
+    if (k == 0) {
+        report.path = "none";
+        return true;
+    }
+    Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> G(
+        sys.gram.data(), k, k);
+    Eigen::Map<const VectorXd> b(sys.rhs.data(), k);
+    Eigen::CompleteOrthogonalDecomposition<MatrixXd> cod;
+    cod.setThreshold(1e-13);
+    cod.compute(G);
+    VectorXd x = cod.solve(b);
+    report.path = "cod";
+    report.rank = int(cod.rank());
+    report.excluded = k - report.rank;
+    // Condition of the kept part from the triangular factor's diagonal.
+    const MatrixXd& qtz = cod.matrixQTZ();
+    double dmax = 0, dmin = std::numeric_limits<double>::infinity();
+    for (int i = 0; i < report.rank; ++i) {
+        double d = std::abs(qtz(i, i));
+        dmax = std::max(dmax, d);
+        dmin = std::min(dmin, d);
+    }
+    report.condition = report.rank > 0 && dmin > 0 ? dmax / dmin : 1.0;
+    report.fell_back = report.rank < k;
+    for (int i = 0; i < k; ++i)
+        w[i] = x[i];
+    if (!all_finite(w)) {
+        error = "solve_min_norm: non-finite solution";
+        return false;
+    }
+    return true;
+}
+
+bool spectrum(const std::vector<double>& gram, int k, Spectrum& out, std::string& error)
+{
+    out = Spectrum();
+    out.k = k;
+    if (gram.size() != std::size_t(k) * k || !all_finite(gram)) {
+        error = "spectrum: bad or non-finite Gram matrix";
+        return false;
+    }
+    if (k == 0)
+        return true;
+    Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> G(
+        gram.data(), k, k);
+    MatrixXd Gd = G;
+    Eigen::SelfAdjointEigenSolver<MatrixXd> es(Gd);
+    if (es.info() != Eigen::Success) {
+        error = "spectrum: eigen-decomposition did not converge";
+        return false;
+    }
+    out.values.resize(k);
+    out.vectors.resize(std::size_t(k) * k);
+    for (int i = 0; i < k; ++i) {
+        out.values[i] = es.eigenvalues()[i];
+        for (int r = 0; r < k; ++r)
+            out.vectors[std::size_t(i) * k + r] = es.eigenvectors()(r, i);
+    }
+    return true;
+}
+
+double gcv_ridge(const Spectrum& spec, const std::vector<double>& g, double r0, double m,
+    double t_lo, double t_hi, int steps, double* best_score)
+{
+    const int k = spec.k;
+    double emax = 0;
+    for (double e : spec.values)
+        emax = std::max(emax, e);
+    // Projections of g on the eigenvectors with a nonzero eigenvalue.
+    std::vector<double> e, g2;
+    double explained = 0;
+    for (int i = 0; i < k; ++i) {
+        double ei = spec.values[i];
+        if (!(ei > 1e-14 * emax))
+            continue;
+        double gi = 0;
+        const double* q = spec.vectors.data() + std::size_t(i) * k;
+        for (int r = 0; r < k; ++r)
+            gi += q[r] * g[r];
+        e.push_back(ei);
+        g2.push_back(gi * gi);
+        explained += gi * gi / ei;
+    }
+    const double rss0 = std::max(0.0, r0 - explained);
+    auto score = [&](double t) {
+        double rss = rss0, tr = 0;
+        for (std::size_t i = 0; i < e.size(); ++i) {
+            double d = e[i] + t;
+            rss += g2[i] * t * t / (e[i] * d * d);
+            tr += e[i] / d;
+        }
+        double dof = m - tr;
+        if (!(dof > 0))
+            return std::numeric_limits<double>::infinity();
+        return m * rss / (dof * dof);
+    };
+    steps = std::max(steps, 3);
+    double llo = std::log(t_lo), lhi = std::log(t_hi);
+    int best_i = 0;
+    double best = std::numeric_limits<double>::infinity();
+    std::vector<double> s(steps);
+    for (int i = 0; i < steps; ++i) {
+        s[i] = score(std::exp(llo + (lhi - llo) * i / (steps - 1)));
+        if (s[i] < best) {
+            best = s[i];
+            best_i = i;
+        }
+    }
+    // Golden-section refinement in log t between the neighbours of the best.
+    double a = llo + (lhi - llo) * std::max(0, best_i - 1) / (steps - 1);
+    double b = llo + (lhi - llo) * std::min(steps - 1, best_i + 1) / (steps - 1);
+    const double phi = 0.5 * (std::sqrt(5.0) - 1);
+    double c = b - phi * (b - a), d = a + phi * (b - a);
+    double fc = score(std::exp(c)), fd = score(std::exp(d));
+    for (int it = 0; it < 40; ++it) {
+        if (fc < fd) {
+            b = d;
+            d = c;
+            fd = fc;
+            c = b - phi * (b - a);
+            fc = score(std::exp(c));
+        } else {
+            a = c;
+            c = d;
+            fc = fd;
+            d = a + phi * (b - a);
+            fd = score(std::exp(d));
+        }
+    }
+    double lt = fc < fd ? c : d;
+    double fl = std::min(fc, fd);
+    if (!(fl <= best)) {
+        lt = llo + (lhi - llo) * best_i / (steps - 1);
+        fl = best;
+    }
+    if (best_score)
+        *best_score = fl;
+    return std::exp(lt);
+}
+
+bool solve_reference(const std::vector<double>& Y, int m, int k, const std::vector<double>& y,
+    const Regulariser& reg, std::vector<double>& w, double rcond)
+{
+    using MatL = Eigen::Matrix<long double, Eigen::Dynamic, Eigen::Dynamic>;
+    using VecL = Eigen::Matrix<long double, Eigen::Dynamic, 1>;
+    if (Y.size() != std::size_t(m) * k || y.size() != std::size_t(m))
+        return false;
+    const bool regd = !reg.diag.empty();
+    const int rows = m + (regd ? k : 0);
+    MatL A = MatL::Zero(rows, k);
+    VecL r = VecL::Zero(rows);
+    for (int j = 0; j < k; ++j)
+        for (int i = 0; i < m; ++i)
+            A(i, j) = Y[std::size_t(j) * m + i];
+    for (int i = 0; i < m; ++i)
+        r[i] = y[i];
+    if (regd)
+        for (int j = 0; j < k; ++j) {
+            long double s = std::sqrt((long double)reg.diag[j]);
+            A(m + j, j) = s;
+            r[m + j] = s * (reg.mean.empty() ? 0.0L : (long double)reg.mean[j]);
+        }
+    Eigen::JacobiSVD<MatL> svd(A, Eigen::ComputeThinU | Eigen::ComputeThinV);
+    svd.setThreshold((long double)rcond);
+    VecL x = svd.solve(r);
+    w.resize(k);
+    for (int j = 0; j < k; ++j)
+        w[j] = double(x[j]);
+    return all_finite(w);
+}
+
+} // namespace solver
+} // namespace merlfit

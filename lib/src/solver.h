@@ -1,0 +1,101 @@
+#pragma once
+/// \file solver.h
+/// Private: regularised least squares on the normal equations of precomputed
+/// Gram matrices. Eigen stays inside solver.cpp; this header is plain C++ so
+/// the estimation code and the unit tests need no Eigen include path.
+///
+/// Every problem is  min_w ||Y w − y||² + (w − μ)ᵀ D (w − μ)  given only
+/// G = YᵀY (k×k), b = Yᵀy and yy = yᵀy, a prior mean μ and a diagonal D ≥ 0.
+
+#include <cstddef>
+#include <string>
+#include <vector>
+
+namespace merlfit {
+namespace solver {
+
+/// Normal equations of a least-squares problem over k unknowns.
+struct NormalSystem {
+    int k = 0;
+    std::vector<double> gram; ///< k×k, symmetric, row-major: G = YᵀY
+    std::vector<double> rhs; ///< k: b = Yᵀy
+    double yy = 0; ///< yᵀy
+};
+
+/// (w − μ)ᵀ D (w − μ); empty vectors mean μ = 0, D = 0.
+struct Regulariser {
+    std::vector<double> mean; ///< μ, k entries or empty
+    std::vector<double> diag; ///< D ≥ 0, k entries or empty
+};
+
+/// How a solve went.
+struct SolveReport {
+    std::string path; ///< "cholesky", "cod", "nnls", "nnls+cod", "eigen", "none"
+    double condition = 1; ///< condition estimate of the equilibrated solved matrix
+    int rank = 0; ///< numerical rank used (k minus excluded/truncated)
+    int excluded = 0; ///< unknowns without data nor prior (fixed at 0)
+    int iterations = 0; ///< NNLS outer iterations
+    bool fell_back = false; ///< Cholesky failed or was too ill-conditioned
+};
+
+/// Condition estimate above which the Cholesky result is not trusted.
+constexpr double kMaxCondition = 1e12;
+
+/// G = YᵀY for Y given as k columns of m floats (column j at Y + j·m),
+/// accumulated in double. Multithreaded through Eigen's GEMM.
+void gram_from_columns(const float* Y, std::size_t m, int k, std::vector<double>& gram);
+/// b = Yᵀy in double.
+void rhs_from_columns(
+    const float* Y, std::size_t m, int k, const double* y, std::vector<double>& b);
+
+/// Restriction of a system to the unknowns `index` (others fixed at 0).
+NormalSystem restrict_system(const NormalSystem& sys, const std::vector<int>& index);
+
+/// ||Y w − y||² from the Gram form, clamped at 0.
+double residual(const NormalSystem& sys, const std::vector<double>& w);
+/// Full objective ||Y w − y||² + (w − μ)ᵀ D (w − μ).
+double objective(const NormalSystem& sys, const Regulariser& reg, const std::vector<double>& w);
+
+/// Regularised solve: equilibrate A = G + D by 1/sqrt(A_ii), Cholesky with a
+/// condition estimate; complete orthogonal decomposition when the factorisation
+/// fails or the estimate exceeds kMaxCondition. Unknowns with A_ii = 0 (zero
+/// column, no prior) are excluded and set to 0. False (with a message) only on
+/// non-finite input or output.
+bool solve_regularised(const NormalSystem& sys, const Regulariser& reg, std::vector<double>& w,
+    SolveReport& report, std::string& error);
+
+/// Same objective subject to w ≥ 0: Lawson–Hanson active set on the Gram form
+/// (equilibrated), each passive-set solve by Cholesky with COD fallback.
+bool solve_nonnegative(const NormalSystem& sys, const Regulariser& reg, std::vector<double>& w,
+    SolveReport& report, std::string& error);
+
+/// Minimum-norm least squares (no regulariser): the pseudo-inverse solution of
+/// G w = b by complete orthogonal decomposition of G (relative threshold
+/// 1e-13 on G, i.e. ~3e-7 on the singular values of Y).
+bool solve_min_norm(
+    const NormalSystem& sys, std::vector<double>& w, SolveReport& report, std::string& error);
+
+/// Symmetric eigen-decomposition of a k×k Gram (for GCV): values ascending,
+/// vectors column-major (eigenvector i at vectors[i·k ...]).
+struct Spectrum {
+    int k = 0;
+    std::vector<double> values;
+    std::vector<double> vectors;
+};
+bool spectrum(const std::vector<double>& gram, int k, Spectrum& out, std::string& error);
+
+/// Generalised cross-validation for the ridge ||Y w − y||² + t ||w − μ||² with
+/// m data points: GCV(t) = m·RSS(t) / (m − tr H(t))², evaluated exactly in the
+/// eigenbasis of G. `g` = b − Gμ, `r0` = ||y − Yμ||². Searches `steps`
+/// log-spaced t in [t_lo, t_hi] and refines around the best; returns t.
+double gcv_ridge(const Spectrum& spec, const std::vector<double>& g, double r0, double m,
+    double t_lo, double t_hi, int steps = 49, double* best_score = nullptr);
+
+/// Independent high-precision reference: long double Jacobi SVD of the stacked
+/// matrix [Y; D^½] against [y; D^½ μ] (minimum norm if rank deficient, relative
+/// singular value threshold `rcond`). Y is m×k, column-major, in double.
+bool solve_reference(const std::vector<double>& Y, int m, int k, const std::vector<double>& y,
+    const Regulariser& reg, std::vector<double>& w, double rcond = 1e-18);
+
+} // namespace solver
+} // namespace merlfit

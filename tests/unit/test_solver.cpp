@@ -1,0 +1,481 @@
+// Solver on the Gram form against independent references: a long double SVD
+// of the stacked matrix, brute-force enumeration of NNLS active sets, and the
+// closed forms of the ridge path (λ → 0, λ → ∞).
+
+#include "../../lib/src/solver.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+using namespace merlfit::solver;
+
+namespace {
+
+/// Deterministic uniform numbers in [-1, 1) (SplitMix64).
+struct Rng {
+    uint64_t s;
+    explicit Rng(uint64_t seed)
+        : s(seed)
+    {
+    }
+    double next()
+    {
+        uint64_t z = (s += 0x9e3779b97f4a7c15ull);
+        z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+        z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+        z ^= z >> 31;
+        return double(z >> 11) / double(1ull << 52) - 1.0;
+    }
+};
+
+/// A least-squares problem kept both as Y (column-major) and as its Gram form.
+struct Problem {
+    int m = 0, k = 0;
+    std::vector<double> Y, y;
+    NormalSystem sys;
+
+    void finish()
+    {
+        sys.k = k;
+        sys.gram.assign(std::size_t(k) * k, 0.0);
+        sys.rhs.assign(k, 0.0);
+        sys.yy = 0;
+        for (int i = 0; i < k; ++i) {
+            for (int j = 0; j < k; ++j) {
+                long double s = 0;
+                for (int p = 0; p < m; ++p)
+                    s += (long double)Y[std::size_t(i) * m + p] * Y[std::size_t(j) * m + p];
+                sys.gram[std::size_t(i) * k + j] = double(s);
+            }
+            long double s = 0;
+            for (int p = 0; p < m; ++p)
+                s += (long double)Y[std::size_t(i) * m + p] * y[p];
+            sys.rhs[i] = double(s);
+        }
+        for (int p = 0; p < m; ++p)
+            sys.yy += y[p] * y[p];
+    }
+};
+
+Problem random_problem(int m, int k, uint64_t seed, double noise = 0.1)
+{
+    Problem pr;
+    pr.m = m;
+    pr.k = k;
+    Rng rng(seed);
+    pr.Y.resize(std::size_t(m) * k);
+    for (double& v : pr.Y)
+        v = rng.next();
+    std::vector<double> w(k);
+    for (double& v : w)
+        v = rng.next();
+    pr.y.assign(m, 0.0);
+    for (int p = 0; p < m; ++p) {
+        for (int j = 0; j < k; ++j)
+            pr.y[p] += pr.Y[std::size_t(j) * m + p] * w[j];
+        pr.y[p] += noise * rng.next();
+    }
+    pr.finish();
+    return pr;
+}
+
+/// Columns t^j / (1 + j t) on [0, 1]: smooth, nearly dependent (Hilbert-like).
+Problem hilbert_like(int m, int k, uint64_t seed)
+{
+    Problem pr;
+    pr.m = m;
+    pr.k = k;
+    Rng rng(seed);
+    pr.Y.resize(std::size_t(m) * k);
+    for (int j = 0; j < k; ++j)
+        for (int p = 0; p < m; ++p) {
+            double t = (p + 0.5) / m;
+            pr.Y[std::size_t(j) * m + p] = 1.0 / (1.0 + j + t * (j + 1));
+        }
+    pr.y.resize(m);
+    for (int p = 0; p < m; ++p)
+        pr.y[p] = std::exp(-double(p) / m) + 0.01 * rng.next();
+    pr.finish();
+    return pr;
+}
+
+double rel_diff(const std::vector<double>& a, const std::vector<double>& b)
+{
+    double num = 0, den = 0;
+    for (std::size_t i = 0; i < a.size(); ++i) {
+        num += (a[i] - b[i]) * (a[i] - b[i]);
+        den += b[i] * b[i];
+    }
+    return std::sqrt(num / std::max(den, 1e-300));
+}
+
+/// ||Y w − y||² evaluated explicitly in long double (not from the Gram form).
+double direct_residual(const Problem& pr, const std::vector<double>& w)
+{
+    long double s = 0;
+    for (int p = 0; p < pr.m; ++p) {
+        long double r = -pr.y[p];
+        for (int j = 0; j < pr.k; ++j)
+            r += (long double)pr.Y[std::size_t(j) * pr.m + p] * w[j];
+        s += r * r;
+    }
+    return double(s);
+}
+
+double direct_objective(const Problem& pr, const Regulariser& reg, const std::vector<double>& w)
+{
+    double f = direct_residual(pr, w);
+    for (int j = 0; j < pr.k && !reg.diag.empty(); ++j) {
+        double d = w[j] - (reg.mean.empty() ? 0.0 : reg.mean[j]);
+        f += reg.diag[j] * d * d;
+    }
+    return f;
+}
+
+Regulariser ridge(int k, double t, double mu = 0)
+{
+    Regulariser r;
+    r.diag.assign(k, t);
+    r.mean.assign(k, mu);
+    return r;
+}
+
+} // namespace
+
+TEST(Solver, WellConditionedMatchesReference)
+{
+    Problem pr = random_problem(60, 8, 1);
+    for (double t : {0.0, 1e-3, 1.0, 100.0}) {
+        Regulariser reg = ridge(pr.k, t, 0.3);
+        std::vector<double> w, ref;
+        SolveReport rep;
+        std::string err;
+        ASSERT_TRUE(solve_regularised(pr.sys, reg, w, rep, err)) << err;
+        ASSERT_TRUE(solve_reference(pr.Y, pr.m, pr.k, pr.y, reg, ref));
+        EXPECT_EQ(rep.path, "cholesky");
+        EXPECT_LT(rep.condition, 1e3);
+        EXPECT_LT(rel_diff(w, ref), 1e-12) << "t=" << t;
+    }
+}
+
+TEST(Solver, IllConditionedAgreesWithLongDoubleSvd)
+{
+    // cond(Y) ~ 1e7 (k = 7): Gram condition ~1e14, beyond the Cholesky limit
+    // without regularisation; the fallback must still reach the optimum.
+    Problem pr = hilbert_like(200, 7, 2);
+    std::vector<double> w, ref;
+    SolveReport rep;
+    std::string err;
+    Regulariser none;
+    ASSERT_TRUE(solve_regularised(pr.sys, none, w, rep, err)) << err;
+    ASSERT_TRUE(solve_reference(pr.Y, pr.m, pr.k, pr.y, none, ref));
+    // The Gram form cannot resolve singular values of Y below ~1e-6 of the
+    // largest: the truncated solve gives up a little misfit for a much smaller
+    // norm than the exact (noise-fitting) least-squares solution.
+    EXPECT_TRUE(rep.fell_back);
+    double fw = direct_residual(pr, w), fref = direct_residual(pr, ref);
+    EXPECT_LE(fw, fref * 1.01);
+    EXPECT_GE(fw, fref * (1 - 1e-9));
+    double nw = 0, nref = 0;
+    for (int j = 0; j < pr.k; ++j) {
+        nw += w[j] * w[j];
+        nref += ref[j] * ref[j];
+    }
+    EXPECT_LT(nw, nref);
+    // Mildly regularised: unique, well-defined solution; tight agreement.
+    for (double t : {1e-10, 1e-8, 1e-6}) {
+        double scale = 0;
+        for (int j = 0; j < pr.k; ++j)
+            scale += pr.sys.gram[std::size_t(j) * pr.k + j] / pr.k;
+        Regulariser reg = ridge(pr.k, t * scale);
+        ASSERT_TRUE(solve_regularised(pr.sys, reg, w, rep, err)) << err;
+        ASSERT_TRUE(solve_reference(pr.Y, pr.m, pr.k, pr.y, reg, ref));
+        EXPECT_LT(rel_diff(w, ref), 1e-4) << "t=" << t << " path " << rep.path;
+        EXPECT_LE(direct_objective(pr, reg, w), direct_objective(pr, reg, ref) * (1 + 1e-9));
+    }
+}
+
+TEST(Solver, FallbackTakenOnlyWhenExpected)
+{
+    Problem good = random_problem(50, 6, 3);
+    std::vector<double> w;
+    SolveReport rep;
+    std::string err;
+    ASSERT_TRUE(solve_regularised(good.sys, Regulariser(), w, rep, err));
+    EXPECT_EQ(rep.path, "cholesky");
+    EXPECT_FALSE(rep.fell_back);
+
+    Problem bad = hilbert_like(200, 9, 4); // Gram condition far above 1e12
+    ASSERT_TRUE(solve_regularised(bad.sys, Regulariser(), w, rep, err));
+    EXPECT_EQ(rep.path, "svd");
+    EXPECT_TRUE(rep.fell_back);
+    EXPECT_GT(rep.condition, kMaxCondition);
+    EXPECT_LT(rep.rank, bad.k);
+    for (double v : w)
+        EXPECT_TRUE(std::isfinite(v));
+}
+
+TEST(Solver, DuplicateColumnsSplitEvenly)
+{
+    Problem pr = random_problem(40, 5, 5);
+    // Column 4 := column 1 exactly.
+    for (int p = 0; p < pr.m; ++p)
+        pr.Y[std::size_t(4) * pr.m + p] = pr.Y[std::size_t(1) * pr.m + p];
+    pr.finish();
+    std::vector<double> w, ref;
+    SolveReport rep;
+    std::string err;
+    ASSERT_TRUE(solve_regularised(pr.sys, Regulariser(), w, rep, err)) << err;
+    EXPECT_TRUE(rep.fell_back);
+    EXPECT_EQ(rep.rank, 4);
+    ASSERT_TRUE(solve_reference(pr.Y, pr.m, pr.k, pr.y, Regulariser(), ref, 1e-12));
+    EXPECT_NEAR(w[1], w[4], 1e-9 * std::abs(w[1]));
+    EXPECT_NEAR(w[1] + w[4], ref[1] + ref[4], 1e-8);
+    EXPECT_NEAR(direct_residual(pr, w), direct_residual(pr, ref), 1e-9 * pr.sys.yy);
+    // Non-negative solve on the same system: KKT holds, duplicates harmless.
+    ASSERT_TRUE(solve_nonnegative(pr.sys, Regulariser(), w, rep, err)) << err;
+    for (double v : w)
+        EXPECT_GE(v, 0.0);
+}
+
+TEST(Solver, ZeroColumnsExcluded)
+{
+    Problem pr = random_problem(40, 5, 6);
+    for (int p = 0; p < pr.m; ++p)
+        pr.Y[std::size_t(2) * pr.m + p] = 0;
+    pr.finish();
+    std::vector<double> w;
+    SolveReport rep;
+    std::string err;
+    ASSERT_TRUE(solve_regularised(pr.sys, Regulariser(), w, rep, err)) << err;
+    EXPECT_EQ(rep.excluded, 1);
+    EXPECT_EQ(rep.path, "cholesky");
+    EXPECT_EQ(w[2], 0.0);
+    NormalSystem sub = restrict_system(pr.sys, {0, 1, 3, 4});
+    std::vector<double> ws;
+    ASSERT_TRUE(solve_regularised(sub, Regulariser(), ws, rep, err));
+    EXPECT_NEAR(w[0], ws[0], 1e-12);
+    EXPECT_NEAR(w[4], ws[3], 1e-12);
+    // With a prior, an unknown without data goes to its prior mean.
+    Regulariser reg = ridge(pr.k, 1e-3, 0.7);
+    ASSERT_TRUE(solve_regularised(pr.sys, reg, w, rep, err));
+    EXPECT_NEAR(w[2], 0.7, 1e-12);
+}
+
+TEST(Solver, LambdaPathContinuousAndTendsToPrior)
+{
+    Problem pr = hilbert_like(120, 6, 7);
+    double scale = 0;
+    for (int j = 0; j < pr.k; ++j)
+        scale += pr.sys.gram[std::size_t(j) * pr.k + j] / pr.k;
+    std::vector<double> mu(pr.k);
+    for (int j = 0; j < pr.k; ++j)
+        mu[j] = 0.1 * (j + 1);
+    double prev_res = -1, prev_dist = 1e300;
+    std::vector<double> prev_w;
+    for (int e = -14; e <= 12; ++e) {
+        for (double f : {1.0, 1.02}) {
+            double lam = f * std::pow(10.0, e);
+            Regulariser reg;
+            reg.mean = mu;
+            reg.diag.assign(pr.k, lam * scale);
+            std::vector<double> w;
+            SolveReport rep;
+            std::string err;
+            ASSERT_TRUE(solve_regularised(pr.sys, reg, w, rep, err)) << err;
+            double res = direct_residual(pr, w);
+            double dist = rel_diff(w, mu);
+            // Misfit grows and distance to the prior shrinks along the path.
+            EXPECT_GE(res, prev_res * (1 - 1e-6) - 1e-12 * pr.sys.yy) << "lambda " << lam;
+            EXPECT_LE(dist, prev_dist * (1 + 1e-6) + 1e-9) << "lambda " << lam;
+            if (f != 1.0) { // a 2% step in λ moves w by little
+                EXPECT_LT(rel_diff(w, prev_w), 0.05) << "lambda " << lam;
+            }
+            prev_res = res;
+            prev_dist = dist;
+            prev_w = w;
+        }
+    }
+    EXPECT_LT(rel_diff(prev_w, mu), 1e-9); // λ = 1e12: the prior mean
+}
+
+namespace {
+
+/// Brute force: every active set, unconstrained solve of the passive part,
+/// keep the feasible one with the smallest objective.
+std::vector<double> nnls_brute(const Problem& pr, const Regulariser& reg)
+{
+    const int k = pr.k;
+    double best = 1e300;
+    std::vector<double> best_w(k, 0.0);
+    for (int mask = 0; mask < (1 << k); ++mask) {
+        std::vector<int> idx;
+        for (int j = 0; j < k; ++j)
+            if (mask & (1 << j))
+                idx.push_back(j);
+        std::vector<double> Ys, ws;
+        for (int j : idx)
+            Ys.insert(Ys.end(), pr.Y.begin() + std::size_t(j) * pr.m,
+                pr.Y.begin() + std::size_t(j + 1) * pr.m);
+        Regulariser rs;
+        if (!reg.diag.empty())
+            for (int j : idx) {
+                rs.diag.push_back(reg.diag[j]);
+                rs.mean.push_back(reg.mean[j]);
+            }
+        // Inactive coordinates sit at 0: their prior term is a constant.
+        if (!idx.empty() && !solve_reference(Ys, pr.m, int(idx.size()), pr.y, rs, ws))
+            continue;
+        std::vector<double> w(k, 0.0);
+        bool feasible = true;
+        for (std::size_t a = 0; a < idx.size(); ++a) {
+            w[idx[a]] = ws[a];
+            feasible = feasible && ws[a] >= 0;
+        }
+        if (!feasible)
+            continue;
+        double f = direct_objective(pr, reg, w);
+        if (f < best) {
+            best = f;
+            best_w = w;
+        }
+    }
+    return best_w;
+}
+
+} // namespace
+
+TEST(Solver, NnlsMatchesBruteForceAndKkt)
+{
+    for (uint64_t seed = 10; seed < 16; ++seed) {
+        Problem pr = random_problem(30, 7, seed, 1.0);
+        for (double t : {0.0, 0.5}) {
+            Regulariser reg;
+            if (t > 0)
+                reg = ridge(pr.k, t, -0.2 + 0.1 * double(seed % 5));
+            std::vector<double> w;
+            SolveReport rep;
+            std::string err;
+            ASSERT_TRUE(solve_nonnegative(pr.sys, reg, w, rep, err)) << err;
+            std::vector<double> ref = nnls_brute(pr, reg);
+            EXPECT_LT(rel_diff(w, ref), 1e-9) << "seed " << seed << " t " << t;
+            // KKT: gradient g = (b + Dμ) − (G + D) w is ≤ 0 where w = 0, ≈ 0 where w > 0.
+            double gmax = 0;
+            for (int i = 0; i < pr.k; ++i)
+                gmax = std::max(gmax, std::abs(pr.sys.rhs[i]));
+            for (int i = 0; i < pr.k; ++i) {
+                EXPECT_GE(w[i], 0.0);
+                double g = pr.sys.rhs[i];
+                for (int j = 0; j < pr.k; ++j)
+                    g -= pr.sys.gram[std::size_t(i) * pr.k + j] * w[j];
+                if (!reg.diag.empty())
+                    g += reg.diag[i] * (reg.mean[i] - w[i]);
+                if (w[i] > 0)
+                    EXPECT_NEAR(g, 0.0, 1e-9 * gmax);
+                else
+                    EXPECT_LE(g, 1e-9 * gmax);
+            }
+        }
+    }
+}
+
+TEST(Solver, MinNormMatchesReferenceOnRankDeficient)
+{
+    // Rank 4 of 6: columns 4, 5 are combinations of the others.
+    Problem pr = random_problem(50, 6, 20);
+    for (int p = 0; p < pr.m; ++p) {
+        pr.Y[std::size_t(4) * pr.m + p] = pr.Y[p] + 2 * pr.Y[std::size_t(1) * pr.m + p];
+        pr.Y[std::size_t(5) * pr.m + p]
+            = pr.Y[std::size_t(2) * pr.m + p] - pr.Y[std::size_t(3) * pr.m + p];
+    }
+    pr.finish();
+    std::vector<double> w, ref;
+    SolveReport rep;
+    std::string err;
+    ASSERT_TRUE(solve_min_norm(pr.sys, w, rep, err)) << err;
+    ASSERT_TRUE(solve_reference(pr.Y, pr.m, pr.k, pr.y, Regulariser(), ref, 1e-10));
+    EXPECT_EQ(rep.rank, 4);
+    EXPECT_EQ(rep.path, "cod");
+    EXPECT_LT(rel_diff(w, ref), 1e-8);
+}
+
+TEST(Solver, GcvMinimisesIndependentScore)
+{
+    Problem pr = hilbert_like(150, 8, 30);
+    // Noisier data so that GCV has an interior optimum.
+    Rng rng(31);
+    for (double& v : pr.y)
+        v += 0.05 * rng.next();
+    pr.finish();
+    Spectrum spec;
+    std::string err;
+    ASSERT_TRUE(spectrum(pr.sys.gram, pr.k, spec, err)) << err;
+    std::vector<double> g = pr.sys.rhs; // μ = 0
+    double t = gcv_ridge(spec, g, pr.sys.yy, pr.m, 1e-12, 1e2);
+    // Independent GCV score: explicit residual and trace of the hat matrix.
+    auto score = [&](double tt) {
+        Regulariser reg = ridge(pr.k, tt);
+        std::vector<double> w;
+        solve_reference(pr.Y, pr.m, pr.k, pr.y, reg, w);
+        double rss = direct_residual(pr, w);
+        double tr = 0; // tr H = Σ_j [(G + tI)⁻¹ G]_jj, column j by a solve
+        for (int j = 0; j < pr.k; ++j) {
+            Problem col = pr;
+            for (int p = 0; p < pr.m; ++p)
+                col.y[p] = pr.Y[std::size_t(j) * pr.m + p];
+            std::vector<double> c;
+            solve_reference(col.Y, col.m, col.k, col.y, reg, c);
+            tr += c[j];
+        }
+        return pr.m * rss / ((pr.m - tr) * (pr.m - tr));
+    };
+    double at = score(t);
+    for (double f : {0.3, 0.6, 1.7, 3.0})
+        EXPECT_LE(at, score(t * f) * (1 + 1e-6)) << "t " << t << " f " << f;
+    EXPECT_GT(t, 1e-12);
+    EXPECT_LT(t, 1e2);
+}
+
+TEST(Solver, RejectsNonFinite)
+{
+    Problem pr = random_problem(20, 3, 40);
+    pr.sys.rhs[1] = std::nan("");
+    std::vector<double> w;
+    SolveReport rep;
+    std::string err;
+    EXPECT_FALSE(solve_regularised(pr.sys, Regulariser(), w, rep, err));
+    EXPECT_NE(err.find("non-finite"), std::string::npos) << err;
+    EXPECT_FALSE(solve_nonnegative(pr.sys, Regulariser(), w, rep, err));
+    EXPECT_FALSE(solve_min_norm(pr.sys, w, rep, err));
+}
+
+TEST(Solver, GramFromFloatColumns)
+{
+    const std::size_t m = 5000;
+    const int k = 4;
+    std::vector<float> Y(m * k);
+    Rng rng(50);
+    for (float& v : Y)
+        v = float(rng.next());
+    std::vector<double> G, b, y(m);
+    for (double& v : y)
+        v = rng.next();
+    gram_from_columns(Y.data(), m, k, G);
+    rhs_from_columns(Y.data(), m, k, y.data(), b);
+    for (int i = 0; i < k; ++i) {
+        for (int j = 0; j < k; ++j) {
+            long double s = 0;
+            for (std::size_t p = 0; p < m; ++p)
+                s += (long double)Y[i * m + p] * Y[j * m + p];
+            EXPECT_NEAR(G[std::size_t(i) * k + j], double(s), 1e-12 * m);
+        }
+        long double s = 0;
+        for (std::size_t p = 0; p < m; ++p)
+            s += (long double)Y[i * m + p] * y[p];
+        EXPECT_NEAR(b[i], double(s), 1e-12 * m);
+    }
+}
