@@ -60,6 +60,11 @@ std::vector<std::string> synth_material_names(int count = 100);
 /// (below-horizon) measurement as in measured MERL files.
 double synth_value(int index, int count, int c, double theta_h, double theta_d, double phi_d);
 
+/// All three channels (1/sr) of synthetic material `index` at the direction pair
+/// (wi, wo) in the local frame (z = normal; need not be unit). Returns false and
+/// sets rgb to -1 when either direction is below the horizon.
+bool synth_eval(int index, int count, const Vec3& wi, const Vec3& wo, double rgb[3]);
+
 /// Writes the count-N synthetic database as MERL files DIR/<name>.binary.
 /// `progress` (may be null) is called with (done, total).
 bool write_synth_basis(const std::string& dir, int count, std::string& error,

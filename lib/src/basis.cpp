@@ -1,0 +1,418 @@
+/// \file basis.cpp
+/// Basis sources: MERL files (a directory or a list file), tables in memory,
+/// the procedural synthetic database (synth.cpp), and exclusion of materials.
+///
+/// File bases read only the requested bins straight from a read-only mapping
+/// of the file, so no material is ever held in double precision; the page
+/// cache is shared by all threads gathering from the same file.
+///
+/// Digests (XXH3-128, cache.h):
+///  - files: per material its name, file size, modification time (ns) and the
+///    first and last 64 KiB of content (header and the start of R, the end of
+///    B), in basis order. Cheap at open time and changes with any rewrite that
+///    touches the size, the time stamp or either end of the file.
+///  - builtin: the generator version string, the count and the material list.
+///  - tables in memory: every value of every table.
+///  - exclusion: the digest of the full basis and the kept names.
+
+#include <merlfit/basis.h>
+#include <merlfit/cache.h>
+
+#include "merl_file.h"
+#include "synth.h"
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <dirent.h>
+#include <fcntl.h>
+#include <fstream>
+#include <set>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+namespace merlfit {
+
+namespace {
+
+std::string file_stem(const std::string& path)
+{
+    std::string s = path;
+    std::size_t slash = s.find_last_of('/');
+    if (slash != std::string::npos)
+        s = s.substr(slash + 1);
+    std::size_t dot = s.rfind('.');
+    if (dot != std::string::npos && dot > 0)
+        s = s.substr(0, dot);
+    return s;
+}
+
+bool ends_with(const std::string& s, const std::string& suffix)
+{
+    return s.size() >= suffix.size()
+        && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+
+std::string trim(const std::string& s)
+{
+    std::size_t b = s.find_first_not_of(" \t\r\n");
+    if (b == std::string::npos)
+        return {};
+    std::size_t e = s.find_last_not_of(" \t\r\n");
+    return s.substr(b, e - b + 1);
+}
+
+// ---------------------------------------------------------------------------
+
+class TableBasis final : public Basis {
+public:
+    explicit TableBasis(std::vector<MerlTable> tables)
+        : m_tables(std::move(tables))
+    {
+        Digest d;
+        d.update(std::string("merlfit-tables-1"));
+        for (const MerlTable& t : m_tables) {
+            m_names.push_back(t.name);
+            d.update(t.name);
+            d.update_int(int64_t(t.rgb.size()));
+            d.update(t.rgb.data(), t.rgb.size() * sizeof(double));
+        }
+        m_digest = d.hex();
+        m_source = "memory";
+    }
+
+    bool gather(std::size_t m, const uint32_t* bins, std::size_t nbins, float* out,
+        std::string& error) const override
+    {
+        if (m >= m_tables.size()) {
+            error = "Basis::gather: material " + std::to_string(m) + " of "
+                + std::to_string(m_tables.size());
+            return false;
+        }
+        const MerlTable& t = m_tables[m];
+        if (t.rgb.size() != 3 * kMerlBins) {
+            error = "Basis::gather: table \"" + t.name + "\" has " + std::to_string(t.rgb.size())
+                + " values, expected " + std::to_string(3 * kMerlBins);
+            return false;
+        }
+        for (int c = 0; c < 3; ++c) {
+            const double* src = t.rgb.data() + std::size_t(c) * kMerlBins;
+            float* dst = out + std::size_t(c) * nbins;
+            for (std::size_t k = 0; k < nbins; ++k) {
+                uint32_t b = bins[k];
+                if (b >= kMerlBins) {
+                    error = "Basis::gather: bin " + std::to_string(b) + " out of range";
+                    return false;
+                }
+                double v = src[b];
+                dst[k] = v < 0 ? -1.0f : float(v);
+            }
+        }
+        return true;
+    }
+
+private:
+    std::vector<MerlTable> m_tables;
+};
+
+// ---------------------------------------------------------------------------
+
+/// Reads and checks the 12-byte header and the size of a MERL file.
+bool check_merl_file(const std::string& path, const char* func, struct stat& st, std::string& error)
+{
+    int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd < 0) {
+        error = std::string(func) + " \"" + path + "\": cannot open: " + std::strerror(errno);
+        return false;
+    }
+    bool ok = fstat(fd, &st) == 0 && S_ISREG(st.st_mode);
+    if (!ok) {
+        error = std::string(func) + " \"" + path + "\": not a regular file";
+    } else if (st.st_size < 12) {
+        error = std::string(func) + " \"" + path + "\": file has " + std::to_string(st.st_size)
+            + " bytes, shorter than the 12-byte header";
+        ok = false;
+    } else {
+        int32_t dims[3];
+        ok = pread(fd, dims, sizeof dims, 0) == ssize_t(sizeof dims);
+        if (!ok)
+            error = std::string(func) + " \"" + path + "\": cannot read the header";
+        else
+            ok = merl_check_header(path, func, dims, uint64_t(st.st_size), error);
+    }
+    ::close(fd);
+    return ok;
+}
+
+class FileBasis final : public Basis {
+public:
+    bool init(const std::string& source, std::vector<std::string> paths, std::string& error)
+    {
+        m_source = source;
+        m_paths = std::move(paths);
+        Digest d;
+        d.update(std::string("merlfit-files-1"));
+        std::set<std::string> seen;
+        std::vector<char> buf(64 * 1024);
+        for (const std::string& p : m_paths) {
+            struct stat st;
+            if (!check_merl_file(p, "Basis::open", st, error))
+                return false;
+            std::string name = file_stem(p);
+            if (!seen.insert(name).second) {
+                error = "Basis::open \"" + source + "\": two files give the material name \"" + name
+                    + "\" (the second is \"" + p + "\")";
+                return false;
+            }
+            m_names.push_back(name);
+            d.update(name);
+            d.update_int(int64_t(st.st_size));
+            d.update_int(int64_t(st.st_mtim.tv_sec) * 1000000000 + st.st_mtim.tv_nsec);
+            int fd = ::open(p.c_str(), O_RDONLY | O_CLOEXEC);
+            if (fd < 0) {
+                error = "Basis::open \"" + p + "\": cannot open: " + std::strerror(errno);
+                return false;
+            }
+            ssize_t n1 = pread(fd, buf.data(), buf.size(), 0);
+            if (n1 > 0)
+                d.update(buf.data(), std::size_t(n1));
+            ssize_t n2 = pread(fd, buf.data(), buf.size(), off_t(st.st_size) - off_t(buf.size()));
+            if (n2 > 0)
+                d.update(buf.data(), std::size_t(n2));
+            ::close(fd);
+            if (n1 < 0 || n2 < 0) {
+                error = "Basis::open \"" + p + "\": read error: " + std::strerror(errno);
+                return false;
+            }
+        }
+        m_digest = d.hex();
+        return true;
+    }
+
+    bool gather(std::size_t m, const uint32_t* bins, std::size_t nbins, float* out,
+        std::string& error) const override
+    {
+        if (m >= m_paths.size()) {
+            error = "Basis::gather: material " + std::to_string(m) + " of "
+                + std::to_string(m_paths.size());
+            return false;
+        }
+        const std::string& path = m_paths[m];
+        struct stat st;
+        // The file may have changed since open: check it again.
+        if (!check_merl_file(path, "Basis::gather", st, error))
+            return false;
+        int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+        if (fd < 0) {
+            error = "Basis::gather \"" + path + "\": cannot open: " + std::strerror(errno);
+            return false;
+        }
+        void* map = mmap(nullptr, kMerlFileBytes, PROT_READ, MAP_PRIVATE, fd, 0);
+        int saved = errno;
+        ::close(fd);
+        if (map == MAP_FAILED) {
+            error = "Basis::gather \"" + path + "\": mmap failed: " + std::strerror(saved);
+            return false;
+        }
+        const unsigned char* base = static_cast<const unsigned char*>(map) + 12;
+        bool ok = true;
+        for (int c = 0; c < 3 && ok; ++c) {
+            const unsigned char* plane = base + std::size_t(c) * kMerlBins * sizeof(double);
+            const double k = kMerlScale[c];
+            float* dst = out + std::size_t(c) * nbins;
+            for (std::size_t i = 0; i < nbins; ++i) {
+                uint32_t b = bins[i];
+                if (b >= kMerlBins) {
+                    error = "Basis::gather: bin " + std::to_string(b) + " out of range";
+                    ok = false;
+                    break;
+                }
+                double v;
+                std::memcpy(&v, plane + std::size_t(b) * sizeof(double), sizeof v);
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__
+                v = __builtin_bswap64(v);
+#endif
+                if (!std::isfinite(v)) {
+                    error = "Basis::gather \"" + path + "\": NaN/Inf at channel "
+                        + std::to_string(c) + " bin " + std::to_string(b);
+                    ok = false;
+                    break;
+                }
+                dst[i] = v < 0 ? -1.0f : float(v * k);
+            }
+        }
+        munmap(map, kMerlFileBytes);
+        return ok;
+    }
+
+private:
+    std::vector<std::string> m_paths;
+};
+
+// ---------------------------------------------------------------------------
+
+/// A basis with some materials of another one dropped.
+class SubsetBasis final : public Basis {
+public:
+    SubsetBasis(std::shared_ptr<Basis> inner, std::vector<std::size_t> keep)
+        : m_inner(std::move(inner))
+        , m_keep(std::move(keep))
+    {
+        Digest d;
+        d.update(std::string("merlfit-subset-1"));
+        d.update(m_inner->digest());
+        for (std::size_t i : m_keep) {
+            m_names.push_back(m_inner->names()[i]);
+            d.update(m_names.back());
+        }
+        m_digest = d.hex();
+        m_source = m_inner->source();
+    }
+
+    bool gather(std::size_t m, const uint32_t* bins, std::size_t nbins, float* out,
+        std::string& error) const override
+    {
+        if (m >= m_keep.size()) {
+            error = "Basis::gather: material " + std::to_string(m) + " of "
+                + std::to_string(m_keep.size());
+            return false;
+        }
+        return m_inner->gather(m_keep[m], bins, nbins, out, error);
+    }
+
+private:
+    std::shared_ptr<Basis> m_inner;
+    std::vector<std::size_t> m_keep;
+};
+
+std::string list_some(const std::vector<std::string>& names)
+{
+    std::string s;
+    std::size_t n = std::min<std::size_t>(names.size(), 6);
+    for (std::size_t i = 0; i < n; ++i)
+        s += (i ? ", " : "") + names[i];
+    if (names.size() > n)
+        s += ", ... (" + std::to_string(names.size()) + " materials)";
+    return s;
+}
+
+bool list_directory(const std::string& dir, std::vector<std::string>& paths, std::string& error)
+{
+    DIR* d = opendir(dir.c_str());
+    if (!d) {
+        error = "Basis::open \"" + dir + "\": cannot read directory: " + std::strerror(errno);
+        return false;
+    }
+    std::vector<std::string> files;
+    while (dirent* e = readdir(d)) {
+        std::string n = e->d_name;
+        if (n.size() > 7 && ends_with(n, ".binary") && n[0] != '.')
+            files.push_back(n);
+    }
+    closedir(d);
+    std::sort(files.begin(), files.end());
+    std::string prefix = ends_with(dir, "/") ? dir : dir + "/";
+    for (const std::string& f : files)
+        paths.push_back(prefix + f);
+    return true;
+}
+
+bool read_list_file(const std::string& list, std::vector<std::string>& paths, std::string& error)
+{
+    std::ifstream in(list);
+    if (!in) {
+        error = "Basis::open \"" + list + "\": cannot read list file: " + std::strerror(errno);
+        return false;
+    }
+    std::string base;
+    std::size_t slash = list.find_last_of('/');
+    if (slash != std::string::npos)
+        base = list.substr(0, slash + 1);
+    std::string line;
+    int lineno = 0;
+    while (std::getline(in, line)) {
+        ++lineno;
+        std::size_t hash = line.find('#');
+        if (hash != std::string::npos)
+            line = line.substr(0, hash);
+        line = trim(line);
+        if (line.empty())
+            continue;
+        paths.push_back(line[0] == '/' ? line : base + line);
+    }
+    // A binary file given as a list (e.g. a MERL file without .binary) would
+    // give garbage lines; the per-file checks below then name the first one.
+    return true;
+}
+
+} // namespace
+
+std::shared_ptr<Basis> Basis::from_tables(std::vector<MerlTable> tables)
+{
+    return std::make_shared<TableBasis>(std::move(tables));
+}
+
+std::shared_ptr<Basis> Basis::open(
+    const std::string& spec, const std::vector<std::string>& exclude, std::string& error)
+{
+    std::shared_ptr<Basis> basis;
+    if (spec.compare(0, 8, "builtin:") == 0) {
+        basis = open_builtin_basis(spec, error);
+        if (!basis)
+            return nullptr;
+    } else {
+        struct stat st;
+        if (spec.empty() || stat(spec.c_str(), &st) != 0) {
+            error = "Basis::open \"" + spec + "\": cannot access: "
+                + (spec.empty() ? std::string("empty path") : std::strerror(errno));
+            return nullptr;
+        }
+        std::vector<std::string> paths;
+        if (S_ISDIR(st.st_mode)) {
+            if (!list_directory(spec, paths, error))
+                return nullptr;
+        } else if (ends_with(spec, ".binary")) {
+            paths.push_back(spec); // one MERL file: a one-material basis
+        } else if (!read_list_file(spec, paths, error)) {
+            return nullptr;
+        }
+        if (paths.empty()) {
+            error = "Basis::open \"" + spec + "\": empty basis ("
+                + (S_ISDIR(st.st_mode) ? "no *.binary files in the directory"
+                                       : "no paths in the list file")
+                + ")";
+            return nullptr;
+        }
+        auto files = std::make_shared<FileBasis>();
+        if (!files->init(spec, std::move(paths), error))
+            return nullptr;
+        basis = files;
+    }
+    if (exclude.empty())
+        return basis;
+
+    const std::vector<std::string>& names = basis->names();
+    std::set<std::string> drop;
+    for (const std::string& e : exclude) {
+        if (std::find(names.begin(), names.end(), e) == names.end()) {
+            error = "Basis::open \"" + spec + "\": excluded material \"" + e
+                + "\" is not in the basis (available: " + list_some(names) + ")";
+            return nullptr;
+        }
+        drop.insert(e);
+    }
+    std::vector<std::size_t> keep;
+    for (std::size_t i = 0; i < names.size(); ++i)
+        if (!drop.count(names[i]))
+            keep.push_back(i);
+    if (keep.empty()) {
+        error = "Basis::open \"" + spec + "\": empty basis: all " + std::to_string(names.size())
+            + " materials are excluded";
+        return nullptr;
+    }
+    return std::make_shared<SubsetBasis>(basis, std::move(keep));
+}
+
+} // namespace merlfit

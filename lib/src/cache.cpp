@@ -1,0 +1,182 @@
+/// \file cache.cpp
+/// XXH3-128 digests and an on-disk cache of precomputations. An entry is one
+/// file "<kind>-<key>.bin": a 32-byte header (magic, format version, payload
+/// size, XXH3-64 of the payload) then the payload. A missing, truncated or
+/// corrupt entry reads as absent; entries are written to a temporary file in
+/// the same directory and renamed, so readers never see half an entry.
+
+#include <merlfit/cache.h>
+
+#include "merl_file.h"
+
+#include <cerrno>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <sys/stat.h>
+#include <xxhash.h>
+
+namespace merlfit {
+
+Digest::Digest()
+    : m_state(XXH3_createState())
+{
+    XXH3_128bits_reset(static_cast<XXH3_state_t*>(m_state));
+}
+
+Digest::~Digest() { XXH3_freeState(static_cast<XXH3_state_t*>(m_state)); }
+
+void Digest::update(const void* data, std::size_t bytes)
+{
+    XXH3_128bits_update(static_cast<XXH3_state_t*>(m_state), data, bytes);
+}
+
+void Digest::update(const std::string& s)
+{
+    update_int(int64_t(s.size()));
+    update(s.data(), s.size());
+}
+
+void Digest::update_double(double v)
+{
+    if (v == 0)
+        v = 0; // +0 and -0 hash alike
+    update(&v, sizeof v);
+}
+
+void Digest::update_int(int64_t v) { update(&v, sizeof v); }
+
+std::string Digest::hex() const
+{
+    XXH128_hash_t h = XXH3_128bits_digest(static_cast<XXH3_state_t*>(m_state));
+    char buf[33];
+    std::snprintf(buf, sizeof buf, "%016llx%016llx", (unsigned long long)h.high64,
+        (unsigned long long)h.low64);
+    return buf;
+}
+
+std::string default_cache_dir()
+{
+    const char* env = std::getenv("MERLFIT_CACHE");
+    if (env && *env)
+        return env;
+    const char* xdg = std::getenv("XDG_CACHE_HOME");
+    if (xdg && *xdg)
+        return std::string(xdg) + "/merlfit";
+    const char* home = std::getenv("HOME");
+    if (home && *home)
+        return std::string(home) + "/.cache/merlfit";
+    return "/tmp/merlfit-cache";
+}
+
+namespace {
+
+constexpr char kMagic[8] = {'M', 'F', 'C', 'A', 'C', 'H', 'E', '\0'};
+constexpr uint32_t kFormatVersion = 1;
+
+struct EntryHeader {
+    char magic[8];
+    uint32_t version;
+    uint32_t reserved;
+    uint64_t payload_bytes;
+    uint64_t payload_hash;
+};
+static_assert(sizeof(EntryHeader) == 32, "cache entry header is 32 bytes");
+
+std::string entry_path(const std::string& dir, const std::string& kind, const std::string& key)
+{
+    return dir + "/" + kind + "-" + key + ".bin";
+}
+
+bool valid_component(const std::string& s)
+{
+    if (s.empty())
+        return false;
+    for (char c : s)
+        if (c == '/' || c == '\0')
+            return false;
+    return true;
+}
+
+// mkdir -p
+bool make_dirs(const std::string& dir, std::string& error)
+{
+    std::string partial;
+    std::size_t pos = 0;
+    while (pos <= dir.size()) {
+        std::size_t next = dir.find('/', pos);
+        if (next == std::string::npos)
+            next = dir.size();
+        partial = dir.substr(0, next);
+        if (!partial.empty() && mkdir(partial.c_str(), 0777) != 0 && errno != EEXIST) {
+            error = "cache_write \"" + dir + "\": cannot create \"" + partial
+                + "\": " + std::strerror(errno);
+            return false;
+        }
+        pos = next + 1;
+    }
+    struct stat st;
+    if (stat(dir.c_str(), &st) != 0 || !S_ISDIR(st.st_mode)) {
+        error = "cache_write \"" + dir + "\": not a directory";
+        return false;
+    }
+    return true;
+}
+
+} // namespace
+
+bool cache_read(const std::string& dir, const std::string& kind, const std::string& key,
+    std::vector<char>& blob)
+{
+    if (dir.empty() || !valid_component(kind) || !valid_component(key))
+        return false;
+    std::FILE* f = std::fopen(entry_path(dir, kind, key).c_str(), "rb");
+    if (!f)
+        return false;
+    EntryHeader h;
+    bool ok = std::fread(&h, sizeof h, 1, f) == 1 && std::memcmp(h.magic, kMagic, 8) == 0
+        && h.version == kFormatVersion;
+    if (ok) {
+        struct stat st;
+        ok = fstat(fileno(f), &st) == 0
+            && uint64_t(st.st_size) == sizeof(EntryHeader) + h.payload_bytes;
+    }
+    if (ok) {
+        std::vector<char> data(h.payload_bytes);
+        ok = (data.empty() || std::fread(data.data(), 1, data.size(), f) == data.size())
+            && XXH3_64bits(data.data(), data.size()) == h.payload_hash;
+        if (ok)
+            blob.swap(data);
+    }
+    std::fclose(f);
+    return ok;
+}
+
+bool cache_write(const std::string& dir, const std::string& kind, const std::string& key,
+    const std::vector<char>& blob, std::string& error)
+{
+    if (!valid_component(kind) || !valid_component(key)) {
+        error = "cache_write: invalid entry name \"" + kind + "-" + key + "\"";
+        return false;
+    }
+    if (dir.empty()) {
+        error = "cache_write: empty cache directory";
+        return false;
+    }
+    if (!make_dirs(dir, error))
+        return false;
+    EntryHeader h{};
+    std::memcpy(h.magic, kMagic, 8);
+    h.version = kFormatVersion;
+    h.payload_bytes = blob.size();
+    h.payload_hash = XXH3_64bits(blob.data(), blob.size());
+    return merl_atomic_write(
+        entry_path(dir, kind, key), "cache_write",
+        [&](std::FILE* f) {
+            return std::fwrite(&h, sizeof h, 1, f) == 1
+                && (blob.empty() || std::fwrite(blob.data(), 1, blob.size(), f) == blob.size());
+        },
+        error);
+}
+
+} // namespace merlfit
