@@ -1,0 +1,366 @@
+// merltool light and material commands: --probe, --estimate, --relight,
+// --directional, --render. Each does only the work its output needs: a render
+// or a relight builds no basis images, only --estimate:method=classes builds
+// the class model.
+
+#include "commands.h"
+
+#include <merlfit/merl.h>
+
+#include <OpenImageIO/strutil.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+
+namespace merltool {
+
+using OIIO::Strutil::fmt::format;
+namespace fs = std::filesystem;
+
+namespace {
+
+int quality_of(const State& st, const Invocation& inv)
+{
+    int q = inv.mods.get_int("quality", st.settings.quality, inv.name());
+    if (q < 0 || q > merlfit::kMaxQuality)
+        throw ToolError(ExitCode::Usage, inv.name(),
+            format(":quality={} is outside 0..{}", q, merlfit::kMaxQuality));
+    return q;
+}
+
+const merlfit::Probe& need_probe(const State& st, const std::string& command)
+{
+    if (!st.probe)
+        throw ToolError(ExitCode::Usage, command,
+            "no current probe (set one with --probe FILE or --probe builtin:NAME)");
+    return *st.probe;
+}
+
+const CurrentEstimate& need_estimate(const State& st, const std::string& command)
+{
+    if (!st.estimate.valid)
+        throw ToolError(ExitCode::Usage, command,
+            "no current estimate (run --estimate, or -i an image carrying one)");
+    return st.estimate;
+}
+
+nlohmann::json candidate_json(const merlfit::Candidate& c, bool chosen)
+{
+    nlohmann::json channels = nlohmann::json::array();
+    const char* names[3] = {"R", "G", "B"};
+    for (int k = 0; k < 3; ++k)
+        channels.push_back({{"channel", names[k]}, {"lambda", c.channel[k].lambda},
+            {"condition", c.channel[k].condition}, {"path", c.channel[k].path},
+            {"residual", c.channel[k].residual}});
+    return {{"class_index", c.class_index}, {"class", c.class_name}, {"error", c.error},
+        {"residual_term", c.residual_term}, {"prior_term", c.prior_term}, {"chosen", chosen},
+        {"channels", channels}};
+}
+
+void relit_metadata(State& st, const std::string& lighting)
+{
+    st.image.buf.specmod().attribute("merlfit:lighting", lighting);
+}
+
+} // namespace
+
+merlfit::ProbeOptions probe_options(const Invocation& inv)
+{
+    merlfit::ProbeOptions o;
+    std::string layout = inv.mods.get("layout");
+    if (layout == "latlong" || layout == "lat-long")
+        o.layout = merlfit::ProbeLayout::LatLong;
+    else if (layout == "angular")
+        o.layout = merlfit::ProbeLayout::Angular;
+    else if (!layout.empty() && layout != "auto")
+        throw ToolError(ExitCode::Usage, inv.name(),
+            ":layout=" + layout + " is not one of latlong, angular, auto");
+    o.colorspace = inv.mods.get("colorspace");
+    o.rotate_deg = inv.mods.get_double("rotate", 0.0, inv.name());
+    o.exposure_ev = inv.mods.get_double("exposure", 0.0, inv.name());
+    return o;
+}
+
+std::string probe_key(const std::string& spec, const merlfit::ProbeOptions& o)
+{
+    std::string key = spec;
+    if (o.layout == merlfit::ProbeLayout::LatLong)
+        key += ":layout=latlong";
+    else if (o.layout == merlfit::ProbeLayout::Angular)
+        key += ":layout=angular";
+    if (!o.colorspace.empty())
+        key += ":colorspace=" + o.colorspace;
+    if (o.rotate_deg != 0)
+        key += format(":rotate={}", o.rotate_deg);
+    if (o.exposure_ev != 0)
+        key += format(":exposure={}", o.exposure_ev);
+    return key;
+}
+
+merlfit::RenderOptions render_options(State& st, int quality)
+{
+    merlfit::RenderOptions opt;
+    opt.quality = quality;
+    opt.nthreads = st.settings.threads;
+    opt.cache_dir = st.settings.cache_dir;
+    if (!st.settings.quiet && st.settings.render_progress) {
+        Shared* shared = st.shared;
+        Settings settings = st.settings;
+        opt.progress = [shared, settings](
+                           const char* stage, double f) { shared->progress(settings, stage, f); };
+    }
+    return opt;
+}
+
+std::shared_ptr<const merlfit::Basis> estimate_basis(State& st, const std::string& command)
+{
+    const CurrentEstimate& est = need_estimate(st, command);
+    if (est.basis)
+        return est.basis;
+    auto basis
+        = st.shared->basis(command, st.settings.basis_spec, st.settings.exclude, st.settings);
+    std::string error;
+    if (!merlfit::check_record_basis(est.record, *basis, error))
+        throw ToolError(
+            ExitCode::Input, command, format("estimate of \"{}\": {}", st.image.name, error));
+    st.estimate.basis = basis;
+    return basis;
+}
+
+void cmd_probe(State& st, const Invocation& inv)
+{
+    merlfit::ProbeOptions o = probe_options(inv);
+    const std::string& spec = inv.args.at(0);
+    st.probe = st.shared->probe(inv.name(), spec, o, st.settings);
+    st.probe_spec = probe_key(spec, o);
+}
+
+void cmd_estimate(State& st, const Invocation& inv)
+{
+    const std::string cmd = inv.name();
+    const merlfit::ReflectanceMap& map = current_map(st, cmd);
+    const merlfit::Probe& probe = need_probe(st, cmd);
+
+    merlfit::EstimateOptions opt;
+    opt.nthreads = st.settings.threads;
+    std::string method = inv.mods.get("method", "classes");
+    if (!merlfit::parse_estimate_method(method, opt.method))
+        throw ToolError(ExitCode::Usage, cmd,
+            ":method=" + method + " is not one of classes, lsq, tikhonov, nnls");
+    std::string lambda = inv.mods.get("lambda");
+    if (lambda == "auto") {
+        opt.lambda_auto = true;
+    } else if (!lambda.empty()) {
+        opt.lambda = inv.mods.get_double("lambda", 0, cmd);
+        if (opt.lambda < 0)
+            throw ToolError(ExitCode::Usage, cmd, ":lambda=" + lambda + " must be >= 0 or auto");
+    }
+    opt.noise_sigma = inv.mods.get_double("noise", opt.noise_sigma, cmd);
+    if (!(opt.noise_sigma > 0))
+        throw ToolError(ExitCode::Usage, cmd, ":noise= must be > 0 (relative noise of the map)");
+    const int quality = quality_of(st, inv);
+
+    auto basis = st.shared->basis(cmd, st.settings.basis_spec, st.settings.exclude, st.settings);
+    std::shared_ptr<const merlfit::ClassModel> model;
+    if (opt.method == merlfit::EstimateMethod::Classes)
+        model = st.shared->class_model(cmd, *basis, st.settings);
+    else
+        model = std::make_shared<merlfit::ClassModel>();
+    nlohmann::json counts = nlohmann::json::object();
+    auto images = st.shared->basis_images(
+        cmd, *basis, probe, st.probe_spec, map, quality, st.settings, &counts);
+
+    merlfit::Estimate est;
+    std::string error;
+    {
+        StageTimer timer(*st.shared, "estimate");
+        if (!merlfit::estimate_brdf(*images, map, *model, opt, est, error))
+            throw ToolError(ExitCode::NoSignal, cmd,
+                format("\"{}\" under \"{}\": {}", st.image.name, st.probe_spec, error));
+    }
+    for (const auto& w : est.warnings)
+        st.shared->warn(st.settings, cmd, format("\"{}\": {}", st.image.name, w));
+
+    merlfit::EstimateRecord rec;
+    rec.weights = est.weights;
+    rec.basis_names = basis->names();
+    rec.basis_digest = basis->digest();
+    rec.method = merlfit::estimate_method_name(est.method);
+    rec.class_name = est.class_index >= 0 ? est.class_name : std::string("none");
+    rec.class_index = est.class_index;
+    rec.lambda = float(est.lambda);
+    rec.rmse = float(est.rmse);
+    for (const auto& c : est.candidates)
+        rec.candidate_errors.push_back(float(c.error));
+    rec.probe = st.probe_spec;
+    rec.probe_rotate = float(probe.rotate_deg);
+    rec.working_space = st.shared->colors().working_space();
+    rec.version = merlfit::version();
+    st.estimate.valid = true;
+    st.estimate.record = rec;
+    st.estimate.basis = basis;
+
+    std::string input = st.image.name;
+    std::vector<float> rgb = merlfit::rerender(*images, est.weights);
+    set_rendered_image(st, "estimate of " + input, map, std::move(rgb), true);
+    relit_metadata(st, st.probe_spec);
+
+    nlohmann::json cands = nlohmann::json::array();
+    for (const auto& c : est.candidates)
+        cands.push_back(candidate_json(c, c.class_index == est.class_index));
+    st.shared->report_append("estimates",
+        {{"input", input}, {"probe", st.probe_spec}, {"method", rec.method},
+            {"class", rec.class_name}, {"class_index", rec.class_index}, {"lambda", est.lambda},
+            {"lambda_rule", opt.lambda_auto ? "auto" : (lambda.empty() ? "default" : "given")},
+            {"rmse", est.rmse}, {"quality", quality}, {"seconds", est.seconds},
+            {"basis",
+                {{"source", basis->source()}, {"materials", basis->materials()},
+                    {"brdfs", basis->brdfs()}, {"digest", basis->digest()}}},
+            {"counts", counts}, {"candidates", cands}, {"warnings", est.warnings}});
+    if (st.settings.verbose) {
+        std::printf("merltool: --estimate \"%s\": method %s, class %s (%d), lambda %g, "
+                    "relative rmse %.4g\n",
+            input.c_str(), rec.method.c_str(), rec.class_name.c_str(), rec.class_index, est.lambda,
+            est.rmse);
+        for (const auto& c : est.candidates)
+            std::printf("merltool:   candidate %d %-16s error %.6g (residual %.6g, prior %.6g)%s\n",
+                c.class_index, c.class_name.c_str(), c.error, c.residual_term, c.prior_term,
+                c.class_index == est.class_index ? "  <- chosen" : "");
+    }
+}
+
+void cmd_relight(State& st, const Invocation& inv)
+{
+    const std::string cmd = inv.name();
+    need_estimate(st, cmd);
+    auto basis = estimate_basis(st, cmd);
+    merlfit::ProbeOptions o = probe_options(inv);
+    const std::string& spec = inv.args.at(0);
+    auto probe = st.shared->probe(cmd, spec, o, st.settings);
+    const std::string key = probe_key(spec, o);
+    merlfit::ReflectanceMap geometry = render_geometry(st, cmd);
+    const int quality = quality_of(st, inv);
+    std::vector<float> rgb;
+    std::string error;
+    merlfit::RenderStats stats;
+    {
+        StageTimer timer(*st.shared, "relight");
+        if (!merlfit::render_mixture(*basis, st.estimate.record.weights, *probe, geometry,
+                render_options(st, quality), rgb, error, &stats)) {
+            st.shared->end_progress();
+            throw ToolError(ExitCode::Input, cmd, error);
+        }
+        st.shared->end_progress();
+    }
+    std::string from = st.image.name;
+    set_rendered_image(st, "relight of " + from + " under " + key, geometry, std::move(rgb), true);
+    relit_metadata(st, key);
+    st.shared->report_append("relights",
+        {{"image", from}, {"probe", key}, {"resolution", geometry.width}, {"pixels", stats.pixels},
+            {"texels", stats.texels}, {"env_width", stats.env_width}, {"quality", quality}});
+    if (st.settings.verbose)
+        std::printf(
+            "merltool: --relight \"%s\": %dx%d\n", key.c_str(), geometry.width, geometry.width);
+}
+
+void cmd_directional(State& st, const Invocation& inv)
+{
+    const std::string cmd = inv.name();
+    need_estimate(st, cmd);
+    std::vector<std::string> parts = OIIO::Strutil::splits(inv.args.at(0), ",");
+    merlfit::Vec3 d;
+    double v[3];
+    bool ok = parts.size() == 3;
+    for (int k = 0; ok && k < 3; ++k)
+        ok = parse_double(OIIO::Strutil::strip(parts[k]), v[k]);
+    if (!ok)
+        throw ToolError(ExitCode::Usage, cmd,
+            "\"" + inv.args.at(0) + "\" is not a direction X,Y,Z (three numbers)");
+    d = {v[0], v[1], v[2]};
+    if (!(merlfit::length(d) > 0))
+        throw ToolError(ExitCode::Usage, cmd, "the direction toward the light is zero");
+    d = merlfit::normalize(d);
+    const double intensity = inv.mods.get_double("intensity", merlfit::kPi, cmd);
+    if (intensity < 0)
+        throw ToolError(ExitCode::Usage, cmd, format(":intensity={} is negative", intensity));
+    auto basis = estimate_basis(st, cmd);
+    merlfit::ReflectanceMap geometry = render_geometry(st, cmd);
+    std::vector<float> rgb;
+    std::string error;
+    {
+        StageTimer timer(*st.shared, "directional");
+        if (!merlfit::render_mixture_directional(*basis, st.estimate.record.weights, d, intensity,
+                geometry, rgb, error, st.settings.threads))
+            throw ToolError(ExitCode::Input, cmd, error);
+    }
+    std::string light = format("directional {},{},{} intensity {}", d.x, d.y, d.z, intensity);
+    set_rendered_image(st, light, geometry, std::move(rgb), true);
+    relit_metadata(st, light);
+    if (st.settings.verbose)
+        std::printf(
+            "merltool: --directional %s: %dx%d\n", light.c_str(), geometry.width, geometry.width);
+}
+
+void cmd_render(State& st, const Invocation& inv)
+{
+    const std::string cmd = inv.name();
+    const merlfit::Probe& probe = need_probe(st, cmd);
+    const std::string& what = inv.args.at(0);
+    const int quality = quality_of(st, inv);
+    merlfit::ReflectanceMap geometry = render_geometry(st, cmd);
+    std::string error, material;
+    std::shared_ptr<const merlfit::Basis> basis;
+    merlfit::MixtureWeights weights;
+    {
+        StageTimer timer(*st.shared, "read merl");
+        if (fs::exists(what) || OIIO::Strutil::ends_with(OIIO::Strutil::lower(what), ".binary")) {
+            merlfit::MerlTable table;
+            if (!merlfit::read_merl(what, table, error))
+                throw ToolError(ExitCode::Input, cmd, error);
+            material = table.name.empty() ? fs::path(what).stem().string() : table.name;
+            std::vector<merlfit::MerlTable> tables;
+            tables.push_back(std::move(table));
+            basis = merlfit::Basis::from_tables(std::move(tables));
+            weights = merlfit::material_weights(*basis, 0);
+        } else {
+            // A material of the current --basis by name (exclusions ignored, so a
+            // held-out material can still be rendered).
+            basis = st.shared->basis(cmd, st.settings.basis_spec, {}, st.settings);
+            const auto& names = basis->names();
+            auto it = std::find(names.begin(), names.end(), what);
+            if (it == names.end())
+                throw ToolError(ExitCode::Input, cmd,
+                    format("\"{}\" is neither a file nor a material of basis "
+                           "\"{}\"",
+                        what, basis->source()));
+            material = what;
+            weights = merlfit::material_weights(*basis, std::size_t(it - names.begin()));
+        }
+    }
+    std::vector<float> rgb;
+    merlfit::RenderStats stats;
+    {
+        StageTimer timer(*st.shared, "render");
+        bool ok = merlfit::render_mixture(
+            *basis, weights, probe, geometry, render_options(st, quality), rgb, error, &stats);
+        st.shared->end_progress();
+        if (!ok)
+            throw ToolError(ExitCode::Input, cmd, error);
+    }
+    set_rendered_image(st, material, geometry, std::move(rgb), false);
+    OIIO::ImageSpec& spec = st.image.buf.specmod();
+    spec.attribute("merlfit:material", material);
+    spec.attribute("merlfit:probe", st.probe_spec);
+    spec.attribute("merlfit:probe_rotate", float(probe.rotate_deg));
+    relit_metadata(st, st.probe_spec);
+    st.shared->report_append("renders",
+        {{"material", material}, {"probe", st.probe_spec}, {"resolution", geometry.width},
+            {"pixels", stats.pixels}, {"texels", stats.texels}, {"env_width", stats.env_width},
+            {"quality", quality}});
+    if (st.settings.verbose)
+        std::printf("merltool: --render \"%s\" under \"%s\": %dx%d\n", material.c_str(),
+            st.probe_spec.c_str(), geometry.width, geometry.width);
+}
+
+} // namespace merltool

@@ -1,0 +1,491 @@
+// merltool image and file commands: -i, -o, --write-merl, --synth-basis, and
+// the helpers that turn the current image into a reflectance map.
+
+#include "commands.h"
+
+#include <merlfit/merl.h>
+
+#include <OpenImageIO/filesystem.h>
+#include <OpenImageIO/imagebufalgo.h>
+#include <OpenImageIO/strutil.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <thread>
+#include <unistd.h>
+
+namespace merltool {
+
+using OIIO::Strutil::fmt::format;
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string lower_extension(const std::string& path)
+{
+    std::string ext = fs::path(path).extension().string();
+    if (!ext.empty() && ext[0] == '.')
+        ext.erase(0, 1);
+    return OIIO::Strutil::lower(ext);
+}
+
+// Formats whose pixels are display-referred 8-bit: quick looks through the
+// config's sRGB display transform.
+bool is_eight_bit_format(const std::string& ext)
+{
+    static const char* const kExts[]
+        = {"png", "jpg", "jpeg", "jpe", "jfif", "bmp", "gif", "webp", "tga"};
+    for (const char* e : kExts)
+        if (ext == e)
+            return true;
+    return false;
+}
+
+int worker_count(const Settings& settings)
+{
+    int hw = int(std::thread::hardware_concurrency());
+    return std::max(1, settings.threads > 0 ? settings.threads : hw);
+}
+
+// True when every RGB value on the used pixels is zero (and finite).
+bool map_is_black(const OIIO::ImageBuf& buf)
+{
+    auto stats = OIIO::ImageBufAlgo::computePixelStats(buf);
+    const int nc = std::min(buf.nchannels(), 3);
+    if (int(stats.max.size()) < nc || nc == 0)
+        return false;
+    for (int c = 0; c < nc; ++c)
+        if (stats.nancount[c] || stats.infcount[c] || stats.max[c] > 0.0f)
+            return false;
+    return true;
+}
+
+// Disk ∩ alpha of a square image, without judging its values.
+merlfit::ReflectanceMap geometry_of(
+    const OIIO::ImageBuf& buf, const std::string& name, const std::string& command)
+{
+    const OIIO::ImageSpec& spec = buf.spec();
+    if (spec.width != spec.height)
+        throw ToolError(ExitCode::Input, command,
+            format("\"{}\" is {}x{}, a reflectance map must be square (or give "
+                   "--resolution W)",
+                name, spec.width, spec.height));
+    int alpha = spec.alpha_channel >= 0 ? spec.alpha_channel : (spec.nchannels >= 4 ? 3 : -1);
+    merlfit::ReflectanceMap map;
+    map.width = spec.width;
+    for (int j = 0; j < spec.height; ++j)
+        for (int i = 0; i < spec.width; ++i) {
+            merlfit::Vec3 n;
+            if (!merlfit::sphere_normal(i, j, spec.width, n))
+                continue;
+            if (alpha >= 0 && !(buf.getchannel(spec.x + i, spec.y + j, 0, alpha) > 0.5f))
+                continue;
+            map.pixels.push_back(uint32_t(j * spec.width + i));
+            map.normals.push_back(n);
+        }
+    return map;
+}
+
+} // namespace
+
+bool has_pattern_token(const std::string& pattern)
+{
+    for (const char* t : {"{stem}", "{name}", "{dir}", "{index}"})
+        if (pattern.find(t) != std::string::npos)
+            return true;
+    return false;
+}
+
+std::string expand_pattern(const std::string& pattern, const BatchItem& item)
+{
+    if (!item.active)
+        return pattern;
+    fs::path p(item.path);
+    std::string dir = p.parent_path().string();
+    if (dir.empty())
+        dir = ".";
+    std::string out = pattern;
+    out = OIIO::Strutil::replace(out, "{stem}", p.stem().string(), true);
+    out = OIIO::Strutil::replace(out, "{name}", p.filename().string(), true);
+    out = OIIO::Strutil::replace(out, "{dir}", dir, true);
+    out = OIIO::Strutil::replace(out, "{index}", std::to_string(item.index), true);
+    return out;
+}
+
+const merlfit::ReflectanceMap& current_map(State& st, const std::string& command)
+{
+    if (!st.image.valid)
+        throw ToolError(ExitCode::Usage, command, "no current image (read a map with -i first)");
+    if (!st.image.has_map) {
+        merlfit::ReflectanceMap map;
+        std::string error;
+        if (!merlfit::map_from_image(st.image.buf, st.image.name, map, error)) {
+            bool black
+                = error.rfind(merlfit::kNoSignalPrefix, 0) == 0 || map_is_black(st.image.buf);
+            throw ToolError(black ? ExitCode::NoSignal : ExitCode::Input, command, error);
+        }
+        st.image.map = std::move(map);
+        st.image.has_map = true;
+    }
+    return st.image.map;
+}
+
+merlfit::ReflectanceMap render_geometry(State& st, const std::string& command)
+{
+    if (st.settings.resolution > 0)
+        return merlfit::sphere_geometry(st.settings.resolution);
+    if (!st.image.valid)
+        return merlfit::sphere_geometry(128);
+    merlfit::ReflectanceMap g;
+    if (st.image.has_map) {
+        g.width = st.image.map.width;
+        g.pixels = st.image.map.pixels;
+        g.normals = st.image.map.normals;
+        return g;
+    }
+    return geometry_of(st.image.buf, st.image.name, command);
+}
+
+void set_rendered_image(State& st, const std::string& name, const merlfit::ReflectanceMap& geometry,
+    std::vector<float> rgb, bool carries_estimate)
+{
+    CurrentImage img;
+    img.valid = true;
+    img.name = name;
+    img.buf = merlfit::map_to_image(geometry, rgb);
+    OIIO::ImageSpec& spec = img.buf.specmod();
+    const std::string& ws = st.shared->colors().working_space();
+    spec.attribute("oiio:ColorSpace", ws);
+    spec.attribute("merlfit:working_space", ws);
+    spec.attribute("Software", std::string("merltool ") + merlfit::version());
+    if (carries_estimate && st.estimate.valid)
+        merlfit::write_estimate_metadata(spec, st.estimate.record);
+    img.has_map = true;
+    img.map.width = geometry.width;
+    img.map.pixels = geometry.pixels;
+    img.map.normals = geometry.normals;
+    img.map.rgb = std::move(rgb);
+    st.image = std::move(img);
+}
+
+void cmd_input(State& st, const Invocation& inv)
+{
+    const std::string cmd = inv.name();
+    const std::string& path = inv.args.at(0);
+    const std::string cs = inv.mods.get("colorspace");
+    const merlfit::ColorContext& colors = st.shared->colors();
+    StageTimer timer(*st.shared, "read image");
+    if (!cs.empty() && !colors.has_space(cs))
+        throw ToolError(ExitCode::Input, cmd,
+            format("unknown colour space \"{}\" for \"{}\" (config \"{}\")", cs, path,
+                colors.config_path()));
+    if (!fs::exists(path))
+        throw ToolError(ExitCode::Input, cmd, format("cannot read \"{}\": no such file", path));
+    OIIO::ImageBuf buf(path);
+    if (!buf.read(0, 0, true, OIIO::TypeFloat))
+        throw ToolError(
+            ExitCode::Input, cmd, format("cannot read \"{}\": {}", path, buf.geterror()));
+    // Grey maps (Y, YA) become RGB(A) so that every later stage sees colour.
+    if (buf.nchannels() <= 2) {
+        bool alpha = buf.nchannels() == 2;
+        std::vector<int> order = {0, 0, 0};
+        std::vector<std::string> names = {"R", "G", "B"};
+        if (alpha) {
+            order.push_back(1);
+            names.push_back("A");
+        }
+        OIIO::ImageBuf rgb;
+        if (!OIIO::ImageBufAlgo::channels(rgb, buf, int(order.size()), order, {}, names))
+            throw ToolError(ExitCode::Input, cmd,
+                format("\"{}\": cannot expand {} channel(s) to RGB: {}", path, buf.nchannels(),
+                    rgb.geterror()));
+        buf = std::move(rgb);
+    }
+    std::string error;
+    if (!colors.to_working(buf, cs, error))
+        throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
+    if (merlfit::has_estimate_metadata(buf.spec())) {
+        merlfit::EstimateRecord record;
+        if (!merlfit::read_estimate_metadata(buf.spec(), record, error))
+            throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
+        st.estimate.valid = true;
+        st.estimate.record = std::move(record);
+        st.estimate.basis.reset();
+    }
+    st.image = CurrentImage();
+    st.image.valid = true;
+    st.image.name = path;
+    st.image.buf = std::move(buf);
+    if (st.settings.verbose)
+        std::printf("merltool: -i \"%s\": %dx%d, %d channels%s\n", path.c_str(),
+            st.image.buf.spec().width, st.image.buf.spec().height, st.image.buf.nchannels(),
+            merlfit::has_estimate_metadata(st.image.buf.spec()) ? ", carries an estimate" : "");
+}
+
+namespace {
+
+std::atomic<int> g_temp_counter{0};
+
+// Writes `buf` to `path` whole or not at all: a temporary file in the same
+// directory, renamed over the target only once complete.
+void write_atomic(const OIIO::ImageBuf& buf, const std::string& path, OIIO::TypeDesc dtype,
+    const std::string& command)
+{
+    fs::path target(path);
+    fs::path dir = target.parent_path();
+    if (dir.empty())
+        dir = ".";
+    std::string ext = lower_extension(path);
+    if (ext.empty())
+        throw ToolError(ExitCode::Output, command,
+            format("cannot write \"{}\": no file extension to choose a format", path));
+    std::string tmp = (dir
+        / format(".{}.merltool-{}-{}.tmp", target.filename().string(), getpid(), g_temp_counter++))
+                          .string();
+    if (!buf.write(tmp, dtype, ext)) {
+        std::string why = buf.geterror();
+        std::error_code ec;
+        fs::remove(tmp, ec);
+        throw ToolError(ExitCode::Output, command, format("cannot write \"{}\": {}", path, why));
+    }
+    if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+        std::string why = std::strerror(errno);
+        std::error_code ec;
+        fs::remove(tmp, ec);
+        throw ToolError(ExitCode::Output, command, format("cannot write \"{}\": {}", path, why));
+    }
+}
+
+OIIO::TypeDesc parse_type(const std::string& s, const std::string& command)
+{
+    if (s.empty())
+        return OIIO::TypeUnknown;
+    if (s == "half")
+        return OIIO::TypeHalf;
+    if (s == "float")
+        return OIIO::TypeFloat;
+    if (s == "uint8")
+        return OIIO::TypeUInt8;
+    if (s == "uint16")
+        return OIIO::TypeUInt16;
+    throw ToolError(
+        ExitCode::Usage, command, ":type=" + s + " is not one of half, float, uint8, uint16");
+}
+
+} // namespace
+
+void cmd_output(State& st, const Invocation& inv)
+{
+    const std::string cmd = inv.name();
+    if (!st.image.valid)
+        throw ToolError(ExitCode::Usage, cmd, "no current image to write");
+    const std::string path = expand_pattern(inv.args.at(0), st.item);
+    const std::string cs = inv.mods.get("colorspace");
+    OIIO::TypeDesc dtype = parse_type(inv.mods.get("type"), cmd);
+    const merlfit::ColorContext& colors = st.shared->colors();
+    StageTimer timer(*st.shared, "write image");
+
+    OIIO::ImageBuf out;
+    out.copy(st.image.buf);
+    std::string error;
+    const std::string ext = lower_extension(path);
+    const bool eight_bit = is_eight_bit_format(ext);
+    if (!cs.empty()) {
+        if (!colors.has_space(cs))
+            throw ToolError(ExitCode::Input, cmd,
+                format("unknown colour space \"{}\" (config \"{}\")", cs, colors.config_path()));
+        if (!colors.from_working(out, cs, error))
+            throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
+        out.specmod().attribute("oiio:ColorSpace", cs);
+    } else if (eight_bit) {
+        if (!colors.to_display(out, error))
+            throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
+    } else {
+        out.specmod().attribute("oiio:ColorSpace", colors.working_space());
+    }
+    out.specmod().attribute("merlfit:working_space", colors.working_space());
+    if (dtype == OIIO::TypeUnknown && eight_bit)
+        dtype = OIIO::TypeUInt8;
+    write_atomic(out, path, dtype, cmd);
+    st.shared->report_append("outputs", {{"file", path}, {"image", st.image.name}});
+    if (st.settings.verbose)
+        std::printf("merltool: -o \"%s\" (%s)\n", path.c_str(),
+            cs.empty() ? (eight_bit ? "display" : colors.working_space().c_str()) : cs.c_str());
+}
+
+namespace {
+
+// Σ_k w_ck basis_k per channel over the full MERL table; a bin is missing
+// where a member with non-zero weight is missing.
+void mixture_table(const merlfit::Basis& basis, const merlfit::MixtureWeights& w, int nthreads,
+    merlfit::MerlTable& table, std::size_t& clamped, const std::string& command)
+{
+    const std::size_t nb = merlfit::kMerlBins;
+    table.rgb.assign(3 * nb, 0.0);
+    std::vector<uint8_t> missing(3 * nb, 0);
+    std::vector<uint32_t> bins(nb);
+    for (std::size_t b = 0; b < nb; ++b)
+        bins[b] = uint32_t(b);
+    const int nt = std::max(1, nthreads);
+    std::vector<std::string> errors(nt);
+    for (std::size_t m = 0; m < basis.materials(); ++m) {
+        double wm[3][3];
+        bool any = false;
+        for (int c = 0; c < 3; ++c)
+            for (int cc = 0; cc < 3; ++cc) {
+                wm[c][cc] = w[c][3 * m + cc];
+                any = any || wm[c][cc] != 0.0;
+            }
+        if (!any)
+            continue; // class solves leave non-members at zero: skip them
+        auto work = [&](int t) {
+            std::size_t begin = nb * t / nt, end = nb * (t + 1) / nt;
+            const std::size_t chunk = 65536;
+            std::vector<float> vals(3 * chunk);
+            for (std::size_t b0 = begin; b0 < end; b0 += chunk) {
+                std::size_t n = std::min(chunk, end - b0);
+                if (!basis.gather(m, bins.data() + b0, n, vals.data(), errors[t]))
+                    return;
+                for (int cc = 0; cc < 3; ++cc) {
+                    const float* v = vals.data() + cc * n;
+                    for (int c = 0; c < 3; ++c) {
+                        double wc = wm[c][cc];
+                        if (wc == 0.0)
+                            continue;
+                        double* acc = table.rgb.data() + c * nb + b0;
+                        uint8_t* miss = missing.data() + c * nb + b0;
+                        for (std::size_t i = 0; i < n; ++i) {
+                            if (v[i] < 0)
+                                miss[i] = 1;
+                            else
+                                acc[i] += wc * v[i];
+                        }
+                    }
+                }
+            }
+        };
+        std::vector<std::thread> threads;
+        for (int t = 1; t < nt; ++t)
+            threads.emplace_back(work, t);
+        work(0);
+        for (auto& th : threads)
+            th.join();
+        for (const auto& e : errors)
+            if (!e.empty())
+                throw ToolError(ExitCode::Input, command,
+                    format("basis material \"{}\": {}", basis.names()[m], e));
+    }
+    clamped = 0;
+    table.missing = 0;
+    for (std::size_t i = 0; i < 3 * nb; ++i) {
+        if (missing[i]) {
+            table.rgb[i] = -1.0;
+            table.missing++;
+        } else if (table.rgb[i] < 0) {
+            // A negative mixture value would read as "missing": store no light.
+            table.rgb[i] = 0.0;
+            clamped++;
+        }
+    }
+}
+
+} // namespace
+
+void cmd_write_merl(State& st, const Invocation& inv)
+{
+    const std::string cmd = inv.name();
+    if (!st.estimate.valid)
+        throw ToolError(ExitCode::Usage, cmd,
+            "no current estimate (run --estimate, or -i an image carrying one)");
+    const std::string path = expand_pattern(inv.args.at(0), st.item);
+    auto basis = estimate_basis(st, cmd);
+    StageTimer timer(*st.shared, "write merl");
+    merlfit::MerlTable table;
+    table.name = fs::path(path).stem().string();
+    std::size_t clamped = 0;
+    mixture_table(
+        *basis, st.estimate.record.weights, worker_count(st.settings), table, clamped, cmd);
+    if (clamped)
+        st.shared->warn(st.settings, cmd,
+            format("\"{}\": {} negative mixture values (of {}) stored as 0", path, clamped,
+                3 * merlfit::kMerlBins));
+    std::string error;
+    if (!merlfit::write_merl(path, table, error))
+        throw ToolError(ExitCode::Output, cmd, error);
+    st.shared->report_append("outputs",
+        {{"file", path}, {"merl", true}, {"missing", table.missing}, {"clamped", clamped}});
+    if (st.settings.verbose)
+        std::printf("merltool: --write-merl \"%s\": %zu missing entries, %zu clamped\n",
+            path.c_str(), table.missing, clamped);
+}
+
+namespace {
+
+void synth_progress(int done, int total, void* user)
+{
+    State* st = static_cast<State*>(user);
+    st->shared->progress(st->settings, "synth-basis", total > 0 ? double(done) / total : 1.0);
+}
+
+} // namespace
+
+void cmd_synth_basis(State& st, const Invocation& inv)
+{
+    const std::string cmd = inv.name();
+    const std::string dir = expand_pattern(inv.args.at(0), st.item);
+    const int count = inv.mods.get_int("count", 100, cmd);
+    if (count < 1)
+        throw ToolError(ExitCode::Usage, cmd, format(":count={} must be at least 1", count));
+    StageTimer timer(*st.shared, "synth basis");
+    std::string error;
+    std::error_code ec;
+    fs::create_directories(dir, ec);
+    if (ec)
+        throw ToolError(
+            ExitCode::Output, cmd, format("cannot create directory \"{}\": {}", dir, ec.message()));
+    if (!inv.mods.has("only")) {
+        bool ok = merlfit::write_synth_basis(dir, count, error, synth_progress, &st);
+        st.shared->end_progress();
+        if (!ok)
+            throw ToolError(ExitCode::Output, cmd, error);
+        if (st.settings.verbose)
+            std::printf("merltool: --synth-basis \"%s\": %d materials\n", dir.c_str(), count);
+        return;
+    }
+    // :only=NAME[,NAME…] writes just those materials of the count-N database,
+    // from the same procedural values as builtin:synth.
+    std::vector<std::string> only = merlfit::split_names(inv.mods.get("only"));
+    auto basis = merlfit::Basis::open(format("builtin:synth:count={}", count), {}, error);
+    if (!basis)
+        throw ToolError(ExitCode::Input, cmd, error);
+    const auto& names = basis->names();
+    std::vector<uint32_t> bins(merlfit::kMerlBins);
+    for (std::size_t b = 0; b < bins.size(); ++b)
+        bins[b] = uint32_t(b);
+    for (const auto& name : only) {
+        auto it = std::find(names.begin(), names.end(), name);
+        if (it == names.end())
+            throw ToolError(ExitCode::Input, cmd,
+                format("no material \"{}\" in the count={} synthetic database "
+                       "(names: {})",
+                    name, count, merlfit::join_names(names)));
+        std::size_t m = std::size_t(it - names.begin());
+        merlfit::MixtureWeights w = merlfit::material_weights(*basis, m);
+        merlfit::MerlTable table;
+        table.name = name;
+        std::size_t clamped = 0;
+        mixture_table(*basis, w, worker_count(st.settings), table, clamped, cmd);
+        std::string path = (fs::path(dir) / (name + ".binary")).string();
+        if (!merlfit::write_merl(path, table, error))
+            throw ToolError(ExitCode::Output, cmd, error);
+        if (st.settings.verbose)
+            std::printf("merltool: --synth-basis wrote \"%s\"\n", path.c_str());
+    }
+}
+
+} // namespace merltool

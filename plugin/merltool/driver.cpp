@@ -1,0 +1,255 @@
+// Parsing, the static order check, the left-to-right run and the end-of-run
+// reports of merltool.
+
+#include "driver.h"
+
+#include <merlfit/cache.h>
+
+#include <OpenImageIO/imageio.h>
+#include <OpenImageIO/strutil.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sys/resource.h>
+#include <unistd.h>
+
+namespace merltool {
+
+using OIIO::Strutil::fmt::format;
+
+void print_error(const ToolError& e)
+{
+    std::fprintf(stderr, "merltool ERROR: %s : %s\n", e.command.c_str(), e.what());
+}
+
+std::vector<Invocation> parse_command_line(int argc, char** argv)
+{
+    std::vector<Invocation> program;
+    for (int i = 1; i < argc; ++i) {
+        std::string token = argv[i];
+        Invocation inv;
+        std::vector<std::string> args;
+        if (token.empty() || token[0] != '-' || token == "-") {
+            // oiiotool: a bare file name reads that file.
+            inv.def = find_command("-i");
+            inv.token = "-i";
+            args.push_back(token);
+        } else {
+            std::string name;
+            split_command(token, name, inv.mods);
+            inv.def = find_command(name);
+            inv.token = token;
+            if (!inv.def)
+                throw ToolError(ExitCode::Usage, name, "unknown command");
+            for (int k = 0; k < inv.def->nargs; ++k) {
+                if (++i >= argc)
+                    throw ToolError(
+                        ExitCode::Usage, name, format("missing argument {}", inv.def->args_help));
+                args.push_back(argv[i]);
+            }
+        }
+        if (inv.def->peel && !args.empty())
+            args[0] = peel_modifiers(args[0], inv.def->modifiers, inv.mods);
+        for (const auto& kv : inv.mods.values()) {
+            const auto& allowed = inv.def->modifiers;
+            if (std::find(allowed.begin(), allowed.end(), kv.first) == allowed.end())
+                throw ToolError(ExitCode::Usage, inv.def->name,
+                    format(":{}= is not an option of {}{}", kv.first, inv.def->name,
+                        allowed.empty()
+                            ? std::string(" (it takes none)")
+                            : " (options: " + OIIO::Strutil::join(allowed, ", ") + ")"));
+        }
+        inv.args = std::move(args);
+        program.push_back(std::move(inv));
+    }
+    return program;
+}
+
+namespace {
+
+// Commands in an order that cannot work are usage errors found before any
+// work starts (so no output of a doomed run is written).
+void check_order(const std::vector<Invocation>& program)
+{
+    bool image = false, probe = false, estimate = false, batch = false;
+    for (const auto& inv : program) {
+        const std::string n = inv.def->name;
+        if (inv.def->global)
+            continue;
+        auto need = [&](bool have, const char* what) {
+            if (!have)
+                throw ToolError(ExitCode::Usage, n, what);
+        };
+        if (n == "-i") {
+            image = true;
+            estimate = true; // may carry one; checked when read
+        } else if (n == "--batch") {
+            if (batch)
+                throw ToolError(ExitCode::Usage, n, "only one --batch per command line");
+            batch = image = estimate = true;
+        } else if (n == "--probe") {
+            probe = true;
+        } else if (n == "--estimate") {
+            need(image, "no current image (read a map with -i, or use --batch, first)");
+            need(probe, "no current probe (set one with --probe FILE or --probe builtin:NAME)");
+            estimate = true;
+        } else if (n == "--relight" || n == "--directional") {
+            need(estimate, "no current estimate (run --estimate, or -i an image carrying one)");
+            image = true;
+        } else if (n == "--render") {
+            need(probe, "no current probe (set one with --probe FILE or --probe builtin:NAME)");
+            image = true;
+        } else if (n == "-o") {
+            need(image, "no current image to write");
+        } else if (n == "--write-merl") {
+            need(estimate, "no current estimate (run --estimate, or -i an image carrying one)");
+        }
+    }
+}
+
+double peak_rss_mb()
+{
+    struct rusage ru;
+    if (getrusage(RUSAGE_SELF, &ru) != 0)
+        return 0;
+    return double(ru.ru_maxrss) / 1024.0; // KiB on Linux
+}
+
+void print_runstats(const Shared& shared, double total)
+{
+    std::printf("merltool runstats:\n");
+    std::printf("  %-20s %6s %10s\n", "stage", "calls", "seconds");
+    for (const auto& s : shared.stages())
+        std::printf("  %-20s %6d %10.3f\n", s.name.c_str(), s.calls, s.seconds);
+    std::printf("  %-20s %6s %10.3f\n", "total (wall)", "", total);
+    std::printf("  %-20s %6s %7.1f MB\n", "peak memory", "", peak_rss_mb());
+}
+
+bool write_json(const std::string& path, const nlohmann::json& doc, std::string& error)
+{
+    namespace fs = std::filesystem;
+    fs::path target(path);
+    fs::path dir = target.parent_path().empty() ? fs::path(".") : target.parent_path();
+    std::string tmp
+        = (dir / format(".{}.merltool-{}.tmp", target.filename().string(), getpid())).string();
+    {
+        std::ofstream out(tmp, std::ios::binary);
+        if (!out) {
+            error = format("cannot write \"{}\": {}", path, std::strerror(errno));
+            return false;
+        }
+        out << doc.dump(2) << "\n";
+        out.close();
+        if (!out) {
+            error = format("cannot write \"{}\": write failed", path);
+            std::error_code ec;
+            fs::remove(tmp, ec);
+            return false;
+        }
+    }
+    if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+        error = format("cannot write \"{}\": {}", path, std::strerror(errno));
+        std::error_code ec;
+        fs::remove(tmp, ec);
+        return false;
+    }
+    return true;
+}
+
+} // namespace
+
+int run_program(const std::vector<Invocation>& program, const std::string& command_line)
+{
+    const double start = now_seconds();
+    State pre;
+    pre.settings.cache_dir = merlfit::default_cache_dir();
+    std::size_t batch = program.size();
+    try {
+        for (std::size_t k = 0; k < program.size(); ++k) {
+            if (program[k].def->global)
+                program[k].def->action(pre, program[k]);
+            if (std::string(program[k].def->name) == "--batch" && batch == program.size())
+                batch = k;
+        }
+        check_order(program);
+    } catch (const ToolError& e) {
+        print_error(e);
+        std::fprintf(stderr, "  command line: %s\n", command_line.c_str());
+        return int(e.code);
+    }
+    if (pre.settings.threads > 0)
+        OIIO::attribute("threads", pre.settings.threads);
+
+    Shared shared(pre.settings);
+    State st;
+    st.shared = &shared;
+    st.settings = pre.settings;
+    ExitCode code = ExitCode::Ok;
+    std::vector<std::string> errors;
+    auto fail = [&](const ToolError& e) {
+        print_error(e);
+        errors.push_back(e.command + " : " + e.what());
+        if (int(e.code) > int(code))
+            code = e.code;
+    };
+    if (!shared.colors().ok()) {
+        fail(ToolError(ExitCode::Input, "--colorconfig", shared.colors().error()));
+    } else {
+        try {
+            for (std::size_t k = 0; k < batch; ++k)
+                if (!program[k].def->global)
+                    program[k].def->action(st, program[k]);
+            if (batch < program.size()) {
+                ExitCode bc = run_batch(st, program, batch);
+                if (int(bc) > int(code))
+                    code = bc;
+            }
+        } catch (const ToolError& e) {
+            fail(e);
+        }
+    }
+    shared.end_progress();
+    if (code != ExitCode::Ok && batch == program.size())
+        std::fprintf(stderr, "  command line: %s\n", command_line.c_str());
+
+    const double total = now_seconds() - start;
+    if (st.settings.runstats)
+        print_runstats(shared, total);
+    if (!st.settings.json_path.empty()) {
+        nlohmann::json doc = shared.report();
+        doc["tool"] = "merltool";
+        doc["version"] = merlfit::version();
+        doc["command_line"] = command_line;
+        const Settings& s = st.settings;
+        doc["settings"] = {
+            {"colorconfig", shared.colors().ok() ? shared.colors().config_path() : s.colorconfig},
+            {"working_space", shared.colors().ok() ? shared.colors().working_space() : ""},
+            {"basis", s.basis_spec}, {"exclude", s.exclude}, {"threads", s.threads},
+            {"quality", s.quality}, {"resolution", s.resolution},
+            {"cache", s.cache_dir.empty() ? nlohmann::json(nullptr) : nlohmann::json(s.cache_dir)}};
+        nlohmann::json stages = nlohmann::json::array();
+        for (const auto& sg : shared.stages())
+            stages.push_back({{"stage", sg.name}, {"calls", sg.calls}, {"seconds", sg.seconds}});
+        doc["stages"] = stages;
+        doc["total_seconds"] = total;
+        doc["peak_rss_mb"] = peak_rss_mb();
+        doc["warnings"] = shared.warnings();
+        doc["errors"] = errors;
+        for (const char* key : {"estimates", "relights", "renders", "outputs", "batch"})
+            if (!doc.contains(key))
+                doc[key] = nlohmann::json::array();
+        doc["exit_code"] = int(code);
+        std::string error;
+        if (!write_json(st.settings.json_path, doc, error)) {
+            print_error(ToolError(ExitCode::Output, "--json", error));
+            if (int(code) < int(ExitCode::Output))
+                code = ExitCode::Output;
+        }
+    }
+    return int(code);
+}
+
+} // namespace merltool

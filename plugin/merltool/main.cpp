@@ -1,0 +1,253 @@
+// merltool: oiiotool-style front end of merlfit. The command table, the
+// left-to-right driver, error reporting and exit codes; the actions live in
+// actions_*.cpp, batch processing in batch.cpp.
+
+#include "commands.h"
+#include "driver.h"
+
+#include <merlfit/cache.h>
+#include <merlfit/imageio.h>
+
+#include <OpenImageIO/imageio.h>
+#include <OpenImageIO/strutil.h>
+
+#include <cstdio>
+#include <iostream>
+
+namespace merltool {
+
+using OIIO::Strutil::fmt::format;
+
+namespace {
+
+void set_threads(State& st, const Invocation& inv)
+{
+    int n = 0;
+    if (!parse_int(inv.args[0], n) || n < 0)
+        throw ToolError(ExitCode::Usage, inv.name(),
+            "\"" + inv.args[0] + "\" is not a thread count (0 = all cores)");
+    st.settings.threads = n;
+}
+
+void set_quality(State& st, const Invocation& inv)
+{
+    int q = 0;
+    if (!parse_int(inv.args[0], q) || q < 0 || q > merlfit::kMaxQuality)
+        throw ToolError(ExitCode::Usage, inv.name(),
+            format("\"{}\" is not a quality level 0..{}", inv.args[0], merlfit::kMaxQuality));
+    st.settings.quality = q;
+}
+
+void set_resolution(State& st, const Invocation& inv)
+{
+    int w = 0;
+    if (!parse_int(inv.args[0], w) || w < 1 || w > 16384)
+        throw ToolError(
+            ExitCode::Usage, inv.name(), "\"" + inv.args[0] + "\" is not a resolution 1..16384");
+    st.settings.resolution = w;
+}
+
+void set_exclude(State& st, const Invocation& inv)
+{
+    for (auto& n : merlfit::split_names(inv.args[0]))
+        st.settings.exclude.push_back(n);
+}
+
+void no_action(State&, const Invocation&) { }
+
+} // namespace
+
+const std::vector<CommandDef>& command_table()
+{
+    static const char* const G = "Global options";
+    static const char* const I = "Input and lighting";
+    static const char* const E = "Estimation";
+    static const char* const R = "Rendering and relighting";
+    static const char* const O = "Output";
+    static const char* const B = "Batch";
+    static const char* const D = "Databases";
+    static const std::vector<std::string> probe_mods
+        = {"layout", "colorspace", "rotate", "exposure"};
+    static const std::vector<CommandDef> table = {
+        {"--help", "-h", 0, "", G, "Print this help and exit", {}, true, false, no_action},
+        {"--version", "", 0, "", G, "Print the version and exit", {}, true, false, no_action},
+        {"-v", "", 0, "", G, "Verbose: one line per step (stdout)", {}, true, false,
+            [](State& st, const Invocation&) { st.settings.verbose++; }},
+        {"-q", "", 0, "", G, "Quiet: no progress line, no warnings", {}, true, false,
+            [](State& st, const Invocation&) { st.settings.quiet = true; }},
+        {"--runstats", "", 0, "", G, "Print stage timings and peak memory at the end", {}, true,
+            false, [](State& st, const Invocation&) { st.settings.runstats = true; }},
+        {"--json", "", 1, "FILE", G,
+            "Write a machine-readable report (settings, timings, counts, candidates, warnings)", {},
+            true, false,
+            [](State& st, const Invocation& inv) { st.settings.json_path = inv.args[0]; }},
+        {"--threads", "", 1, "N", G, "Worker threads (0 = all cores)", {}, true, false,
+            set_threads},
+        {"--colorconfig", "", 1, "FILE", G,
+            "OCIO config (default $OCIO, else the bundled merlfit.ocio)", {}, true, false,
+            [](State& st, const Invocation& inv) { st.settings.colorconfig = inv.args[0]; }},
+        {"--cache", "", 1, "DIR", G,
+            "Precomputation cache directory (default $MERLFIT_CACHE, "
+            "else ~/.cache/merlfit)",
+            {}, true, false,
+            [](State& st, const Invocation& inv) { st.settings.cache_dir = inv.args[0]; }},
+        {"--no-cache", "", 0, "", G, "Neither read nor write the precomputation cache", {}, true,
+            false, [](State& st, const Invocation&) { st.settings.cache_dir.clear(); }},
+        {"--basis", "", 1, "DIR|LIST|builtin:synth[:count=N]", G,
+            "Basis database for the commands that follow (default builtin:synth)", {}, false, false,
+            [](State& st, const Invocation& inv) { st.settings.basis_spec = inv.args[0]; }},
+        {"--exclude", "", 1, "NAME[,NAME...]", G,
+            "Drop materials from the basis (accumulates; e.g. leave-one-out)", {}, false, false,
+            set_exclude},
+        {"--quality", "", 1, "Q", G,
+            "Environment grid quality 0 (preview) .. 4 (converged) for the commands that follow",
+            {}, false, false, set_quality},
+        {"--resolution", "", 1, "W", G,
+            "Size of rendered images (default: the current map's, else 128)", {}, false, false,
+            set_resolution},
+
+        {"-i", "", 1, "FILE[:colorspace=CS]", I,
+            "Read a reflectance map (or an image carrying an estimate) into the working space",
+            {"colorspace"}, false, true, cmd_input},
+        {"--probe", "", 1,
+            "FILE|builtin:NAME[:layout=latlong|angular][:colorspace=CS]"
+            "[:rotate=DEG][:exposure=EV]",
+            I, "Set the current light probe", probe_mods, false, true, cmd_probe},
+
+        {"--estimate", "", 0,
+            "[:lambda=L|auto][:method=classes|lsq|tikhonov|nnls][:quality=Q]"
+            "[:noise=SIGMA]",
+            E,
+            "Fit the current map under the current probe; the current image becomes the "
+            "re-rendering, carrying the estimate",
+            {"lambda", "method", "quality", "noise"}, false, false, cmd_estimate},
+
+        {"--relight", "", 1,
+            "FILE|builtin:NAME[:layout=][:colorspace=][:rotate=][:exposure=]"
+            "[:quality=Q]",
+            R, "The current estimate under another probe",
+            {"layout", "colorspace", "rotate", "exposure", "quality"}, false, true, cmd_relight},
+        {"--directional", "", 1, "X,Y,Z[:intensity=I]", R,
+            "The current estimate under one directional light toward X,Y,Z (default I = pi)",
+            {"intensity"}, false, true, cmd_directional},
+        {"--render", "", 1, "FILE.binary|MATERIAL[:quality=Q]", R,
+            "Render a MERL file (or a material of --basis) under the current probe", {"quality"},
+            false, true, cmd_render},
+
+        {"-o", "", 1, "FILE[:colorspace=CS][:type=half|float|uint8|uint16]", O,
+            "Write the current image atomically (EXR keeps all metadata; PNG/JPEG via the sRGB "
+            "display)",
+            {"colorspace", "type"}, false, true, cmd_output},
+        {"--write-merl", "", 1, "FILE.binary", O, "Write the current estimate as a MERL file", {},
+            false, false, cmd_write_merl},
+
+        {"--batch", "", 1, "LIST[:colorspace=CS]", B,
+            "Run the commands that follow once per map of LIST (a file of paths, one per line, "
+            "or a comma list); outputs take {stem} {name} {dir} {index}",
+            {"colorspace"}, false, true, no_action},
+
+        {"--synth-basis", "", 1, "DIR[:count=N][:only=NAME,...]", D,
+            "Write the synthetic MERL-format database (default 100 materials)", {"count", "only"},
+            false, true, cmd_synth_basis},
+    };
+    return table;
+}
+
+const CommandDef* find_command(const std::string& name)
+{
+    for (const auto& c : command_table())
+        if (name == c.name || (c.alias[0] && name == c.alias))
+            return &c;
+    return nullptr;
+}
+
+void print_help(std::FILE* f)
+{
+    std::fprintf(f,
+        "merltool %s -- estimate a data-driven (MERL-basis) BRDF from a reflectance "
+        "map of a sphere under a known HDR light probe.\n\n"
+        "Usage: merltool [options] commands...\n"
+        "Commands run left to right on a current image, probe and estimate, as in "
+        "oiiotool.\nOptions attach as :name=value to the command or to its argument "
+        "(-o:colorspace=ACEScg x.exr, or -o x.exr:colorspace=ACEScg).\n",
+        merlfit::version());
+    const char* group = "";
+    for (const auto& c : command_table()) {
+        if (std::string(group) != c.group) {
+            group = c.group;
+            std::fprintf(f, "\n%s:\n", group);
+        }
+        std::string head = std::string(c.name) + (c.alias[0] ? std::string(", ") + c.alias : "");
+        if (c.args_help[0])
+            head += std::string(c.nargs ? " " : "") + c.args_help;
+        if (head.size() > 30)
+            std::fprintf(f, "  %s\n  %-30s %s\n", head.c_str(), "", c.help);
+        else
+            std::fprintf(f, "  %-30s %s\n", head.c_str(), c.help);
+    }
+    std::fprintf(f,
+        "\nBuilt-in probes: builtin:sky (sky with a sun), builtin:indoor (area lights), ...\n"
+        "Exit codes: 0 ok, 1 usage, 2 unreadable or invalid input, 3 estimation impossible "
+        "(no signal), 4 output not written.\n"
+        "\nExamples:\n"
+        "  # render a MERL material into a 128x128 reflectance map under the built-in sky\n"
+        "  merltool --probe builtin:sky --render gold.binary --resolution 128 -o gold_sky.exr\n"
+        "  # estimate it (leaving it out of the basis), relight, export the BRDF\n"
+        "  merltool --basis merl/ --exclude gold -i gold_sky.exr --probe builtin:sky --estimate "
+        "\\\n"
+        "           -o est.exr --relight builtin:indoor -o indoor.exr --directional 1,1,1 "
+        "-o sun.png \\\n"
+        "           --write-merl gold_est.binary\n"
+        "  # relight a stored estimate later, without solving again\n"
+        "  merltool --basis merl/ --exclude gold -i est.exr --relight studio.exr:rotate=90 "
+        "-o relit.exr\n"
+        "  # many maps, one probe: basis images rendered once, maps in parallel\n"
+        "  merltool --probe hdr/studio.exr --batch maps.txt --estimate -o out/{stem}_est.exr "
+        "--write-merl out/{stem}.binary\n"
+        "  # a small synthetic database on disk\n"
+        "  merltool --synth-basis synth/:count=24\n");
+}
+
+std::string joined_command_line(int argc, char** argv)
+{
+    std::string s = "merltool";
+    for (int i = 1; i < argc; ++i) {
+        std::string a = argv[i];
+        bool quote = a.empty() || a.find_first_of(" \t'\"\\$") != std::string::npos;
+        s += " " + (quote ? "'" + a + "'" : a);
+    }
+    return s;
+}
+
+} // namespace merltool
+
+int main(int argc, char** argv)
+{
+    using namespace merltool;
+    merlfit::register_merl_imageio();
+
+    std::vector<Invocation> program;
+    try {
+        program = parse_command_line(argc, argv);
+    } catch (const ToolError& e) {
+        std::fprintf(stderr, "merltool ERROR: %s : %s\n", e.command.c_str(), e.what());
+        std::fprintf(
+            stderr, "usage: merltool [options] commands... (merltool --help lists them)\n");
+        return int(ExitCode::Usage);
+    }
+    for (const auto& inv : program) {
+        if (std::string(inv.def->name) == "--help") {
+            print_help(stdout);
+            return 0;
+        }
+        if (std::string(inv.def->name) == "--version") {
+            std::printf("merltool %s (OpenImageIO %s)\n", merlfit::version(), OIIO_VERSION_STRING);
+            return 0;
+        }
+    }
+    if (program.empty()) {
+        print_help(stderr);
+        return int(ExitCode::Usage);
+    }
+    return run_program(program, joined_command_line(argc, argv));
+}
