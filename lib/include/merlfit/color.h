@@ -3,6 +3,7 @@
 /// Colour management through OCIO (via OIIO's ColorConfig): every image enters
 /// the working space (the config's scene_linear role) before any arithmetic.
 
+#include <OpenImageIO/color.h>
 #include <OpenImageIO/imagebuf.h>
 
 #include <memory>

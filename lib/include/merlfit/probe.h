@@ -6,12 +6,17 @@
 #include <merlfit/color.h>
 #include <merlfit/geometry.h>
 
+#include <cstddef>
 #include <string>
 #include <vector>
 
 namespace merlfit {
 
 enum class ProbeLayout { Auto, LatLong, Angular };
+
+/// Errors of read_probe / builtin_probe / load_probe for an all-black probe
+/// start with this text ("no light: ...").
+constexpr const char* kNoLightPrefix = "no light:";
 
 /// Options of --probe / --relight.
 struct ProbeOptions {
@@ -29,6 +34,10 @@ struct Probe {
     std::vector<float> rgb;      ///< width·height·3, row-major, radiance (W/sr/m² units of the file)
     double rotate_deg = 0.0;
     double exposure_ev = 0.0;
+    /// Texel channels clamped to 0 after colour conversion (out-of-gamut
+    /// colours of a wide-gamut file); file values that are negative beyond
+    /// -1e-6 × max are rejected instead.
+    std::size_t clamped = 0;
 
     /// World direction of texel (i, j) with rotation applied; false if the
     /// texel is outside an angular map's disk.
@@ -40,6 +49,8 @@ struct Probe {
 /// Reads a probe with OIIO, converts to the working space with `colors`,
 /// applies rotation/exposure. Rejects bad aspect ratio (unless forced),
 /// NaN/Inf (count, first position), negative or all-black radiance.
+/// An all-black probe (nothing to estimate from) gives an error that starts
+/// with kNoLightPrefix, so a caller can tell it from an unreadable file.
 bool read_probe(const std::string& path, const ProbeOptions& options, const ColorContext& colors,
                 Probe& probe, std::string& error);
 

@@ -14,6 +14,10 @@
 
 namespace merlfit {
 
+/// Errors of map_from_image for an all-black map or an empty mask start with
+/// this text ("no signal: ...").
+constexpr const char* kNoSignalPrefix = "no signal:";
+
 /// Geometry (and optionally values) of the used pixels of a W×W map.
 struct ReflectanceMap {
     int width = 0;
@@ -29,7 +33,8 @@ ReflectanceMap sphere_geometry(int width);
 
 /// Used pixels and values of an image already in the working space. Rejects
 /// non-square images, NaN/Inf (count and first position), an all-black map,
-/// an empty mask. `name` is used in messages.
+/// an empty mask. `name` is used in messages. The errors of an all-black map
+/// and of an empty mask (nothing to estimate from) start with kNoSignalPrefix.
 bool map_from_image(const OIIO::ImageBuf& img, const std::string& name, ReflectanceMap& map,
                     std::string& error);
 

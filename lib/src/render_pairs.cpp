@@ -1,0 +1,390 @@
+// (pixel, environment cell) → (MERL bin, light weight) pairs.
+//
+// The probe becomes a lat-long mip hierarchy (exact box filter: each cell
+// holds the summed power Σ L Δω of the finest texels it covers and their
+// luminance-weighted mean direction). Per pixel, a traversal from a coarse
+// base grid keeps a cell as one light when it is small compared with its
+// angular distance to the mirror direction r = 2(n·wo)n − wo (where MERL's
+// square-root θh spacing makes bins tiny and specular lobes live), refines
+// cells holding a large share of the probe's power (a sun keeps its exact
+// texels everywhere) and cells straddling the horizon. A kept cell lights the
+// pixel from its mean direction m (|m| ≤ 1) with weight P_c · n·m, which is
+// exact for a Lambertian lobe over a cell above the horizon. Leaves at the
+// finest grid are plain texels, so with every cell refined the sum is the
+// SPEC §2 integral over the (box-filtered) probe.
+
+#include "render_pairs.h"
+
+#include <merlfit/merl.h>
+
+#include <OpenImageIO/parallel.h>
+#include <OpenImageIO/strutil.h>
+
+#include <algorithm>
+#include <cmath>
+
+namespace merlfit {
+namespace detail {
+
+// Measured on the builtin sky/indoor probes and the synthetic basis (see
+// render.h for the table of cost and error).
+QualityParams quality_params(int quality)
+{
+    static const QualityParams kLevels[kMaxQuality + 1] = {
+        //  finest  base  kappa  energy  horizon°
+        {256, 16, 0.60, 1e-2, 8.0},
+        {512, 32, 0.40, 3e-3, 4.0},
+        {1024, 32, 0.25, 1e-3, 2.0},
+        {2048, 64, 0.15, 3e-4, 1.0},
+        {4096, 64, 0.08, 1e-4, 0.5},
+    };
+    return kLevels[std::clamp(quality, 0, kMaxQuality)];
+}
+
+int thread_count(int nthreads)
+{
+    if (nthreads > 0)
+        return nthreads;
+    return std::max(1, int(std::thread::hardware_concurrency()));
+}
+
+void local_frame(const Vec3& n, Vec3& t, Vec3& b)
+{
+    // Duff et al. 2017, "Building an orthonormal basis, revisited".
+    double sign = std::copysign(1.0, n.z);
+    double a = -1.0 / (sign + n.z);
+    double c = n.x * n.y * a;
+    t = {1.0 + sign * n.x * n.x * a, sign * c, -sign * n.x};
+    b = {c, sign + n.y * n.y * a, -n.y};
+}
+
+namespace {
+
+constexpr double kLumWeights[3] = {0.2126, 0.7152, 0.0722};
+
+inline void store(float* dst, const Vec3& v)
+{
+    dst[0] = float(v.x);
+    dst[1] = float(v.y);
+    dst[2] = float(v.z);
+}
+inline Vec3 load(const float* s) { return {s[0], s[1], s[2]}; }
+
+Vec3 latlong_dir(double u, double v)
+{
+    double phi = 2.0 * kPi * (u - 0.5), theta = kPi * v;
+    return {std::sin(theta) * std::sin(phi), std::cos(theta), -std::sin(theta) * std::cos(phi)};
+}
+
+double angle_between(const Vec3& a, const Vec3& b)
+{
+    return std::atan2(length(cross(a, b)), dot(a, b));
+}
+
+} // namespace
+
+void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& tree)
+{
+    const QualityParams q = quality_params(options.quality);
+    tree = EnvTree();
+    tree.uniform = options.env_width > 0;
+    int native
+        = probe.layout == ProbeLayout::Angular ? ((probe.width * 5 / 4 + 1) / 2) * 2 : probe.width;
+    int finest = tree.uniform ? options.env_width : std::min(native, q.finest_width);
+    finest = std::max(4, finest - finest % 2);
+    Probe fine = downsample_probe(probe, finest);
+    tree.finest_width = fine.width;
+
+    const int w0 = fine.width, h0 = fine.height;
+    const double rot = probe.rotate_deg;
+    auto world = [&](const Vec3& d) { return rot != 0.0 ? rotate_about_y(d, rot) : d; };
+
+    // Level 0: texels.
+    tree.levels.emplace_back();
+    {
+        auto& L = tree.levels.back();
+        L.width = w0;
+        L.height = h0;
+        L.cells.resize(std::size_t(w0) * h0);
+        double half_diag = 0.5 * std::hypot(2 * kPi / w0, kPi / h0);
+        for (int j = 0; j < h0; ++j) {
+            double sa = latlong_solid_angle(j, w0, h0);
+            for (int i = 0; i < w0; ++i) {
+                EnvCell& c = L.cells[std::size_t(j) * w0 + i];
+                const float* px = &fine.rgb[(std::size_t(j) * w0 + i) * 3];
+                Vec3 d = world(latlong_direction(i, j, w0, h0));
+                double lum = 0;
+                for (int ch = 0; ch < 3; ++ch) {
+                    c.power[ch] = float(px[ch] * sa);
+                    lum += kLumWeights[ch] * px[ch] * sa;
+                }
+                c.lum = float(lum);
+                store(c.mean, d);
+                store(c.centre, d);
+                c.sin_radius = float(std::sin(half_diag));
+                c.focus_cos = 2; // leaves are never refined
+                tree.total_lum += lum;
+            }
+        }
+    }
+
+    // Coarser levels until the base grid is reached.
+    const int base_width = tree.uniform ? std::min(32, w0) : std::min(q.base_width, w0);
+    const double kappa = q.kappa;
+    for (int level = 1; tree.levels.back().width > base_width; ++level) {
+        const auto& F = tree.levels.back();
+        EnvTree::Level L;
+        L.width = (F.width + 1) / 2;
+        L.height = (F.height + 1) / 2;
+        L.cells.resize(std::size_t(L.width) * L.height);
+        const int span = 1 << level;
+        for (int b = 0; b < L.height; ++b)
+            for (int a = 0; a < L.width; ++a) {
+                EnvCell& c = L.cells[std::size_t(b) * L.width + a];
+                double power[3] = {0, 0, 0}, lum = 0;
+                Vec3 mean;
+                for (int dy = 0; dy < 2; ++dy)
+                    for (int dx = 0; dx < 2; ++dx) {
+                        int i = 2 * a + dx, j = 2 * b + dy;
+                        if (i >= F.width || j >= F.height)
+                            continue;
+                        const EnvCell& k = F.cells[std::size_t(j) * F.width + i];
+                        for (int ch = 0; ch < 3; ++ch)
+                            power[ch] += k.power[ch];
+                        lum += k.lum;
+                        mean = mean + double(k.lum) * load(k.mean);
+                    }
+                for (int ch = 0; ch < 3; ++ch)
+                    c.power[ch] = float(power[ch]);
+                c.lum = float(lum);
+                store(c.mean, lum > 0 ? (1.0 / lum) * mean : Vec3{});
+                // Geometry of the covered texel rectangle, in (u, v).
+                double u0 = double(a * span) / w0, u1 = double(std::min((a + 1) * span, w0)) / w0;
+                double v0 = double(b * span) / h0, v1 = double(std::min((b + 1) * span, h0)) / h0;
+                Vec3 centre = latlong_dir(0.5 * (u0 + u1), 0.5 * (v0 + v1));
+                double radius = 0;
+                for (int sy = 0; sy <= 4; ++sy)
+                    for (int sx = 0; sx <= 4; ++sx) {
+                        if (sy != 0 && sy != 4 && sx != 0 && sx != 4)
+                            continue;
+                        Vec3 e = latlong_dir(u0 + (u1 - u0) * sx / 4, v0 + (v1 - v0) * sy / 4);
+                        radius = std::max(radius, angle_between(centre, e));
+                    }
+                radius = radius * 1.02 + 1e-6; // boundary samples bound the cone closely
+                store(c.centre, world(centre));
+                c.sin_radius = radius >= kPi / 2 ? 1.0f : float(std::sin(radius));
+                // Mirror focus: refine while the cell is large compared with its
+                // distance to the mirror direction (see Traversal).
+                double focus = std::min(kPi, radius * (1.0 + 1.0 / kappa));
+                c.focus_cos = tree.uniform ? -2.0f : float(std::cos(focus));
+            }
+        tree.levels.push_back(std::move(L));
+    }
+    // Energy: cells above ε of the total power are always refined.
+    if (!tree.uniform) {
+        const double limit = q.energy_eps * tree.total_lum;
+        for (std::size_t l = 1; l < tree.levels.size(); ++l)
+            for (EnvCell& c : tree.levels[l].cells)
+                if (c.lum > limit)
+                    c.focus_cos = -2.0f;
+    }
+    tree.base = int(tree.levels.size()) - 1;
+}
+
+namespace {
+
+struct Leaf {
+    uint32_t bin;
+    float w[3];
+};
+
+struct Traversal {
+    const EnvTree& tree;
+    double sin_horizon; // straddling cells with sin(radius) above this are refined
+
+    // Appends the leaves of pixel normal n (with frame t, b) to `out`.
+    void pixel(const Vec3& n, const Vec3& t, const Vec3& b, std::vector<Leaf>& out,
+        std::vector<uint32_t>& stack) const
+    {
+        const Vec3 wo_local
+            = {dot(kViewDirection, t), dot(kViewDirection, b), dot(kViewDirection, n)};
+        const Vec3 mirror = (2.0 * dot(n, kViewDirection)) * n - kViewDirection;
+        const auto& base = tree.levels[tree.base];
+        stack.clear();
+        // Stack entries: level in the top 5 bits, cell index below.
+        for (uint32_t k = 0; k < base.cells.size(); ++k)
+            stack.push_back((uint32_t(tree.base) << 27) | k);
+        while (!stack.empty()) {
+            uint32_t e = stack.back();
+            stack.pop_back();
+            int level = int(e >> 27);
+            uint32_t idx = e & ((1u << 27) - 1);
+            const auto& L = tree.levels[level];
+            const EnvCell& c = L.cells[idx];
+            if (!(c.lum > 0) && !(c.power[0] > 0 || c.power[1] > 0 || c.power[2] > 0))
+                continue;
+            Vec3 centre = load(c.centre);
+            double cd = dot(n, centre);
+            if (cd < -double(c.sin_radius))
+                continue; // wholly below the horizon
+            bool refine = false;
+            if (level > 0) {
+                refine = dot(mirror, centre) > double(c.focus_cos)
+                    || (cd < double(c.sin_radius) && double(c.sin_radius) > sin_horizon);
+            }
+            if (refine) {
+                const auto& F = tree.levels[level - 1];
+                int a = int(idx % L.width), bb = int(idx / L.width);
+                for (int dy = 0; dy < 2; ++dy)
+                    for (int dx = 0; dx < 2; ++dx) {
+                        int i = 2 * a + dx, j = 2 * bb + dy;
+                        if (i < F.width && j < F.height)
+                            stack.push_back(
+                                (uint32_t(level - 1) << 27) | uint32_t(j * F.width + i));
+                    }
+                continue;
+            }
+            Vec3 m = load(c.mean);
+            if (level == 0)
+                m = centre;
+            double cosv = dot(n, m);
+            if (!(cosv > 0))
+                continue;
+            Vec3 wi = {dot(m, t), dot(m, b), dot(m, n)};
+            Leaf leaf;
+            leaf.bin = merl_bin(wi, wo_local);
+            for (int ch = 0; ch < 3; ++ch)
+                leaf.w[ch] = float(c.power[ch] * cosv);
+            out.push_back(leaf);
+        }
+    }
+};
+
+// Visiting order of the used pixels: 8×8 tiles, row-major inside each.
+std::vector<uint32_t> tile_order(const ReflectanceMap& geometry)
+{
+    const int w = geometry.width;
+    std::vector<std::pair<uint64_t, uint32_t>> keyed(geometry.size());
+    for (std::size_t p = 0; p < geometry.size(); ++p) {
+        uint32_t pix = geometry.pixels[p];
+        uint64_t i = pix % w, j = pix / w;
+        uint64_t key
+            = (((j >> 3) * uint64_t((w + 7) / 8) + (i >> 3)) << 6) | ((j & 7) << 3) | (i & 7);
+        keyed[p] = {key, uint32_t(p)};
+    }
+    std::sort(keyed.begin(), keyed.end());
+    std::vector<uint32_t> order(keyed.size());
+    for (std::size_t k = 0; k < keyed.size(); ++k)
+        order[k] = keyed[k].second;
+    return order;
+}
+
+} // namespace
+
+bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const RenderOptions& options,
+    PairSet& pairs, std::string& error)
+{
+    if (probe.width <= 0 || probe.height <= 0
+        || probe.rgb.size() != std::size_t(probe.width) * probe.height * 3) {
+        error = OIIO::Strutil::fmt::format(
+            "render: probe \"{}\" {}x{} holds {} values, expected {}", probe.name, probe.width,
+            probe.height, probe.rgb.size(), std::size_t(probe.width) * probe.height * 3);
+        return false;
+    }
+    if (geometry.normals.size() != geometry.pixels.size()) {
+        error = OIIO::Strutil::fmt::format("render: map of width {} has {} pixels but {} normals",
+            geometry.width, geometry.pixels.size(), geometry.normals.size());
+        return false;
+    }
+    if (options.env_width < 0 || options.env_width == 1 || options.env_width > 65536) {
+        error = OIIO::Strutil::fmt::format(
+            "render: env_width {} outside 2..65536", options.env_width);
+        return false;
+    }
+    EnvTree tree;
+    build_env_tree(probe, options, tree);
+    const QualityParams q = quality_params(options.quality);
+    Traversal trav{tree, tree.uniform ? 2.0 : std::sin(q.horizon_deg * kPi / 180.0)};
+
+    pairs = PairSet();
+    pairs.pixels = geometry.size();
+    pairs.env_width = tree.finest_width;
+    for (const EnvCell& c : tree.levels[0].cells)
+        pairs.cells += (c.power[0] > 0 || c.power[1] > 0 || c.power[2] > 0);
+    pairs.order = tile_order(geometry);
+
+    const std::size_t n = geometry.size();
+    constexpr std::size_t kChunk = 64;
+    const std::size_t nchunks = (n + kChunk - 1) / kChunk;
+    std::vector<std::vector<Leaf>> chunk_leaves(nchunks);
+    std::vector<std::vector<uint32_t>> chunk_counts(nchunks);
+    std::vector<std::size_t> chunk_raw(nchunks, 0);
+    OIIO::parallel_for_chunked(
+        0, int64_t(nchunks), 1,
+        [&](int64_t c0, int64_t c1) {
+            std::vector<Leaf> leaves;
+            std::vector<uint32_t> stack;
+            for (int64_t ck = c0; ck < c1; ++ck) {
+                auto& out = chunk_leaves[ck];
+                auto& counts = chunk_counts[ck];
+                std::size_t end = std::min(n, std::size_t(ck + 1) * kChunk);
+                for (std::size_t pos = std::size_t(ck) * kChunk; pos < end; ++pos) {
+                    const Vec3& nrm = geometry.normals[pairs.order[pos]];
+                    Vec3 t, b;
+                    local_frame(nrm, t, b);
+                    leaves.clear();
+                    trav.pixel(nrm, t, b, leaves, stack);
+                    chunk_raw[ck] += leaves.size();
+                    std::sort(leaves.begin(), leaves.end(),
+                        [](const Leaf& x, const Leaf& y) { return x.bin < y.bin; });
+                    std::size_t before = out.size();
+                    for (const Leaf& l : leaves) {
+                        if (out.size() > before && out.back().bin == l.bin) {
+                            for (int ch = 0; ch < 3; ++ch)
+                                out.back().w[ch] += l.w[ch];
+                        } else {
+                            out.push_back(l);
+                        }
+                    }
+                    counts.push_back(uint32_t(out.size() - before));
+                }
+            }
+        },
+        OIIO::paropt(options.nthreads));
+
+    // Concatenate, and number the bins in order of first use.
+    std::size_t total = 0;
+    for (std::size_t ck = 0; ck < nchunks; ++ck) {
+        total += chunk_leaves[ck].size();
+        pairs.leaves += chunk_raw[ck];
+    }
+    pairs.offsets.resize(n + 1);
+    pairs.bin.resize(total);
+    pairs.weight.resize(total * 3);
+    std::vector<int32_t> compact(kMerlBins, -1);
+    std::size_t k = 0, pos = 0;
+    for (std::size_t ck = 0; ck < nchunks; ++ck) {
+        std::size_t start = k;
+        for (uint32_t cnt : chunk_counts[ck]) {
+            pairs.offsets[pos++] = start;
+            start += cnt;
+        }
+        for (const Leaf& l : chunk_leaves[ck]) {
+            int32_t& slot = compact[l.bin];
+            if (slot < 0) {
+                slot = int32_t(pairs.bins.size());
+                pairs.bins.push_back(l.bin);
+            }
+            pairs.bin[k] = uint32_t(slot);
+            for (int ch = 0; ch < 3; ++ch)
+                pairs.weight[k * 3 + ch] = l.w[ch];
+            ++k;
+        }
+        std::vector<Leaf>().swap(chunk_leaves[ck]);
+    }
+    pairs.offsets[n] = k;
+    return true;
+}
+
+} // namespace detail
+} // namespace merlfit

@@ -1,0 +1,103 @@
+#pragma once
+// Private to the render*.cpp files: the environment hierarchy and the
+// (pixel, environment cell) → (MERL bin, light weight) pairs that every basis
+// BRDF shares.
+
+#include <merlfit/render.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cstdint>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace merlfit {
+namespace detail {
+
+/// Refinement settings of one quality level (see render_pairs.cpp).
+struct QualityParams {
+    int finest_width; ///< cap on the finest lat-long grid (box-filtered copy of the probe)
+    int base_width; ///< the coarsest grid the traversal starts from
+    double kappa; ///< a cell is kept when radius ≤ κ · distance to the mirror direction
+    double energy_eps; ///< cells holding > ε of the probe's power are refined to the finest grid
+    double horizon_deg; ///< cells straddling the horizon are refined down to this radius
+};
+QualityParams quality_params(int quality);
+
+/// One node of the lat-long hierarchy: a rectangle of finest-grid texels.
+struct EnvCell {
+    float power[3]; ///< Σ L_c Δω over the covered texels (radiance × sr)
+    float mean[3]; ///< luminance-power-weighted mean direction (length ≤ 1)
+    float centre[3]; ///< unit direction of the cell's (φ, θ) midpoint
+    float sin_radius; ///< sin of the bounding cone's radius (1 when ≥ 90°)
+    float focus_cos; ///< refine when dot(centre, mirror) > focus_cos
+    float lum; ///< luminance power
+};
+
+/// Mip hierarchy of a probe: level 0 is the finest grid, each coarser level
+/// halves both axes (the last cell of a row or column may cover fewer texels).
+struct EnvTree {
+    struct Level {
+        int width = 0, height = 0;
+        std::vector<EnvCell> cells;
+    };
+    std::vector<Level> levels;
+    int base = 0; ///< level the traversal starts from
+    double total_lum = 0; ///< Σ luminance power over the probe
+    bool uniform = false; ///< every leaf at level 0 (forced env_width: no adaptivity)
+    int finest_width = 0;
+};
+
+/// Builds the hierarchy for `options` (quality level or forced env_width).
+void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& tree);
+
+/// Pairs of every used pixel, merged per (pixel, bin), stored position-major:
+/// positions visit the map in 8×8 tiles so neighbouring pixels share bins.
+struct PairSet {
+    std::size_t pixels = 0;
+    std::vector<uint32_t> order; ///< pixel (index into the map's arrays) of each position
+    std::vector<uint64_t> offsets; ///< positions + 1 entries into bin/weight
+    std::vector<uint32_t> bin; ///< compact bin index (into bins) per pair
+    std::vector<float> weight; ///< 3 per pair: Σ L_c Δω max(0, n·d)
+    std::vector<uint32_t> bins; ///< MERL bin of each compact index, first-touch order
+    std::size_t leaves = 0; ///< (pixel, cell) leaves before merging
+    std::size_t cells = 0; ///< cells of the finest grid holding light
+    int env_width = 0;
+};
+
+/// Computes the pairs of `geometry` under `probe`. Fails only on bad input.
+bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const RenderOptions& options,
+    PairSet& pairs, std::string& error);
+
+/// Orthonormal frame whose z axis is n (any tangent; BRDFs are isotropic).
+void local_frame(const Vec3& n, Vec3& t, Vec3& b);
+
+/// Σ weights[c][3m+ch] · value_{m,ch}(bin) over materials: one 3-channel
+/// table (bin-major, 3 per compact bin) of the mixture. Missing bins are 0.
+bool mixture_table(const Basis& basis, const MixtureWeights& weights,
+    const std::vector<uint32_t>& bins, int nthreads, std::vector<float>& table, std::string& error);
+
+/// Worker count of an nthreads option (0: all cores).
+int thread_count(int nthreads);
+
+/// Runs task(i, worker) for i in [0, n) on up to `threads` workers pulling
+/// indices; worker ∈ [0, threads) names the caller's scratch space.
+template <class F> void run_parallel(std::size_t n, int threads, F&& task)
+{
+    std::atomic<std::size_t> next{0};
+    auto worker = [&](int id) {
+        for (std::size_t i; (i = next.fetch_add(1)) < n;)
+            task(i, id);
+    };
+    int t = int(std::min<std::size_t>(n, std::size_t(std::max(1, threads))));
+    std::vector<std::thread> pool;
+    for (int k = 1; k < t; ++k)
+        pool.emplace_back(worker, k);
+    worker(0);
+    for (auto& th : pool)
+        th.join();
+}
+
+} // namespace detail
+} // namespace merlfit
