@@ -361,7 +361,7 @@ std::vector<SynthMaterial> family_paint()
 {
     std::vector<SynthMaterial> v;
     for (int i = 0; i < 15; ++i) {
-        const Colour& col = kColours[(i * 7 + 1) % kNumColours];
+        const Colour& col = kColours[(i * 7 + 1 + i / 12) % kNumColours];
         SynthMaterial m;
         set_rgb(m.diffuse, col.rgb);
         m.coated = true;

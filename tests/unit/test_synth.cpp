@@ -1,0 +1,357 @@
+// The synthetic database: physical plausibility measured by quadrature
+// (directional albedo ≤ 1 at many incident angles), reciprocity, the
+// below-horizon mask against an independent rotation, determinism, family
+// coverage of small counts, and the written files agreeing with the
+// procedural basis bin for bin.
+
+#include <merlfit/basis.h>
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <map>
+#include <random>
+#include <set>
+#include <string>
+#include <unistd.h>
+#include <vector>
+
+using namespace merlfit;
+
+namespace {
+
+constexpr int kAll = 100;
+
+Vec3 spherical(double theta, double phi)
+{
+    return {std::sin(theta) * std::cos(phi), std::sin(theta) * std::sin(phi), std::cos(theta)};
+}
+
+/// Family of a material, read from its name.
+std::string family(const std::string& name)
+{
+    for (const char* metal : {"gold", "silver", "copper", "aluminium", "chrome"})
+        if (name.rfind(std::string("synth-") + metal + "-", 0) == 0)
+            return "metal";
+    for (const char* f : {"rough-diffuse", "diffuse", "plastic", "metallic-paint", "paint",
+             "phenolic", "velvet", "cloth"}) {
+        if (name.rfind(std::string("synth-") + f + "-", 0) == 0) {
+            std::string s = f;
+            if (s == "metallic-paint" || s == "phenolic")
+                return "paint";
+            if (s == "cloth")
+                return "velvet";
+            return s;
+        }
+    }
+    return "?";
+}
+
+/// Directional albedo ∫ f(wi, wo) cosθo dωo of channel rgb, by quadrature in
+/// half-vector space (wo = 2(wi·h)h - wi, dωo = 4 (wi·h) dωh) with θh = u² π/2,
+/// dense near the normal where near-mirror lobes live.
+void albedo(int index, double theta_i, int nu, int nphi, double out[3])
+{
+    Vec3 wi = spherical(theta_i, 0.0);
+    double sum[3] = {0, 0, 0};
+    const double du = 1.0 / nu, dphi = 2 * M_PI / nphi;
+    for (int a = 0; a < nu; ++a) {
+        double u = (a + 0.5) * du;
+        double th = u * u * M_PI / 2, jac_t = M_PI * u * du * std::sin(th);
+        for (int b = 0; b < nphi; ++b) {
+            double ph = (b + 0.5) * dphi;
+            Vec3 h = spherical(th, ph);
+            double ih = dot(wi, h);
+            if (ih <= 0)
+                continue;
+            Vec3 wo = 2 * ih * h - wi;
+            if (wo.z <= 0)
+                continue;
+            double f[3];
+            if (!synth_eval(index, kAll, wi, wo, f))
+                continue;
+            double w = wo.z * 4 * ih * jac_t * dphi;
+            for (int c = 0; c < 3; ++c)
+                sum[c] += f[c] * w;
+        }
+    }
+    for (int c = 0; c < 3; ++c)
+        out[c] = sum[c];
+}
+
+std::string temp_dir()
+{
+    std::string t = ::testing::TempDir() + "merlfit_synth_XXXXXX";
+    std::vector<char> buf(t.begin(), t.end());
+    buf.push_back('\0');
+    EXPECT_NE(mkdtemp(buf.data()), nullptr);
+    return buf.data();
+}
+
+} // namespace
+
+TEST(Synth, NamesAndFamilies)
+{
+    std::vector<std::string> names = synth_material_names();
+    ASSERT_EQ(names.size(), 100u);
+    std::set<std::string> unique(names.begin(), names.end());
+    EXPECT_EQ(unique.size(), names.size());
+    std::map<std::string, int> per_family;
+    for (const std::string& n : names) {
+        EXPECT_EQ(n.rfind("synth-", 0), 0u) << n;
+        EXPECT_EQ(n.find_first_of("./ "), std::string::npos) << n;
+        EXPECT_NE(family(n), "?") << n;
+        ++per_family[family(n)];
+    }
+    EXPECT_EQ(per_family.size(), 6u);
+    for (auto& [f, k] : per_family)
+        EXPECT_GE(k, 10) << f;
+    EXPECT_TRUE(unique.count("synth-gold-rough"));
+    EXPECT_TRUE(unique.count("synth-silver-mirror"));
+    EXPECT_TRUE(unique.count("synth-plastic-red-glossy"));
+    // Small counts are prefixes that still cover every family.
+    for (int count : {6, 8, 12}) {
+        std::vector<std::string> some = synth_material_names(count);
+        ASSERT_EQ(int(some.size()), count);
+        EXPECT_TRUE(std::equal(some.begin(), some.end(), names.begin()));
+        std::set<std::string> fams;
+        for (const std::string& n : some)
+            fams.insert(family(n));
+        EXPECT_EQ(fams.size(), 6u) << count;
+    }
+}
+
+TEST(Synth, QuadratureReproducesClosedForms)
+{
+    std::vector<std::string> names = synth_material_names();
+    auto find = [&](const std::string& n) {
+        return int(std::find(names.begin(), names.end(), n) - names.begin());
+    };
+    double a[3];
+    // Lambertian white: albedo ρ = 0.8 at every angle.
+    for (double t : {0.0, 0.7, 1.3}) {
+        albedo(find("synth-diffuse-white"), t, 160, 160, a);
+        EXPECT_NEAR(a[0], 0.8, 2e-3) << t;
+    }
+    // Mirror-like gold at normal incidence: the normal-incidence Fresnel
+    // reflectance ((n-1)² + k²) / ((n+1)² + k²) of the red channel.
+    albedo(find("synth-gold-mirror"), 0.0, 160, 160, a);
+    double n = 0.183, k = 3.424;
+    double f0 = ((n - 1) * (n - 1) + k * k) / ((n + 1) * (n + 1) + k * k);
+    EXPECT_NEAR(a[0], f0, 0.01 * f0);
+}
+
+TEST(Synth, AlbedoAtMostOneForEveryMaterialAndAngle)
+{
+    const double angles_deg[] = {0, 15, 30, 45, 55, 65, 75, 82, 87, 89.5};
+    double worst = 0;
+    std::string worst_name;
+    double worst_angle = 0;
+    std::vector<std::string> names = synth_material_names();
+    for (int m = 0; m < kAll; ++m) {
+        for (double deg : angles_deg) {
+            double a[3];
+            albedo(m, deg * M_PI / 180, 128, 128, a);
+            for (int c = 0; c < 3; ++c) {
+                EXPECT_GT(a[c], 0.0) << names[m] << " at " << deg;
+                if (a[c] > worst) {
+                    worst = a[c];
+                    worst_name = names[m];
+                    worst_angle = deg;
+                }
+            }
+        }
+    }
+    std::printf("largest directional albedo %.4f (%s at %.1f deg)\n", worst, worst_name.c_str(),
+        worst_angle);
+    // The quadrature is good to ~2e-3 (QuadratureReproducesClosedForms).
+    EXPECT_LE(worst, 1.0) << worst_name << " at " << worst_angle;
+}
+
+TEST(Synth, Reciprocal)
+{
+    std::mt19937_64 rng(1);
+    std::uniform_real_distribution<double> u(0, 1);
+    for (int m = 0; m < kAll; ++m) {
+        for (int i = 0; i < 200; ++i) {
+            double th = u(rng) * M_PI / 2, td = u(rng) * M_PI / 2, pd = u(rng) * M_PI;
+            for (int c = 0; c < 3; ++c) {
+                double a = synth_value(m, kAll, c, th, td, pd);
+                double b = synth_value(m, kAll, c, th, td, pd + M_PI); // wi and wo swapped
+                ASSERT_NEAR(a, b, 1e-9 * std::max(1.0, std::fabs(a))) << m << " " << i;
+            }
+            Vec3 wi = spherical(std::acos(u(rng)), 2 * M_PI * u(rng));
+            Vec3 wo = spherical(std::acos(u(rng)), 2 * M_PI * u(rng));
+            double f[3], g[3];
+            ASSERT_TRUE(synth_eval(m, kAll, wi, wo, f));
+            ASSERT_TRUE(synth_eval(m, kAll, wo, wi, g));
+            for (int c = 0; c < 3; ++c) {
+                ASSERT_GE(f[c], 0.0);
+                ASSERT_NEAR(f[c], g[c], 1e-9 * std::max(1.0, f[c])) << m;
+            }
+        }
+    }
+}
+
+TEST(Synth, AnglesAndDirectionsAgree)
+{
+    // synth_value(θh, θd, φd) equals synth_eval at the pair those angles name,
+    // built here with an arbitrary half-vector azimuth.
+    std::mt19937_64 rng(2);
+    std::uniform_real_distribution<double> u(0, 1);
+    for (int m = 0; m < kAll; m += 3) {
+        for (int i = 0; i < 100; ++i) {
+            double th = u(rng) * M_PI / 2, td = u(rng) * M_PI / 2, pd = u(rng) * M_PI;
+            double ph = 2 * M_PI * u(rng);
+            Vec3 h = spherical(th, ph);
+            // Orthonormal frame (t, b, h) with t in the plane of h and the normal.
+            Vec3 t = {std::cos(th) * std::cos(ph), std::cos(th) * std::sin(ph), -std::sin(th)};
+            Vec3 b = cross(h, t);
+            Vec3 d = spherical(td, pd);
+            Vec3 wi = d.x * t + d.y * b + d.z * h;
+            Vec3 wo = (-d.x) * t + (-d.y) * b + d.z * h;
+            double f[3];
+            bool above = synth_eval(m, kAll, wi, wo, f);
+            for (int c = 0; c < 3; ++c) {
+                double v = synth_value(m, kAll, c, th, td, pd);
+                if (!above) {
+                    ASSERT_LT(v, 0) << m;
+                    continue;
+                }
+                if (wi.z < 1e-6 || wo.z < 1e-6)
+                    continue; // the horizon test may round differently
+                ASSERT_NEAR(v, f[c], 1e-7 * std::max(1.0, f[c])) << m << " " << th << " " << td;
+            }
+        }
+    }
+}
+
+TEST(Synth, MissingMaskIsTheHorizon)
+{
+    std::string err;
+    auto basis = Basis::open("builtin:synth:count=1", {}, err);
+    ASSERT_TRUE(basis) << err;
+    std::vector<uint32_t> bins(kMerlBins);
+    for (uint32_t b = 0; b < kMerlBins; ++b)
+        bins[b] = b;
+    std::vector<float> v(3 * kMerlBins);
+    ASSERT_TRUE(basis->gather(0, bins.data(), bins.size(), v.data(), err)) << err;
+    std::size_t missing = 0, mismatch = 0;
+    for (uint32_t b = 0; b < kMerlBins; ++b) {
+        double th, td, pd;
+        merl_bin_center(b, th, td, pd);
+        // cos θi and cos θo from the spherical law of cosines:
+        // cos θ{i,o} = cos θh cos θd ∓ sin θh sin θd cos φd.
+        double ci = std::cos(th) * std::cos(td) - std::sin(th) * std::sin(td) * std::cos(pd);
+        double co = std::cos(th) * std::cos(td) + std::sin(th) * std::sin(td) * std::cos(pd);
+        bool below = ci <= 0 || co <= 0;
+        bool marked = v[b] < 0;
+        ASSERT_EQ(marked, v[kMerlBins + b] < 0);
+        ASSERT_EQ(marked, v[2 * kMerlBins + b] < 0);
+        if (marked) {
+            ASSERT_EQ(v[b], -1.0f);
+        }
+        missing += marked;
+        if (std::fabs(ci) > 1e-12 && std::fabs(co) > 1e-12)
+            mismatch += below != marked;
+    }
+    EXPECT_EQ(mismatch, 0u);
+    // A real MERL table misses roughly a fifth to a quarter of its bins.
+    double frac = double(missing) / double(kMerlBins);
+    std::printf(
+        "missing (below-horizon) bins: %zu of %zu (%.1f%%)\n", missing, kMerlBins, 100 * frac);
+    EXPECT_GT(frac, 0.1);
+    EXPECT_LT(frac, 0.4);
+}
+
+TEST(Synth, BuiltinIsDeterministicAndMatchesSynthValue)
+{
+    std::string err;
+    auto a = Basis::open("builtin:synth", {}, err);
+    ASSERT_TRUE(a) << err;
+    auto b = Basis::open("builtin:synth:count=100", {}, err);
+    ASSERT_TRUE(b) << err;
+    EXPECT_EQ(a->digest(), b->digest());
+    EXPECT_EQ(a->names(), synth_material_names());
+    EXPECT_EQ(a->brdfs(), 300u);
+    auto c12 = Basis::open("builtin:synth:count=12", {}, err);
+    ASSERT_TRUE(c12) << err;
+    EXPECT_NE(c12->digest(), a->digest());
+    EXPECT_EQ(c12->source(), "builtin:synth:count=12");
+
+    std::vector<uint32_t> bins;
+    for (uint32_t k = 0; k < kMerlBins; k += 7)
+        bins.push_back(k);
+    const std::size_t n = bins.size();
+    std::vector<float> va(3 * n), vb(3 * n);
+    for (int m = 0; m < kAll; ++m) {
+        ASSERT_TRUE(a->gather(m, bins.data(), n, va.data(), err)) << err;
+        ASSERT_TRUE(b->gather(m, bins.data(), n, vb.data(), err)) << err;
+        ASSERT_EQ(va, vb) << m;
+        for (std::size_t q = 0; q < n; q += 13) {
+            double th, td, pd;
+            merl_bin_center(bins[q], th, td, pd);
+            for (int c = 0; c < 3; ++c) {
+                double v = synth_value(m, kAll, c, th, td, pd);
+                ASSERT_EQ(va[c * n + q], v < 0 ? -1.0f : float(v)) << m << " bin " << bins[q];
+            }
+        }
+        for (float v : va)
+            ASSERT_TRUE(std::isfinite(v) && (v >= 0 || v == -1.0f)) << m;
+    }
+    // Errors.
+    EXPECT_FALSE(a->gather(100, bins.data(), 1, va.data(), err));
+    uint32_t bad = uint32_t(kMerlBins);
+    EXPECT_FALSE(a->gather(0, &bad, 1, va.data(), err));
+    EXPECT_NE(err.find("1458000"), std::string::npos) << err;
+    for (const char* spec : {"builtin:synth:count=0", "builtin:synth:count=101",
+             "builtin:synth:count=x", "builtin:synth:count=", "builtin:other"}) {
+        EXPECT_FALSE(Basis::open(spec, {}, err)) << spec;
+        EXPECT_NE(err.find(spec), std::string::npos) << err;
+    }
+}
+
+TEST(Synth, FilesAgreeWithBuiltinBinForBin)
+{
+    std::string dir = temp_dir();
+    std::string err;
+    std::vector<int> progress;
+    auto cb = [](int done, int total, void* user) {
+        static_cast<std::vector<int>*>(user)->push_back(done * 100 + total);
+    };
+    ASSERT_TRUE(write_synth_basis(dir + "/db", 3, err, cb, &progress)) << err;
+    EXPECT_EQ(progress, (std::vector<int>{103, 203, 303}));
+    auto files = Basis::open(dir + "/db", {}, err);
+    ASSERT_TRUE(files) << err;
+    auto builtin = Basis::open("builtin:synth:count=3", {}, err);
+    ASSERT_TRUE(builtin) << err;
+    ASSERT_EQ(files->materials(), 3u);
+    std::vector<uint32_t> bins;
+    for (uint32_t k = 3; k < kMerlBins; k += 37)
+        bins.push_back(k);
+    const std::size_t n = bins.size();
+    for (std::size_t m = 0; m < 3; ++m) {
+        const std::string& name = builtin->names()[m];
+        auto it = std::find(files->names().begin(), files->names().end(), name);
+        ASSERT_NE(it, files->names().end()) << name;
+        std::vector<float> vf(3 * n), vb(3 * n);
+        ASSERT_TRUE(
+            files->gather(std::size_t(it - files->names().begin()), bins.data(), n, vf.data(), err))
+            << err;
+        ASSERT_TRUE(builtin->gather(m, bins.data(), n, vb.data(), err)) << err;
+        std::size_t diff = 0;
+        for (std::size_t q = 0; q < 3 * n; ++q)
+            diff += vf[q] != vb[q];
+        EXPECT_EQ(diff, 0u) << name;
+        MerlTable t;
+        ASSERT_TRUE(read_merl(dir + "/db/" + name + ".binary", t, err)) << err;
+        EXPECT_GT(t.missing, 0u);
+    }
+    std::string bad_err;
+    EXPECT_FALSE(write_synth_basis(dir + "/db2", 0, bad_err));
+    EXPECT_NE(bad_err.find("count"), std::string::npos) << bad_err;
+    std::system(("rm -rf '" + dir + "'").c_str());
+}
