@@ -1,0 +1,575 @@
+// Estimation (estimate.h): per-class regularised solve and MAP selection,
+// baselines, and the numerical safeguards around them.
+//
+// For observed channel c the data are y_c (used pixels) and the basis images
+// Y_c (pixels × 3n). Everything works on the Gram form: G_c = Y_cᵀY_c is
+// computed once per set of basis images (kept in memory, and on disk when a
+// cache directory is given, keyed by BasisImages::digest); per map only
+// b_c = Y_cᵀy_c and yy_c are new.
+//
+// Class j with members M (|M| single-channel basis BRDFs), channel c:
+//   min_w ||Y_M w − y||² + λ_eff/Σ_j² · ||w − μ_j||²   (w ≥ 0 by default)
+//   μ_j  = β·1 on M with β = 1ᵀb_M / 1ᵀG_M 1 (≥ 0): the class-mean BRDF
+//          (1/|M|)Σ_M ρ_k scaled by its best least-squares fit to y, so the
+//          prior follows the map's exposure;
+//   Σ_j² = (1/|M|)(1 − 1/|M|), floored at 1/(2|M|): the variance of one
+//          coefficient over the members seen as indicator weight vectors
+//          (weights are dimensionless multipliers of basis BRDFs);
+//   λ_eff = λ · tr(G_M)/|M|: relative to the mean squared norm of the
+//          members' basis images, so probe and map scaled together leave the
+//          weights unchanged and map × s gives weights × s.
+// λ is the user's, kDefaultLambda, or chosen per class and channel by GCV.
+// Selection error of candidate j (smaller is better):
+//   E_j = Σ_c ||Y_c w_c − y_c||² / (2σ²) + Σ_c P(z(w_c)) − log π_j,
+//   σ = noise_sigma × RMS of the map values, z = projection·w + offset, and
+//   P the negative log density of the mixture (or of component j).
+
+#include <merlfit/cache.h>
+#include <merlfit/estimate.h>
+
+#include "solver.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <list>
+#include <memory>
+#include <mutex>
+#include <sstream>
+#include <unordered_map>
+
+namespace merlfit {
+
+namespace {
+
+constexpr int kGramFormat = 1;
+constexpr int kMemoryEntries = 6;
+constexpr double kLambdaLo = 1e-9, kLambdaHi = 1e3; // GCV search range (relative)
+
+std::string fmt(double v)
+{
+    std::ostringstream s;
+    s.precision(3);
+    s << v;
+    return s.str();
+}
+
+const char* channel_name(int c) { return c == 0 ? "R" : c == 1 ? "G" : "B"; }
+
+/// Gram matrices of one set of basis images, plus eigen-decompositions of
+/// member blocks computed on demand (for GCV).
+struct GramSet {
+    std::size_t pixels = 0, brdfs = 0;
+    std::vector<double> gram[3];
+    std::mutex mu;
+    std::unordered_map<std::string, std::shared_ptr<const solver::Spectrum>> spectra;
+
+    std::shared_ptr<const solver::Spectrum> spectrum(
+        int c, const std::vector<int>& idx, const solver::NormalSystem& sub, std::string& error)
+    {
+        std::string key(1, char('0' + c));
+        key.append(reinterpret_cast<const char*>(idx.data()), idx.size() * sizeof(int));
+        {
+            std::lock_guard<std::mutex> lock(mu);
+            auto it = spectra.find(key);
+            if (it != spectra.end())
+                return it->second;
+        }
+        auto s = std::make_shared<solver::Spectrum>();
+        if (!solver::spectrum(sub.gram, sub.k, *s, error))
+            return nullptr;
+        std::lock_guard<std::mutex> lock(mu);
+        spectra[key] = s;
+        return s;
+    }
+};
+
+std::mutex g_cache_mutex;
+std::list<std::pair<std::string, std::shared_ptr<GramSet>>> g_cache; // most recent first
+
+std::vector<char> gram_blob(const GramSet& g)
+{
+    std::vector<char> b;
+    auto put = [&](const void* p, std::size_t n) {
+        const char* c = static_cast<const char*>(p);
+        b.insert(b.end(), c, c + n);
+    };
+    int64_t h[3] = {kGramFormat, int64_t(g.pixels), int64_t(g.brdfs)};
+    put(h, sizeof h);
+    for (int c = 0; c < 3; ++c)
+        put(g.gram[c].data(), g.gram[c].size() * sizeof(double));
+    return b;
+}
+
+bool gram_from_blob(const std::vector<char>& b, GramSet& g)
+{
+    int64_t h[3];
+    if (b.size() < sizeof h)
+        return false;
+    std::memcpy(h, b.data(), sizeof h);
+    if (h[0] != kGramFormat || std::size_t(h[1]) != g.pixels || std::size_t(h[2]) != g.brdfs)
+        return false;
+    std::size_t kk = g.brdfs * g.brdfs;
+    if (b.size() != sizeof h + 3 * kk * sizeof(double))
+        return false;
+    for (int c = 0; c < 3; ++c) {
+        g.gram[c].resize(kk);
+        std::memcpy(
+            g.gram[c].data(), b.data() + sizeof h + c * kk * sizeof(double), kk * sizeof(double));
+    }
+    return true;
+}
+
+std::shared_ptr<GramSet> gram_for(
+    const BasisImages& images, const std::string& cache_dir, double& seconds)
+{
+    auto t0 = std::chrono::steady_clock::now();
+    const std::string& key = images.digest;
+    if (!key.empty()) {
+        std::lock_guard<std::mutex> lock(g_cache_mutex);
+        for (auto it = g_cache.begin(); it != g_cache.end(); ++it)
+            if (it->first == key && it->second->pixels == images.pixels
+                && it->second->brdfs == images.brdfs) {
+                g_cache.splice(g_cache.begin(), g_cache, it);
+                seconds = 0;
+                return g_cache.front().second;
+            }
+    }
+    auto g = std::make_shared<GramSet>();
+    g->pixels = images.pixels;
+    g->brdfs = images.brdfs;
+    const std::string disk_key
+        = key.empty() ? std::string() : key + "-v" + std::to_string(kGramFormat);
+    std::vector<char> blob;
+    bool loaded = !key.empty() && !cache_dir.empty()
+        && cache_read(cache_dir, "gram", disk_key, blob) && gram_from_blob(blob, *g);
+    if (!loaded) {
+        for (int c = 0; c < 3; ++c)
+            solver::gram_from_columns(
+                images.column(c, 0), images.pixels, int(images.brdfs), g->gram[c]);
+        if (!key.empty() && !cache_dir.empty()) {
+            std::string e;
+            cache_write(cache_dir, "gram", disk_key, gram_blob(*g), e); // best effort
+        }
+    }
+    if (!key.empty()) {
+        std::lock_guard<std::mutex> lock(g_cache_mutex);
+        g_cache.emplace_front(key, g);
+        while (g_cache.size() > std::size_t(kMemoryEntries))
+            g_cache.pop_back();
+    }
+    seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return g;
+}
+
+/// −log π_j N(z; m_j, C_j) for one class.
+double component_neg_log(const MaterialClass& c, const std::vector<double>& z, int N)
+{
+    Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> C(
+        c.cov.data(), N, N);
+    Eigen::LLT<Eigen::MatrixXd> llt{Eigen::MatrixXd(C)};
+    if (llt.info() != Eigen::Success || !(c.prior > 0))
+        return std::numeric_limits<double>::infinity();
+    Eigen::VectorXd d(N);
+    for (int i = 0; i < N; ++i)
+        d[i] = z[i] - c.mean[i];
+    Eigen::MatrixXd L = llt.matrixL();
+    Eigen::VectorXd s = L.triangularView<Eigen::Lower>().solve(d);
+    double logdet = 0;
+    for (int i = 0; i < N; ++i)
+        logdet += 2 * std::log(L(i, i));
+    return -std::log(c.prior) + 0.5 * (N * std::log(2 * kPi) + logdet) + 0.5 * s.squaredNorm();
+}
+
+std::vector<double> reduced(const ClassModel& model, const std::vector<float>& w)
+{
+    const int N = model.dims;
+    const std::size_t k = w.size();
+    std::vector<double> z(N, 0.0);
+    for (int i = 0; i < N; ++i) {
+        double s = model.offset.empty() ? 0.0 : model.offset[i];
+        const double* row = model.projection.data() + std::size_t(i) * k;
+        for (std::size_t j = 0; j < k; ++j)
+            s += row[j] * w[j];
+        z[i] = s;
+    }
+    return z;
+}
+
+struct Solved {
+    std::vector<double> w;
+    ChannelSolve info;
+    bool fell_back = false;
+    int rank = 0, k = 0;
+};
+
+/// One regularised (or non-negative) solve of a member subset of channel c.
+bool solve_subset(GramSet& gs, int c, const solver::NormalSystem& full, const std::vector<int>& idx,
+    bool use_prior, bool nonneg, double lambda, bool lambda_auto, double pixels, Solved& out,
+    std::string& error)
+{
+    solver::NormalSystem sub = solver::restrict_system(full, idx);
+    const int k = sub.k;
+    double tr = 0;
+    int nonzero = 0;
+    for (int i = 0; i < k; ++i) {
+        double g = sub.gram[std::size_t(i) * k + i];
+        tr += g;
+        nonzero += g > 0 ? 1 : 0;
+    }
+    const double scale = nonzero ? tr / nonzero : 0.0;
+    solver::Regulariser reg;
+    double sigma2 = 1;
+    if (use_prior) {
+        double sb = 0, sg = 0;
+        for (int i = 0; i < k; ++i) {
+            sb += sub.rhs[i];
+            for (int j = 0; j < k; ++j)
+                sg += sub.gram[std::size_t(i) * k + j];
+        }
+        double beta = sg > 0 ? std::max(0.0, sb / sg) : 0.0;
+        reg.mean.assign(k, beta);
+        sigma2 = std::max((1.0 / k) * (1.0 - 1.0 / k), 0.5 / k);
+    }
+    double lam = lambda;
+    if (lambda_auto && scale > 0) {
+        std::vector<double> g = sub.rhs;
+        double r0 = sub.yy;
+        if (!reg.mean.empty()) {
+            // g = b − Gμ, r0 = ||y − Yμ||² = yy − 2μᵀb + μᵀGμ.
+            double mub = 0, mgm = 0;
+            for (int i = 0; i < k; ++i) {
+                double gm = 0;
+                for (int j = 0; j < k; ++j)
+                    gm += sub.gram[std::size_t(i) * k + j] * reg.mean[j];
+                g[i] -= gm;
+                mub += reg.mean[i] * sub.rhs[i];
+                mgm += reg.mean[i] * gm;
+            }
+            r0 = std::max(0.0, sub.yy - 2 * mub + mgm);
+        }
+        auto spec = gs.spectrum(c, idx, sub, error);
+        if (!spec)
+            return false;
+        const double unit = scale / sigma2;
+        double t = solver::gcv_ridge(*spec, g, r0, pixels, kLambdaLo * unit, kLambdaHi * unit);
+        lam = t / unit;
+    }
+    if (lam > 0 && scale > 0)
+        reg.diag.assign(k, lam * scale / sigma2);
+    else if (!reg.mean.empty() && reg.diag.empty())
+        reg.mean.clear();
+    solver::SolveReport rep;
+    bool ok = nonneg ? solver::solve_nonnegative(sub, reg, out.w, rep, error)
+                     : solver::solve_regularised(sub, reg, out.w, rep, error);
+    if (!ok)
+        return false;
+    out.info.lambda = lam;
+    out.info.condition = rep.condition;
+    out.info.path = rep.path;
+    out.info.residual = full.yy > 0 ? solver::residual(sub, out.w) / full.yy : 0.0;
+    out.fell_back = rep.fell_back;
+    out.rank = rep.rank;
+    out.k = k;
+    return true;
+}
+
+std::string fallback_warning(int c, const Solved& s)
+{
+    return std::string("channel ") + channel_name(c) + ": condition " + fmt(s.info.condition)
+        + ", fell back to " + (s.info.path == "cod" ? "COD" : "SVD") + " (rank "
+        + std::to_string(s.rank) + " of " + std::to_string(s.k) + ")";
+}
+
+} // namespace
+
+bool parse_estimate_method(const std::string& s, EstimateMethod& m)
+{
+    if (s == "classes")
+        m = EstimateMethod::Classes;
+    else if (s == "lsq")
+        m = EstimateMethod::Lsq;
+    else if (s == "tikhonov")
+        m = EstimateMethod::Tikhonov;
+    else if (s == "nnls")
+        m = EstimateMethod::Nnls;
+    else
+        return false;
+    return true;
+}
+
+const char* estimate_method_name(EstimateMethod m)
+{
+    switch (m) {
+    case EstimateMethod::Classes:
+        return "classes";
+    case EstimateMethod::Lsq:
+        return "lsq";
+    case EstimateMethod::Tikhonov:
+        return "tikhonov";
+    case EstimateMethod::Nnls:
+        return "nnls";
+    }
+    return "?";
+}
+
+std::vector<float> rerender(const BasisImages& images, const MixtureWeights& weights)
+{
+    const std::size_t P = images.pixels;
+    std::vector<float> out(3 * P, 0.0f);
+    std::vector<double> acc(P);
+    for (int c = 0; c < 3; ++c) {
+        std::fill(acc.begin(), acc.end(), 0.0);
+        const std::vector<float>& w = weights[c];
+        for (std::size_t k = 0; k < images.brdfs && k < w.size(); ++k) {
+            double wk = w[k];
+            if (wk == 0)
+                continue;
+            const float* col = images.column(c, k);
+            for (std::size_t p = 0; p < P; ++p)
+                acc[p] += wk * col[p];
+        }
+        for (std::size_t p = 0; p < P; ++p)
+            out[3 * p + c] = float(acc[p]);
+    }
+    return out;
+}
+
+bool estimate_brdf(const BasisImages& images, const ReflectanceMap& map, const ClassModel& model,
+    const EstimateOptions& options, Estimate& estimate, std::string& error)
+{
+    auto t0 = std::chrono::steady_clock::now();
+    estimate = Estimate();
+    estimate.method = options.method;
+    const std::size_t P = images.pixels, k3 = images.brdfs;
+    if (P == 0 || k3 == 0) {
+        error = "estimate_brdf: no signal: " + std::to_string(P) + " used pixels, "
+            + std::to_string(k3) + " basis BRDFs";
+        return false;
+    }
+    if (map.size() != P || map.rgb.size() != 3 * P || images.values.size() != 3 * k3 * P) {
+        error = "estimate_brdf: the map has " + std::to_string(map.size()) + " used pixels and "
+            + std::to_string(map.rgb.size()) + " values, the basis images " + std::to_string(P)
+            + " pixels × " + std::to_string(k3) + " BRDFs (" + std::to_string(images.values.size())
+            + " values)";
+        return false;
+    }
+    const bool classes = options.method == EstimateMethod::Classes;
+    if (classes
+        && (model.assignment.size() != k3 || model.classes.empty()
+            || model.projection.size() != std::size_t(model.dims) * k3)) {
+        error = "estimate_brdf: the class model covers " + std::to_string(model.assignment.size())
+            + " basis BRDFs with " + std::to_string(model.classes.size())
+            + " classes, the basis images " + std::to_string(k3);
+        return false;
+    }
+    // Map values, checked.
+    std::vector<double> y[3];
+    double yy[3] = {0, 0, 0};
+    std::size_t bad = 0, first_bad = 0;
+    for (int c = 0; c < 3; ++c) {
+        y[c].resize(P);
+        for (std::size_t p = 0; p < P; ++p) {
+            float v = map.rgb[3 * p + c];
+            if (!std::isfinite(v)) {
+                if (bad++ == 0)
+                    first_bad = p;
+                v = 0;
+            }
+            y[c][p] = v;
+            yy[c] += double(v) * v;
+        }
+    }
+    if (bad) {
+        error = "estimate_brdf: the map has " + std::to_string(bad)
+            + " non-finite values (first at used pixel " + std::to_string(first_bad) + ")";
+        return false;
+    }
+    const double yy_all = yy[0] + yy[1] + yy[2];
+    if (!(yy_all > 0) || !std::isfinite(yy_all)) {
+        error = "estimate_brdf: no signal: the reflectance map is black at all " + std::to_string(P)
+            + " used pixels";
+        return false;
+    }
+    std::shared_ptr<GramSet> gs = gram_for(images, options.cache_dir, estimate.seconds_gram);
+    solver::NormalSystem sys[3];
+    bool any_light = false;
+    for (int c = 0; c < 3; ++c) {
+        sys[c].k = int(k3);
+        sys[c].gram = gs->gram[c];
+        sys[c].yy = yy[c];
+        solver::rhs_from_columns(images.column(c, 0), P, int(k3), y[c].data(), sys[c].rhs);
+        double tr = 0;
+        bool finite = true;
+        for (std::size_t i = 0; i < k3; ++i) {
+            double g = sys[c].gram[i * k3 + i];
+            tr += g;
+            finite = finite && std::isfinite(g) && std::isfinite(sys[c].rhs[i]);
+        }
+        if (!finite) {
+            error = std::string("estimate_brdf: non-finite values in the basis images of channel ")
+                + channel_name(c);
+            return false;
+        }
+        if (tr > 0)
+            any_light = true;
+        else if (yy[c] > 0)
+            estimate.warnings.push_back(std::string("channel ") + channel_name(c)
+                + ": the basis images are black but the map is not; "
+                  "its weights are 0");
+    }
+    if (!any_light) {
+        error = "estimate_brdf: no signal: every basis image is black at the " + std::to_string(P)
+            + " used pixels (is the probe black?)";
+        return false;
+    }
+    const double lambda = std::isnan(options.lambda) ? kDefaultLambda : options.lambda;
+    if (!(lambda >= 0) || !std::isfinite(lambda)) {
+        error = "estimate_brdf: lambda " + fmt(lambda) + " must be finite and >= 0";
+        return false;
+    }
+    const double sigma = std::max(options.noise_sigma, 1e-6);
+    const double sigma2 = sigma * sigma * yy_all / (3.0 * double(P));
+
+    std::vector<int> all(k3);
+    for (std::size_t i = 0; i < k3; ++i)
+        all[i] = int(i);
+
+    auto finish = [&](const MixtureWeights& w) {
+        estimate.weights = w;
+        std::vector<float> re = rerender(images, w);
+        double num = 0;
+        for (std::size_t i = 0; i < re.size(); ++i) {
+            double d = double(re[i]) - map.rgb[i];
+            num += d * d;
+        }
+        estimate.rmse = std::sqrt(num / yy_all);
+        estimate.seconds
+            = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    };
+
+    if (!classes) {
+        MixtureWeights w;
+        double lam_sum = 0;
+        for (int c = 0; c < 3; ++c) {
+            w[c].assign(k3, 0.0f);
+            if (yy[c] == 0)
+                continue;
+            Solved s;
+            if (options.method == EstimateMethod::Lsq) {
+                solver::SolveReport rep;
+                if (!solver::solve_min_norm(sys[c], s.w, rep, error)) {
+                    error = "estimate_brdf: " + error;
+                    return false;
+                }
+                s.info.path = rep.path;
+                s.info.condition = rep.condition;
+                s.info.residual = solver::residual(sys[c], s.w) / yy[c];
+                s.rank = rep.rank;
+                s.k = int(k3);
+                s.fell_back = false; // rank truncation is what min-norm means
+            } else {
+                bool nn = options.method == EstimateMethod::Nnls;
+                double lam = nn ? 0.0 : lambda;
+                if (!solve_subset(*gs, c, sys[c], all, false, nn, lam, !nn && options.lambda_auto,
+                        double(P), s, error)) {
+                    error = "estimate_brdf: " + error;
+                    return false;
+                }
+            }
+            if (s.fell_back)
+                estimate.warnings.push_back(fallback_warning(c, s));
+            for (std::size_t i = 0; i < k3; ++i)
+                w[c][i] = float(s.w[i]);
+            estimate.channel[c] = s.info;
+            lam_sum += s.info.lambda;
+        }
+        estimate.lambda = lam_sum / 3;
+        finish(w);
+        return true;
+    }
+
+    // Classes: one candidate per class.
+    const int N = model.dims;
+    int best = -1;
+    std::vector<std::vector<std::string>> cand_warn(model.classes.size());
+    for (std::size_t j = 0; j < model.classes.size(); ++j) {
+        const MaterialClass& cl = model.classes[j];
+        Candidate cand;
+        cand.class_index = int(j);
+        cand.class_name = cl.name;
+        bool ok = !cl.members.empty();
+        double res_sum = 0;
+        for (int c = 0; c < 3 && ok; ++c) {
+            cand.weights[c].assign(k3, 0.0f);
+            if (yy[c] == 0)
+                continue;
+            Solved s;
+            std::string e;
+            if (!solve_subset(*gs, c, sys[c], cl.members, true, options.nonnegative, lambda,
+                    options.lambda_auto, double(P), s, e)) {
+                estimate.warnings.push_back("class " + cl.name + ": " + e);
+                ok = false;
+                break;
+            }
+            for (std::size_t a = 0; a < cl.members.size(); ++a) {
+                float v = float(s.w[a]);
+                if (!std::isfinite(v)) {
+                    ok = false;
+                    break;
+                }
+                cand.weights[c][cl.members[a]] = v;
+            }
+            if (s.fell_back)
+                cand_warn[j].push_back("class " + cl.name + ", " + fallback_warning(c, s));
+            cand.channel[c] = s.info;
+            res_sum += s.info.residual * yy[c];
+        }
+        if (!ok)
+            continue;
+        cand.residual_term = res_sum / (2 * sigma2);
+        double prior = 0;
+        for (int c = 0; c < 3; ++c) {
+            if (options.selection == SelectionPrior::None)
+                break;
+            std::vector<double> z = reduced(model, cand.weights[c]);
+            prior += options.selection == SelectionPrior::Mixture ? model.neg_log_prior(z)
+                                                                  : component_neg_log(cl, z, N);
+        }
+        if (options.selection == SelectionPrior::Mixture)
+            prior -= std::log(std::max(cl.prior, 1e-300));
+        cand.prior_term = prior;
+        cand.error = cand.residual_term + cand.prior_term;
+        if (!std::isfinite(cand.error)) {
+            estimate.warnings.push_back("class " + cl.name + ": non-finite selection error");
+            continue;
+        }
+        estimate.candidates.push_back(std::move(cand));
+        if (best < 0 || estimate.candidates.back().error < estimate.candidates[best].error)
+            best = int(estimate.candidates.size()) - 1;
+    }
+    if (best < 0) {
+        error = "estimate_brdf: no class candidate gave finite weights ("
+            + std::to_string(model.classes.size()) + " classes)";
+        return false;
+    }
+    const Candidate& win = estimate.candidates[best];
+    estimate.class_index = win.class_index;
+    estimate.class_name = win.class_name;
+    double lam_sum = 0;
+    for (int c = 0; c < 3; ++c) {
+        estimate.channel[c] = win.channel[c];
+        lam_sum += win.channel[c].lambda;
+    }
+    estimate.lambda = lam_sum / 3;
+    for (const std::string& w : cand_warn[win.class_index])
+        estimate.warnings.push_back(w);
+    finish(win.weights);
+    return true;
+}
+
+} // namespace merlfit
