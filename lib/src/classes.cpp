@@ -50,6 +50,8 @@ constexpr int kThetaDStep = 3;
 constexpr int kPhiDStep = 12;
 constexpr double kCovFloor = 1e-3;
 constexpr int kRestarts = 8;
+/// Exponent p of the per-bin compression ρ / (ρ̄_b + ε)^p (see the top).
+constexpr double kCompression = 0.5;
 
 /// Cosines of the incident and outgoing angles of a bin centre.
 void bin_cosines(double th, double td, double pd, double& ci, double& co)
@@ -99,6 +101,7 @@ struct BrdfStats {
     double albedo = 0; // cosine-weighted mean reflectance (1 for ρ = 1/π)
     double diffuse = 0; // π × mean ρ off specular (θh > 40°, θd < 60°)
     double peak = 0; // mean ρ near the specular direction (θh < ~0.5°, θd < 45°)
+    double grazing = 0; // the same at θd in [65°, 80°] (Fresnel rise)
 };
 
 // ---- small serialiser for the cache blob ----
@@ -428,30 +431,33 @@ Mixture fit_gmm(const std::vector<Eigen::VectorXd>& x, int K, uint64_t seed)
 }
 
 /// Naming rule on the members' median statistics:
-///   peak/diffuse sharpness s = π·peak / max(diffuse, 1e-3),
-///   diffuse fraction f = diffuse / albedo.
-///   s < 4                    → "diffuse"      (no specular highlight)
-///   f < 0.25                 → "metal"        (reflection is nearly all specular)
-///   s ≥ 200                  → "specular-paint" (sharp highlight over a diffuse base)
-///   otherwise                → "glossy-plastic" (broad highlight over a diffuse base)
+///   sharpness s = π·peak / max(diffuse, 1e-3): specular peak over the
+///     off-specular level (θh > 40°);
+///   Fresnel rise r = grazing / peak: the near-specular value at θd 65–80°
+///     over the one at θd < 45°. Dielectrics rise several-fold toward grazing
+///     (Fresnel from ~4% to 100%), conductors stay nearly flat.
+///   s < 4            → "diffuse"        (no specular highlight)
+///   r < 2            → "metal"          (highlight without a dielectric Fresnel rise)
+///   s ≥ 200          → "specular-paint" (sharp highlight over a diffuse base)
+///   otherwise        → "glossy-plastic" (broad highlight over a diffuse base)
 std::string name_class(
     const std::vector<BrdfStats>& st, const std::vector<int>& members, double& sharpness)
 {
-    std::vector<double> s, f;
+    std::vector<double> s, r;
     for (int k : members) {
         const BrdfStats& b = st[k];
         s.push_back(kPi * b.peak / std::max(b.diffuse, 1e-3));
-        f.push_back(b.albedo > 0 ? b.diffuse / b.albedo : 1.0);
+        r.push_back(b.peak > 0 ? b.grazing / b.peak : 1.0);
     }
     auto median = [](std::vector<double> v) {
         std::sort(v.begin(), v.end());
         return v.empty() ? 0.0 : v[v.size() / 2];
     };
-    double ms = median(s), mf = median(f);
+    double ms = median(s), mr = median(r);
     sharpness = ms;
     if (ms < 4)
         return "diffuse";
-    if (mf < 0.25)
+    if (mr < 2)
         return "metal";
     if (ms >= 200)
         return "specular-paint";
@@ -596,8 +602,8 @@ bool build_class_model(
             norm += lat.cosw[kept[a]] / kPi;
         for (int k = 0; k < n3; ++k) {
             const float* col = raw.data() + std::size_t(k) * nb;
-            double alb = 0, dsum = 0, psum = 0;
-            int dn = 0, pn = 0;
+            double alb = 0, dsum = 0, psum = 0, gsum = 0;
+            int dn = 0, pn = 0, gn = 0;
             for (std::size_t a = 0; a < nk; ++a) {
                 std::size_t b = kept[a];
                 double v = col[b];
@@ -615,6 +621,7 @@ bool build_class_model(
             stats[k].albedo = norm > 0 ? alb / norm : 0;
             stats[k].diffuse = dn ? kPi * dsum / dn : 0;
             stats[k].peak = pn ? psum / pn : 0;
+            stats[k].grazing = gn ? gsum / gn : 0;
         }
     }
     double mean_all = 0;
@@ -627,7 +634,8 @@ bool build_class_model(
         const float* col = raw.data() + std::size_t(k) * nb;
         float* dst = X.data() + std::size_t(k) * nk;
         for (std::size_t a = 0; a < nk; ++a)
-            dst[a] = float(col[kept[a]] * lat.geo[kept[a]] / std::sqrt(mean_bin[a] + eps));
+            dst[a] = float(
+                col[kept[a]] * lat.geo[kept[a]] / std::pow(mean_bin[a] + eps, kCompression));
     }
     raw.clear();
     raw.shrink_to_fit();
@@ -729,13 +737,25 @@ bool build_class_model(
     std::vector<int> rank(tmp.size());
     for (std::size_t i = 0; i < order.size(); ++i)
         rank[order[i]] = int(i);
-    std::map<std::string, int> seen;
+    // Names shared by several classes get a suffix by sharpness rank.
+    std::map<std::string, int> total, seen;
+    for (const Tmp& t : tmp)
+        ++total[t.c.name];
     for (int idx : order) {
         MaterialClass c = tmp[idx].c;
         c.prior /= prior_sum;
-        int count = ++seen[c.name];
-        if (count > 1)
-            c.name += "-" + std::to_string(count);
+        int g = total[c.name], r = seen[c.name]++;
+        static const char* const two[] = {"rough", "sharp"};
+        static const char* const three[] = {"rough", "glossy", "sharp"};
+        static const char* const four[] = {"rough", "glossy", "sharp", "mirror"};
+        if (g == 2)
+            c.name += std::string("-") + two[r];
+        else if (g == 3)
+            c.name += std::string("-") + three[r];
+        else if (g == 4)
+            c.name += std::string("-") + four[r];
+        else if (g > 4)
+            c.name += "-" + std::to_string(r + 1);
         out.classes.push_back(std::move(c));
     }
     out.assignment.resize(n3);
