@@ -329,11 +329,15 @@ void cmd_render(State& st, const Invocation& inv)
             basis = st.shared->basis(cmd, st.settings.basis_spec, {}, st.settings);
             const auto& names = basis->names();
             auto it = std::find(names.begin(), names.end(), what);
-            if (it == names.end())
+            if (it == names.end()) {
+                std::vector<std::string> some(
+                    names.begin(), names.begin() + std::min<std::size_t>(names.size(), 24));
                 throw ToolError(ExitCode::Input, cmd,
-                    format("\"{}\" is neither a file nor a material of basis "
-                           "\"{}\"",
-                        what, basis->source()));
+                    format("\"{}\" is neither a file nor a material of basis \"{}\" "
+                           "(materials: {}{})",
+                        what, basis->source(), merlfit::join_names(some),
+                        names.size() > some.size() ? ",..." : ""));
+            }
             material = what;
             weights = merlfit::material_weights(*basis, std::size_t(it - names.begin()));
         }

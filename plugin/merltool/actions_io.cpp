@@ -207,7 +207,15 @@ void cmd_input(State& st, const Invocation& inv)
         buf = std::move(rgb);
     }
     std::string error;
-    if (!colors.to_working(buf, cs, error))
+    // Without :colorspace=, a space recorded by merltool -o wins over the
+    // file format's default (OpenEXR always reads as "Linear").
+    std::string from = cs;
+    if (from.empty()) {
+        std::string recorded = buf.spec().get_string_attribute("merlfit:colorspace");
+        if (!recorded.empty() && colors.has_space(recorded))
+            from = recorded;
+    }
+    if (!colors.to_working(buf, from, error))
         throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
     if (merlfit::has_estimate_metadata(buf.spec())) {
         merlfit::EstimateRecord record;
@@ -309,6 +317,10 @@ void cmd_output(State& st, const Invocation& inv)
         out.specmod().attribute("oiio:ColorSpace", colors.working_space());
     }
     out.specmod().attribute("merlfit:working_space", colors.working_space());
+    // OpenEXR files do not keep oiio:ColorSpace: say the pixels' space in a key
+    // that survives, which -i reads back.
+    out.specmod().attribute("merlfit:colorspace",
+        out.spec().get_string_attribute("oiio:ColorSpace", colors.working_space()));
     if (dtype == OIIO::TypeUnknown && eight_bit)
         dtype = OIIO::TypeUInt8;
     write_atomic(out, path, dtype, cmd);
