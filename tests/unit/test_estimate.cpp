@@ -1,0 +1,258 @@
+// Estimation: in-basis materials are recovered, the fit is invariant to the
+// overall scale of probe and map, baselines behave as their definitions say,
+// and impossible fits fail with a clear message.
+
+#include "estimation_util.h"
+
+#include <algorithm>
+
+using namespace merlfit_test;
+
+namespace {
+
+struct World {
+    std::shared_ptr<Basis> basis;
+    ClassModel model;
+    ReflectanceMap geo;
+    BasisImages sky, indoor; // basis images under the fitting and the relighting probe
+};
+
+const World& world()
+{
+    static World w = [] {
+        World x;
+        x.basis = synth(16);
+        x.model = model_of(*x.basis);
+        x.geo = sphere_geometry(32);
+        x.sky = images_of(*x.basis, builtin("sky"), x.geo, 1);
+        x.indoor = images_of(*x.basis, builtin("indoor"), x.geo, 1);
+        return x;
+    }();
+    return w;
+}
+
+Estimate fit(const BasisImages& img, const ReflectanceMap& map, const EstimateOptions& o)
+{
+    Estimate e;
+    std::string err;
+    EXPECT_TRUE(estimate_brdf(img, map, world().model, o, e, err)) << err;
+    EXPECT_TRUE(all_finite(e.weights));
+    return e;
+}
+
+double max_rel_weight_diff(const MixtureWeights& a, const MixtureWeights& b, double s = 1)
+{
+    double num = 0, den = 0;
+    for (int c = 0; c < 3; ++c)
+        for (std::size_t k = 0; k < a[c].size(); ++k) {
+            double d = double(a[c][k]) - s * b[c][k];
+            num += d * d;
+            den += s * s * double(b[c][k]) * b[c][k];
+        }
+    return std::sqrt(num / std::max(den, 1e-300));
+}
+
+} // namespace
+
+TEST(Estimate, InBasisMaterialRecovered)
+{
+    const World& w = world();
+    EstimateOptions o;
+    o.lambda = 1e-9;
+    for (const char* name : {"synth-diffuse-white", "synth-plastic-red-rough",
+             "synth-copper-mirror", "synth-silver-rough"}) {
+        std::size_t m = std::size_t(material_index(*w.basis, name));
+        ReflectanceMap map = map_of(*w.basis, w.sky, w.geo, m);
+        Estimate e = fit(w.sky, map, o);
+        EXPECT_LT(e.rmse, 2e-3) << name << " class " << e.class_name;
+        // Relit under another probe, the estimate matches the true material.
+        std::vector<float> truth = rerender(w.indoor, material_weights(*w.basis, m));
+        EXPECT_LT(rel_rmse(rerender(w.indoor, e.weights), truth), 0.02) << name;
+        // The chosen class contains the material itself.
+        EXPECT_EQ(e.class_index, w.model.assignment[3 * m + 1]) << name << ": " << e.class_name;
+        EXPECT_EQ(e.candidates.size(), w.model.classes.size());
+        for (const Candidate& c : e.candidates)
+            EXPECT_GE(c.error, e.candidates[std::size_t(e.class_index)].error);
+        // Non-negative class solve by default.
+        for (int c = 0; c < 3; ++c)
+            for (float v : e.weights[c])
+                EXPECT_GE(v, 0.0f);
+    }
+}
+
+TEST(Estimate, ProbeAndMapScaledTogetherGiveSameWeights)
+{
+    const World& w = world();
+    std::size_t m = std::size_t(material_index(*w.basis, "synth-plastic-red-rough"));
+    ReflectanceMap map = map_of(*w.basis, w.sky, w.geo, m);
+    for (EstimateMethod method : {EstimateMethod::Classes, EstimateMethod::Tikhonov,
+             EstimateMethod::Nnls, EstimateMethod::Lsq}) {
+        EstimateOptions o;
+        o.method = method;
+        Estimate ref = fit(w.sky, map, o);
+        for (double s : {1e-6, 1e-3, 1e3, 1e6}) {
+            // A probe × s renders basis images × s (the transport is linear).
+            BasisImages img = w.sky;
+            for (float& v : img.values)
+                v = float(v * s);
+            ReflectanceMap ms = map;
+            for (float& v : ms.rgb)
+                v = float(v * s);
+            Estimate e = fit(img, ms, o);
+            EXPECT_EQ(e.class_index, ref.class_index);
+            // Scaled values are rounded to float again; the minimum-norm
+            // solution of a system of condition ~1e12 amplifies that rounding.
+            double tol = method == EstimateMethod::Lsq ? 5e-3 : 2e-4;
+            EXPECT_LT(max_rel_weight_diff(e.weights, ref.weights), tol)
+                << estimate_method_name(method) << " s=" << s;
+            EXPECT_NEAR(e.rmse, ref.rmse, 1e-4 + 1e-3 * ref.rmse);
+        }
+    }
+}
+
+TEST(Estimate, MapScaledGivesScaledWeights)
+{
+    const World& w = world();
+    std::size_t m = std::size_t(material_index(*w.basis, "synth-gold-glossy"));
+    ReflectanceMap map = map_of(*w.basis, w.sky, w.geo, m);
+    EstimateOptions o;
+    Estimate ref = fit(w.sky, map, o);
+    for (double s : {0.5, 2.0}) {
+        ReflectanceMap ms = map;
+        for (float& v : ms.rgb)
+            v = float(v * s);
+        Estimate e = fit(w.sky, ms, o);
+        EXPECT_EQ(e.class_index, ref.class_index) << "s=" << s;
+        EXPECT_LT(max_rel_weight_diff(e.weights, ref.weights, s), 1e-4) << "s=" << s;
+    }
+}
+
+TEST(Estimate, Baselines)
+{
+    const World& w = world();
+    std::size_t m = std::size_t(material_index(*w.basis, "synth-paint-red"));
+    ReflectanceMap map = map_of(*w.basis, w.sky, w.geo, m);
+    EstimateOptions o;
+    o.method = EstimateMethod::Lsq;
+    Estimate lsq = fit(w.sky, map, o);
+    EXPECT_LT(lsq.rmse, 1e-4);
+    EXPECT_EQ(lsq.channel[0].path, "cod");
+    EXPECT_TRUE(lsq.candidates.empty());
+    EXPECT_EQ(lsq.class_index, -1);
+
+    o.method = EstimateMethod::Nnls;
+    Estimate nnls = fit(w.sky, map, o);
+    EXPECT_LT(nnls.rmse, 1e-3);
+    for (int c = 0; c < 3; ++c)
+        for (float v : nnls.weights[c])
+            EXPECT_GE(v, 0.0f);
+
+    // Tikhonov toward zero: the misfit grows and the weights shrink with λ.
+    o.method = EstimateMethod::Tikhonov;
+    double prev_rmse = -1, prev_norm = 1e300;
+    for (double lam : {1e-8, 1e-4, 1e-2, 1.0, 1e4}) {
+        o.lambda = lam;
+        Estimate t = fit(w.sky, map, o);
+        double norm = 0;
+        for (int c = 0; c < 3; ++c)
+            for (float v : t.weights[c])
+                norm += double(v) * v;
+        EXPECT_GE(t.rmse, prev_rmse - 1e-6) << lam;
+        EXPECT_LE(norm, prev_norm * (1 + 1e-6)) << lam;
+        EXPECT_NEAR(t.lambda, lam, 1e-12 * lam);
+        prev_rmse = t.rmse;
+        prev_norm = norm;
+    }
+    EXPECT_GT(prev_rmse, 0.5); // λ = 1e4 relative: weights near zero
+}
+
+TEST(Estimate, LambdaAuto)
+{
+    const World& w = world();
+    std::size_t m = std::size_t(material_index(*w.basis, "synth-plastic-white-glossy"));
+    ReflectanceMap map = map_of(*w.basis, w.sky, w.geo, m);
+    Gauss g(7);
+    double rms = 0;
+    for (float v : map.rgb)
+        rms += double(v) * v / map.rgb.size();
+    rms = std::sqrt(rms);
+    for (float& v : map.rgb)
+        v = float(v + 0.01 * rms * g.next());
+    EstimateOptions o;
+    o.lambda_auto = true;
+    Estimate e = fit(w.sky, map, o);
+    EXPECT_GT(e.lambda, 0.0);
+    EXPECT_LT(e.lambda, 1e3);
+    for (const Candidate& c : e.candidates)
+        for (int ch = 0; ch < 3; ++ch)
+            EXPECT_TRUE(std::isfinite(c.channel[ch].lambda) && c.channel[ch].lambda > 0);
+    EXPECT_LT(e.rmse, 0.03);
+    std::vector<float> truth = rerender(w.indoor, material_weights(*w.basis, m));
+    EXPECT_LT(rel_rmse(rerender(w.indoor, e.weights), truth), 0.05);
+}
+
+TEST(Estimate, RerenderMatchesRenderMixture)
+{
+    // Two code paths: basis images × weights against the direct mixture renderer.
+    const World& w = world();
+    std::size_t m = std::size_t(material_index(*w.basis, "synth-plastic-red-rough"));
+    ReflectanceMap map = map_of(*w.basis, w.sky, w.geo, m);
+    Estimate e = fit(w.sky, map, EstimateOptions());
+    std::vector<float> direct;
+    std::string err;
+    RenderOptions ro;
+    ro.quality = 1;
+    ASSERT_TRUE(render_mixture(*w.basis, e.weights, builtin("sky"), w.geo, ro, direct, err)) << err;
+    EXPECT_LT(rel_rmse(rerender(w.sky, e.weights), direct), 1e-3);
+}
+
+TEST(Estimate, ClearFailures)
+{
+    const World& w = world();
+    EstimateOptions o;
+    Estimate e;
+    std::string err;
+    ReflectanceMap black = w.geo;
+    black.rgb.assign(3 * w.geo.size(), 0.0f);
+    EXPECT_FALSE(estimate_brdf(w.sky, black, w.model, o, e, err));
+    EXPECT_NE(err.find("no signal"), std::string::npos) << err;
+    EXPECT_NE(err.find("black"), std::string::npos) << err;
+
+    ReflectanceMap map = map_of(*w.basis, w.sky, w.geo, 0);
+    BasisImages dark = w.sky;
+    std::fill(dark.values.begin(), dark.values.end(), 0.0f);
+    dark.digest.clear();
+    EXPECT_FALSE(estimate_brdf(dark, map, w.model, o, e, err));
+    EXPECT_NE(err.find("no signal"), std::string::npos) << err;
+    EXPECT_NE(err.find("probe"), std::string::npos) << err;
+
+    ReflectanceMap bad = map;
+    bad.rgb[5] = std::nanf("");
+    EXPECT_FALSE(estimate_brdf(w.sky, bad, w.model, o, e, err));
+    EXPECT_NE(err.find("non-finite"), std::string::npos) << err;
+
+    ReflectanceMap small = sphere_geometry(8);
+    small.rgb.assign(3 * small.size(), 1.0f);
+    EXPECT_FALSE(estimate_brdf(w.sky, small, w.model, o, e, err));
+    EXPECT_NE(err.find("used pixels"), std::string::npos) << err;
+
+    ClassModel other = model_of(*synth(12));
+    EXPECT_FALSE(estimate_brdf(w.sky, map, other, o, e, err));
+    EXPECT_NE(err.find("class model"), std::string::npos) << err;
+
+    o.lambda = -1;
+    EXPECT_FALSE(estimate_brdf(w.sky, map, w.model, o, e, err));
+    EXPECT_NE(err.find("lambda"), std::string::npos) << err;
+}
+
+TEST(Estimate, MethodNames)
+{
+    for (EstimateMethod m : {EstimateMethod::Classes, EstimateMethod::Lsq, EstimateMethod::Tikhonov,
+             EstimateMethod::Nnls}) {
+        EstimateMethod back;
+        ASSERT_TRUE(parse_estimate_method(estimate_method_name(m), back));
+        EXPECT_EQ(back, m);
+    }
+    EstimateMethod x;
+    EXPECT_FALSE(parse_estimate_method("ridge", x));
+}
