@@ -61,118 +61,124 @@ inline std::vector<std::size_t> pick_heldout(const std::vector<std::string>& nam
     return chosen;
 }
 
-inline std::string truth_path(const Config& cfg, const std::string& what, int res, std::size_t m)
-{
-    return cfg.tmp_dir + "/truth_" + what + "_r" + std::to_string(res) + "_m" + std::to_string(m)
-        + ".f32";
-}
-
 inline merlfit::RenderOptions reference_options(const Config& cfg)
 {
     merlfit::RenderOptions o;
     o.quality = cfg.ref_quality;
     o.nthreads = cfg.nthreads;
-    o.cache_dir = cfg.tmp_dir + "/refcache";
     return o;
 }
 
-/// Map sizes the sweep needs truths for.
-inline std::vector<int> all_map_sizes(const Config& cfg)
+/// Temporary file of converged basis images: probe 1 ("p1") at map size
+/// `res`, or probe 2 ("p2") at the evaluation size, for a count-N basis.
+inline std::string reference_path(const Config& cfg, const std::string& probe, int res, int count)
 {
-    std::set<int> s(cfg.maps.begin(), cfg.maps.end());
-    s.insert(cfg.base.map_res);
-    for (auto& qm : cfg.cross)
-        s.insert(qm.second);
-    return {s.begin(), s.end()};
+    return cfg.tmp_dir + "/ref_" + probe + "_r" + std::to_string(res) + "_n" + std::to_string(count)
+        + ".f32";
 }
 
-/// Ground truth: each held-out material rendered with its own table (as a
-/// mixture selecting it) under probe 1 at every map size, and relit under
-/// probe 2 and the directional light at the evaluation size, all at the
-/// reference quality. Also checks that render_mixture agrees with the basis
-/// images of the same material (two code paths).
+/// Converged basis images (reference quality) of `basis` under `probe` at
+/// `geom`, rendered once per run and kept in a temporary file shared by the
+/// children (they run one after the other). `seconds` gets the render time (0
+/// when read back).
+inline merlfit::BasisImages reference_images(const Config& cfg, const merlfit::Basis& basis,
+    const merlfit::Probe& probe, const merlfit::ReflectanceMap& geom, const std::string& path,
+    double* seconds = nullptr)
+{
+    merlfit::BasisImages img;
+    if (seconds)
+        *seconds = 0;
+    if (fs::exists(path)) {
+        img.values = read_floats(path);
+        img.pixels = geom.size();
+        img.brdfs = basis.brdfs();
+        if (img.values.size() != 3 * img.pixels * img.brdfs)
+            throw std::runtime_error("reference file \"" + path + "\" has the wrong size");
+        img.digest = path;
+        return img;
+    }
+    std::string err;
+    double t = now_seconds();
+    require(merlfit::render_basis_images(basis, probe, geom, reference_options(cfg), img, err),
+        "render_basis_images (reference, " + path + ")", err);
+    if (seconds)
+        *seconds = now_seconds() - t;
+    write_floats(path, img.values);
+    return img;
+}
+
+/// The held-out materials and the checks of the ground truth: picks them, and
+/// compares, for the first one, render_mixture with its own table against its
+/// column of the converged basis images (two code paths) at a small size.
 inline Json measure_truth(const Config& cfg)
 {
     Lighting light = load_lighting(cfg);
     auto basis = open_basis(synth_spec(cfg.base.count));
     std::vector<std::size_t> held = pick_heldout(basis->names(), cfg.heldouts);
-    merlfit::RenderOptions ro = reference_options(cfg);
-    ro.cache_dir.clear();
     std::string err;
     Json out;
     out["probe1"] = probe_info(light.probe1);
     out["probe2"] = probe_info(light.probe2);
     out["basis"] = basis->source();
     out["basis_digest"] = basis->digest();
-    out["materials"] = basis->names();
-    double t0 = now_seconds();
-    for (int res : all_map_sizes(cfg)) {
-        merlfit::ReflectanceMap geom = merlfit::sphere_geometry(res);
-        for (std::size_t m : held) {
-            std::vector<float> rgb;
-            require(merlfit::render_mixture(*basis, merlfit::material_weights(*basis, m),
-                        light.probe1, geom, ro, rgb, err),
-                "render_mixture (truth, probe 1)", err);
-            write_floats(truth_path(cfg, "p1", res, m), rgb);
-        }
-    }
-    merlfit::ReflectanceMap eval = merlfit::sphere_geometry(cfg.eval_res);
-    for (std::size_t m : held) {
-        std::vector<float> rgb;
-        require(merlfit::render_mixture(
-                    *basis, merlfit::material_weights(*basis, m), light.probe2, eval, ro, rgb, err),
-            "render_mixture (truth, probe 2)", err);
-        write_floats(truth_path(cfg, "p2", cfg.eval_res, m), rgb);
-        require(merlfit::render_mixture_directional(*basis, merlfit::material_weights(*basis, m),
-                    cfg.light_dir, merlfit::kPi, eval, rgb, err, cfg.nthreads),
-            "render_mixture_directional (truth)", err);
-        write_floats(truth_path(cfg, "dir", cfg.eval_res, m), rgb);
-    }
-    out["seconds_truth"] = now_seconds() - t0;
-
-    // Two code paths: the columns of the reference basis images under probe 2
-    // against render_mixture of the same materials (the reference images are
-    // cached for the sweep's relighting).
-    merlfit::BasisImages y2;
-    require(
-        merlfit::render_basis_images(*basis, light.probe2, eval, reference_options(cfg), y2, err),
-        "render_basis_images (reference, probe 2)", err);
-    double worst = 0;
     Json held_json = Json::array();
-    for (std::size_t m : held) {
-        std::vector<float> truth = read_floats(truth_path(cfg, "p2", cfg.eval_res, m));
-        std::vector<float> cols = merlfit::rerender(y2, merlfit::material_weights(*basis, m));
-        double d = relative_rms(cols, truth);
-        worst = std::max(worst, std::isfinite(d) ? d : 1e300);
-        held_json.push_back(
-            {{"index", m}, {"name", basis->names()[m]}, {"mixture_vs_images", num(d)}});
-    }
+    for (std::size_t m : held)
+        held_json.push_back({{"index", m}, {"name", basis->names()[m]}});
     out["heldout"] = held_json;
-    out["mixture_vs_images_max"] = num(worst);
+
+    // Two code paths at a small size (render_mixture costs about as much as
+    // the whole basis).
+    const int res = 24;
+    merlfit::ReflectanceMap g = merlfit::sphere_geometry(res);
+    std::vector<float> mix;
+    double t = now_seconds();
+    require(merlfit::render_mixture(*basis, merlfit::material_weights(*basis, held[0]),
+                light.probe2, g, reference_options(cfg), mix, err),
+        "render_mixture (truth check)", err);
+    out["seconds_mixture"] = now_seconds() - t;
+    merlfit::BasisImages img;
+    require(merlfit::render_basis_images(*basis, light.probe2, g, reference_options(cfg), img, err),
+        "render_basis_images (truth check)", err);
+    out["mixture_vs_images"] = num(
+        relative_rms(merlfit::rerender(img, merlfit::material_weights(*basis, held[0])), mix));
+    out["mixture_check_map"] = res;
     return out;
 }
 
-/// One setting: cold and warm basis rendering, class model, then leave-one-out
-/// estimation of every held-out material, its relit error, and the error of the
-/// basis images against the converged reference.
-inline Json measure_setting(
-    const Config& cfg, const Setting& s, const Json& truth, int index, bool check_subset)
+/// The part of a leave-one-out run that depends on the solver settings.
+struct LooRun {
+    std::size_t m = 0;
+    std::string name;
+    std::shared_ptr<merlfit::Basis> basis;
+    std::vector<std::size_t> keep;
+    merlfit::BasisImages images; ///< basis images of the smaller basis under probe 1
+    merlfit::ClassModel model;
+    merlfit::ReflectanceMap map; ///< the held-out material's map (its own column)
+};
+
+/// One group of settings sharing (quality, map, count): cold and warm basis
+/// rendering and the class model are measured once; then, per setting of the
+/// group, leave-one-out estimation of every held-out material, its relit error
+/// (probe 2 and a directional light), and the basis-image error against the
+/// converged reference. Returns one result object per setting.
+inline Json measure_group(const Config& cfg, const std::vector<Setting>& group, const Json& truth,
+    int index, bool check_subset)
 {
+    const Setting& s0 = group.front();
     std::string err;
-    Json out;
-    out["name"] = s.name;
+    Json shared;
     double rss_start = self_current_rss_mb();
     Lighting light = load_lighting(cfg);
-    std::string spec = synth_spec(s.count);
+    std::string spec = synth_spec(s0.count);
 
     double t = now_seconds();
     auto basis = open_basis(spec);
-    out["seconds_open"] = now_seconds() - t;
-    auto truth_basis = s.count == cfg.base.count ? basis : open_basis(synth_spec(cfg.base.count));
+    shared["seconds_open"] = now_seconds() - t;
+    auto truth_basis = s0.count == cfg.base.count ? basis : open_basis(synth_spec(cfg.base.count));
 
-    merlfit::ReflectanceMap geom = merlfit::sphere_geometry(s.map_res);
+    merlfit::ReflectanceMap geom = merlfit::sphere_geometry(s0.map_res);
     merlfit::RenderOptions ro;
-    ro.quality = s.quality;
+    ro.quality = s0.quality;
     ro.nthreads = cfg.nthreads;
     ro.cache_dir = cfg.tmp_dir + "/cache_" + std::to_string(index);
     fs::remove_all(ro.cache_dir);
@@ -183,6 +189,8 @@ inline Json measure_setting(
     require(merlfit::render_basis_images(*basis, light.probe1, geom, ro, images, err, &cold),
         "render_basis_images (cold)", err);
     double render_cold = now_seconds() - t;
+    std::fprintf(stderr, "  %s: basis images %.2f s (env %d, %zu pairs, %zu bins)\n",
+        s0.name.c_str(), render_cold, cold.env_width, cold.pairs, cold.bins);
     merlfit::RenderStats warm;
     double render_warm = 0;
     {
@@ -191,16 +199,20 @@ inline Json measure_setting(
         require(merlfit::render_basis_images(*basis, light.probe1, geom, ro, again, err, &warm),
             "render_basis_images (warm)", err);
         render_warm = now_seconds() - t;
-        out["cache_hit"] = warm.cache_hit;
-        out["cache_roundtrip_error"] = num(relative_rms(again.values, images.values));
+        shared["cache_hit"] = warm.cache_hit;
+        shared["cache_roundtrip_error"] = num(relative_rms(again.values, images.values));
     }
     fs::remove_all(ro.cache_dir);
-    out["render"] = {{"cold", render_cold}, {"warm", render_warm}, {"pairs", cold.seconds_pairs},
+    shared["render"] = {{"cold", render_cold}, {"warm", render_warm}, {"pairs", cold.seconds_pairs},
         {"gather", cold.seconds_gather}, {"product", cold.seconds_product},
         {"cache_store", cold.seconds_cache}, {"cache_load", warm.seconds_cache},
         {"env_width", cold.env_width}, {"pixels", cold.pixels}, {"texels", cold.texels},
         {"pair_count", cold.pairs}, {"bins", cold.bins},
         {"image_mb", images.values.size() * sizeof(float) / 1048576.0}};
+    // A converged render is its own reference: keep it for the other children.
+    std::string ref_path = reference_path(cfg, "p1", s0.map_res, s0.count);
+    if (s0.quality == cfg.ref_quality && !fs::exists(ref_path))
+        write_floats(ref_path, images.values);
 
     merlfit::ClassModelOptions co;
     co.nthreads = cfg.nthreads;
@@ -214,32 +226,28 @@ inline Json measure_setting(
     require(merlfit::build_class_model(*basis, co, model, err), "build_class_model (warm)", err);
     double class_warm = now_seconds() - t;
     fs::remove_all(co.cache_dir);
-    out["class_model"]
+    shared["class_model"]
         = {{"cold", class_cold}, {"warm", class_warm}, {"classes", model.classes.size()}};
 
-    // Leave-one-out: the held-out material is dropped from the basis (and so
-    // from its class model); its map was rendered from its own table.
-    struct Loo {
-        std::size_t m;
-        std::string name;
-        std::shared_ptr<merlfit::Basis> basis;
-        std::vector<std::size_t> keep;
-        merlfit::Estimate est;
-        double seconds = 0;
-        bool ok = false;
-        std::string error;
-    };
-    std::vector<Loo> loo;
+    // Truth maps: the held-out material's own column of the converged basis
+    // images of the default database at this map size.
+    double ref_seconds = 0;
+    merlfit::BasisImages truth_ref = reference_images(cfg, *truth_basis, light.probe1, geom,
+        reference_path(cfg, "p1", s0.map_res, cfg.base.count), &ref_seconds);
+
+    // Leave-one-out inputs: the held-out material dropped from the basis (and
+    // so from its class model).
+    std::vector<LooRun> runs;
     bool direct = false;
     for (const Json& h : truth["heldout"]) {
-        Loo l;
+        LooRun l;
         l.m = h["index"].get<std::size_t>();
         l.name = h["name"].get<std::string>();
         std::vector<std::string> drop = matching_materials(*basis, *truth_basis, l.m);
         l.basis = drop.empty() ? basis : open_basis(spec, drop);
         l.keep = kept_materials(*basis, *l.basis);
-        merlfit::BasisImages li = subset_images(images, l.keep, "without:" + l.name);
-        if (check_subset && loo.empty() && !drop.empty()) {
+        l.images = subset_images(images, l.keep, "without:" + l.name);
+        if (check_subset && runs.empty() && !drop.empty()) {
             // The subset must equal rendering the smaller basis (else render each).
             merlfit::RenderOptions plain = ro;
             plain.cache_dir.clear();
@@ -247,96 +255,142 @@ inline Json measure_setting(
             require(
                 merlfit::render_basis_images(*l.basis, light.probe1, geom, plain, rendered, err),
                 "render_basis_images (leave-one-out check)", err);
-            double d = relative_rms(li.values, rendered.values);
-            out["subset_check_error"] = num(d);
+            double d = relative_rms(l.images.values, rendered.values);
+            shared["subset_check_error"] = num(d);
             direct = !(d <= 1e-5);
         }
         if (direct) {
             merlfit::RenderOptions plain = ro;
             plain.cache_dir.clear();
-            require(merlfit::render_basis_images(*l.basis, light.probe1, geom, plain, li, err),
+            require(
+                merlfit::render_basis_images(*l.basis, light.probe1, geom, plain, l.images, err),
                 "render_basis_images (leave-one-out)", err);
         }
         merlfit::ClassModelOptions lco;
         lco.nthreads = cfg.nthreads;
         lco.cache_dir = cfg.tmp_dir + "/classes";
-        merlfit::ClassModel lmodel;
-        require(merlfit::build_class_model(*l.basis, lco, lmodel, err),
+        require(merlfit::build_class_model(*l.basis, lco, l.model, err),
             "build_class_model (without " + l.name + ")", err);
-        merlfit::ReflectanceMap map = geom;
-        map.rgb = read_floats(truth_path(cfg, "p1", s.map_res, l.m));
-        merlfit::EstimateOptions eo = estimate_options(s, cfg.nthreads);
-        t = now_seconds();
-        l.ok = merlfit::estimate_brdf(li, map, lmodel, eo, l.est, l.error);
-        l.seconds = now_seconds() - t;
-        loo.push_back(std::move(l));
+        l.map = geom;
+        l.map.rgb = merlfit::rerender(truth_ref, merlfit::material_weights(*truth_basis, l.m));
+        runs.push_back(std::move(l));
     }
-    out["loo_images"] = direct ? "rendered" : "subset";
-    // Peak RSS of the stages a user runs (render, classes, estimate), before the
-    // evaluation loads references. ru_maxrss is a high-water mark of this
-    // process, which starts as a copy of the small parent.
-    out["rss_mb"] = self_peak_rss_mb();
-    out["rss_start_mb"] = num(rss_start);
+    truth_ref = {};
+    shared["loo_images"] = direct ? "rendered" : "subset";
 
-    // Relit error under probe 2: basis images of the reference quality (cached
-    // across settings) times the estimated weights, against the truth rendered
-    // with the held-out material's own table.
-    merlfit::ReflectanceMap eval = merlfit::sphere_geometry(cfg.eval_res);
-    merlfit::BasisImages y2;
-    require(
-        merlfit::render_basis_images(*basis, light.probe2, eval, reference_options(cfg), y2, err),
-        "render_basis_images (reference, probe 2)", err);
-    Json per = Json::array();
-    std::vector<double> relit, directional, est_seconds, fit;
-    bool all_ok = true;
-    for (Loo& l : loo) {
-        Json j = {{"material", l.name}, {"ok", l.ok}, {"seconds", l.seconds}};
-        if (!l.ok) {
-            j["error"] = l.error;
-            all_ok = false;
-            relit.push_back(std::numeric_limits<double>::quiet_NaN());
-            per.push_back(j);
-            continue;
+    // Estimates of every setting of the group.
+    std::vector<std::vector<merlfit::Estimate>> estimates(group.size());
+    std::vector<std::vector<double>> est_seconds(group.size());
+    std::vector<std::vector<std::string>> est_errors(group.size());
+    std::vector<std::vector<bool>> est_ok(group.size());
+    for (std::size_t g = 0; g < group.size(); ++g)
+        for (LooRun& l : runs) {
+            merlfit::EstimateOptions eo = estimate_options(group[g], cfg.nthreads);
+            merlfit::Estimate est;
+            std::string e;
+            t = now_seconds();
+            bool ok = merlfit::estimate_brdf(l.images, l.map, l.model, eo, est, e);
+            est_seconds[g].push_back(now_seconds() - t);
+            est_ok[g].push_back(ok);
+            est_errors[g].push_back(e);
+            estimates[g].push_back(std::move(est));
         }
-        merlfit::BasisImages y2l = subset_images(y2, l.keep, "without:" + l.name);
-        double e2 = relative_rms(merlfit::rerender(y2l, l.est.weights),
-            read_floats(truth_path(cfg, "p2", cfg.eval_res, l.m)));
-        std::vector<float> rgb;
-        double ed = std::numeric_limits<double>::quiet_NaN();
-        if (merlfit::render_mixture_directional(
-                *l.basis, l.est.weights, cfg.light_dir, merlfit::kPi, eval, rgb, err, cfg.nthreads))
-            ed = relative_rms(rgb, read_floats(truth_path(cfg, "dir", cfg.eval_res, l.m)));
-        else
-            j["directional_error"] = err;
-        j["relit_error"] = num(e2);
-        j["directional_relit_error"] = num(ed);
-        j["solve"] = solve_summary(l.est);
-        relit.push_back(e2);
-        directional.push_back(ed);
-        est_seconds.push_back(l.seconds);
-        fit.push_back(l.est.rmse);
-        per.push_back(j);
+    // Peak RSS of the stages a user runs (render, classes, estimate), before
+    // the evaluation loads its references. ru_maxrss is the high-water mark of
+    // this process, which starts as a copy of the small parent.
+    shared["rss_mb"] = self_peak_rss_mb();
+    shared["rss_start_mb"] = num(rss_start);
+    for (LooRun& l : runs)
+        l.images = {};
+
+    // Relit under probe 2: converged basis images (rendered once per count)
+    // times the weights, against the held-out material's own column of the
+    // default database's; directional light through render_mixture_directional.
+    merlfit::ReflectanceMap eval = merlfit::sphere_geometry(cfg.eval_res);
+    merlfit::BasisImages y2 = reference_images(
+        cfg, *basis, light.probe2, eval, reference_path(cfg, "p2", cfg.eval_res, s0.count));
+    std::vector<std::vector<float>> truth_p2, truth_dir;
+    {
+        merlfit::BasisImages ty2 = s0.count == cfg.base.count
+            ? merlfit::BasisImages()
+            : reference_images(cfg, *truth_basis, light.probe2, eval,
+                reference_path(cfg, "p2", cfg.eval_res, cfg.base.count));
+        const merlfit::BasisImages& tref = s0.count == cfg.base.count ? y2 : ty2;
+        for (LooRun& l : runs) {
+            merlfit::MixtureWeights w = merlfit::material_weights(*truth_basis, l.m);
+            truth_p2.push_back(merlfit::rerender(tref, w));
+            std::vector<float> rgb;
+            require(merlfit::render_mixture_directional(
+                        *truth_basis, w, cfg.light_dir, merlfit::kPi, eval, rgb, err, cfg.nthreads),
+                "render_mixture_directional (truth)", err);
+            truth_dir.push_back(std::move(rgb));
+        }
     }
-    out["loo"] = per;
-    out["loo_ok"] = all_ok;
-    out["loo_median"] = num(median(relit));
-    out["loo_directional_median"] = num(median(directional));
-    out["fit_rmse_median"] = num(median(fit));
-    out["estimate_seconds"] = num(median(est_seconds));
+    std::vector<merlfit::BasisImages> y2l;
+    for (LooRun& l : runs)
+        y2l.push_back(subset_images(y2, l.keep, "without:" + l.name));
     y2 = {};
 
-    // Error of the basis images against the converged reference (cached).
-    merlfit::BasisImages ref;
-    require(
-        merlfit::render_basis_images(*basis, light.probe1, geom, reference_options(cfg), ref, err),
-        "render_basis_images (reference, probe 1)", err);
-    out["basis_error"] = num(relative_rms(images.values, ref.values));
-    out["is_reference"] = s.quality == cfg.ref_quality;
+    // Basis-image error against the converged reference of this (map, count).
+    double basis_error = 0;
+    if (s0.quality != cfg.ref_quality) {
+        merlfit::BasisImages ref
+            = reference_images(cfg, *basis, light.probe1, geom, ref_path, &ref_seconds);
+        basis_error = relative_rms(images.values, ref.values);
+    }
+    shared["basis_error"] = num(basis_error);
+    shared["is_reference"] = s0.quality == cfg.ref_quality;
+    images = {};
 
-    double est_s = get_num(out, "estimate_seconds");
-    out["total_cold"] = num(render_cold + class_cold + est_s);
-    out["total_warm"] = num(render_warm + class_warm + est_s);
-    return out;
+    Json results = Json::array();
+    for (std::size_t g = 0; g < group.size(); ++g) {
+        Json out = shared;
+        out["name"] = group[g].name;
+        if (g > 0)
+            out["render_shared_with"] = s0.name;
+        Json per = Json::array();
+        std::vector<double> relit, directional, fit;
+        bool all_ok = true;
+        for (std::size_t k = 0; k < runs.size(); ++k) {
+            const LooRun& l = runs[k];
+            const merlfit::Estimate& est = estimates[g][k];
+            Json j = {
+                {"material", l.name}, {"ok", bool(est_ok[g][k])}, {"seconds", est_seconds[g][k]}};
+            if (!est_ok[g][k]) {
+                j["error"] = est_errors[g][k];
+                all_ok = false;
+                relit.push_back(std::numeric_limits<double>::quiet_NaN());
+                per.push_back(j);
+                continue;
+            }
+            double e2 = relative_rms(merlfit::rerender(y2l[k], est.weights), truth_p2[k]);
+            std::vector<float> rgb;
+            double ed = std::numeric_limits<double>::quiet_NaN();
+            if (merlfit::render_mixture_directional(*l.basis, est.weights, cfg.light_dir,
+                    merlfit::kPi, eval, rgb, err, cfg.nthreads))
+                ed = relative_rms(rgb, truth_dir[k]);
+            else
+                j["directional_error"] = err;
+            j["relit_error"] = num(e2);
+            j["directional_relit_error"] = num(ed);
+            j["solve"] = solve_summary(est);
+            relit.push_back(e2);
+            directional.push_back(ed);
+            fit.push_back(est.rmse);
+            per.push_back(j);
+        }
+        out["loo"] = per;
+        out["loo_ok"] = all_ok;
+        out["loo_median"] = num(median(relit));
+        out["loo_directional_median"] = num(median(directional));
+        out["fit_rmse_median"] = num(median(fit));
+        double est_s = median(est_seconds[g]);
+        out["estimate_seconds"] = num(est_s);
+        out["total_cold"] = num(render_cold + class_cold + est_s);
+        out["total_warm"] = num(render_warm + class_warm + est_s);
+        results.push_back(out);
+    }
+    return results;
 }
 
 /// Probe 1 at lat-long width `w`: a built-in probe generated at that width, a
@@ -388,7 +442,7 @@ inline Json measure_scaling(const Config& cfg)
     std::string err;
     Lighting light = load_lighting(cfg);
     auto basis = open_basis(synth_spec(cfg.base.count));
-    merlfit::ReflectanceMap geom = merlfit::sphere_geometry(cfg.base.map_res);
+    merlfit::ReflectanceMap geom = merlfit::sphere_geometry(cfg.scaling_map);
     const double budget = cfg.quick ? 5.0 : 60.0;
     Json out;
     Json recs = Json::array();

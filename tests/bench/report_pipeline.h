@@ -55,7 +55,8 @@ struct Config {
     int heldouts = 6;
     int eval_res = 64; ///< map size of the relit comparison
     int ref_quality = merlfit::kMaxQuality; ///< converged reference and truths
-    std::vector<int> scaling_widths; ///< forced env widths of the scaling sweep
+    std::vector<int> scaling_widths; ///< probe widths of the scaling sweep
+    int scaling_map = 64; ///< map size of the scaling sweep
     int big_probe_width = 4096; ///< lat-long width of the large-probe check
     int stability_count = 12;
     int stability_map = 32;

@@ -72,6 +72,7 @@ void configure(Config& cfg)
         cfg.eval_res = 32;
         cfg.probe_width = 256;
         cfg.scaling_widths = {64, 128, 256};
+        cfg.scaling_map = 16;
         cfg.big_probe_width = 512;
         cfg.stability_count = 12;
         cfg.stability_map = 16;
@@ -88,6 +89,7 @@ void configure(Config& cfg)
         cfg.eval_res = 64;
         cfg.probe_width = 1024;
         cfg.scaling_widths = {256, 512, 1024, 2048};
+        cfg.scaling_map = 64;
         cfg.big_probe_width = 4096;
         cfg.stability_count = 12;
         cfg.stability_map = 32;
@@ -223,15 +225,17 @@ std::string write_markdown(const Config& cfg, const Json& report, const std::vec
         for (const Json& h : truth["heldout"])
             held += (held.empty() ? "" : ", ") + h["name"].get<std::string>();
         add("- Held-out materials (from `" + truth["basis"].get<std::string>() + "`): " + held
-            + ". Each is dropped from the basis (and from its class model), "
-              "its map is rendered with its own table under probe 1 at quality "
+            + ". Each is dropped from the basis (and so from its class model); its map is its "
+              "own column of the converged basis images (quality "
             + std::to_string(cfg.ref_quality)
-            + ", estimated, and the estimate and the truth "
+            + ", i.e. rendered with its own table) under probe 1; the estimate and the truth "
               "are relit under probe 2 at "
             + std::to_string(cfg.eval_res) + "×" + std::to_string(cfg.eval_res) + " (quality "
             + std::to_string(cfg.ref_quality)
-            + "); the error is the relative RMSE over the sphere, median over the materials. "
-              "For smaller databases every material equal to a held-out one is dropped.\n");
+            + ") and under a directional light; the error is the relative RMSE over the sphere, "
+              "median over the materials. For a smaller database every material equal to a "
+              "held-out one is dropped. Settings that share the basis images (λ rule, method) "
+              "share their rendering, class-model and RSS figures.\n");
     }
     add("- Default setting: quality " + std::to_string(cfg.base.quality) + ", map "
         + std::to_string(cfg.base.map_res) + "², " + synth_spec(cfg.base.count)
@@ -406,9 +410,11 @@ std::string write_markdown(const Config& cfg, const Json& report, const std::vec
 
     add("## Consistency checks\n\n");
     if (truth.is_object())
-        add("- render_mixture of each held-out material against its column of the reference "
-            "basis images (two code paths): largest relative difference "
-            + fnum("%.2g", get_num(truth, "mixture_vs_images_max")) + ".\n");
+        add("- render_mixture of " + truth["heldout"][0]["name"].get<std::string>()
+            + " with its own table against its column of the converged basis images (two code "
+              "paths), probe 2, "
+            + std::to_string(truth["mixture_check_map"].get<int>()) + "² map: relative difference "
+            + fnum("%.2g", get_num(truth, "mixture_vs_images")) + ".\n");
     for (std::size_t i = 0; i < rows.size(); ++i) {
         if (!rows[i].ok)
             continue;
@@ -514,43 +520,83 @@ int main(int argc, char** argv)
             truth.result["heldout"].size(), truth.seconds);
     }
 
-    // 2. The sweep, one child per setting.
+    // 2. The sweep: one child per group of settings that share the basis
+    // images (quality, map, count); converged groups first, as they leave the
+    // reference images for the others.
     std::vector<Setting> settings = build_settings(cfg);
-    Json srows = Json::array();
-    for (std::size_t i = 0; i < settings.size() && truth.ok; ++i) {
+    std::vector<std::vector<std::size_t>> groups;
+    for (std::size_t i = 0; i < settings.size(); ++i) {
         const Setting& s = settings[i];
-        bool check = s.is_default || cfg.quick;
-        ChildResult r = run_measurement(cfg.fork, result_path("setting_" + std::to_string(i)),
-            [&] { return measure_setting(cfg, s, truth.result, int(i), check); });
-        Json row = setting_json(s);
-        row["ok"] = r.ok;
-        row["child_peak_rss_mb"] = r.child_peak_rss_mb;
-        row["seconds_measurement"] = r.seconds;
-        if (r.ok) {
-            row["result"] = r.result;
-            bool finite = std::isfinite(get_num(r.result, "basis_error"))
-                && std::isfinite(get_num(r.result, "loo_median"))
-                && r.result.value("loo_ok", false);
-            if (!finite) {
-                row["ok"] = false;
-                row["failure"] = "a leave-one-out estimate failed or an error is not finite";
-                failures.push_back(s.name + ": " + row["failure"].get<std::string>());
-            }
-            std::fprintf(stderr,
-                "[%zu/%zu] %-22s render %.3f s cold / %.3f s warm, class %.3f s, "
-                "basis err %s, LOO %s (%.1f s)\n",
-                i + 1, settings.size(), s.name.c_str(), get_num(r.result["render"], "cold"),
-                get_num(r.result["render"], "warm"), get_num(r.result["class_model"], "cold"),
-                percent(get_num(r.result, "basis_error")).c_str(),
-                percent(get_num(r.result, "loo_median")).c_str(), r.seconds);
-        } else {
-            row["failure"] = r.failure;
-            failures.push_back(s.name + ": " + r.failure);
-            std::fprintf(stderr, "[%zu/%zu] %-22s FAILED: %s\n", i + 1, settings.size(),
-                s.name.c_str(), r.failure.c_str());
-        }
-        srows.push_back(row);
+        auto same = [&](const std::vector<std::size_t>& g) {
+            const Setting& o = settings[g.front()];
+            return o.quality == s.quality && o.map_res == s.map_res && o.count == s.count;
+        };
+        auto it = std::find_if(groups.begin(), groups.end(), same);
+        if (it == groups.end())
+            groups.push_back({i});
+        else
+            it->push_back(i);
     }
+    std::stable_partition(groups.begin(), groups.end(), [&](const std::vector<std::size_t>& g) {
+        return settings[g.front()].quality == cfg.ref_quality;
+    });
+    std::vector<Json> srow_of(settings.size());
+    for (std::size_t gi = 0; gi < groups.size() && truth.ok; ++gi) {
+        std::vector<Setting> group;
+        bool check = cfg.quick;
+        for (std::size_t i : groups[gi]) {
+            group.push_back(settings[i]);
+            check = check || settings[i].is_default;
+        }
+        std::string names;
+        for (const Setting& s : group)
+            names += (names.empty() ? "" : ", ") + s.name;
+        std::fprintf(stderr, "[%zu/%zu] %s\n", gi + 1, groups.size(), names.c_str());
+        ChildResult r = run_measurement(cfg.fork, result_path("group_" + std::to_string(gi)),
+            [&] { return measure_group(cfg, group, truth.result, int(gi), check); });
+        for (std::size_t k = 0; k < group.size(); ++k) {
+            const Setting& s = group[k];
+            Json row = setting_json(s);
+            row["ok"] = r.ok;
+            row["child_peak_rss_mb"] = r.child_peak_rss_mb;
+            row["seconds_measurement"] = r.seconds;
+            if (r.ok && r.result.is_array() && k < r.result.size()) {
+                const Json& res = r.result[k];
+                row["result"] = res;
+                bool finite = std::isfinite(get_num(res, "basis_error"))
+                    && std::isfinite(get_num(res, "loo_median")) && res.value("loo_ok", false);
+                if (!finite) {
+                    row["ok"] = false;
+                    std::string why = "a leave-one-out estimate failed or an error is not finite";
+                    for (const Json& l : res["loo"])
+                        if (l.contains("error"))
+                            why += "; " + l["material"].get<std::string>() + ": "
+                                + l["error"].get<std::string>();
+                    row["failure"] = why;
+                    failures.push_back(s.name + ": " + why);
+                }
+                std::fprintf(stderr,
+                    "  %-22s render %.3f s cold / %.3f s warm, class %.3f s, estimate %.1f ms, "
+                    "basis err %s, LOO %s\n",
+                    s.name.c_str(), get_num(res["render"], "cold"), get_num(res["render"], "warm"),
+                    get_num(res["class_model"], "cold"), 1000 * get_num(res, "estimate_seconds"),
+                    percent(get_num(res, "basis_error")).c_str(),
+                    percent(get_num(res, "loo_median")).c_str());
+            } else {
+                std::string why = r.ok ? std::string("no result") : r.failure;
+                row["ok"] = false;
+                row["failure"] = why;
+                failures.push_back(s.name + ": " + why);
+                std::fprintf(stderr, "  %-22s FAILED: %s\n", s.name.c_str(), why.c_str());
+            }
+            srow_of[groups[gi][k]] = row;
+        }
+        std::fprintf(stderr, "  (%.1f s)\n", r.seconds);
+    }
+    Json srows = Json::array();
+    for (std::size_t i = 0; i < settings.size(); ++i)
+        if (!srow_of[i].is_null())
+            srows.push_back(srow_of[i]);
     report["settings"] = srows;
 
     // 3. Scaling with env resolution and the large probe.
