@@ -18,3 +18,49 @@ expect_exit() {
 expect_err() {
   grep -Eq -- "$1" err.txt || { cat err.txt >&2; fail "stderr does not match '$1'"; }
 }
+
+# --- merltool cases ---------------------------------------------------------
+# Small, fast settings shared by the cases: a 12-material procedural basis,
+# 32-pixel maps, a coarse environment grid.
+E2E_BASIS="builtin:synth:count=12"
+mt() { "$MERLTOOL" -q "$@"; }
+
+# expect_out PATTERN : out.txt of the last expect_exit matches the grep -E PATTERN.
+expect_out() {
+  grep -Eq -- "$1" out.txt || { cat out.txt >&2; fail "stdout does not match '$1'"; }
+}
+
+# expect_same A B [FAIL [FAILPERCENT]] : idiff passes (exit 0 or warning 1) with
+# a per-value threshold FAIL (default 1e-6) allowed on FAILPERCENT % of pixels.
+expect_same() {
+  local a=$1 b=$2 f=${3:-1e-6} p=${4:-0}
+  set +e
+  idiff -q -fail "$f" -failpercent "$p" -warn "$f" -warnpercent 100 "$a" "$b" >idiff.txt 2>&1
+  local rc=$?
+  set -e
+  [ "$rc" -le 1 ] || { cat idiff.txt >&2; fail "idiff $a $b (fail $f, $p%) exited $rc"; }
+}
+
+# rel_rmse A REF : relative RMS difference of the RGB of A against REF
+# (sqrt(mean (A-REF)^2) / sqrt(mean REF^2); pixels outside the sphere are 0 in
+# both, so the ratio is that of the used pixels).
+rel_rmse() {
+  local err ms
+  err=$(oiiotool "$1" --ch R,G,B "$2" --ch R,G,B --diff 2>/dev/null | awk '/RMS error/ {print $4}')
+  ms=$(oiiotool "$2" --ch R,G,B --printstats | awk '
+    /Stats Avg:/    {for (i = 3; i <= 5; i++) a[i] = $i}
+    /Stats StdDev:/ {for (i = 3; i <= 5; i++) s[i] = $i}
+    END {t = 0; for (i = 3; i <= 5; i++) t += a[i] * a[i] + s[i] * s[i]; print t / 3}')
+  [ -n "$err" ] && [ -n "$ms" ] || fail "rel_rmse $1 $2: could not compare"
+  awk -v e="$err" -v m="$ms" 'BEGIN {if (m <= 0) print "inf"; else printf "%.6g\n", e / sqrt(m)}'
+}
+
+# expect_lt X LIMIT WHAT : the number X is below LIMIT.
+expect_lt() {
+  awk -v x="$1" -v l="$2" 'BEGIN {exit !(x + 0 < l + 0)}' || fail "$3: $1 is not below $2"
+}
+
+# attr FILE KEY : the value iinfo -v prints for metadata KEY (quotes removed).
+attr() {
+  iinfo -v "$1" | awk -v k="$2:" '$1 == k {$1 = ""; sub(/^ /, ""); print; exit}' | sed 's/^"//; s/"$//'
+}

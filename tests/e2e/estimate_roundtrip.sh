@@ -1,0 +1,65 @@
+# Estimation through the tool: a map rendered from a material inside the basis
+# is recovered almost exactly; the re-rendering carries every key of SPEC §5,
+# its merlfit:rmse agrees with an independent oiiotool comparison, and
+# --json / --runstats report the run.
+
+common=(--basis "$E2E_BASIS" --quality 0)
+expect_exit 0 mt "${common[@]}" --probe builtin:sky --resolution 32 \
+  --render synth-plastic-red-rough -o map.exr
+expect_exit 0 "$MERLTOOL" -q --runstats --json report.json "${common[@]}" -i map.exr \
+  --probe builtin:sky --estimate -o est.exr
+
+# Every key of SPEC §5, with the types OpenEXR keeps.
+iinfo -v est.exr >meta.txt
+for key in merlfit:weights:R merlfit:weights:G merlfit:weights:B merlfit:basis \
+           merlfit:basis_digest merlfit:class merlfit:class_index merlfit:lambda \
+           merlfit:rmse merlfit:candidate_errors merlfit:probe merlfit:probe_rotate \
+           merlfit:working_space merlfit:version oiio:ColorSpace; do
+  grep -q "^ *$key:" meta.txt || fail "est.exr lacks $key"
+done
+grep -Eq 'merlfit:weights:R: .*\[36 x float\]' meta.txt || fail "weights are not float[36]"
+[ "$(attr est.exr merlfit:probe)" = builtin:sky ] || fail "merlfit:probe"
+names=$(attr est.exr merlfit:basis)
+[ "$(echo "$names" | tr ',' '\n' | wc -l)" -eq 12 ] || fail "merlfit:basis names 12 materials"
+echo "$names" | tr ',' '\n' | grep -qx synth-plastic-red-rough || fail "basis names"
+
+# The re-rendering matches its input (material inside the basis), and the
+# stored rmse is the relative RMSE an independent comparison measures.
+err=$(rel_rmse est.exr map.exr)
+expect_lt "$err" 0.03 "relative RMSE of the re-rendering"
+rmse=$(attr est.exr merlfit:rmse)
+awk -v a="$err" -v b="$rmse" 'BEGIN {d = a - b; if (d < 0) d = -d; exit !(d <= 0.02 * b + 1e-6)}' \
+  || fail "merlfit:rmse $rmse differs from the measured $err"
+
+# Same size, alpha = the input's mask.
+oiiotool est.exr --ch A -o est_alpha.exr
+oiiotool map.exr --ch A -o map_alpha.exr
+expect_same est_alpha.exr map_alpha.exr 0
+
+# Reports: stage timings on stdout, the JSON document with its sections.
+expect_out_file() { grep -Eq -- "$2" "$1" || { cat "$1" >&2; fail "$1 does not match '$2'"; }; }
+expect_out_file out.txt '^merltool runstats:'
+expect_out_file out.txt '^  basis images +1 '
+expect_out_file out.txt '^  estimate +1 '
+expect_out_file out.txt '^  peak memory'
+for key in '"settings"' '"stages"' '"estimates"' '"candidates"' '"condition"' '"path"' \
+           '"chosen": true' '"warnings"' '"exit_code": 0' '"pairs"' '"class"'; do
+  expect_out_file report.json "$key"
+done
+
+# Baselines are methods of the same command; their images say so.
+for method in lsq tikhonov nnls; do
+  expect_exit 0 mt "${common[@]}" -i map.exr --probe builtin:sky \
+    --estimate:method=$method -o est_$method.exr
+  [ "$(attr est_$method.exr merlfit:method)" = $method ] || fail "merlfit:method $method"
+  [ "$(attr est_$method.exr merlfit:class_index)" = -1 ] || fail "baseline class_index"
+done
+expect_exit 0 mt "${common[@]}" -i map.exr --probe builtin:sky --estimate:lambda=auto -o est_auto.exr
+expect_lt "$(rel_rmse est_auto.exr map.exr)" 0.05 "relative RMSE with lambda=auto"
+
+# Leave-one-out: without the material the fit is worse but sane.
+expect_exit 0 mt "${common[@]}" --exclude synth-plastic-red-rough -i map.exr --probe builtin:sky \
+  --estimate -o est_loo.exr
+names=$(attr est_loo.exr merlfit:basis)
+echo "$names" | tr ',' '\n' | grep -qx synth-plastic-red-rough && fail "excluded material in basis"
+expect_lt "$(rel_rmse est_loo.exr map.exr)" 0.5 "leave-one-out relative RMSE"
