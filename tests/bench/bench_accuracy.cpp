@@ -1,0 +1,456 @@
+// Leave-one-out accuracy of every estimation method on the synthetic basis.
+//
+// For each held-out material m: its map is rendered under probe 1, the basis
+// without m (class model rebuilt from Basis::open with exclude = m, so the
+// model never sees m) fits the map, and the estimate is relit under probe 2
+// and under a directional light and compared with m's true renders (relative
+// RMSE over the sphere). The BRDF-space error is the cosine-weighted relative
+// RMSE of the estimated BRDF against m's over a lattice of measured bins; the
+// share of negative BRDF values measures plausibility. Basis images are
+// rendered once for the full basis and the held-out columns dropped (basis
+// images are per material, so this equals rendering the reduced basis).
+//
+//   bench_accuracy [--count N] [--quick] [--map W] [--quality Q]
+//                  [--probe1 SPEC] [--probe2 SPEC] [--only NAME,…] [--per-material]
+
+#include <merlfit/classes.h>
+#include <merlfit/estimate.h>
+#include <merlfit/render.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+using namespace merlfit;
+
+namespace {
+
+struct Variant {
+    std::string name;
+    EstimateOptions options;
+};
+
+struct Score {
+    double relit = 0, directional = 0, brdf = 0, negative = 0, fit = 0, ms = 0;
+    std::string cls;
+};
+
+double median(std::vector<double> v)
+{
+    if (v.empty())
+        return NAN;
+    std::sort(v.begin(), v.end());
+    std::size_t n = v.size();
+    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+double rel_rmse(const std::vector<float>& a, const std::vector<float>& b)
+{
+    double num = 0, den = 0;
+    for (std::size_t i = 0; i < a.size() && i < b.size(); ++i) {
+        double d = double(a[i]) - b[i];
+        num += d * d;
+        den += double(b[i]) * b[i];
+    }
+    return std::sqrt(num / std::max(den, 1e-300));
+}
+
+/// Lattice of bins for the BRDF-space error with cosine × measure weights.
+struct BrdfLattice {
+    std::vector<uint32_t> bins;
+    std::vector<double> weight;
+};
+
+BrdfLattice brdf_lattice()
+{
+    BrdfLattice L;
+    for (int i = 0; i < kMerlThetaH; i += 1)
+        for (int j = 0; j < kMerlThetaD; j += 5)
+            for (int k = 0; k < kMerlPhiD; k += 15) {
+                uint32_t bin = merl_bin_index(i, j, k);
+                double th, td, pd;
+                merl_bin_center(bin, th, td, pd);
+                double a = std::cos(th) * std::cos(td),
+                       b = std::sin(th) * std::sin(td) * std::cos(pd);
+                double ci = a - b, co = a + b;
+                if (ci <= 0.01 || co <= 0.01)
+                    continue;
+                double u = (i + 0.5) / kMerlThetaH;
+                double J = std::cos(td) * std::sin(th) * std::sin(td) * 2 * u;
+                L.bins.push_back(bin);
+                L.weight.push_back(ci * co * J);
+            }
+    return L;
+}
+
+/// Gaussian noise of relative level `level` (of the RMS value), fixed seed.
+void add_noise(std::vector<float>& v, double level, uint64_t seed)
+{
+    double rms = 0;
+    for (float x : v)
+        rms += double(x) * x;
+    rms = std::sqrt(rms / std::max<std::size_t>(1, v.size()));
+    uint64_t s = seed;
+    auto uni = [&]() {
+        uint64_t z = (s += 0x9e3779b97f4a7c15ull);
+        z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+        z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+        z ^= z >> 31;
+        return (double(z >> 11) + 0.5) / double(1ull << 53);
+    };
+    for (float& x : v) {
+        double g = std::sqrt(-2 * std::log(uni())) * std::cos(2 * kPi * uni());
+        x = float(x + level * rms * g);
+    }
+}
+
+std::vector<std::string> split(const std::string& s)
+{
+    std::vector<std::string> out;
+    std::size_t a = 0;
+    while (a <= s.size()) {
+        std::size_t b = s.find(',', a);
+        if (b == std::string::npos)
+            b = s.size();
+        if (b > a)
+            out.push_back(s.substr(a, b - a));
+        a = b + 1;
+    }
+    return out;
+}
+
+} // namespace
+
+int main(int argc, char** argv)
+{
+    int count = 100, width = 64, quality = kDefaultQuality;
+    bool quick = false, per_material = false;
+    std::string probe1 = "builtin:sky", probe2 = "builtin:indoor";
+    std::vector<std::string> only;
+    for (int i = 1; i < argc; ++i) {
+        std::string a = argv[i];
+        auto next = [&]() -> std::string {
+            if (i + 1 >= argc) {
+                std::fprintf(stderr, "bench_accuracy: %s needs a value\n", a.c_str());
+                std::exit(1);
+            }
+            return argv[++i];
+        };
+        if (a == "--count")
+            count = std::atoi(next().c_str());
+        else if (a == "--quick")
+            quick = true;
+        else if (a == "--map")
+            width = std::atoi(next().c_str());
+        else if (a == "--quality")
+            quality = std::atoi(next().c_str());
+        else if (a == "--probe1")
+            probe1 = next();
+        else if (a == "--probe2")
+            probe2 = next();
+        else if (a == "--only")
+            only = split(next());
+        else if (a == "--per-material")
+            per_material = true;
+        else {
+            std::fprintf(stderr,
+                "usage: bench_accuracy [--count N] [--quick] [--map W] [--quality Q] "
+                "[--probe1 SPEC] [--probe2 SPEC] [--only NAME,...] [--per-material]\n");
+            return 1;
+        }
+    }
+    if (quick) {
+        count = std::min(count, 24);
+        width = std::min(width, 32);
+        quality = std::min(quality, 1);
+    }
+    std::string err;
+    auto basis = Basis::open("builtin:synth:count=" + std::to_string(count), {}, err);
+    if (!basis) {
+        std::fprintf(stderr, "bench_accuracy: %s\n", err.c_str());
+        return 2;
+    }
+    ColorContext colors;
+    Probe p1, p2;
+    if (!load_probe(probe1, ProbeOptions(), colors, p1, err)
+        || !load_probe(probe2, ProbeOptions(), colors, p2, err)) {
+        std::fprintf(stderr, "bench_accuracy: %s\n", err.c_str());
+        return 2;
+    }
+    const ReflectanceMap geo = sphere_geometry(width);
+    RenderOptions ro;
+    ro.quality = quality;
+    auto t0 = std::chrono::steady_clock::now();
+    BasisImages img1, img2;
+    if (!render_basis_images(*basis, p1, geo, ro, img1, err)
+        || !render_basis_images(*basis, p2, geo, ro, img2, err)) {
+        std::fprintf(stderr, "bench_accuracy: %s\n", err.c_str());
+        return 2;
+    }
+    const Vec3 light = normalize(Vec3{0.4, 0.7, 0.6});
+    const std::size_t n = basis->materials(), n3 = basis->brdfs(), P = geo.size();
+    // BRDF values of the full basis on the error lattice.
+    BrdfLattice lat = brdf_lattice();
+    const std::size_t nb = lat.bins.size();
+    std::vector<float> table(n3 * nb);
+    for (std::size_t m = 0; m < n; ++m)
+        if (!basis->gather(m, lat.bins.data(), nb, table.data() + m * 3 * nb, err)) {
+            std::fprintf(stderr, "bench_accuracy: %s\n", err.c_str());
+            return 2;
+        }
+    ClassModel full_model;
+    ClassModelOptions co;
+    if (!build_class_model(*basis, co, full_model, err)) {
+        std::fprintf(stderr, "bench_accuracy: %s\n", err.c_str());
+        return 2;
+    }
+    double setup = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::printf("# bench_accuracy: %zu materials (%zu basis BRDFs), %dx%d map (%zu px), quality %d,"
+                " fit %s, relight %s + directional (%.2f %.2f %.2f), setup %.1f s\n",
+        n, n3, width, width, P, quality, probe1.c_str(), probe2.c_str(), light.x, light.y, light.z,
+        setup);
+    std::printf("# full-basis classes:");
+    for (const MaterialClass& c : full_model.classes)
+        std::printf(" %s(%zu)", c.name.c_str(), c.members.size());
+    std::printf("\n");
+
+    std::vector<Variant> variants;
+    auto add = [&](const std::string& name, EstimateOptions o) { variants.push_back({name, o}); };
+    EstimateOptions base;
+    add("classes", base);
+    {
+        EstimateOptions o = base;
+        o.lambda_auto = true;
+        add("classes:gcv", o);
+        o = base;
+        o.nonnegative = false;
+        add("classes:ridge", o);
+        o.lambda_auto = true;
+        add("classes:ridge+gcv", o);
+        o = base;
+        o.nonnegative = false;
+        o.lambda = 1e-2;
+        add("classes:ridge:l=1e-2", o);
+        o = base;
+        o.selection = SelectionPrior::Component;
+        add("classes:component", o);
+        o = base;
+        o.selection = SelectionPrior::None;
+        add("classes:no-prior", o);
+        o = EstimateOptions();
+        o.method = EstimateMethod::Lsq;
+        add("lsq", o);
+        o.method = EstimateMethod::Tikhonov;
+        add("tikhonov", o);
+        o.lambda_auto = true;
+        add("tikhonov:gcv", o);
+        o = EstimateOptions();
+        o.method = EstimateMethod::Nnls;
+        add("nnls", o);
+    }
+    const char* kOracle = "classes:oracle";
+    const double noises[2] = {0.0, 0.01};
+    // results[noise][variant][material]
+    std::map<std::string, std::vector<Score>> results[2];
+    std::vector<double> warm_ms;
+    int chosen_is_oracle[2] = {0, 0}, evaluated = 0;
+    std::vector<std::string> held_names;
+    std::vector<std::string> held_class;
+
+    for (std::size_t m = 0; m < n; ++m) {
+        const std::string& name = basis->names()[m];
+        if (!only.empty() && std::find(only.begin(), only.end(), name) == only.end())
+            continue;
+        auto reduced = Basis::open(basis->source(), {name}, err);
+        if (!reduced) {
+            std::fprintf(stderr, "bench_accuracy: %s\n", err.c_str());
+            return 2;
+        }
+        ClassModel model;
+        if (!build_class_model(*reduced, co, model, err)) {
+            std::fprintf(stderr, "bench_accuracy: %s\n", err.c_str());
+            return 2;
+        }
+        // Basis images of the reduced basis: drop the held-out columns.
+        std::vector<int> keep; // full index of each reduced BRDF
+        for (std::size_t k = 0; k < n3; ++k)
+            if (k / 3 != m)
+                keep.push_back(int(k));
+        BasisImages r1;
+        r1.pixels = P;
+        r1.brdfs = keep.size();
+        r1.values.resize(3 * r1.brdfs * P);
+        r1.digest = "bench-accuracy-" + basis->digest() + "-w" + std::to_string(width) + "-q"
+            + std::to_string(quality) + "-" + probe1 + "-minus-" + name;
+        for (int c = 0; c < 3; ++c)
+            for (std::size_t a = 0; a < keep.size(); ++a)
+                std::memcpy(
+                    r1.column(c, a), img1.column(c, std::size_t(keep[a])), P * sizeof(float));
+        MixtureWeights truth_w = material_weights(*basis, m);
+        std::vector<float> truth1 = rerender(img1, truth_w), truth2 = rerender(img2, truth_w),
+                           truth_dir;
+        if (!render_mixture_directional(*basis, truth_w, light, kPi, geo, truth_dir, err)) {
+            std::fprintf(stderr, "bench_accuracy: %s\n", err.c_str());
+            return 2;
+        }
+        auto expand = [&](const MixtureWeights& w) {
+            MixtureWeights f;
+            for (int c = 0; c < 3; ++c) {
+                f[c].assign(n3, 0.0f);
+                for (std::size_t a = 0; a < keep.size(); ++a)
+                    f[c][std::size_t(keep[a])] = w[c][a];
+            }
+            return f;
+        };
+        auto score = [&](const MixtureWeights& wf, Score& s) {
+            s.relit = rel_rmse(rerender(img2, wf), truth2);
+            std::vector<float> dir;
+            if (render_mixture_directional(*basis, wf, light, kPi, geo, dir, err))
+                s.directional = rel_rmse(dir, truth_dir);
+            else
+                s.directional = NAN;
+            double num = 0, den = 0;
+            std::size_t neg = 0;
+            for (int c = 0; c < 3; ++c) {
+                const float* tcol = table.data() + (3 * m + std::size_t(c)) * nb;
+                for (std::size_t b = 0; b < nb; ++b) {
+                    double e = 0;
+                    for (std::size_t k = 0; k < n3; ++k)
+                        if (wf[c][k] != 0)
+                            e += double(wf[c][k]) * std::max(0.0f, table[k * nb + b]);
+                    double t = std::max(0.0f, tcol[b]);
+                    num += lat.weight[b] * (e - t) * (e - t);
+                    den += lat.weight[b] * t * t;
+                    neg += e < 0 ? 1 : 0;
+                }
+            }
+            s.brdf = std::sqrt(num / std::max(den, 1e-300));
+            s.negative = double(neg) / double(3 * nb);
+        };
+        held_names.push_back(name);
+        held_class.push_back(
+            full_model.classes[std::size_t(full_model.assignment[3 * m + 1])].name);
+        for (int ni = 0; ni < 2; ++ni) {
+            ReflectanceMap map = geo;
+            map.rgb = truth1;
+            if (noises[ni] > 0)
+                add_noise(map.rgb, noises[ni], 1234 + m);
+            for (const Variant& v : variants) {
+                Estimate e;
+                if (!estimate_brdf(r1, map, model, v.options, e, err)) {
+                    std::fprintf(stderr, "bench_accuracy: %s %s: %s\n", name.c_str(),
+                        v.name.c_str(), err.c_str());
+                    return 3;
+                }
+                // Warm timing: the Gram matrices are cached by digest now.
+                Estimate again;
+                estimate_brdf(r1, map, model, v.options, again, err);
+                if (v.name == "classes")
+                    warm_ms.push_back(1e3 * again.seconds);
+                Score s;
+                s.fit = e.rmse;
+                s.ms = 1e3 * again.seconds;
+                s.cls = e.class_name;
+                score(expand(e.weights), s);
+                results[ni][v.name].push_back(s);
+                if (v.name == "classes") {
+                    // Oracle: the candidate with the smallest relit error.
+                    Score best;
+                    best.relit = INFINITY;
+                    int arg = -1;
+                    for (const Candidate& c : e.candidates) {
+                        Score cs;
+                        cs.fit = NAN;
+                        cs.cls = c.class_name;
+                        score(expand(c.weights), cs);
+                        if (cs.relit < best.relit) {
+                            best = cs;
+                            arg = c.class_index;
+                        }
+                    }
+                    best.ms = s.ms;
+                    results[ni][kOracle].push_back(best);
+                    chosen_is_oracle[ni] += arg == e.class_index ? 1 : 0;
+                }
+            }
+        }
+        ++evaluated;
+        std::fprintf(stderr, "\r%d/%zu held out", evaluated, only.empty() ? n : only.size());
+    }
+    std::fprintf(stderr, "\n");
+    std::vector<std::string> order;
+    for (const Variant& v : variants)
+        order.push_back(v.name);
+    order.insert(order.begin() + 1, kOracle);
+
+    for (int ni = 0; ni < 2; ++ni) {
+        std::printf(
+            "\n## noise %.0f%%: median over %d held-out materials\n", 100 * noises[ni], evaluated);
+        std::printf("%-22s %9s %9s %9s %9s %8s %8s\n", "method", "relit", "direct", "brdf", "fit",
+            "neg%", "ms");
+        for (const std::string& v : order) {
+            const auto& r = results[ni][v];
+            std::vector<double> a, b, c, d, e, f;
+            for (const Score& s : r) {
+                a.push_back(s.relit);
+                b.push_back(s.directional);
+                c.push_back(s.brdf);
+                d.push_back(s.fit);
+                e.push_back(100 * s.negative);
+                f.push_back(s.ms);
+            }
+            std::printf("%-22s %8.2f%% %8.2f%% %8.2f%% %8.2f%% %8.2f %8.2f\n", v.c_str(),
+                100 * median(a), 100 * median(b), 100 * median(c), 100 * median(d), median(e),
+                median(f));
+        }
+        std::printf("class chosen = oracle class: %d of %d\n", chosen_is_oracle[ni], evaluated);
+        // Per class of the held-out material (full-basis model).
+        std::map<std::string, std::vector<std::size_t>> by_class;
+        for (std::size_t i = 0; i < held_class.size(); ++i)
+            by_class[held_class[i]].push_back(i);
+        std::printf("per class (median relit / brdf):\n%-22s", "method");
+        for (const auto& kv : by_class)
+            std::printf(" %22s", (kv.first + "(" + std::to_string(kv.second.size()) + ")").c_str());
+        std::printf("\n");
+        for (const std::string& v : order) {
+            std::printf("%-22s", v.c_str());
+            for (const auto& kv : by_class) {
+                std::vector<double> a, c;
+                for (std::size_t i : kv.second) {
+                    a.push_back(results[ni][v][i].relit);
+                    c.push_back(results[ni][v][i].brdf);
+                }
+                std::printf("     %7.2f%% / %7.2f%%", 100 * median(a), 100 * median(c));
+            }
+            std::printf("\n");
+        }
+        if (per_material || ni == 1) {
+            std::printf("per material (relit / brdf), noise %.0f%%:\n%-34s %-16s", 100 * noises[ni],
+                "material", "class");
+            for (const char* v : {"classes", kOracle, "lsq", "tikhonov", "nnls"})
+                std::printf(" %20s", v);
+            std::printf("  chosen\n");
+            for (std::size_t i = 0; i < held_names.size(); ++i) {
+                std::printf("%-34s %-16s", held_names[i].c_str(), held_class[i].c_str());
+                for (const char* v : {"classes", kOracle, "lsq", "tikhonov", "nnls"}) {
+                    const Score& s = results[ni][v][i];
+                    std::printf("   %7.2f%% / %7.2f%%", 100 * s.relit, 100 * s.brdf);
+                }
+                std::printf("  %s\n", results[ni]["classes"][i].cls.c_str());
+            }
+        }
+    }
+    std::printf("\nestimation time (classes, warm Gram cache, %zu basis BRDFs, %zu px): median "
+                "%.2f ms, max %.2f ms\n",
+        n3 - 3, P, median(warm_ms),
+        warm_ms.empty() ? NAN : *std::max_element(warm_ms.begin(), warm_ms.end()));
+    return 0;
+}
