@@ -13,6 +13,8 @@
 #include <string>
 #include <unistd.h>
 #include <vector>
+// Header-only xxHash: an independent copy of the functions the library uses.
+#define XXH_INLINE_ALL
 #include <xxhash.h>
 
 using namespace merlfit;
