@@ -2,7 +2,11 @@
 // MERL's reader (spherical coordinates and Rodrigues rotations), reciprocity,
 // bin centres, the exact file layout and every rejection path.
 
+#include <merlfit/imageio.h>
 #include <merlfit/merl.h>
+
+#include <OpenImageIO/imagebuf.h>
+#include <OpenImageIO/imageio.h>
 
 #include <gtest/gtest.h>
 
@@ -430,4 +434,72 @@ TEST_F(MerlFile, WriteIsWholeOrNothing)
     // No temporary files are left behind.
     std::string ls = m_dir + "/w.binary.tmp";
     EXPECT_NE(std::system(("ls '" + m_dir + "' | grep -q tmp").c_str()), 0);
+}
+
+// ---- The OIIO format, registered in-process --------------------------------
+
+TEST_F(MerlFile, ImageInputAndOutputInProcess)
+{
+    // No plugin search path: the in-process registration must suffice.
+    unsetenv("OIIO_LIBRARY_PATH");
+    register_merl_imageio();
+    register_merl_imageio(); // idempotent
+
+    MerlTable t;
+    t.rgb.resize(3 * kMerlBins);
+    for (std::size_t i = 0; i < t.rgb.size(); ++i)
+        t.rgb[i] = (i % kMerlBins) % 7 == 3 ? -1.0 : 0.001 * double(i % 5003);
+    std::string err;
+    ASSERT_TRUE(write_merl(path("p.binary"), t, err)) << err;
+
+    auto in = OIIO::ImageInput::open(path("p.binary"));
+    ASSERT_TRUE(in) << OIIO::geterror();
+    EXPECT_STREQ(in->format_name(), "merl");
+    const OIIO::ImageSpec& spec = in->spec();
+    EXPECT_EQ(spec.width, 180);
+    EXPECT_EQ(spec.height, 8100);
+    EXPECT_EQ(spec.nchannels, 4);
+    EXPECT_EQ(spec.alpha_channel, 3);
+    EXPECT_EQ(spec.format, OIIO::TypeDesc::FLOAT);
+    EXPECT_EQ(spec.get_string_attribute("merl:material"), "p");
+    EXPECT_EQ(spec.get_int_attribute("merl:missing"), 3 * 208286);
+    std::vector<float> px(std::size_t(180) * 8100 * 4);
+    ASSERT_TRUE(in->read_image(0, 0, 0, 4, OIIO::TypeDesc::FLOAT, px.data())) << in->geterror();
+    in->close();
+    for (std::size_t bin = 0; bin < kMerlBins; bin += 101) {
+        const float* p = &px[4 * bin]; // pixel (bin % 180, bin / 180)
+        bool missing = bin % 7 == 3;
+        EXPECT_EQ(p[3], missing ? 0.0f : 1.0f) << bin;
+        for (int c = 0; c < 3; ++c)
+            EXPECT_EQ(p[c], missing ? 0.0f : float(t.rgb[c * kMerlBins + bin])) << bin;
+    }
+    std::unique_ptr<OIIO::ImageInput> probe = OIIO::ImageInput::create("merl");
+    ASSERT_TRUE(probe);
+    EXPECT_TRUE(probe->valid_file(path("p.binary")));
+    write_raw(path("short.binary"), {90, 90, 180}, std::vector<double>(100, 1.0));
+    EXPECT_FALSE(probe->valid_file(path("short.binary")));
+    EXPECT_FALSE(OIIO::ImageInput::open(path("short.binary")));
+    EXPECT_NE(OIIO::geterror().find("truncated"), std::string::npos);
+
+    // Writing the image back gives back the file.
+    OIIO::ImageBuf buf(path("p.binary"));
+    ASSERT_TRUE(buf.read(0, 0, true, OIIO::TypeDesc::FLOAT)) << buf.geterror();
+    ASSERT_TRUE(buf.write(path("q.binary"))) << buf.geterror();
+    MerlTable back;
+    ASSERT_TRUE(read_merl(path("q.binary"), back, err)) << err;
+    EXPECT_EQ(back.missing, 3u * 208286u);
+    for (std::size_t i = 0; i < back.rgb.size(); i += 37)
+        ASSERT_EQ(float(back.rgb[i]), float(t.rgb[i] < 0 ? -1.0 : t.rgb[i])) << i;
+
+    // A wrong size is refused; an unfinished image writes nothing.
+    auto out = OIIO::ImageOutput::create(path("r.binary"));
+    ASSERT_TRUE(out);
+    EXPECT_FALSE(out->open(path("r.binary"), OIIO::ImageSpec(64, 64, 3, OIIO::TypeDesc::FLOAT)));
+    EXPECT_NE(out->geterror().find("64x64"), std::string::npos);
+    ASSERT_TRUE(out->open(path("r.binary"), OIIO::ImageSpec(180, 8100, 3, OIIO::TypeDesc::HALF)));
+    std::vector<float> row(180 * 3, 0.5f);
+    ASSERT_TRUE(out->write_scanline(0, 0, OIIO::TypeDesc::FLOAT, row.data()));
+    EXPECT_FALSE(out->close());
+    EXPECT_NE(out->geterror().find("1 of 8100"), std::string::npos);
+    EXPECT_NE(access(path("r.binary").c_str(), F_OK), 0);
 }
