@@ -433,8 +433,8 @@ Mixture fit_gmm(const std::vector<Eigen::VectorXd>& x, int K, uint64_t seed)
 /// Naming rule on the members' median statistics:
 ///   sharpness s = π·peak / max(diffuse, 1e-3): specular peak over the
 ///     off-specular level (θh > 40°);
-///   Fresnel rise r = grazing / peak: the near-specular value at θd 65–80°
-///     over the one at θd < 45°. Dielectrics rise several-fold toward grazing
+///   Fresnel rise r: the near-specular excess over the diffuse floor at
+///     θd 65–80° over the same excess at θd < 45°. Dielectrics rise several-fold toward grazing
 ///     (Fresnel from ~4% to 100%), conductors stay nearly flat.
 ///   s < 4            → "diffuse"        (no specular highlight)
 ///   r < 2            → "metal"          (highlight without a dielectric Fresnel rise)
@@ -447,7 +447,9 @@ std::string name_class(
     for (int k : members) {
         const BrdfStats& b = st[k];
         s.push_back(kPi * b.peak / std::max(b.diffuse, 1e-3));
-        r.push_back(b.peak > 0 ? b.grazing / b.peak : 1.0);
+        // Specular excess over the diffuse floor at both θd.
+        double floor = b.diffuse / kPi, sp = b.peak - floor, sg = b.grazing - floor;
+        r.push_back(sp > 1e-6 ? std::max(0.0, sg) / sp : 1.0);
     }
     auto median = [](std::vector<double> v) {
         std::sort(v.begin(), v.end());

@@ -15,9 +15,11 @@
 //   Σ_j² = (1/|M|)(1 − 1/|M|), floored at 1/(2|M|): the variance of one
 //          coefficient over the members seen as indicator weight vectors
 //          (weights are dimensionless multipliers of basis BRDFs);
-//   λ_eff = λ · tr(G_M)/|M|: relative to the mean squared norm of the
-//          members' basis images, so probe and map scaled together leave the
-//          weights unchanged and map × s gives weights × s.
+//   λ_eff = λ · median_k∈M G_kk: relative to the median squared norm of the
+//          members' basis images (robust to a few mirror-bright columns), so
+//          probe and map scaled together leave the weights unchanged and
+//          map × s gives weights × s. Members with a black basis image are
+//          left out (weight 0).
 // λ is the user's, kDefaultLambda, or chosen per class and channel by GCV.
 // Selection error of candidate j (smaller is better):
 //   E_j = Σ_c ||Y_c w_c − y_c||² / (2σ²) + Σ_c P(z(w_c)) − log π_j,
@@ -208,20 +210,36 @@ struct Solved {
 };
 
 /// One regularised (or non-negative) solve of a member subset of channel c.
-bool solve_subset(GramSet& gs, int c, const solver::NormalSystem& full, const std::vector<int>& idx,
-    bool use_prior, bool nonneg, double lambda, bool lambda_auto, double pixels, Solved& out,
-    std::string& error)
+bool solve_subset(GramSet& gs, int c, const solver::NormalSystem& full,
+    const std::vector<int>& members, bool use_prior, bool nonneg, double lambda, bool lambda_auto,
+    double pixels, Solved& out, std::string& error)
 {
+    // Members whose basis image is black carry no information: weight 0.
+    std::vector<int> idx;
+    std::vector<std::size_t> pos;
+    std::vector<double> diag;
+    for (std::size_t a = 0; a < members.size(); ++a) {
+        double g = full.gram[std::size_t(members[a]) * full.k + members[a]];
+        if (g > 0) {
+            idx.push_back(members[a]);
+            pos.push_back(a);
+            diag.push_back(g);
+        }
+    }
+    out.w.assign(members.size(), 0.0);
+    out.k = int(members.size());
+    if (idx.empty()) {
+        out.info.path = "none";
+        out.info.residual = full.yy > 0 ? 1.0 : 0.0;
+        out.info.lambda = std::isfinite(lambda) ? lambda : 0.0;
+        return true;
+    }
     solver::NormalSystem sub = solver::restrict_system(full, idx);
     const int k = sub.k;
-    double tr = 0;
-    int nonzero = 0;
-    for (int i = 0; i < k; ++i) {
-        double g = sub.gram[std::size_t(i) * k + i];
-        tr += g;
-        nonzero += g > 0 ? 1 : 0;
-    }
-    const double scale = nonzero ? tr / nonzero : 0.0;
+    // Scale of λ: the median squared norm of the members' basis images (robust
+    // to a few very bright columns, e.g. mirror peaks).
+    std::nth_element(diag.begin(), diag.begin() + diag.size() / 2, diag.end());
+    const double scale = diag[diag.size() / 2];
     solver::Regulariser reg;
     double sigma2 = 1;
     if (use_prior) {
@@ -264,14 +282,17 @@ bool solve_subset(GramSet& gs, int c, const solver::NormalSystem& full, const st
     else if (!reg.mean.empty() && reg.diag.empty())
         reg.mean.clear();
     solver::SolveReport rep;
-    bool ok = nonneg ? solver::solve_nonnegative(sub, reg, out.w, rep, error)
-                     : solver::solve_regularised(sub, reg, out.w, rep, error);
+    std::vector<double> w;
+    bool ok = nonneg ? solver::solve_nonnegative(sub, reg, w, rep, error)
+                     : solver::solve_regularised(sub, reg, w, rep, error);
     if (!ok)
         return false;
+    for (std::size_t a = 0; a < pos.size(); ++a)
+        out.w[pos[a]] = w[a];
     out.info.lambda = lam;
     out.info.condition = rep.condition;
     out.info.path = rep.path;
-    out.info.residual = full.yy > 0 ? solver::residual(sub, out.w) / full.yy : 0.0;
+    out.info.residual = full.yy > 0 ? solver::residual(sub, w) / full.yy : 0.0;
     out.fell_back = rep.fell_back;
     out.rank = rep.rank;
     out.k = k;

@@ -26,7 +26,7 @@ enum class SelectionPrior {
     None, ///< residual term only
 };
 
-/// Default relative λ (see README): λ_eff = λ · mean diag(G_members) / Σ_j².
+/// Default relative λ (see README): λ_eff = λ · median diag(G_members) / Σ_j².
 constexpr double kDefaultLambda = 1e-4;
 
 struct EstimateOptions {
