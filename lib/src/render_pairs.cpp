@@ -22,6 +22,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 
 namespace merlfit {
 namespace detail {
@@ -38,7 +40,11 @@ QualityParams quality_params(int quality)
         {2048, 64, 0.15, 3e-4, 1.0},
         {4096, 64, 0.08, 1e-4, 0.5},
     };
-    return kLevels[std::clamp(quality, 0, kMaxQuality)];
+    QualityParams q = kLevels[std::clamp(quality, 0, kMaxQuality)];
+    if (const char* env = std::getenv("MERLFIT_QP_TUNE"))  // TEMPORARY tuning hook
+        std::sscanf(env, "%d,%d,%lf,%lf,%lf", &q.finest_width, &q.base_width, &q.kappa,
+                    &q.energy_eps, &q.horizon_deg);
+    return q;
 }
 
 int thread_count(int nthreads)

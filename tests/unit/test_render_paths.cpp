@@ -1,0 +1,286 @@
+// Code paths of the renderer that must agree: the fast basis images against
+// a naive per-(material, pixel, texel) loop, mixtures against basis images,
+// the directional light against a one-texel probe, the cache against a fresh
+// rendering; and the renderer's rejections.
+
+#include "test_render_util.h"
+
+#include <merlfit/render.h>
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+using namespace merlfit;
+using namespace merlfit_test;
+
+namespace {
+
+// The SPEC §2 sum, written independently: every material, pixel and texel,
+// with the reference lookup of each material's table.
+std::vector<double> naive_basis_images(
+    const std::vector<MerlTable>& tables, const Probe& probe, const ReflectanceMap& map)
+{
+    const std::size_t brdfs = 3 * tables.size(), n = map.size();
+    std::vector<double> out(3 * brdfs * n, 0.0);
+    for (std::size_t m = 0; m < tables.size(); ++m)
+        for (std::size_t p = 0; p < n; ++p) {
+            const Vec3& nn = map.normals[p];
+            Vec3 t = normalize(cross(std::abs(nn.x) < 0.9 ? Vec3{1, 0, 0} : Vec3{0, 1, 0}, nn));
+            Vec3 b = cross(nn, t);
+            Vec3 wo = {dot(kViewDirection, t), dot(kViewDirection, b), nn.z};
+            for (int j = 0; j < probe.height; ++j)
+                for (int i = 0; i < probe.width; ++i) {
+                    Vec3 d;
+                    if (!probe.direction(i, j, d))
+                        continue;
+                    double cosv = dot(nn, d);
+                    if (cosv <= 0)
+                        continue;
+                    Vec3 wi = {dot(d, t), dot(d, b), cosv};
+                    double sa = probe.solid_angle(i, j);
+                    const float* L = &probe.rgb[(std::size_t(j) * probe.width + i) * 3];
+                    for (int ch = 0; ch < 3; ++ch) {
+                        double rho = eval_merl(tables[m], ch, wi, wo);
+                        for (int c = 0; c < 3; ++c)
+                            out[(c * brdfs + 3 * m + ch) * n + p] += L[c] * rho * cosv * sa;
+                    }
+                }
+        }
+    return out;
+}
+
+std::vector<MerlTable> two_tables()
+{
+    std::vector<MerlTable> t;
+    t.push_back(lambert_table(0.7, 0.4, 0.2, "lambert"));
+    t.push_back(ggx_table(0.15, 0.7, "ggx"));
+    // Colour the GGX per channel so channels are told apart.
+    for (std::size_t k = 0; k < kMerlBins; ++k)
+        if (t[1].rgb[kMerlBins + k] > 0)
+            t[1].rgb[kMerlBins + k] *= 0.5;
+    return t;
+}
+
+std::string scratch_dir(const std::string& name)
+{
+    auto dir = std::filesystem::temp_directory_path()
+        / ("merlfit_test_render_" + name + "_" + std::to_string(::getpid()));
+    std::filesystem::remove_all(dir);
+    return dir.string();
+}
+
+} // namespace
+
+// At the converged setting (no adaptivity, the probe's own grid) the fast
+// renderer is the SPEC sum: only float storage and summation order differ.
+TEST(RenderPaths, FastMatchesNaive)
+{
+    auto tables = two_tables();
+    auto basis = Basis::from_tables(tables);
+    ReflectanceMap map = sphere_geometry(12);
+    ProbeOptions po;
+    Probe probe;
+    std::string err;
+    ASSERT_TRUE(builtin_probe("indoor:width=64", po, probe, err)) << err;
+    probe.rotate_deg = 30;
+    RenderOptions opt;
+    opt.env_width = 64;
+    BasisImages images;
+    RenderStats stats;
+    ASSERT_TRUE(render_basis_images(*basis, probe, map, opt, images, err, &stats)) << err;
+    ASSERT_EQ(images.brdfs, 6u);
+    ASSERT_EQ(images.pixels, map.size());
+    auto ref = naive_basis_images(tables, probe, map);
+    double num = 0, den = 0, worst = 0;
+    for (std::size_t k = 0; k < ref.size(); ++k) {
+        double d = images.values[k] - ref[k];
+        num += d * d;
+        den += ref[k] * ref[k];
+        worst = std::max(worst, std::abs(d) / (std::abs(ref[k]) + 1e-3));
+    }
+    EXPECT_LT(std::sqrt(num / den), 1e-5);
+    EXPECT_LT(worst, 1e-4);
+    EXPECT_EQ(stats.env_width, 64);
+    EXPECT_GT(stats.pairs, 0u);
+    EXPECT_LE(stats.pairs, map.size() * 64 * 32);
+}
+
+// render_mixture of material m is the m-th diagonal of the basis images, and
+// a mixture is the weighted sum of basis images (linearity), without basis images.
+TEST(RenderPaths, MixtureMatchesBasisImages)
+{
+    auto basis = Basis::from_tables(two_tables());
+    ReflectanceMap map = sphere_geometry(20);
+    ProbeOptions po;
+    Probe probe;
+    std::string err;
+    ASSERT_TRUE(builtin_probe("sky:width=256", po, probe, err)) << err;
+    RenderOptions opt;
+    BasisImages images;
+    ASSERT_TRUE(render_basis_images(*basis, probe, map, opt, images, err)) << err;
+    MixtureWeights w;
+    const float coef[3][6] = {{0.3f, 0.1f, 0, 0.5f, 0, 0.2f}, {0, 0.6f, 0.1f, 0, 0.4f, 0},
+        {0.2f, 0, 0.7f, 0.1f, 0, 0.3f}};
+    for (int c = 0; c < 3; ++c)
+        w[c].assign(coef[c], coef[c] + 6);
+    std::vector<float> rgb;
+    ASSERT_TRUE(render_mixture(*basis, w, probe, map, opt, rgb, err)) << err;
+    std::vector<float> expect(rgb.size());
+    for (std::size_t p = 0; p < map.size(); ++p)
+        for (int c = 0; c < 3; ++c) {
+            double s = 0;
+            for (std::size_t k = 0; k < 6; ++k)
+                s += double(w[c][k]) * images.column(c, k)[p];
+            expect[p * 3 + c] = float(s);
+        }
+    EXPECT_LT(rel_rms(rgb, expect), 1e-5);
+    std::vector<float> m1;
+    ASSERT_TRUE(render_mixture(*basis, material_weights(*basis, 1), probe, map, opt, m1, err));
+    for (std::size_t p = 0; p < map.size(); ++p)
+        for (int c = 0; c < 3; ++c)
+            ASSERT_NEAR(m1[p * 3 + c], images.column(c, 3 + c)[p],
+                1e-5 * (1 + std::abs(images.column(c, 3 + c)[p])));
+}
+
+// One lit texel of radiance L and solid angle Δω is a directional light of
+// intensity L·Δω toward its centre.
+TEST(RenderPaths, DirectionalMatchesOneTexelProbe)
+{
+    auto basis = Basis::from_tables(two_tables());
+    ReflectanceMap map = sphere_geometry(20);
+    Probe probe = constant_probe(64, ProbeLayout::LatLong, 0.0f);
+    const int ti = 40, tj = 10;
+    for (int c = 0; c < 3; ++c)
+        probe.rgb[(std::size_t(tj) * 64 + ti) * 3 + c] = 5.0f;
+    Vec3 d;
+    probe.direction(ti, tj, d);
+    RenderOptions opt;
+    opt.env_width = 64;
+    std::string err;
+    for (std::size_t m = 0; m < 2; ++m) {
+        std::vector<float> a, b;
+        ASSERT_TRUE(render_mixture(*basis, material_weights(*basis, m), probe, map, opt, a, err));
+        ASSERT_TRUE(render_mixture_directional(
+            *basis, material_weights(*basis, m), d, 5.0 * probe.solid_angle(ti, tj), map, b, err));
+        EXPECT_LT(rel_rms(a, b), 1e-5) << "material " << m;
+    }
+}
+
+// Quality levels converge toward the full-resolution sum on the synthetic
+// basis under the stiff sky; the default is within 1% relative RMS.
+TEST(RenderPaths, QualityLevelsConverge)
+{
+    std::string err;
+    auto basis = Basis::open("builtin:synth:count=12", {}, err);
+    ASSERT_TRUE(basis) << err;
+    ReflectanceMap map = sphere_geometry(12);
+    ProbeOptions po;
+    Probe probe;
+    ASSERT_TRUE(builtin_probe("sky:width=512", po, probe, err)) << err;
+    RenderOptions ref_opt;
+    ref_opt.env_width = 512;
+    BasisImages ref;
+    ASSERT_TRUE(render_basis_images(*basis, probe, map, ref_opt, ref, err)) << err;
+    std::vector<double> errors;
+    for (int q = 0; q <= kMaxQuality; ++q) {
+        RenderOptions opt;
+        opt.quality = q;
+        BasisImages img;
+        ASSERT_TRUE(render_basis_images(*basis, probe, map, opt, img, err)) << err;
+        // Worst basis image of the 3 × 36.
+        double worst = 0;
+        for (int c = 0; c < 3; ++c)
+            for (std::size_t k = 0; k < img.brdfs; ++k) {
+                std::vector<float> a(img.column(c, k), img.column(c, k) + img.pixels);
+                std::vector<float> b(ref.column(c, k), ref.column(c, k) + ref.pixels);
+                worst = std::max(worst, rel_rms(a, b));
+            }
+        errors.push_back(worst);
+    }
+    EXPECT_LT(errors[kDefaultQuality], 0.01);
+    EXPECT_LT(errors[kMaxQuality], errors[0]);
+    for (int q = 1; q <= kMaxQuality; ++q)
+        EXPECT_LE(errors[q], errors[q - 1] * 1.2 + 1e-4) << "quality " << q;
+}
+
+// A cache hit returns the same images; a changed probe, map or quality misses.
+TEST(RenderPaths, CacheHitsAndMisses)
+{
+    auto basis = Basis::from_tables(two_tables());
+    ReflectanceMap map = sphere_geometry(16);
+    ProbeOptions po;
+    Probe probe;
+    std::string err;
+    ASSERT_TRUE(builtin_probe("indoor:width=128", po, probe, err)) << err;
+    RenderOptions opt;
+    opt.cache_dir = scratch_dir("cache");
+    BasisImages first, second;
+    RenderStats st;
+    ASSERT_TRUE(render_basis_images(*basis, probe, map, opt, first, err, &st)) << err;
+    EXPECT_FALSE(st.cache_hit);
+    EXPECT_EQ(first.digest.size(), 32u);
+    ASSERT_TRUE(render_basis_images(*basis, probe, map, opt, second, err, &st)) << err;
+    EXPECT_TRUE(st.cache_hit);
+    EXPECT_EQ(first.values, second.values);
+    EXPECT_EQ(first.digest, second.digest);
+
+    auto expect_miss
+        = [&](const Probe& p, const ReflectanceMap& g, const RenderOptions& o, const char* what) {
+              BasisImages img;
+              RenderStats s;
+              ASSERT_TRUE(render_basis_images(*basis, p, g, o, img, err, &s)) << err;
+              EXPECT_FALSE(s.cache_hit) << what;
+              EXPECT_NE(img.digest, first.digest) << what;
+          };
+    Probe brighter = probe;
+    brighter.rgb[1000] += 0.25f;
+    expect_miss(brighter, map, opt, "one probe value");
+    Probe rotated = probe;
+    rotated.rotate_deg = 10;
+    expect_miss(rotated, map, opt, "rotation");
+    ReflectanceMap masked = map;
+    masked.pixels.pop_back();
+    masked.normals.pop_back();
+    expect_miss(probe, masked, opt, "mask");
+    RenderOptions q = opt;
+    q.quality = kDefaultQuality + 1;
+    expect_miss(probe, map, q, "quality");
+    std::vector<MerlTable> other = two_tables();
+    other[0].rgb[5] *= 1.01;
+    auto basis2 = Basis::from_tables(other);
+    BasisImages img;
+    RenderStats s;
+    ASSERT_TRUE(render_basis_images(*basis2, probe, map, opt, img, err, &s)) << err;
+    EXPECT_FALSE(s.cache_hit) << "basis";
+    std::filesystem::remove_all(opt.cache_dir);
+}
+
+TEST(RenderPaths, Rejections)
+{
+    auto basis = Basis::from_tables(two_tables());
+    ReflectanceMap map = sphere_geometry(8);
+    Probe probe = constant_probe(32, ProbeLayout::LatLong);
+    std::string err;
+    MixtureWeights w = material_weights(*basis, 0);
+    w[1].pop_back();
+    std::vector<float> rgb;
+    EXPECT_FALSE(render_mixture(*basis, w, probe, map, {}, rgb, err));
+    EXPECT_NE(err.find("5 weights"), std::string::npos) << err;
+    w = material_weights(*basis, 0);
+    w[2][1] = std::nanf("");
+    EXPECT_FALSE(render_mixture(*basis, w, probe, map, {}, rgb, err));
+    EXPECT_NE(err.find("not finite"), std::string::npos) << err;
+    EXPECT_FALSE(render_mixture_directional(
+        *basis, material_weights(*basis, 0), {0, 0, 0}, 1.0, map, rgb, err));
+    EXPECT_NE(err.find("(0, 0, 0)"), std::string::npos) << err;
+    Probe broken = probe;
+    broken.rgb.resize(10);
+    BasisImages images;
+    EXPECT_FALSE(render_basis_images(*basis, broken, map, {}, images, err));
+    EXPECT_NE(err.find("10 values"), std::string::npos) << err;
+    ReflectanceMap empty;
+    empty.width = 8;
+    EXPECT_FALSE(render_basis_images(*basis, probe, empty, {}, images, err));
+    EXPECT_NE(err.find("no used pixel"), std::string::npos) << err;
+}
