@@ -230,6 +230,13 @@ int main(int argc, char** argv)
         EstimateOptions o = base;
         o.lambda_auto = true;
         add("classes:gcv", o);
+        for (double l : {1e-2, 1e-6, 1e-8, 0.0}) {
+            o = base;
+            o.lambda = l;
+            char buf[32];
+            std::snprintf(buf, sizeof buf, "classes:l=%g", l);
+            add(buf, o);
+        }
         o = base;
         o.nonnegative = false;
         add("classes:ridge", o);

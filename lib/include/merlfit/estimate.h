@@ -27,7 +27,7 @@ enum class SelectionPrior {
 };
 
 /// Default relative λ (see README): λ_eff = λ · median diag(G_members) / Σ_j².
-constexpr double kDefaultLambda = 1e-4;
+constexpr double kDefaultLambda = 1e-8;
 
 struct EstimateOptions {
     EstimateMethod method = EstimateMethod::Classes;
