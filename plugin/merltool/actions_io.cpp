@@ -190,6 +190,12 @@ void cmd_input(State& st, const Invocation& inv)
     if (!buf.read(0, 0, true, OIIO::TypeFloat))
         throw ToolError(
             ExitCode::Input, cmd, format("cannot read \"{}\": {}", path, buf.geterror()));
+    // The data window is the map: a crop that kept its offset (oiiotool --crop)
+    // is moved to the origin.
+    if (buf.spec().x != 0 || buf.spec().y != 0) {
+        buf.set_origin(0, 0);
+        buf.set_full(0, buf.spec().width, 0, buf.spec().height, 0, 1);
+    }
     // Grey maps (Y, YA) become RGB(A) so that every later stage sees colour.
     if (buf.nchannels() <= 2) {
         bool alpha = buf.nchannels() == 2;

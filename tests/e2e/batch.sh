@@ -1,0 +1,47 @@
+# --batch: many maps, one probe and basis, in one process. The basis images are
+# rendered once and reused, maps run in parallel, a bad map is reported on one
+# ERROR line and the others complete; the exit code is the worst one.
+
+common=(--basis "$E2E_BASIS" --quality 0)
+mkdir -p maps out
+for m in synth-diffuse-red synth-paint-red synth-silver-rough; do
+  expect_exit 0 mt "${common[@]}" --probe builtin:sky --resolution 32 --render $m -o maps/$m.exr
+done
+printf '%s\n' synth-diffuse-red.exr '# a comment' missing.exr '' synth-paint-red.exr \
+  synth-silver-rough.exr >maps/list.txt
+
+expect_exit 2 "$MERLTOOL" -q --runstats --threads 2 --json batch.json "${common[@]}" \
+  --probe builtin:sky --batch maps/list.txt --estimate -o out/{stem}_est.exr \
+  --relight builtin:indoor -o out/{index}_{stem}_indoor.exr
+[ "$(grep -c '^merltool ERROR: ' err.txt)" -eq 1 ] || { cat err.txt >&2; fail "expected one ERROR line"; }
+expect_err '^merltool ERROR: -i : batch map 1 "maps/missing.exr": .*no such file'
+expect_err 'batch: 4 maps, 1 failed'
+for m in synth-diffuse-red synth-paint-red synth-silver-rough; do
+  [ -s out/${m}_est.exr ] || fail "out/${m}_est.exr not written"
+done
+[ -s out/0_synth-diffuse-red_indoor.exr ] && [ -s out/3_synth-silver-rough_indoor.exr ] \
+  || fail "{index} outputs missing"
+grep -Eq '^  basis images +1 ' out.txt || { cat out.txt >&2; fail "basis images were not rendered once"; }
+grep -Eq '^  estimate +3 ' out.txt || fail "three estimates expected"
+grep -q '"exit_code": 2' batch.json || fail "json lacks the batch failure"
+grep -q '"input": "maps/missing.exr"' batch.json || fail "json lacks the bad map"
+
+# The shared basis images give the same estimate as a run on its own.
+expect_exit 0 mt "${common[@]}" -i maps/synth-paint-red.exr --probe builtin:sky --estimate \
+  -o alone.exr --relight builtin:indoor -o alone_indoor.exr
+expect_same out/synth-paint-red_est.exr alone.exr 1e-6
+expect_same out/2_synth-paint-red_indoor.exr alone_indoor.exr 1e-6
+
+# Comma lists; the worst exit code wins (all-black map: 3, beats missing: 2).
+oiiotool --pattern constant:color=0,0,0,1 32x32 4 -d float -o maps/black.exr
+expect_exit 3 mt "${common[@]}" --probe builtin:sky \
+  --batch maps/missing.exr,maps/black.exr,maps/synth-diffuse-red.exr --estimate \
+  --write-merl out/{stem}.binary
+[ "$(grep -c '^merltool ERROR: ' err.txt)" -eq 2 ] || fail "expected two ERROR lines"
+[ -s out/synth-diffuse-red.binary ] || fail "the good map of the comma list was not exported"
+
+# An output without a token would be overwritten by every map: usage error.
+expect_exit 1 mt "${common[@]}" --probe builtin:sky --batch maps/list.txt --estimate -o same.exr
+expect_err '^merltool ERROR: -o : "same.exr" would be written by each of the 4 maps'
+expect_exit 2 mt --probe builtin:sky --batch no_list.txt --estimate
+expect_err '^merltool ERROR: --batch : cannot read list "no_list.txt"'
