@@ -59,6 +59,7 @@ struct SynthMaterial {
     std::string name;
     double diffuse[3] = {0, 0, 0}; ///< diffuse albedo ρ
     double sigma = 0; ///< Oren–Nayar roughness (radians); 0 = Lambertian
+    double on_a = 1, on_b = 0; ///< Oren–Nayar A and B of sigma
     bool coated = false; ///< diffuse under a dielectric coat of index coat_eta
     double coat_eta = 1.5;
     Lobe lobe[2];
@@ -77,10 +78,12 @@ double fresnel_dielectric(double cos_i, double eta)
     double g2 = eta * eta - 1.0 + c * c;
     if (g2 <= 0)
         return 1.0;
+    // F = ½ a² (1 + b²) with a = (g-c)/(g+c), b = (c(g+c)-1)/(c(g-c)+1),
+    // over one common denominator (one division instead of two).
     double g = std::sqrt(g2);
-    double a = (g - c) / (g + c);
-    double b = (c * (g + c) - 1.0) / (c * (g - c) + 1.0);
-    return 0.5 * a * a * (1.0 + b * b);
+    double gm = g - c, gp = g + c;
+    double bn = c * gp - 1.0, bd = c * gm + 1.0;
+    return 0.5 * gm * gm * (bd * bd + bn * bn) / (gp * gp * bd * bd);
 }
 
 /// Unpolarised reflectance of a conductor with complex index n + ik.
@@ -104,10 +107,9 @@ double ggx_d(double alpha, double cos_h)
     return a2 * kInvPi / (t * t);
 }
 
-double smith_lambda(double alpha, double cos_t)
+/// Smith Λ of GGX for a direction with tan²θ = tan2.
+double smith_lambda(double alpha, double tan2)
 {
-    double c2 = cos_t * cos_t;
-    double tan2 = std::max(0.0, 1.0 - c2) / c2;
     return 0.5 * (std::sqrt(1.0 + alpha * alpha * tan2) - 1.0);
 }
 
@@ -127,6 +129,7 @@ void lobe_fresnel(const Lobe& l, double cos_d, double f[3])
 struct Geometry {
     double cos_i, cos_o; ///< cosθi, cosθo (> 0 above the horizon)
     double on; ///< max(0, cos(φi - φo)) sin(max θ) tan(min θ), for Oren–Nayar
+    double tan2_i, tan2_o; ///< tan²θi, tan²θo
 };
 
 inline Geometry make_geometry(const Vec3& wi, const Vec3& wo)
@@ -134,14 +137,15 @@ inline Geometry make_geometry(const Vec3& wi, const Vec3& wo)
     Geometry g;
     g.cos_i = wi.z;
     g.cos_o = wo.z;
-    double si = std::sqrt(wi.x * wi.x + wi.y * wi.y);
-    double so = std::sqrt(wo.x * wo.x + wo.y * wo.y);
-    g.on = 0;
-    if (si > 0 && so > 0) {
-        double cphi = (wi.x * wo.x + wi.y * wo.y) / (si * so);
-        if (cphi > 0)
-            g.on = cphi * std::max(si, so) * std::min(si / wi.z, so / wo.z);
-    }
+    // cos(φi - φo) sin(max θ) tan(min θ) = (wi.xy · wo.xy) / (sinθi sinθo) ·
+    // sinθo sinθi / cosθi when θi ≤ θo: the sines cancel and the larger
+    // cosine remains, so no square root is needed.
+    double dxy = wi.x * wo.x + wi.y * wo.y;
+    g.on = dxy > 0 ? dxy / std::max(wi.z, wo.z) : 0.0;
+    double ci2 = wi.z * wi.z, co2 = wo.z * wo.z;
+    double inv = 1.0 / (ci2 * co2);
+    g.tan2_i = std::max(0.0, 1.0 - ci2) * co2 * inv;
+    g.tan2_o = std::max(0.0, 1.0 - co2) * ci2 * inv;
     return g;
 }
 
@@ -155,47 +159,50 @@ inline void dirs_from_trig(
     wo = {-cth * dx + sth * dz, -dy, sth * dx + cth * dz};
 }
 
-/// The BRDF of `m` (1/sr) given the geometry and, per lobe, F (per channel) and D.
-inline void eval_material(const SynthMaterial& m, const Geometry& g, double cos_d,
-    const double fres[2][3], const double dist[2], double rgb[3])
+/// Oren–Nayar A and B of roughness sigma (radians); (1, 0) is Lambertian.
+inline void oren_nayar_ab(double sigma, double& a, double& b)
+{
+    double s2 = sigma * sigma;
+    a = 1.0 - 0.5 * s2 / (s2 + 0.33);
+    b = 0.45 * s2 / (s2 + 0.09);
+}
+
+/// Sheen and retro-reflection terms (1/sr) at cosθd, per channel.
+inline void extra_terms(const SynthMaterial& m, double cos_d, double out[3])
+{
+    double p = m.sheen_power, q = m.retro_power;
+    double vs = (p + 1) * (p + 2) / (8 * kPi) * std::pow(std::max(0.0, 1.0 - cos_d), p);
+    double vr = (q + 2) / (8 * kPi) * std::pow(std::max(0.0, cos_d), q);
+    for (int c = 0; c < 3; ++c)
+        out[c] = m.sheen[c] * vs + m.retro[c] * vr;
+}
+
+/// The BRDF of `m` (1/sr) given the geometry, per lobe F (per channel) and D,
+/// and the sheen + retro terms.
+inline void eval_material(const SynthMaterial& m, const Geometry& g, const double* const fres[2],
+    const double dist[2], const double extra[3], double rgb[3])
 {
     double t_coat = 1.0;
     if (m.coated)
         t_coat = (1.0 - fresnel_dielectric(g.cos_i, m.coat_eta))
             * (1.0 - fresnel_dielectric(g.cos_o, m.coat_eta));
-    double diff = kInvPi;
-    if (m.sigma > 0) {
-        double s2 = m.sigma * m.sigma;
-        double A = 1.0 - 0.5 * s2 / (s2 + 0.33), B = 0.45 * s2 / (s2 + 0.09);
-        diff *= A + B * g.on;
-    }
-    diff *= t_coat;
+    double diff = kInvPi * (m.on_a + m.on_b * g.on) * t_coat;
     for (int c = 0; c < 3; ++c)
         rgb[c] = m.diffuse[c] * diff;
     for (int l = 0; l < 2; ++l) {
         const Lobe& lobe = m.lobe[l];
         if (lobe.kind == LobeKind::None)
             continue;
-        double g2
-            = 1.0 / (1.0 + smith_lambda(lobe.alpha, g.cos_i) + smith_lambda(lobe.alpha, g.cos_o));
-        double s = dist[l] * g2 / (4.0 * g.cos_i * g.cos_o);
+        // D G2 / (4 cosθi cosθo), G2 = 1 / (1 + Λi + Λo) height-correlated.
+        double lam = smith_lambda(lobe.alpha, g.tan2_i) + smith_lambda(lobe.alpha, g.tan2_o);
+        double s = dist[l] / ((1.0 + lam) * 4.0 * g.cos_i * g.cos_o);
         if (lobe.coated)
             s *= t_coat;
         for (int c = 0; c < 3; ++c)
             rgb[c] += lobe.weight[c] * fres[l][c] * s;
     }
-    if (m.sheen[0] > 0 || m.sheen[1] > 0 || m.sheen[2] > 0) {
-        double p = m.sheen_power;
-        double v = (p + 1) * (p + 2) / (8 * kPi) * std::pow(std::max(0.0, 1.0 - cos_d), p);
-        for (int c = 0; c < 3; ++c)
-            rgb[c] += m.sheen[c] * v;
-    }
-    if (m.retro[0] > 0 || m.retro[1] > 0 || m.retro[2] > 0) {
-        double q = m.retro_power;
-        double v = (q + 2) / (8 * kPi) * std::pow(std::max(0.0, cos_d), q);
-        for (int c = 0; c < 3; ++c)
-            rgb[c] += m.retro[c] * v;
-    }
+    for (int c = 0; c < 3; ++c)
+        rgb[c] += extra[c];
 }
 
 /// Full evaluation at a direction pair with F and D computed in place.
@@ -209,7 +216,10 @@ inline void eval_direct(const SynthMaterial& m, const Vec3& wi, const Vec3& wo, 
         lobe_fresnel(m.lobe[l], cos_d, fres[l]);
         dist[l] = ggx_d(m.lobe[l].alpha, cos_h);
     }
-    eval_material(m, make_geometry(wi, wo), cos_d, fres, dist, rgb);
+    double extra[3];
+    extra_terms(m, cos_d, extra);
+    const double* fp[2] = {fres[0], fres[1]};
+    eval_material(m, make_geometry(wi, wo), fp, dist, extra, rgb);
 }
 
 // ---------------------------------------------------------------------------
@@ -352,6 +362,7 @@ std::vector<SynthMaterial> family_rough_diffuse()
         m.name = std::string("synth-rough-diffuse-") + col.name + "-" + rough[i % 2].name;
         set_rgb(m.diffuse, col.rgb);
         m.sigma = rough[i % 2].sigma;
+        oren_nayar_ab(m.sigma, m.on_a, m.on_b);
         v.push_back(m);
     }
     return v;
@@ -474,10 +485,12 @@ const BinTrig& bin_trig()
     return t;
 }
 
-/// Per-material F(θd) and D(θh) at the bin centres.
+/// Per-material tables at the bin centres: F(θd) and D(θh) of each lobe, and
+/// the sheen + retro-reflection terms, which depend on θd only.
 struct MaterialTables {
     double fres[2][kMerlThetaD][3];
     double dist[2][kMerlThetaH];
+    double extra[kMerlThetaD][3];
 };
 
 void build_tables(const SynthMaterial& m, MaterialTables& t)
@@ -492,9 +505,13 @@ void build_tables(const SynthMaterial& m, MaterialTables& t)
         for (int i = 0; i < kMerlThetaH; ++i)
             t.dist[l][i] = ggx_d(m.lobe[l].alpha, trig.cth[i]);
     }
+    for (int j = 0; j < kMerlThetaD; ++j)
+        extra_terms(m, trig.ctd[j], t.extra[j]);
 }
 
 /// Values of material m at bins[0..n): out[c·n + k], -1 below the horizon.
+/// The same arithmetic as synth_value, with the angle functions and the
+/// θh- and θd-only factors looked up instead of recomputed.
 void gather_bins(const SynthMaterial& m, const MaterialTables& t, const uint32_t* bins,
     std::size_t n, float* out)
 {
@@ -511,11 +528,10 @@ void gather_bins(const SynthMaterial& m, const MaterialTables& t, const uint32_t
             out[q] = out[n + q] = out[2 * n + q] = -1.0f;
             continue;
         }
-        double fres[2][3], dist[2] = {t.dist[0][i], t.dist[1][i]};
-        std::memcpy(fres[0], t.fres[0][j], sizeof fres[0]);
-        std::memcpy(fres[1], t.fres[1][j], sizeof fres[1]);
+        const double dist[2] = {t.dist[0][i], t.dist[1][i]};
+        const double* fres[2] = {t.fres[0][j], t.fres[1][j]};
         double rgb[3];
-        eval_material(m, make_geometry(wi, wo), trig.ctd[j], fres, dist, rgb);
+        eval_material(m, make_geometry(wi, wo), fres, dist, t.extra[j], rgb);
         out[q] = float(rgb[0]);
         out[n + q] = float(rgb[1]);
         out[2 * n + q] = float(rgb[2]);
