@@ -367,4 +367,29 @@ void cmd_render(State& st, const Invocation& inv)
             st.probe_spec.c_str(), geometry.width, geometry.width);
 }
 
+void cmd_material(State& st, const Invocation& inv)
+{
+    const std::string cmd = inv.name();
+    const std::string& name = inv.args.at(0);
+    auto basis = st.shared->basis(cmd, st.settings.basis_spec, st.settings.exclude, st.settings);
+    const auto& names = basis->names();
+    auto it = std::find(names.begin(), names.end(), name);
+    if (it == names.end())
+        throw ToolError(ExitCode::Input, cmd,
+            format("no material \"{}\" in basis \"{}\" ({} materials{})", name, basis->source(),
+                names.size(), st.settings.exclude.empty() ? "" : ", after --exclude"));
+    merlfit::EstimateRecord rec;
+    rec.weights = merlfit::material_weights(*basis, std::size_t(it - names.begin()));
+    rec.basis_names = names;
+    rec.basis_digest = basis->digest();
+    rec.class_name = "none";
+    rec.method = "material:" + name;
+    rec.probe = "none";
+    rec.working_space = st.shared->colors().working_space();
+    rec.version = merlfit::version();
+    st.estimate.valid = true;
+    st.estimate.record = std::move(rec);
+    st.estimate.basis = basis;
+}
+
 } // namespace merltool

@@ -48,6 +48,7 @@ void cmd_estimate(State&, const Invocation&);
 void cmd_relight(State&, const Invocation&);
 void cmd_directional(State&, const Invocation&);
 void cmd_render(State&, const Invocation&);
+void cmd_material(State&, const Invocation&);
 
 // Helpers shared by actions.
 /// Expands {stem}, {name}, {dir}, {index} of a batch item in an output path.

@@ -90,6 +90,8 @@ void check_order(const std::vector<Invocation>& program)
             if (batch)
                 throw ToolError(ExitCode::Usage, n, "only one --batch per command line");
             batch = image = estimate = true;
+        } else if (n == "--material") {
+            estimate = true;
         } else if (n == "--probe") {
             probe = true;
         } else if (n == "--estimate") {
