@@ -288,9 +288,14 @@ inline Json measure_group(const Config& cfg, const std::vector<Setting>& group, 
             merlfit::EstimateOptions eo = estimate_options(group[g], cfg.nthreads);
             merlfit::Estimate est;
             std::string e;
+            // A digest per setting: estimate_brdf keeps Gram matrices per
+            // digest, and every row should time a first fit.
+            std::string digest = l.images.digest;
+            l.images.digest = digest + ":" + group[g].name;
             t = now_seconds();
             bool ok = merlfit::estimate_brdf(l.images, l.map, l.model, eo, est, e);
             est_seconds[g].push_back(now_seconds() - t);
+            l.images.digest = digest;
             est_ok[g].push_back(ok);
             est_errors[g].push_back(e);
             estimates[g].push_back(std::move(est));

@@ -51,6 +51,7 @@ inline std::string gnuplot_png_terminal()
 struct Row {
     std::string name, knob;
     bool is_default = false, ok = false;
+    bool shared = false; ///< shares the basis images of another row (λ rule, method)
     double render_cold = NAN, render_warm = NAN, class_cold = NAN, estimate = NAN;
     double total_cold = NAN, total_warm = NAN, rss = NAN, basis_error = NAN, loo = NAN;
     double loo_dir = NAN;
@@ -67,8 +68,9 @@ inline std::vector<Row> collect_rows(const Json& settings)
         r.knob = s["knob"];
         r.is_default = s["is_default"];
         r.ok = s["ok"];
-        if (r.ok) {
+        if (s.contains("result")) {
             const Json& x = s["result"];
+            r.shared = x.contains("render_shared_with");
             r.render_cold = get_num(x["render"], "cold");
             r.render_warm = get_num(x["render"], "warm");
             r.env_width = x["render"].value("env_width", 0);
@@ -85,11 +87,12 @@ inline std::vector<Row> collect_rows(const Json& settings)
     }
     std::vector<double> t, e, rt, be;
     for (const Row& r : rows) {
-        t.push_back(r.total_cold);
-        e.push_back(r.loo);
+        t.push_back(r.ok ? r.total_cold : NAN);
+        e.push_back(r.ok ? r.loo : NAN);
         rt.push_back(r.render_cold);
-        // The reference itself (error 0) is not a trade-off point.
-        be.push_back(r.basis_error > 0 ? r.basis_error : NAN);
+        // The reference itself (error 0) and rows sharing another row's basis
+        // images are not separate trade-off points of the rendering.
+        be.push_back(r.basis_error > 0 && !r.shared ? r.basis_error : NAN);
     }
     std::vector<bool> pl = pareto_front(t, e), pb = pareto_front(rt, be);
     for (std::size_t i = 0; i < rows.size(); ++i) {
@@ -100,17 +103,27 @@ inline std::vector<Row> collect_rows(const Json& settings)
 }
 
 /// Writes the gnuplot data and script and runs gnuplot; returns a note for
-/// report.md (which plots exist, or why there are none).
+/// report.md (empty when both plots were drawn, else which or why not).
 inline std::string write_plots(const std::string& dir, const std::vector<Row>& rows)
 {
-    std::string term = gnuplot_png_terminal();
-    std::string dat, front_b, front_l;
-    // Columns: time_render error_basis time_total error_loo default label
+    const std::vector<std::pair<std::string, std::string>> knobs
+        = {{"default", "#d02020"}, {"quality", "#3060c0"}, {"map", "#20a0a0"}, {"count", "#a050c0"},
+            {"cross", "#808080"}, {"lambda", "#e08000"}, {"method", "#40a040"}};
+    auto knob_index = [&](const std::string& k) {
+        for (std::size_t i = 0; i < knobs.size(); ++i)
+            if (knobs[i].first == k)
+                return int(i);
+        return int(knobs.size());
+    };
+    // Columns: render_s basis_error total_s loo_error knob label label_side
+    std::string dat;
     for (const Row& r : rows) {
         char line[512];
-        std::snprintf(line, sizeof line, "%.6g %.6g %.6g %.6g %d \"%s\"\n", r.render_cold,
-            r.basis_error > 0 && std::isfinite(r.basis_error) ? r.basis_error : NAN, r.total_cold,
-            r.loo, r.is_default ? 1 : 0, r.name.c_str());
+        bool basis_point = r.basis_error > 0 && std::isfinite(r.basis_error) && !r.shared;
+        // Solver rows share the default's time: their labels go to the right.
+        std::snprintf(line, sizeof line, "%.6g %.6g %.6g %.6g %d \"%s\" %d\n", r.render_cold,
+            basis_point ? r.basis_error : NAN, r.total_cold, r.loo, knob_index(r.knob),
+            r.name.c_str(), r.shared ? 1 : 0);
         dat += line;
     }
     auto front = [&](bool basis) {
@@ -129,47 +142,58 @@ inline std::string write_plots(const std::string& dir, const std::vector<Row>& r
     write_text(dir + "/plot_front_basis.dat", front(true));
     write_text(dir + "/plot_front_loo.dat", front(false));
 
+    std::string term = gnuplot_png_terminal();
     std::string script;
-    script += "# Written by report_tradeoffs; rerun with: gnuplot report_plot.gnuplot\n";
-    script += "set terminal " + (term.empty() ? std::string("png") : term) + "\n";
+    script += "# Written by report_tradeoffs; redraw with: gnuplot report_plot.gnuplot\n";
+    script += "set terminal " + (term.empty() ? std::string("png size 1100,760") : term) + "\n";
     script += "set datafile missing 'nan'\n"
               "set logscale xy\n"
               "set grid xtics ytics mxtics mytics lc rgb '#dddddd'\n"
               "set key top right box opaque\n"
               "set format y '%g%%'\n";
-    script += "set output 'basis_error_vs_time.png'\n"
-              "set title 'Basis-image error against the converged reference vs rendering time "
-              "(cold)'\n"
-              "set xlabel 'basis-image rendering, cold cache (s)'\n"
-              "set ylabel 'relative RMS error of all basis images'\n"
-              "plot 'plot_settings.dat' using 1:($2*100) with points pt 7 ps 1.2 lc rgb "
-              "'#3060c0' title 'setting', \\\n"
-              "     '' using 1:($5==1?$2*100:1/0) with points pt 6 ps 3 lw 2 lc rgb '#d02020' "
-              "title 'default', \\\n"
-              "     'plot_front_basis.dat' using 1:($2*100) with lines lw 2 lc rgb '#20a040' "
-              "title 'Pareto front', \\\n"
-              "     'plot_settings.dat' using 1:($2*100):6 with labels offset char 0,0.9 font "
-              "',8' notitle\n";
-    script += "set output 'loo_error_vs_time.png'\n"
-              "set title 'Leave-one-out relit error (median over held-out materials) vs total "
-              "time (cold)'\n"
-              "set xlabel 'render (cold) + class model + estimate (s)'\n"
-              "set ylabel 'median relative RMSE relit under probe 2'\n"
-              "plot 'plot_settings.dat' using 3:($4*100) with points pt 7 ps 1.2 lc rgb "
-              "'#3060c0' title 'setting', \\\n"
-              "     '' using 3:($5==1?$4*100:1/0) with points pt 6 ps 3 lw 2 lc rgb '#d02020' "
-              "title 'default', \\\n"
-              "     'plot_front_loo.dat' using 1:($2*100) with lines lw 2 lc rgb '#20a040' "
-              "title 'Pareto front', \\\n"
-              "     'plot_settings.dat' using 3:($4*100):6 with labels offset char 0,0.9 font "
-              "',8' notitle\n";
+    auto plot = [&](const char* file, const char* title, const char* xlabel, const char* ylabel,
+                    int xcol, int ycol, const char* front_file) {
+        std::string s = std::string("set output '") + file + "'\nset title '" + title
+            + "'\nset xlabel '" + xlabel + "'\nset ylabel '" + ylabel + "'\nplot ";
+        std::string x = std::to_string(xcol), y = std::to_string(ycol);
+        bool first = true;
+        for (std::size_t k = 0; k < knobs.size(); ++k) {
+            bool present = false;
+            for (const Row& r : rows)
+                present = present || knob_index(r.knob) == int(k);
+            if (!present)
+                continue;
+            s += std::string(first ? "" : ", \\\n     ") + "'plot_settings.dat' using " + x
+                + ":($5==" + std::to_string(k) + "?$" + y + "*100:1/0) with points pt "
+                + (k == 0 ? "7 ps 2" : "7 ps 1.3") + " lc rgb '" + knobs[k].second + "' title '"
+                + knobs[k].first + "'";
+            first = false;
+        }
+        s += ", \\\n     '" + std::string(front_file)
+            + "' using 1:($2*100) with steps lw 2 "
+              "lc rgb '#20a040' dt 2 title 'Pareto front', \\\n     'plot_settings.dat' using "
+            + x + ":($7==0?$" + y
+            + "*100:1/0):6 with labels offset char 0,0.9 font ',8' "
+              "notitle, \\\n     'plot_settings.dat' using "
+            + x + ":($7==1?$" + y
+            + "*100:1/0):6 with labels left offset char 1,0 font ',8' notitle\n";
+        return s;
+    };
+    script += plot("basis_error_vs_time.png",
+        "Basis-image error against the converged reference vs rendering time",
+        "basis-image rendering, cold cache (s)", "relative RMS error of all basis images", 1, 2,
+        "plot_front_basis.dat");
+    script += plot("loo_error_vs_time.png",
+        "Leave-one-out relit error (median over held-out materials) vs total time",
+        "render (cold) + class model + estimate (s)", "median relative RMSE relit under probe 2", 3,
+        4, "plot_front_loo.dat");
     write_text(dir + "/report_plot.gnuplot", script);
     if (term.empty())
-        return "gnuplot is not installed (Debian package gnuplot-nox): no plots were drawn; "
-               "report_plot.gnuplot and the .dat files are written so they can be drawn later.";
+        return "gnuplot with a PNG terminal is not installed (Debian package gnuplot-nox): no "
+               "plots were drawn; report_plot.gnuplot and the .dat files are written so they "
+               "can be drawn later.";
     std::string cmd = "cd '" + dir + "' && gnuplot report_plot.gnuplot >gnuplot.log 2>&1";
-    int rc = std::system(cmd.c_str());
-    if (rc != 0)
+    if (std::system(cmd.c_str()) != 0)
         return "gnuplot failed (see gnuplot.log): no plots.";
     return "";
 }

@@ -33,6 +33,7 @@ struct Setting {
     double lambda = std::numeric_limits<double>::quiet_NaN();
     bool lambda_auto = false;
     merlfit::EstimateMethod method = merlfit::EstimateMethod::Classes;
+    bool nonnegative = true; ///< classes method: w >= 0 inside the class solve
     bool is_default = false;
 };
 
@@ -243,6 +244,7 @@ inline merlfit::EstimateOptions estimate_options(const Setting& s, int nthreads)
     o.method = s.method;
     o.lambda = s.lambda;
     o.lambda_auto = s.lambda_auto;
+    o.nonnegative = s.nonnegative;
     o.nthreads = nthreads;
     return o;
 }

@@ -99,10 +99,11 @@ inline Json measure_stability(const Config& cfg)
     const std::string target_name = full->names()[target];
     auto loo = open_basis(spec, {target_name});
 
-    merlfit::RenderOptions ro; // default quality, no cache: what a user gets
+    // Maps, basis images and relighting all at the default quality, no cache:
+    // the rendering is then consistent and the table isolates the solver.
+    merlfit::RenderOptions ro;
     ro.nthreads = cfg.nthreads;
-    merlfit::RenderOptions ref = reference_options(cfg);
-    ref.cache_dir.clear();
+    const merlfit::RenderOptions& ref = ro;
     const ReflectanceMap geom = merlfit::sphere_geometry(cfg.stability_map);
     const ReflectanceMap eval = merlfit::sphere_geometry(cfg.eval_res);
 
@@ -133,6 +134,7 @@ inline Json measure_stability(const Config& cfg)
     base_opt.nthreads = cfg.nthreads;
 
     Json cases = Json::array();
+    std::map<const Basis*, BasisImages> relight_images;
     merlfit::MixtureWeights baseline_weights;
     bool have_baseline = false;
 
@@ -174,11 +176,17 @@ inline Json measure_stability(const Config& cfg)
         bool finite = weights_finite(est.weights);
         double relit = std::numeric_limits<double>::quiet_NaN();
         if (finite && c.relit_truth) {
-            BasisImages y2;
-            if (merlfit::render_basis_images(*c.basis, light.probe2, eval, ref, y2, err))
-                relit = relative_rms(merlfit::rerender(y2, est.weights), *c.relit_truth);
-            else
-                j["message"] = "relight: " + err;
+            // Converged images under probe 2, once per basis.
+            auto it = relight_images.find(c.basis.get());
+            if (it == relight_images.end()) {
+                BasisImages y2;
+                if (merlfit::render_basis_images(*c.basis, light.probe2, eval, ref, y2, err))
+                    it = relight_images.emplace(c.basis.get(), std::move(y2)).first;
+                else
+                    j["message"] = "relight: " + err;
+            }
+            if (it != relight_images.end())
+                relit = relative_rms(merlfit::rerender(it->second, est.weights), *c.relit_truth);
         }
         j["relit_error"] = num(relit);
         // pass: the case produced what it must (finite weights and errors; no
@@ -254,9 +262,11 @@ inline Json measure_stability(const Config& cfg)
         run(c);
         Probe q = make_probe(
             "1e8 dynamic range", 256, [&](const merlfit::Vec3& d, int i, int j, float* rgb) {
-                float sky = d.y > 0 ? float(0.2 + 0.8 * d.y) : 0.1f;
-                float v = (i == si && j == sj) ? 1e7f : sky;
-                rgb[0] = 0.8f * v, rgb[1] = 0.9f * v, rgb[2] = v;
+                // Ground 1e-4, sky 0.2..1, a sun texel of 1e4: max/min = 1e8,
+                // and the sun and the sky carry comparable power.
+                float sky = d.y > 0 ? float(0.2 + 0.8 * d.y) : 1e-4f;
+                float v = (i == si && j == sj) ? 1e4f : sky;
+                rgb[0] = rgb[1] = rgb[2] = v;
             });
         Case c2{"1e8 dynamic-range probe", "finite", loo, q,
             with_map(geom, truth_map(*full, target, q, geom)), &target_relit, base_opt};

@@ -83,7 +83,7 @@ void configure(Config& cfg)
             cfg.qualities.push_back(q);
         cfg.maps = {32, 64, 128};
         cfg.counts = {12, 25, 50, 100};
-        cfg.lambdas = {"default", "1e-4", "1e-2", "1", "auto"};
+        cfg.lambdas = {"default", "1e-6", "1e-4", "1e-2", "1", "auto"};
         cfg.cross = {{0, 32}, {0, 64}, {merlfit::kMaxQuality, 32}, {merlfit::kMaxQuality, 64}};
         cfg.heldouts = 6;
         cfg.eval_res = 64;
@@ -136,6 +136,12 @@ std::vector<Setting> build_settings(const Config& cfg)
             s.method = m;
             v.push_back(s);
         }
+    {
+        // The class method without its non-negativity constraint.
+        Setting s = make_setting(b, "method", "classes-signed");
+        s.nonnegative = false;
+        v.push_back(s);
+    }
     for (auto [q, m] : cfg.cross) {
         Setting s = make_setting(
             b, "cross", "quality=" + std::to_string(q) + " map=" + std::to_string(m));
@@ -150,7 +156,11 @@ Json setting_json(const Setting& s)
 {
     return {{"name", s.name}, {"knob", s.knob}, {"is_default", s.is_default},
         {"quality", s.quality}, {"map", s.map_res}, {"count", s.count},
-        {"lambda_rule", s.lambda_rule}, {"method", merlfit::estimate_method_name(s.method)}};
+        {"lambda_rule", s.lambda_rule},
+        {"method",
+            std::string(merlfit::estimate_method_name(s.method))
+                + (s.method == merlfit::EstimateMethod::Classes && !s.nonnegative ? "-signed"
+                                                                                  : "")}};
 }
 
 std::string cpu_model()
@@ -184,12 +194,13 @@ Suggestions suggest(const std::vector<Row>& rows)
     // solver's business and are judged on their own rows).
     double best = INFINITY;
     for (const Row& r : rows)
-        if (std::isfinite(r.loo))
+        if (std::isfinite(r.loo) && r.knob != "lambda" && r.knob != "method")
             best = std::min(best, r.loo);
     Suggestions s;
     for (std::size_t i = 0; i < rows.size(); ++i) {
         const Row& r = rows[i];
-        if (!std::isfinite(r.loo) || !std::isfinite(r.total_cold))
+        if (!std::isfinite(r.loo) || !std::isfinite(r.total_cold) || r.knob == "lambda"
+            || r.knob == "method")
             continue;
         // Preview: the cheapest setting within 2× of the best error.
         if (r.loo <= 2 * best && (s.preview < 0 || r.total_cold < rows[s.preview].total_cold))
@@ -286,13 +297,32 @@ std::string write_markdown(const Config& cfg, const Json& report, const std::vec
     add("\n");
     Suggestions sg = suggest(rows);
     if (sg.preview >= 0 && sg.production >= 0)
-        add("Suggested by the measured figures (rules: *preview* = the cheapest setting whose "
-            "LOO error is within 2× of the best measured, *production* = the cheapest within "
-            "10% of the best): preview **"
+        add("Suggested rendering settings by the measured figures (rules, over the rows of the "
+            "rendering knobs: *preview* = the cheapest whose LOO error is within 2× of the best "
+            "measured, *production* = the cheapest within 10% of the best): preview **"
             + rows[sg.preview].name + "** (" + fnum("%.2f", rows[sg.preview].total_cold) + " s, "
             + percent(rows[sg.preview].loo) + "), production **" + rows[sg.production].name + "** ("
             + fnum("%.2f", rows[sg.production].total_cold) + " s, "
             + percent(rows[sg.production].loo) + ").\n\n");
+
+    {
+        int best = -1;
+        for (std::size_t i = 0; i < rows.size(); ++i) {
+            const Row& r = rows[i];
+            if ((r.knob == "lambda" || r.knob == "method") && std::isfinite(r.loo)
+                && (best < 0 || r.loo < rows[best].loo))
+                best = int(i);
+        }
+        const Row* def = nullptr;
+        for (const Row& r : rows)
+            if (r.is_default)
+                def = &r;
+        if (best >= 0 && def)
+            add("Solver rows (same basis images as the default): the lowest LOO error is **"
+                + rows[best].name + "** (" + percent(rows[best].loo) + ", directional "
+                + percent(rows[best].loo_dir) + ") against the default's " + percent(def->loo)
+                + " (directional " + percent(def->loo_dir) + ").\n\n");
+    }
 
     // Per-material detail of the default setting.
     for (std::size_t i = 0; i < rows.size(); ++i) {
@@ -416,7 +446,7 @@ std::string write_markdown(const Config& cfg, const Json& report, const std::vec
             + std::to_string(truth["mixture_check_map"].get<int>()) + "² map: relative difference "
             + fnum("%.2g", get_num(truth, "mixture_vs_images")) + ".\n");
     for (std::size_t i = 0; i < rows.size(); ++i) {
-        if (!rows[i].ok)
+        if (!settings[i].contains("result") || rows[i].shared)
             continue;
         const Json& x = settings[i]["result"];
         if (x.contains("subset_check_error"))
