@@ -22,9 +22,8 @@ public:
     /// Opens a basis from `spec` (directory, list file or builtin:synth[:count=N])
     /// and drops the materials named in `exclude` (an unknown name is an error,
     /// as is an empty result). Returns nullptr and sets `error` on failure.
-    static std::shared_ptr<Basis> open(const std::string& spec,
-                                       const std::vector<std::string>& exclude,
-                                       std::string& error);
+    static std::shared_ptr<Basis> open(
+        const std::string& spec, const std::vector<std::string>& exclude, std::string& error);
 
     /// A basis over tables already in memory (e.g. one file for --render).
     static std::shared_ptr<Basis> from_tables(std::vector<MerlTable> tables);
@@ -41,10 +40,13 @@ public:
     const std::string& source() const { return m_source; }
 
     /// Physical values of material m at `nbins` bins: out[c·nbins + k] for
-    /// channel c of bins[k]; missing measurements as -1. Holds at most one
-    /// material in double precision at a time. Thread-safe.
+    /// channel c of bins[k]; missing measurements as -1. Thread-safe; keeps
+    /// no per-call state beyond `out`. File bases read just those bins from a
+    /// read-only mapping of the file (no double table; the page cache is
+    /// shared), so n threads gathering at once hold no whole material; the
+    /// builtin basis evaluates the analytic materials at the bin centres.
     virtual bool gather(std::size_t m, const uint32_t* bins, std::size_t nbins, float* out,
-                        std::string& error) const = 0;
+        std::string& error) const = 0;
 
 protected:
     std::vector<std::string> m_names;
@@ -68,7 +70,6 @@ bool synth_eval(int index, int count, const Vec3& wi, const Vec3& wo, double rgb
 /// Writes the count-N synthetic database as MERL files DIR/<name>.binary.
 /// `progress` (may be null) is called with (done, total).
 bool write_synth_basis(const std::string& dir, int count, std::string& error,
-                       void (*progress)(int done, int total, void* user) = nullptr,
-                       void* user = nullptr);
+    void (*progress)(int done, int total, void* user) = nullptr, void* user = nullptr);
 
-}  // namespace merlfit
+} // namespace merlfit

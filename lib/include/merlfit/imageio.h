@@ -6,6 +6,10 @@
 /// ones, whose RGB read as 0. Writing such an image as .binary gives back the
 /// MERL file (pixels with A < 0.5 become missing bins, stored as -1).
 ///
+/// Metadata: "merl:material" (file stem), "merl:missing" (number of missing
+/// (channel, bin) entries, as MerlTable::missing), "merl:dims",
+/// "oiio:ColorSpace" = "Linear Rec.709 (sRGB)".
+///
 /// The same reader and writer are exported by the plugin merl.imageio.so (found
 /// through OIIO_LIBRARY_PATH) and registered in-process by register_merl_imageio().
 

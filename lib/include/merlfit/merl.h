@@ -12,10 +12,10 @@
 
 namespace merlfit {
 
-constexpr int kMerlThetaH = 90;   ///< θh resolution (square-root spaced)
-constexpr int kMerlThetaD = 90;   ///< θd resolution
-constexpr int kMerlPhiD = 180;    ///< φd resolution over [0, π)
-constexpr std::size_t kMerlBins = std::size_t(kMerlThetaH) * kMerlThetaD * kMerlPhiD;  // 1458000
+constexpr int kMerlThetaH = 90; ///< θh resolution (square-root spaced)
+constexpr int kMerlThetaD = 90; ///< θd resolution
+constexpr int kMerlPhiD = 180; ///< φd resolution over [0, π)
+constexpr std::size_t kMerlBins = std::size_t(kMerlThetaH) * kMerlThetaD * kMerlPhiD; // 1458000
 /// Stored value × scale = physical value, for R, G, B.
 constexpr double kMerlScale[3] = {1.0 / 1500.0, 1.15 / 1500.0, 1.66 / 1500.0};
 
@@ -28,17 +28,21 @@ constexpr uint32_t merl_bin_index(int theta_h, int theta_d, int phi_d)
 /// Bin of the direction pair as MERL's reference reader computes it:
 /// Rusinkiewicz half/difference angles in the local frame whose z axis is the
 /// normal, φd folded into [0, π), indices clamped. wi and wo need not be unit.
+/// Exactly reciprocal: the angles are computed symmetrically in (wi, wo).
 uint32_t merl_bin(const Vec3& wi, const Vec3& wo);
 
 /// Rusinkiewicz angles (radians) of a direction pair in the local frame:
 /// θh ∈ [0, π/2], θd ∈ [0, π/2] for upper-hemisphere pairs, φd ∈ (-π, π].
-void half_diff_angles(const Vec3& wi, const Vec3& wo, double& theta_h, double& theta_d,
-                      double& phi_d);
+void half_diff_angles(
+    const Vec3& wi, const Vec3& wo, double& theta_h, double& theta_d, double& phi_d);
 
 /// Reference index formulas of SPEC §3 (clamped to the table).
 int merl_theta_h_index(double theta_h);
 int merl_theta_d_index(double theta_d);
-int merl_phi_d_index(double phi_d);  ///< folds φd < 0 by +π first
+/// φd index: folds φd < 0 by +π first, and φd = π (in the plane of incidence)
+/// to 0, its reciprocal twin, so that merl_bin(wi, wo) == merl_bin(wo, wi)
+/// exactly; the reference reader clamps π to index 179 instead.
+int merl_phi_d_index(double phi_d);
 
 /// Representative angles of a bin (the centre of its cell in index space),
 /// where the synthetic database evaluates its analytic materials.
@@ -47,9 +51,9 @@ void merl_bin_center(uint32_t bin, double& theta_h, double& theta_d, double& phi
 /// A whole MERL table in double precision (35 MB). Prefer Basis::gather to
 /// touch only the bins a scene needs.
 struct MerlTable {
-    std::string name;          ///< material name (file stem)
-    std::vector<double> rgb;   ///< 3·kMerlBins physical values, channel-planar; < 0 = missing
-    std::size_t missing = 0;   ///< number of (channel, bin) entries marked missing
+    std::string name; ///< material name (file stem)
+    std::vector<double> rgb; ///< 3·kMerlBins physical values, channel-planar; < 0 = missing
+    std::size_t missing = 0; ///< number of (channel, bin) entries marked missing
 
     /// Physical value of channel c (0..2) at a bin; missing bins give 0.
     double value(int c, uint32_t bin) const
@@ -71,4 +75,4 @@ bool write_merl(const std::string& path, const MerlTable& table, std::string& er
 /// (z = normal) with the reference lookup; 0 below the horizon or missing.
 double eval_merl(const MerlTable& table, int c, const Vec3& wi, const Vec3& wo);
 
-}  // namespace merlfit
+} // namespace merlfit
