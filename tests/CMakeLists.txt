@@ -18,6 +18,7 @@ endforeach()
 
 # End-to-end: each tests/e2e/*.sh runs in its own scratch directory.
 file(GLOB MERLFIT_E2E_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/e2e/*.sh)
+list(FILTER MERLFIT_E2E_TESTS EXCLUDE REGEX "/(lib|run_case)\\.sh$")
 foreach(script IN LISTS MERLFIT_E2E_TESTS)
   get_filename_component(name ${script} NAME_WE)
   set(work ${CMAKE_CURRENT_BINARY_DIR}/e2e_work/${name})
