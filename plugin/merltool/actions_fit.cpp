@@ -128,6 +128,52 @@ std::shared_ptr<const merlfit::Basis> estimate_basis(State& st, const std::strin
     return basis;
 }
 
+// The light of --directional: unit direction toward it and intensity.
+merlfit::Vec3 directional_light(const Invocation& inv, double& intensity)
+{
+    const std::string cmd = inv.name();
+    std::vector<std::string> parts = OIIO::Strutil::splits(inv.args.at(0), ",");
+    merlfit::Vec3 d;
+    double v[3];
+    bool ok = parts.size() == 3;
+    for (int k = 0; ok && k < 3; ++k)
+        ok = parse_double(OIIO::Strutil::strip(parts[k]), v[k]);
+    if (!ok)
+        throw ToolError(ExitCode::Usage, cmd,
+            "\"" + inv.args.at(0) + "\" is not a direction X,Y,Z (three numbers)");
+    d = {v[0], v[1], v[2]};
+    if (!(merlfit::length(d) > 0))
+        throw ToolError(ExitCode::Usage, cmd, "the direction toward the light is zero");
+    d = merlfit::normalize(d);
+    intensity = inv.mods.get_double("intensity", merlfit::kPi, cmd);
+    if (intensity < 0)
+        throw ToolError(ExitCode::Usage, cmd, format(":intensity={} is negative", intensity));
+    return d;
+}
+
+// Options of --estimate; `lambda` gets the :lambda= text ("" when absent).
+merlfit::EstimateOptions estimate_options(const Invocation& inv, std::string& lambda)
+{
+    const std::string cmd = inv.name();
+    merlfit::EstimateOptions opt;
+    std::string method = inv.mods.get("method", "classes");
+    if (!merlfit::parse_estimate_method(method, opt.method))
+        throw ToolError(ExitCode::Usage, cmd,
+            ":method=" + method + " is not one of classes, lsq, tikhonov, nnls");
+    lambda = inv.mods.get("lambda");
+    if (lambda == "auto") {
+        opt.lambda_auto = true;
+    } else if (!lambda.empty()) {
+        opt.lambda = inv.mods.get_double("lambda", 0, cmd);
+        if (opt.lambda < 0)
+            throw ToolError(ExitCode::Usage, cmd, ":lambda=" + lambda + " must be >= 0 or auto");
+    }
+    opt.noise_sigma = inv.mods.get_double("noise", opt.noise_sigma, cmd);
+    if (!(opt.noise_sigma > 0))
+        throw ToolError(ExitCode::Usage, cmd, ":noise= must be > 0 (relative noise of the map)");
+    return opt;
+}
+
 void cmd_probe(State& st, const Invocation& inv)
 {
     merlfit::ProbeOptions o = probe_options(inv);
@@ -142,23 +188,9 @@ void cmd_estimate(State& st, const Invocation& inv)
     const merlfit::ReflectanceMap& map = current_map(st, cmd);
     const merlfit::Probe& probe = need_probe(st, cmd);
 
-    merlfit::EstimateOptions opt;
+    std::string lambda;
+    merlfit::EstimateOptions opt = estimate_options(inv, lambda);
     opt.nthreads = st.settings.threads;
-    std::string method = inv.mods.get("method", "classes");
-    if (!merlfit::parse_estimate_method(method, opt.method))
-        throw ToolError(ExitCode::Usage, cmd,
-            ":method=" + method + " is not one of classes, lsq, tikhonov, nnls");
-    std::string lambda = inv.mods.get("lambda");
-    if (lambda == "auto") {
-        opt.lambda_auto = true;
-    } else if (!lambda.empty()) {
-        opt.lambda = inv.mods.get_double("lambda", 0, cmd);
-        if (opt.lambda < 0)
-            throw ToolError(ExitCode::Usage, cmd, ":lambda=" + lambda + " must be >= 0 or auto");
-    }
-    opt.noise_sigma = inv.mods.get_double("noise", opt.noise_sigma, cmd);
-    if (!(opt.noise_sigma > 0))
-        throw ToolError(ExitCode::Usage, cmd, ":noise= must be > 0 (relative noise of the map)");
     const int quality = quality_of(st, inv);
 
     auto basis = st.shared->basis(cmd, st.settings.basis_spec, st.settings.exclude, st.settings);
@@ -268,22 +300,8 @@ void cmd_directional(State& st, const Invocation& inv)
 {
     const std::string cmd = inv.name();
     need_estimate(st, cmd);
-    std::vector<std::string> parts = OIIO::Strutil::splits(inv.args.at(0), ",");
-    merlfit::Vec3 d;
-    double v[3];
-    bool ok = parts.size() == 3;
-    for (int k = 0; ok && k < 3; ++k)
-        ok = parse_double(OIIO::Strutil::strip(parts[k]), v[k]);
-    if (!ok)
-        throw ToolError(ExitCode::Usage, cmd,
-            "\"" + inv.args.at(0) + "\" is not a direction X,Y,Z (three numbers)");
-    d = {v[0], v[1], v[2]};
-    if (!(merlfit::length(d) > 0))
-        throw ToolError(ExitCode::Usage, cmd, "the direction toward the light is zero");
-    d = merlfit::normalize(d);
-    const double intensity = inv.mods.get_double("intensity", merlfit::kPi, cmd);
-    if (intensity < 0)
-        throw ToolError(ExitCode::Usage, cmd, format(":intensity={} is negative", intensity));
+    double intensity = 0;
+    const merlfit::Vec3 d = directional_light(inv, intensity);
     auto basis = estimate_basis(st, cmd);
     merlfit::ReflectanceMap geometry = render_geometry(st, cmd);
     std::vector<float> rgb;
@@ -390,6 +408,29 @@ void cmd_material(State& st, const Invocation& inv)
     st.estimate.valid = true;
     st.estimate.record = std::move(rec);
     st.estimate.basis = basis;
+}
+
+void check_arguments(const Invocation& inv)
+{
+    const std::string n = inv.def->name;
+    if (n == "--probe" || n == "--relight")
+        probe_options(inv);
+    if (n == "--estimate" || n == "--relight" || n == "--render") {
+        State defaults;
+        quality_of(defaults, inv);
+    }
+    if (n == "--estimate") {
+        std::string lambda;
+        estimate_options(inv, lambda);
+    }
+    if (n == "--directional") {
+        double intensity = 0;
+        directional_light(inv, intensity);
+    }
+    if (n == "-o")
+        output_type(inv.mods.get("type"), n);
+    if (n == "--synth-basis" && inv.mods.get_int("count", 100, n) < 1)
+        throw ToolError(ExitCode::Usage, n, ":count= must be at least 1");
 }
 
 } // namespace merltool

@@ -275,7 +275,9 @@ void write_atomic(const OIIO::ImageBuf& buf, const std::string& path, OIIO::Type
     }
 }
 
-OIIO::TypeDesc parse_type(const std::string& s, const std::string& command)
+} // namespace
+
+OIIO::TypeDesc output_type(const std::string& s, const std::string& command)
 {
     if (s.empty())
         return OIIO::TypeUnknown;
@@ -291,8 +293,6 @@ OIIO::TypeDesc parse_type(const std::string& s, const std::string& command)
         ExitCode::Usage, command, ":type=" + s + " is not one of half, float, uint8, uint16");
 }
 
-} // namespace
-
 void cmd_output(State& st, const Invocation& inv)
 {
     const std::string cmd = inv.name();
@@ -300,7 +300,7 @@ void cmd_output(State& st, const Invocation& inv)
         throw ToolError(ExitCode::Usage, cmd, "no current image to write");
     const std::string path = expand_pattern(inv.args.at(0), st.item);
     const std::string cs = inv.mods.get("colorspace");
-    OIIO::TypeDesc dtype = parse_type(inv.mods.get("type"), cmd);
+    OIIO::TypeDesc dtype = output_type(inv.mods.get("type"), cmd);
     const merlfit::ColorContext& colors = st.shared->colors();
     StageTimer timer(*st.shared, "write image");
 

@@ -50,7 +50,13 @@ void cmd_directional(State&, const Invocation&);
 void cmd_render(State&, const Invocation&);
 void cmd_material(State&, const Invocation&);
 
+/// Validates the arguments and modifiers of a command without running it
+/// (usage errors before any work); throws ToolError(Usage).
+void check_arguments(const Invocation& inv);
+
 // Helpers shared by actions.
+/// Pixel type of -o :type= (TypeUnknown when empty); throws ToolError(Usage).
+OIIO::TypeDesc output_type(const std::string& s, const std::string& command);
 /// Expands {stem}, {name}, {dir}, {index} of a batch item in an output path.
 std::string expand_pattern(const std::string& pattern, const BatchItem& item);
 /// True when a pattern holds a batch token.

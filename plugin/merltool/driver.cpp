@@ -79,6 +79,7 @@ void check_order(const std::vector<Invocation>& program)
         const std::string n = inv.def->name;
         if (inv.def->global)
             continue;
+        check_arguments(inv);
         auto need = [&](bool have, const char* what) {
             if (!have)
                 throw ToolError(ExitCode::Usage, n, what);

@@ -48,14 +48,26 @@ expect_err 'merltool ERROR: --estimate : no current probe'
 expect_exit 1 "$MERLTOOL" --relight builtin:indoor
 expect_err 'merltool ERROR: --relight : no current estimate'
 
-# Malformed option values of commands are usage errors too.
+# Malformed option values are usage errors found before any work.
 expect_exit 1 "$MERLTOOL" --basis "$E2E_BASIS" --probe builtin:sky --resolution 16 \
-  --render synth-diffuse-white --estimate:method=magic
+  --render synth-diffuse-white -o early.exr --estimate:method=magic
 expect_err 'merltool ERROR: --estimate : :method=magic is not one of classes, lsq, tikhonov, nnls'
-
-expect_exit 1 "$MERLTOOL" --basis "$E2E_BASIS" --probe builtin:sky --resolution 16 \
-  --render synth-diffuse-white --estimate --directional 1,0
+[ ! -e early.exr ] || fail "a run with a usage error wrote early.exr"
+expect_exit 1 "$MERLTOOL" --probe builtin:sky --resolution 16 --render synth-diffuse-white \
+  --estimate --directional 1,0
 expect_err 'merltool ERROR: --directional : "1,0" is not a direction X,Y,Z'
-
+expect_exit 1 "$MERLTOOL" --probe builtin:sky --resolution 16 --render synth-diffuse-white \
+  --estimate --directional 0,0,0
+expect_err 'merltool ERROR: --directional : the direction toward the light is zero'
 expect_exit 1 "$MERLTOOL" --probe builtin:sky:layout=cube
 expect_err 'merltool ERROR: --probe : :layout=cube is not one of latlong, angular, auto'
+expect_exit 1 "$MERLTOOL" --probe builtin:sky:rotate=left
+expect_err 'merltool ERROR: --probe : :rotate=left is not a finite number'
+expect_exit 1 "$MERLTOOL" --probe builtin:sky --render x.binary:quality=7
+expect_err 'merltool ERROR: --render : :quality=7 is outside 0..4'
+expect_exit 1 "$MERLTOOL" -i x.exr -o y.exr:type=int128
+expect_err 'merltool ERROR: -o : :type=int128 is not one of half, float, uint8, uint16'
+expect_exit 1 "$MERLTOOL" --probe builtin:sky -i x.exr --estimate:lambda=-1
+expect_err 'merltool ERROR: --estimate : :lambda=-1 must be >= 0 or auto'
+expect_exit 1 "$MERLTOOL" --synth-basis db:count=0
+expect_err 'merltool ERROR: --synth-basis : :count= must be at least 1'
