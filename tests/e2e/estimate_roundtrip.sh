@@ -63,3 +63,13 @@ expect_exit 0 mt "${common[@]}" --exclude synth-plastic-red-rough -i map.exr --p
 names=$(attr est_loo.exr merlfit:basis)
 echo "$names" | tr ',' '\n' | grep -qx synth-plastic-red-rough && fail "excluded material in basis"
 expect_lt "$(rel_rmse est_loo.exr map.exr)" 0.5 "leave-one-out relative RMSE"
+
+# Only the work the outputs need: a render builds no basis images and no class
+# model, a baseline no class model.
+expect_exit 0 "$MERLTOOL" -q --runstats "${common[@]}" --probe builtin:sky --resolution 24 \
+  --render synth-paint-red -o lazy.exr
+grep -Eq '^  (basis images|class model) ' out.txt && { cat out.txt >&2; fail "--render did extra work"; }
+expect_exit 0 "$MERLTOOL" -q --runstats --no-cache "${common[@]}" -i map.exr --probe builtin:sky \
+  --estimate:method=nnls
+grep -Eq '^  class model ' out.txt && fail "a baseline built the class model"
+grep -Eq '^  basis images +1 ' out.txt || fail "the baseline did not render basis images"
