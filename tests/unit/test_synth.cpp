@@ -16,6 +16,7 @@
 #include <random>
 #include <set>
 #include <string>
+#include <thread>
 #include <unistd.h>
 #include <vector>
 
@@ -354,4 +355,34 @@ TEST(Synth, FilesAgreeWithBuiltinBinForBin)
     EXPECT_FALSE(write_synth_basis(dir + "/db2", 0, bad_err));
     EXPECT_NE(bad_err.find("count"), std::string::npos) << bad_err;
     std::system(("rm -rf '" + dir + "'").c_str());
+}
+
+TEST(Synth, GatherFromManyThreads)
+{
+    std::string err;
+    auto b = Basis::open("builtin:synth:count=12", {}, err);
+    ASSERT_TRUE(b) << err;
+    std::vector<uint32_t> bins;
+    for (uint32_t k = 11; k < kMerlBins; k += 53)
+        bins.push_back(k);
+    const std::size_t n = bins.size();
+    std::vector<std::vector<float>> want(12, std::vector<float>(3 * n));
+    for (std::size_t m = 0; m < 12; ++m)
+        ASSERT_TRUE(b->gather(m, bins.data(), n, want[m].data(), err)) << err;
+    // Every thread gathers every material in its own order.
+    std::vector<int> bad(4, 0);
+    std::vector<std::thread> pool;
+    for (int t = 0; t < 4; ++t)
+        pool.emplace_back([&, t] {
+            std::vector<float> v(3 * n);
+            std::string e;
+            for (std::size_t r = 0; r < 12; ++r) {
+                std::size_t m = (r * 5 + std::size_t(t)) % 12;
+                if (!b->gather(m, bins.data(), n, v.data(), e) || v != want[m])
+                    ++bad[t];
+            }
+        });
+    for (auto& t : pool)
+        t.join();
+    EXPECT_EQ(bad, std::vector<int>(4, 0));
 }
