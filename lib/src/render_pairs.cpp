@@ -22,8 +22,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 
 namespace merlfit {
 namespace detail {
@@ -34,16 +32,13 @@ QualityParams quality_params(int quality)
 {
     static const QualityParams kLevels[kMaxQuality + 1] = {
         //  finest  base  kappa  energy  horizon°
-        {256, 16, 0.60, 1e-2, 8.0},
-        {512, 32, 0.40, 3e-3, 4.0},
-        {1024, 32, 0.25, 1e-3, 2.0},
-        {2048, 64, 0.15, 3e-4, 1.0},
-        {4096, 64, 0.08, 1e-4, 0.5},
+        {256, 16, 0.60, 3e-2, 12.0},
+        {512, 16, 0.35, 1e-2, 8.0},
+        {1024, 16, 0.25, 1e-2, 8.0},
+        {2048, 32, 0.15, 3e-3, 4.0},
+        {4096, 32, 0.08, 1e-3, 2.0},
     };
     QualityParams q = kLevels[std::clamp(quality, 0, kMaxQuality)];
-    if (const char* env = std::getenv("MERLFIT_QP_TUNE"))  // TEMPORARY tuning hook
-        std::sscanf(env, "%d,%d,%lf,%lf,%lf", &q.finest_width, &q.base_width, &q.kappa,
-                    &q.energy_eps, &q.horizon_deg);
     return q;
 }
 
@@ -199,6 +194,110 @@ void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& t
 
 namespace {
 
+// Bin edges of the reference index formulas as comparisons, so a bin needs
+// only a close polynomial guess and exact comparisons: θh edge k is (k/90)²·π/2 (compared through
+// cos), θd edge k is k° (through tan of the half-vector ratio |wi−wo|/|wi+wo|), φd edge k is k°
+// (through the sign of a cross product).
+struct BinEdges {
+    double cos_h[kMerlThetaH + 1];
+    double tan_d[kMerlThetaD + 1];
+    double cs_p[kMerlPhiD + 1][2];
+    BinEdges()
+    {
+        for (int k = 0; k <= kMerlThetaH; ++k) {
+            double u = double(k) / kMerlThetaH;
+            cos_h[k] = std::cos(u * u * kPi / 2);
+        }
+        for (int k = 0; k <= kMerlThetaD; ++k)
+            tan_d[k] = k == kMerlThetaD ? HUGE_VAL : std::tan(k * (kPi / 2) / kMerlThetaD);
+        for (int k = 0; k <= kMerlPhiD; ++k) {
+            cs_p[k][0] = std::cos(k * kPi / kMerlPhiD);
+            cs_p[k][1] = std::sin(k * kPi / kMerlPhiD);
+        }
+    }
+};
+const BinEdges kEdges;
+
+// acos on [0, 1], |error| ≤ 2e-8 (Abramowitz & Stegun 4.4.46).
+inline double acos01(double x)
+{
+    double p = -0.0012624911;
+    for (double a : {0.0066700901, -0.0170881256, 0.0308918810, -0.0501743046, 0.0889789874,
+             -0.2145988016, 1.5707963050})
+        p = p * x + a;
+    return std::sqrt(1.0 - x) * p;
+}
+
+// atan on [0, 1], |error| ≤ 2e-8 (Abramowitz & Stegun 4.4.49).
+inline double atan01(double t)
+{
+    double t2 = t * t, p = 0.0028662257;
+    for (double a : {-0.0161657367, 0.0429096138, -0.0752896400, 0.1065626393, -0.1420889944,
+             0.1999355085, -0.3333314528, 1.0})
+        p = p * t2 + a;
+    return t * p;
+}
+
+// atan2(y, x) for y ≥ 0 (an angle in [0, π]).
+inline double atan_upper(double y, double x)
+{
+    double ax = std::abs(x);
+    double a = y <= ax ? (ax > 0 ? atan01(y / ax) : 0.0) : kPi / 2 - atan01(ax / y);
+    return x < 0 ? kPi - a : a;
+}
+
+} // namespace
+
+// MERL bin of a pair of unit local directions, as merl_bin computes it (the
+// half frame is built algebraically; results agree up to rounding at edges).
+uint32_t fast_bin(const Vec3& wi, const Vec3& wo)
+{
+    Vec3 sum = wi + wo, dif = wi - wo;
+    double ls = length(sum), ld = length(dif);
+    Vec3 h = ls > 0 ? (1.0 / ls) * sum : Vec3{0, 0, 1};
+    // θh: largest k with cos(edge k) ≥ h.z, i.e. θh ≥ edge k; a close guess
+    // from a polynomial acos, then exact comparisons (rarely more than one).
+    double th = h.z >= 0 ? acos01(h.z) : std::acos(std::max(-1.0, h.z));
+    int kh = std::clamp(int(std::sqrt(th / (kPi / 2)) * kMerlThetaH), 0, kMerlThetaH - 1);
+    while (kh + 1 < kMerlThetaH && kEdges.cos_h[kh + 1] >= h.z)
+        ++kh;
+    while (kh > 0 && kEdges.cos_h[kh] < h.z)
+        --kh;
+    // θd = atan(ld / ls): largest k with tan(k°)·ls ≤ ld.
+    double td = ls > 0 ? atan_upper(ld, ls) : kPi / 2;
+    int kd = std::clamp(int(td * (kMerlThetaD / (kPi / 2))), 0, kMerlThetaD - 1);
+    while (kd + 1 < kMerlThetaD && kEdges.tan_d[kd + 1] * ls <= ld)
+        ++kd;
+    while (kd > 0 && kEdges.tan_d[kd] * ls > ld)
+        --kd;
+    // φd: angle of (x, y) of wi − wo in the half frame, folded into [0, π].
+    double s = std::sqrt(h.x * h.x + h.y * h.y);
+    double cp = 1, sp = 0;
+    if (s > 0) {
+        cp = h.x / s;
+        sp = h.y / s;
+    }
+    double x1 = cp * dif.x + sp * dif.y;
+    double y = -sp * dif.x + cp * dif.y;
+    double x = h.z * x1 - s * dif.z; // cos θh = h.z, sin θh = s
+    if (y < 0 || (y == 0 && x < 0)) {
+        x = -x;
+        y = -y;
+    }
+    if (x == 0 && y == 0)
+        return merl_bin_index(kh, kd, 0); // wi = wo: φd = atan2(0, 0) = 0
+    // Largest k with angle(x, y) ≥ k°: cross(edge k, (x, y)) ≥ 0.
+    int kp = std::clamp(int(atan_upper(y, x) * (kMerlPhiD / kPi)), 0, kMerlPhiD - 1);
+    auto above = [&](int k) { return kEdges.cs_p[k][0] * y - kEdges.cs_p[k][1] * x >= 0; };
+    while (kp + 1 < kMerlPhiD && above(kp + 1))
+        ++kp;
+    while (kp > 0 && !above(kp))
+        --kp;
+    return merl_bin_index(kh, kd, kp);
+}
+
+namespace {
+
 struct Leaf {
     uint32_t bin;
     float w[3];
@@ -207,6 +306,38 @@ struct Leaf {
 struct Traversal {
     const EnvTree& tree;
     double sin_horizon; // straddling cells with sin(radius) above this are refined
+
+    // Σ P_c·max(0, n·m) and Σ lum·m over the parts of cell (level, idx) above
+    // the horizon of n, descending until cells are small or wholly above.
+    void clip(int level, uint32_t idx, const Vec3& n, double w[3], Vec3& centroid) const
+    {
+        const auto& L = tree.levels[level];
+        const EnvCell& c = L.cells[idx];
+        if (!(c.lum > 0))
+            return;
+        Vec3 centre = load(c.centre);
+        double cd = dot(n, centre);
+        if (cd < -double(c.sin_radius))
+            return;
+        if (level == 0 || cd >= double(c.sin_radius) || double(c.sin_radius) <= sin_horizon) {
+            Vec3 m = level == 0 ? centre : load(c.mean);
+            double cosv = dot(n, m);
+            if (!(cosv > 0))
+                return;
+            for (int ch = 0; ch < 3; ++ch)
+                w[ch] += c.power[ch] * cosv;
+            centroid = centroid + double(c.lum) * m;
+            return;
+        }
+        const auto& F = tree.levels[level - 1];
+        int a = int(idx % L.width), b = int(idx / L.width);
+        for (int dy = 0; dy < 2; ++dy)
+            for (int dx = 0; dx < 2; ++dx) {
+                int i = 2 * a + dx, j = 2 * b + dy;
+                if (i < F.width && j < F.height)
+                    clip(level - 1, uint32_t(j * F.width + i), n, w, centroid);
+            }
+    }
 
     // Appends the leaves of pixel normal n (with frame t, b) to `out`.
     void pixel(const Vec3& n, const Vec3& t, const Vec3& b, std::vector<Leaf>& out,
@@ -233,11 +364,8 @@ struct Traversal {
             double cd = dot(n, centre);
             if (cd < -double(c.sin_radius))
                 continue; // wholly below the horizon
-            bool refine = false;
-            if (level > 0) {
-                refine = dot(mirror, centre) > double(c.focus_cos)
-                    || (cd < double(c.sin_radius) && double(c.sin_radius) > sin_horizon);
-            }
+            bool straddles = cd < double(c.sin_radius);
+            bool refine = level > 0 && dot(mirror, centre) > double(c.focus_cos);
             if (refine) {
                 const auto& F = tree.levels[level - 1];
                 int a = int(idx % L.width), bb = int(idx / L.width);
@@ -250,6 +378,26 @@ struct Traversal {
                     }
                 continue;
             }
+            if (level > 0 && straddles && double(c.sin_radius) > sin_horizon) {
+                // A large cell cut by the horizon stays one light: its weight
+                // and direction come from the sub-cells above the horizon.
+                double w[3] = {0, 0, 0};
+                Vec3 centroid;
+                clip(level, idx, n, w, centroid);
+                double lc = length(centroid);
+                if (!(lc > 0))
+                    continue;
+                Vec3 m = (1.0 / lc) * centroid;
+                Vec3 wi = {dot(m, t), dot(m, b), dot(m, n)};
+                if (!(wi.z > 0))
+                    continue;
+                Leaf leaf;
+                leaf.bin = fast_bin(wi, wo_local);
+                for (int ch = 0; ch < 3; ++ch)
+                    leaf.w[ch] = float(w[ch]);
+                out.push_back(leaf);
+                continue;
+            }
             Vec3 m = load(c.mean);
             if (level == 0)
                 m = centre;
@@ -258,7 +406,7 @@ struct Traversal {
                 continue;
             Vec3 wi = {dot(m, t), dot(m, b), dot(m, n)};
             Leaf leaf;
-            leaf.bin = merl_bin(wi, wo_local);
+            leaf.bin = fast_bin(normalize(wi), wo_local);
             for (int ch = 0; ch < 3; ++ch)
                 leaf.w[ch] = float(c.power[ch] * cosv);
             out.push_back(leaf);

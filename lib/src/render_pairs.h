@@ -70,6 +70,10 @@ struct PairSet {
 bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const RenderOptions& options,
     PairSet& pairs, std::string& error);
 
+/// merl_bin of unit local directions with polynomial guesses and bin edges as
+/// comparisons (no libm inverse trigonometry); equal to merl_bin except for rounding exactly at edges.
+uint32_t fast_bin(const Vec3& wi, const Vec3& wo);
+
 /// Orthonormal frame whose z axis is n (any tangent; BRDFs are isotropic).
 void local_frame(const Vec3& n, Vec3& t, Vec3& b);
 

@@ -96,7 +96,7 @@ int main(int argc, char** argv)
 {
     bool quick = false, levels = true, naive = true;
     std::string probe_spec = "builtin:sky:width=1024";
-    int count = 100, map_width = 128, reps = 3, threads = 0, worst = 0;
+    int count = 100, map_width = 128, reps = 3, threads = 0, worst = 0, only_level = -1;
     for (int a = 1; a < argc; ++a) {
         std::string s = argv[a];
         auto next = [&]() -> std::string {
@@ -118,6 +118,8 @@ int main(int argc, char** argv)
             threads = std::stoi(next());
         else if (s == "--no-levels")
             levels = false;
+        else if (s == "--level")
+            only_level = std::stoi(next());
         else if (s == "--worst")
             worst = std::stoi(next());
         else if (s == "--no-naive")
@@ -216,6 +218,8 @@ int main(int argc, char** argv)
             st.env_width, sub.size(), t());
         std::printf("  level  time(s)  pairs/px  bins      err median  err p95   err max\n");
         for (int q = 0; q <= kMaxQuality; ++q) {
+            if (only_level >= 0 && q != only_level)
+                continue;
             RenderOptions o;
             o.nthreads = threads;
             o.quality = q;

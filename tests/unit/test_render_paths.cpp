@@ -7,9 +7,12 @@
 
 #include <merlfit/render.h>
 
+#include "../../lib/src/render_pairs.h"
+
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <random>
 
 using namespace merlfit;
 using namespace merlfit_test;
@@ -71,6 +74,31 @@ std::string scratch_dir(const std::string& name)
 }
 
 } // namespace
+
+// The renderer's bin computation (edges as comparisons) against merl_bin on
+// random upper-hemisphere pairs and on the edge cases.
+TEST(RenderPaths, FastBinMatchesReference)
+{
+    std::mt19937_64 rng(7);
+    std::uniform_real_distribution<double> u(0, 1);
+    auto dir = [&]() {
+        double z = u(rng), phi = 2 * kPi * u(rng), r = std::sqrt(std::max(0.0, 1 - z * z));
+        return Vec3{r * std::cos(phi), r * std::sin(phi), z};
+    };
+    int mismatches = 0;
+    const int n = 400000;
+    for (int k = 0; k < n; ++k) {
+        Vec3 wi = dir(), wo = dir();
+        mismatches += detail::fast_bin(wi, wo) != merl_bin(wi, wo);
+    }
+    EXPECT_LE(mismatches, 2) << "of " << n; // only rounding exactly at an edge may differ
+    const Vec3 z = {0, 0, 1}, g = normalize(Vec3{1, 0, 1e-9});
+    EXPECT_EQ(detail::fast_bin(z, z), merl_bin(z, z));
+    EXPECT_EQ(detail::fast_bin(g, z), merl_bin(g, z));
+    EXPECT_EQ(detail::fast_bin(g, g), merl_bin(g, g));
+    Vec3 a = normalize(Vec3{0.3, -0.2, 0.9}), b = normalize(Vec3{-0.5, 0.1, 0.4});
+    EXPECT_EQ(detail::fast_bin(a, b), detail::fast_bin(b, a)); // reciprocity
+}
 
 // At the converged setting (no adaptivity, the probe's own grid) the fast
 // renderer is the SPEC sum: only float storage and summation order differ.
