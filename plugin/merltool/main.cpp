@@ -7,6 +7,7 @@
 
 #include <merlfit/cache.h>
 #include <merlfit/imageio.h>
+#include <merlfit/probe.h>
 
 #include <OpenImageIO/imageio.h>
 #include <OpenImageIO/strutil.h>
@@ -189,12 +190,13 @@ void print_help(std::FILE* f)
             std::fprintf(f, "  %-30s %s\n", head.c_str(), c.help);
     }
     std::fprintf(f,
-        "\nBuilt-in probes: builtin:sky (sky with a sun), builtin:indoor (area lights), ...\n"
+        "\nBuilt-in probes (no file): builtin:%s. Built-in basis: builtin:synth[:count=N] "
+        "(procedural, 100 materials by default).\n"
         "Exit codes: 0 ok, 1 usage, 2 unreadable or invalid input, 3 estimation impossible "
         "(no signal), 4 output not written.\n"
         "\nExamples:\n"
         "  # render a MERL material into a 128x128 reflectance map under the built-in sky\n"
-        "  merltool --probe builtin:sky --render gold.binary --resolution 128 -o gold_sky.exr\n"
+        "  merltool --probe builtin:sky --resolution 128 --render gold.binary -o gold_sky.exr\n"
         "  # estimate it (leaving it out of the basis), relight, export the BRDF\n"
         "  merltool --basis merl/ --exclude gold -i gold_sky.exr --probe builtin:sky --estimate "
         "\\\n"
@@ -208,7 +210,8 @@ void print_help(std::FILE* f)
         "  merltool --probe hdr/studio.exr --batch maps.txt --estimate -o out/{stem}_est.exr "
         "--write-merl out/{stem}.binary\n"
         "  # a small synthetic database on disk\n"
-        "  merltool --synth-basis synth/:count=24\n");
+        "  merltool --synth-basis synth/:count=24\n",
+        OIIO::Strutil::join(merlfit::builtin_probe_names(), ", builtin:").c_str());
 }
 
 std::string joined_command_line(int argc, char** argv)
