@@ -331,7 +331,7 @@ void cmd_render(State& st, const Invocation& inv)
     std::shared_ptr<const merlfit::Basis> basis;
     merlfit::MixtureWeights weights;
     {
-        StageTimer timer(*st.shared, "read merl");
+        StageTimer timer(*st.shared, "load material");
         if (fs::exists(what) || OIIO::Strutil::ends_with(OIIO::Strutil::lower(what), ".binary")) {
             merlfit::MerlTable table;
             if (!merlfit::read_merl(what, table, error))
