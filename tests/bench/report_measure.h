@@ -10,6 +10,7 @@
 
 #include <filesystem>
 #include <map>
+#include <random>
 
 namespace report {
 
@@ -154,7 +155,23 @@ struct LooRun {
     merlfit::BasisImages images; ///< basis images of the smaller basis under probe 1
     merlfit::ClassModel model;
     merlfit::ReflectanceMap map; ///< the held-out material's map (its own column)
+    merlfit::ReflectanceMap noisy; ///< the same with Gaussian noise (cfg.noise)
 };
+
+/// `map` with zero-mean Gaussian noise of `sigma` × its RMS value added to
+/// every value (fixed seed: the same noise in every run).
+inline merlfit::ReflectanceMap add_noise(merlfit::ReflectanceMap map, double sigma, unsigned seed)
+{
+    double ss = 0;
+    for (float v : map.rgb)
+        ss += double(v) * v;
+    double rms = map.rgb.empty() ? 0.0 : std::sqrt(ss / double(map.rgb.size()));
+    std::mt19937 rng(seed);
+    std::normal_distribution<double> n(0.0, sigma * rms);
+    for (float& v : map.rgb)
+        v = float(v + n(rng));
+    return map;
+}
 
 /// One group of settings sharing (quality, map, count): cold and warm basis
 /// rendering and the class model are measured once; then, per setting of the
@@ -273,6 +290,7 @@ inline Json measure_group(const Config& cfg, const std::vector<Setting>& group, 
             "build_class_model (without " + l.name + ")", err);
         l.map = geom;
         l.map.rgb = merlfit::rerender(truth_ref, merlfit::material_weights(*truth_basis, l.m));
+        l.noisy = add_noise(l.map, cfg.noise, unsigned(1000 + l.m));
         runs.push_back(std::move(l));
     }
     truth_ref = {};
@@ -283,6 +301,7 @@ inline Json measure_group(const Config& cfg, const std::vector<Setting>& group, 
     std::vector<std::vector<double>> est_seconds(group.size());
     std::vector<std::vector<std::string>> est_errors(group.size());
     std::vector<std::vector<bool>> est_ok(group.size());
+    std::vector<std::vector<merlfit::Estimate>> noisy(group.size());
     for (std::size_t g = 0; g < group.size(); ++g)
         for (LooRun& l : runs) {
             merlfit::EstimateOptions eo = estimate_options(group[g], cfg.nthreads);
@@ -295,10 +314,17 @@ inline Json measure_group(const Config& cfg, const std::vector<Setting>& group, 
             t = now_seconds();
             bool ok = merlfit::estimate_brdf(l.images, l.map, l.model, eo, est, e);
             est_seconds[g].push_back(now_seconds() - t);
-            l.images.digest = digest;
             est_ok[g].push_back(ok);
             est_errors[g].push_back(e);
             estimates[g].push_back(std::move(est));
+            // The noisy map (not timed; a failure leaves no candidates).
+            merlfit::Estimate nest;
+            merlfit::EstimateOptions neo = eo;
+            neo.noise_sigma = cfg.noise;
+            if (!merlfit::estimate_brdf(l.images, l.noisy, l.model, neo, nest, e))
+                nest = merlfit::Estimate();
+            l.images.digest = digest;
+            noisy[g].push_back(std::move(nest));
         }
     // Peak RSS of the stages a user runs (render, classes, estimate), before
     // the evaluation loads its references. ru_maxrss is the high-water mark of
@@ -354,7 +380,7 @@ inline Json measure_group(const Config& cfg, const std::vector<Setting>& group, 
         if (g > 0)
             out["render_shared_with"] = s0.name;
         Json per = Json::array();
-        std::vector<double> relit, directional, fit;
+        std::vector<double> relit, directional, fit, relit_noisy;
         bool all_ok = true;
         for (std::size_t k = 0; k < runs.size(); ++k) {
             const LooRun& l = runs[k];
@@ -376,8 +402,14 @@ inline Json measure_group(const Config& cfg, const std::vector<Setting>& group, 
                 ed = relative_rms(rgb, truth_dir[k]);
             else
                 j["directional_error"] = err;
+            const merlfit::Estimate& ne = noisy[g][k];
+            double en = ne.weights[0].empty()
+                ? std::numeric_limits<double>::quiet_NaN()
+                : relative_rms(merlfit::rerender(y2l[k], ne.weights), truth_p2[k]);
             j["relit_error"] = num(e2);
             j["directional_relit_error"] = num(ed);
+            j["noisy_relit_error"] = num(en);
+            relit_noisy.push_back(en);
             j["solve"] = solve_summary(est);
             relit.push_back(e2);
             directional.push_back(ed);
@@ -388,6 +420,7 @@ inline Json measure_group(const Config& cfg, const std::vector<Setting>& group, 
         out["loo_ok"] = all_ok;
         out["loo_median"] = num(median(relit));
         out["loo_directional_median"] = num(median(directional));
+        out["loo_noisy_median"] = num(median(relit_noisy));
         out["fit_rmse_median"] = num(median(fit));
         double est_s = median(est_seconds[g]);
         out["estimate_seconds"] = num(est_s);

@@ -54,6 +54,7 @@ struct Config {
     std::vector<merlfit::EstimateMethod> methods;
     std::vector<std::pair<int, int>> cross; ///< (quality, map) pairs
     int heldouts = 6;
+    double noise = 0.01; ///< relative Gaussian noise of the noisy leave-one-out maps
     int eval_res = 64; ///< map size of the relit comparison
     int ref_quality = merlfit::kMaxQuality; ///< converged reference and truths
     std::vector<int> scaling_widths; ///< probe widths of the scaling sweep

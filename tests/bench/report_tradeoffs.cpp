@@ -89,9 +89,9 @@ void configure(Config& cfg)
         cfg.eval_res = 64;
         cfg.probe_width = 1024;
         cfg.scaling_widths = {256, 512, 1024, 2048};
-        cfg.scaling_map = 64;
+        cfg.scaling_map = 32;
         cfg.big_probe_width = 4096;
-        cfg.stability_count = 12;
+        cfg.stability_count = 25;
         cfg.stability_map = 32;
     }
     cfg.methods = {merlfit::EstimateMethod::Classes, merlfit::EstimateMethod::Lsq,
@@ -175,6 +175,15 @@ std::string cpu_model()
     return "unknown";
 }
 
+/// The 1-minute load average (other processes share the cores).
+double load_average()
+{
+    std::ifstream f("/proc/loadavg");
+    double l = NAN;
+    f >> l;
+    return l;
+}
+
 std::string today()
 {
     std::time_t t = std::time(nullptr);
@@ -224,7 +233,17 @@ std::string write_markdown(const Config& cfg, const Json& report, const std::vec
         + report["machine"]["cpu"].get<std::string>() + ", "
         + std::to_string(report["machine"]["cores"].get<int>()) + " cores"
         + (cfg.quick ? " (quick mode: tiny settings for ctest, not figures to quote)" : "")
-        + ". Total run " + fnum("%.0f", report["seconds_total"].get<double>()) + " s.\n\n");
+        + ". Total run " + fnum("%.0f", report["seconds_total"].get<double>())
+        + " s; 1-minute load average " + fnum("%.1f", get_num(report, "load_start"))
+        + " at the "
+          "start, "
+        + fnum("%.1f", get_num(report, "load_end")) + " at the end"
+        + (std::max(get_num(report, "load_start"), get_num(report, "load_end"))
+                    > report["machine"]["cores"].get<int>() + 0.5
+                ? std::string(" (above the core count: other processes shared the machine and "
+                              "the times are inflated)")
+                : std::string())
+        + ".\n\n");
     if (truth.is_object() && truth.contains("probe1")) {
         add("- Fit probe (1): `" + truth["probe1"]["name"].get<std::string>() + "` "
             + std::to_string(truth["probe1"]["width"].get<int>()) + "×"
@@ -245,7 +264,9 @@ std::string write_markdown(const Config& cfg, const Json& report, const std::vec
             + std::to_string(cfg.ref_quality)
             + ") and under a directional light; the error is the relative RMSE over the sphere, "
               "median over the materials. For a smaller database every material equal to a "
-              "held-out one is dropped. Settings that share the basis images (λ rule, method) "
+              "held-out one is dropped. *LOO 1% noise*: the same with Gaussian noise of 1% of "
+              "the map's RMS added (fixed seed) and noise_sigma = 0.01. Settings that share "
+              "the basis images (λ rule, method) "
               "share their rendering, class-model and RSS figures.\n");
     }
     add("- Default setting: quality " + std::to_string(cfg.base.quality) + ", map "
@@ -268,8 +289,9 @@ std::string write_markdown(const Config& cfg, const Json& report, const std::vec
 
     add("## Settings\n\n");
     add("| setting | q | env | map | n | λ | method | render cold s | warm s | class s | "
-        "estimate ms | total s | RSS MB | basis err | LOO relit | LOO directional | marks |\n");
-    add("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+        "estimate ms | total s | RSS MB | basis err | LOO relit | LOO directional | LOO 1% noise "
+        "| marks |\n");
+    add("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     const Json& settings = report["settings"];
     for (std::size_t i = 0; i < rows.size(); ++i) {
         const Row& r = rows[i];
@@ -292,7 +314,7 @@ std::string write_markdown(const Config& cfg, const Json& report, const std::vec
             + fnum("%.3f", r.class_cold) + " | " + fnum("%.1f", 1000 * r.estimate) + " | "
             + fnum("%.2f", r.total_cold) + " | " + fnum("%.0f", r.rss) + " | "
             + percent(r.basis_error) + " | " + percent(r.loo) + " | " + percent(r.loo_dir) + " | "
-            + marks + " |\n");
+            + percent(r.loo_noisy) + " | " + marks + " |\n");
     }
     add("\n");
     Suggestions sg = suggest(rows);
@@ -360,11 +382,13 @@ std::string write_markdown(const Config& cfg, const Json& report, const std::vec
     const Json& sc = report["scaling"];
     if (sc.is_object() && sc.contains("runs")) {
         add("## Cost against environment resolution\n\n");
-        add("Cold basis rendering (no cache) of the default basis and map with probe 1 at "
-            "several widths, per quality level (the level caps the finest grid of the adaptive "
-            "environment tree; *env* is that grid):\n\n| probe width | quality | env | pairs | "
-            "bins | pairs s | gather s | product s | total s |\n|---|---|---|---|---|---|---|---|"
-            "---|\n");
+        add("Cold basis rendering (no cache) of the default basis at a "
+            + std::to_string(cfg.scaling_map)
+            + "² map with probe 1 at "
+              "several widths, per quality level (the level caps the finest grid of the adaptive "
+              "environment tree; *env* is that grid):\n\n| probe width | quality | env | pairs | "
+              "bins | pairs s | gather s | product s | total s |\n|---|---|---|---|---|---|---|---|"
+              "---|\n");
         for (const Json& w : sc["runs"]) {
             if (w.value("skipped", false)) {
                 add("| " + std::to_string(w["probe_width"].get<int>()) + " | "
@@ -388,10 +412,34 @@ std::string write_markdown(const Config& cfg, const Json& report, const std::vec
                 + std::to_string(bp["height"].get<int>()) + " lat-long EXR probe ("
                 + bp["source"].get<std::string>() + ") read through `load_probe` (OIIO + OCIO): "
                 + fnum("%.2f", get_num(bp, "seconds_load"))
-                + " s (measured). Basis images with "
-                  "it, default basis and map:\n\n| quality | env | predicted s | measured s |\n"
-                  "|---|---|---|---|\n");
-            for (const Json& lv : sc["big_probe_levels"])
+                + " s (measured). Basis images with it, default basis, "
+                + std::to_string(cfg.scaling_map)
+                + "² map; the last column scales to the "
+                  "default "
+                + std::to_string(cfg.base.map_res)
+                + "² map by the ratio measured "
+                  "at probe 1's width for the same level (the quality rows above / this sweep):"
+                  "\n\n| quality | env | predicted s | measured s | at "
+                + std::to_string(cfg.base.map_res) + "² (scaled) s |\n|---|---|---|---|---|\n");
+            // Ratio of the default map's cost to the sweep map's, per level.
+            auto ratio = [&](int q) {
+                double big = NAN, small = NAN;
+                for (std::size_t i = 0; i < rows.size(); ++i) {
+                    const Json& st = settings[i];
+                    if (st["quality"] == q && st["map"] == cfg.base.map_res
+                        && st["count"] == cfg.base.count && !rows[i].shared)
+                        big = rows[i].render_cold;
+                }
+                for (const Json& w : sc["runs"])
+                    if (!w.value("skipped", false) && w["quality"] == q
+                        && w["probe_width"] == report["truth"]["probe1"]["width"])
+                        small = get_num(w, "seconds");
+                return big / small;
+            };
+            for (const Json& lv : sc["big_probe_levels"]) {
+                double secs = lv["measured"].get<bool>() ? get_num(lv, "seconds")
+                                                         : get_num(lv, "predicted");
+                double scaled = secs * ratio(lv["quality"].get<int>());
                 add("| " + std::to_string(lv["quality"].get<int>()) + " | "
                     + std::to_string(lv["env_width"].get<int>()) + " | "
                     + fnum("%.2f", get_num(lv, "predicted"))
@@ -401,7 +449,9 @@ std::string write_markdown(const Config& cfg, const Json& report, const std::vec
                     + " | "
                     + (lv["measured"].get<bool>() ? fnum("%.3f", get_num(lv, "seconds"))
                                                   : std::string("not run: extrapolated"))
-                    + " |\n");
+                    + " | " + fnum("%.2f", scaled)
+                    + (lv["measured"].get<bool>() ? "" : " (extrapolated)") + " |\n");
+            }
             add("\n");
         }
     }
@@ -530,6 +580,7 @@ int main(int argc, char** argv)
     report["machine"] = {{"cpu", cpu_model()}, {"cores", int(std::thread::hardware_concurrency())},
         {"memory_gb", OIIO::Sysutil::physical_memory() / 1073741824.0}};
     report["mode"] = cfg.quick ? "quick" : "full";
+    report["load_start"] = num(load_average());
     report["parent_rss_mb"] = self_current_rss_mb();
     Json failures = Json::array();
     auto result_path = [&](const std::string& what) { return cfg.tmp_dir + "/" + what + ".json"; };
@@ -664,6 +715,7 @@ int main(int argc, char** argv)
 
     // 5. Outputs.
     report["failures"] = failures;
+    report["load_end"] = num(load_average());
     report["seconds_total"] = now_seconds() - t_start;
     std::vector<Row> rows = collect_rows(report["settings"]);
     for (std::size_t i = 0; i < rows.size(); ++i) {
