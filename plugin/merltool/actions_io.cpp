@@ -196,21 +196,38 @@ void cmd_input(State& st, const Invocation& inv)
         buf.set_origin(0, 0);
         buf.set_full(0, buf.spec().width, 0, buf.spec().height, 0, 1);
     }
-    // Grey maps (Y, YA) become RGB(A) so that every later stage sees colour.
-    if (buf.nchannels() <= 2) {
-        bool alpha = buf.nchannels() == 2;
-        std::vector<int> order = {0, 0, 0};
-        std::vector<std::string> names = {"R", "G", "B"};
-        if (alpha) {
+    // The map is R, G, B (and A): grey maps (Y, YA) are expanded, extra
+    // channels (depth, AOVs) are dropped, named channels are found by name.
+    std::vector<int> order;
+    const OIIO::ImageSpec& in = buf.spec();
+    if (in.nchannels <= 2) {
+        order = {0, 0, 0};
+        if (in.nchannels == 2)
             order.push_back(1);
-            names.push_back("A");
+    } else {
+        for (const char* want : {"R", "G", "B"}) {
+            int c = in.channelindex(want);
+            order.push_back(c >= 0 ? c : int(order.size()));
         }
-        OIIO::ImageBuf rgb;
-        if (!OIIO::ImageBufAlgo::channels(rgb, buf, int(order.size()), order, {}, names))
+        int a = in.alpha_channel >= 0 ? in.alpha_channel : in.channelindex("A");
+        if (a < 0 && in.nchannels == 4)
+            a = 3;
+        if (a >= 0)
+            order.push_back(a);
+    }
+    bool identity = int(order.size()) == in.nchannels;
+    for (std::size_t k = 0; k < order.size(); ++k)
+        identity = identity && order[k] == int(k);
+    if (!identity) {
+        std::vector<std::string> names = {"R", "G", "B", "A"};
+        names.resize(order.size());
+        OIIO::ImageBuf rgba;
+        if (!OIIO::ImageBufAlgo::channels(rgba, buf, int(order.size()), order, {}, names))
             throw ToolError(ExitCode::Input, cmd,
-                format("\"{}\": cannot expand {} channel(s) to RGB: {}", path, buf.nchannels(),
-                    rgb.geterror()));
-        buf = std::move(rgb);
+                format("\"{}\": cannot take R, G, B, A of its {} channels: {}", path, in.nchannels,
+                    rgba.geterror()));
+        rgba.specmod().alpha_channel = order.size() == 4 ? 3 : -1;
+        buf = std::move(rgba);
     }
     std::string error;
     // Without :colorspace=, a space recorded by merltool -o wins over the

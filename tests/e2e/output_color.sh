@@ -43,3 +43,12 @@ expect_exit 0 mt "${common[@]}" -i prepared.exr:colorspace=ACEScg --probe builti
   --estimate -o est_prepared.exr
 expect_exit 0 mt "${common[@]}" -i map.exr --probe builtin:sky --estimate -o est_direct.exr
 expect_same est_prepared.exr est_direct.exr 1e-3 1
+
+# Renderer outputs with extra channels are read as their R, G, B, A; grey maps
+# become RGB.
+oiiotool map.exr --ch R,G,B,A,Z=0.5 -o with_depth.exr
+expect_exit 0 mt -i with_depth.exr -o rgba.exr
+expect_same rgba.exr map.exr 0
+oiiotool map.exr --ch G -o grey.exr
+expect_exit 0 mt -i grey.exr -o grey_rgb.exr
+iinfo -v grey_rgb.exr | grep -q 'channel list: R, G, B$' || fail "grey map not expanded to RGB"
