@@ -7,7 +7,12 @@
 // cache directory is given, keyed by BasisImages::digest); per map only
 // b_c = Y_cᵀy_c and yy_c are new.
 //
-// Class j with members M (|M| single-channel basis BRDFs), channel c:
+// Class j: its members M are, by default, every channel of every material
+// with a channel assigned to j (whole materials: the R channel of a red
+// plastic is best explained by the R, G and B channels of the other
+// plastics, which a per-channel clustering scatters over classes); with
+// whole_materials = false, only the assigned single-channel BRDFs (the
+// paper's recipe). For channel c:
 //   min_w ||Y_M w − y||² + λ_eff/Σ_j² · ||w − μ_j||²   (w ≥ 0 by default)
 //   μ_j  = β·1 on M with β = 1ᵀb_M / 1ᵀG_M 1 (≥ 0): the class-mean BRDF
 //          (1/|M|)Σ_M ρ_k scaled by its best least-squares fit to y, so the
@@ -130,8 +135,18 @@ std::shared_ptr<GramSet> gram_for(
     const BasisImages& images, const std::string& cache_dir, double& seconds)
 {
     auto t0 = std::chrono::steady_clock::now();
-    const std::string& key = images.digest;
-    if (!key.empty()) {
+    // Images without a digest (rendered without a cache) are keyed by their
+    // values: hashing 3·k·P floats costs far less than the k²·P Gram.
+    std::string key = images.digest;
+    if (key.empty()) {
+        Digest d;
+        d.update(std::string("merlfit-basis-images-values"));
+        d.update_int(int64_t(images.pixels));
+        d.update_int(int64_t(images.brdfs));
+        d.update(images.values.data(), images.values.size() * sizeof(float));
+        key = "values-" + d.hex();
+    }
+    {
         std::lock_guard<std::mutex> lock(g_cache_mutex);
         for (auto it = g_cache.begin(); it != g_cache.end(); ++it)
             if (it->first == key && it->second->pixels == images.pixels
@@ -144,21 +159,20 @@ std::shared_ptr<GramSet> gram_for(
     auto g = std::make_shared<GramSet>();
     g->pixels = images.pixels;
     g->brdfs = images.brdfs;
-    const std::string disk_key
-        = key.empty() ? std::string() : key + "-v" + std::to_string(kGramFormat);
+    const std::string disk_key = key + "-v" + std::to_string(kGramFormat);
     std::vector<char> blob;
-    bool loaded = !key.empty() && !cache_dir.empty()
-        && cache_read(cache_dir, "gram", disk_key, blob) && gram_from_blob(blob, *g);
+    bool loaded = !cache_dir.empty() && cache_read(cache_dir, "gram", disk_key, blob)
+        && gram_from_blob(blob, *g);
     if (!loaded) {
         for (int c = 0; c < 3; ++c)
             solver::gram_from_columns(
                 images.column(c, 0), images.pixels, int(images.brdfs), g->gram[c]);
-        if (!key.empty() && !cache_dir.empty()) {
+        if (!cache_dir.empty()) {
             std::string e;
             cache_write(cache_dir, "gram", disk_key, gram_blob(*g), e); // best effort
         }
     }
-    if (!key.empty()) {
+    {
         std::lock_guard<std::mutex> lock(g_cache_mutex);
         g_cache.emplace_front(key, g);
         while (g_cache.size() > std::size_t(kMemoryEntries))
@@ -297,6 +311,20 @@ bool solve_subset(GramSet& gs, int c, const solver::NormalSystem& full,
     out.rank = rep.rank;
     out.k = k;
     return true;
+}
+
+/// Every channel of every material with a channel in `members` (sorted).
+std::vector<int> material_closure(const std::vector<int>& members, std::size_t k3)
+{
+    std::vector<char> in(k3, 0);
+    for (int k : members)
+        for (int c = 0; c < 3; ++c)
+            in[std::size_t(k / 3 * 3 + c)] = 1;
+    std::vector<int> out;
+    for (std::size_t k = 0; k < k3; ++k)
+        if (in[k])
+            out.push_back(int(k));
+    return out;
 }
 
 std::string fallback_warning(int c, const Solved& s)
@@ -520,10 +548,12 @@ bool estimate_brdf(const BasisImages& images, const ReflectanceMap& map, const C
     std::vector<std::vector<std::string>> cand_warn(model.classes.size());
     for (std::size_t j = 0; j < model.classes.size(); ++j) {
         const MaterialClass& cl = model.classes[j];
+        const std::vector<int> members
+            = options.whole_materials ? material_closure(cl.members, k3) : cl.members;
         Candidate cand;
         cand.class_index = int(j);
         cand.class_name = cl.name;
-        bool ok = !cl.members.empty();
+        bool ok = !members.empty();
         double res_sum = 0;
         for (int c = 0; c < 3 && ok; ++c) {
             cand.weights[c].assign(k3, 0.0f);
@@ -531,19 +561,19 @@ bool estimate_brdf(const BasisImages& images, const ReflectanceMap& map, const C
                 continue;
             Solved s;
             std::string e;
-            if (!solve_subset(*gs, c, sys[c], cl.members, true, options.nonnegative, lambda,
+            if (!solve_subset(*gs, c, sys[c], members, true, options.nonnegative, lambda,
                     options.lambda_auto, double(P), s, e)) {
                 estimate.warnings.push_back("class " + cl.name + ": " + e);
                 ok = false;
                 break;
             }
-            for (std::size_t a = 0; a < cl.members.size(); ++a) {
+            for (std::size_t a = 0; a < members.size(); ++a) {
                 float v = float(s.w[a]);
                 if (!std::isfinite(v)) {
                     ok = false;
                     break;
                 }
-                cand.weights[c][cl.members[a]] = v;
+                cand.weights[c][members[a]] = v;
             }
             if (s.fell_back)
                 cand_warn[j].push_back("class " + cl.name + ", " + fallback_warning(c, s));

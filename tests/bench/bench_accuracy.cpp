@@ -134,7 +134,8 @@ int main(int argc, char** argv)
     int count = 100, width = 64, quality = kDefaultQuality;
     bool quick = false, per_material = false;
     std::string probe1 = "builtin:sky", probe2 = "builtin:indoor";
-    std::vector<std::string> only;
+    std::vector<std::string> only, only_variants;
+    int stride = 1;
     for (int i = 1; i < argc; ++i) {
         std::string a = argv[i];
         auto next = [&]() -> std::string {
@@ -158,6 +159,10 @@ int main(int argc, char** argv)
             probe2 = next();
         else if (a == "--only")
             only = split(next());
+        else if (a == "--stride")
+            stride = std::max(1, std::atoi(next().c_str()));
+        else if (a == "--variants")
+            only_variants = split(next());
         else if (a == "--per-material")
             per_material = true;
         else {
@@ -223,7 +228,12 @@ int main(int argc, char** argv)
     std::printf("\n");
 
     std::vector<Variant> variants;
-    auto add = [&](const std::string& name, EstimateOptions o) { variants.push_back({name, o}); };
+    auto add = [&](const std::string& name, EstimateOptions o) {
+        // "classes" always runs: the oracle and the timing come from it.
+        if (name == "classes" || only_variants.empty()
+            || std::find(only_variants.begin(), only_variants.end(), name) != only_variants.end())
+            variants.push_back({name, o});
+    };
     EstimateOptions base;
     add("classes", base);
     {
@@ -252,6 +262,9 @@ int main(int argc, char** argv)
         o = base;
         o.selection = SelectionPrior::None;
         add("classes:no-prior", o);
+        o = base;
+        o.whole_materials = false;
+        add("classes:channels", o);
         o = EstimateOptions();
         o.method = EstimateMethod::Lsq;
         add("lsq", o);
@@ -275,6 +288,8 @@ int main(int argc, char** argv)
     for (std::size_t m = 0; m < n; ++m) {
         const std::string& name = basis->names()[m];
         if (!only.empty() && std::find(only.begin(), only.end(), name) == only.end())
+            continue;
+        if (m % std::size_t(stride) != 0)
             continue;
         auto reduced = Basis::open(basis->source(), {name}, err);
         if (!reduced) {
@@ -333,7 +348,9 @@ int main(int argc, char** argv)
                     for (std::size_t k = 0; k < n3; ++k)
                         if (wf[c][k] != 0)
                             e += double(wf[c][k]) * std::max(0.0f, table[k * nb + b]);
-                    double t = std::max(0.0f, tcol[b]);
+                    if (!(tcol[b] >= 0))
+                        continue; // missing in the held-out material: not measured
+                    double t = tcol[b];
                     num += lat.weight[b] * (e - t) * (e - t);
                     den += lat.weight[b] * t * t;
                     neg += e < 0 ? 1 : 0;
@@ -443,11 +460,14 @@ int main(int argc, char** argv)
             std::printf("per material (relit / brdf), noise %.0f%%:\n%-34s %-16s", 100 * noises[ni],
                 "material", "class");
             for (const char* v : {"classes", kOracle, "lsq", "tikhonov", "nnls"})
-                std::printf(" %20s", v);
+                if (results[ni].count(v))
+                    std::printf(" %20s", v);
             std::printf("  chosen\n");
             for (std::size_t i = 0; i < held_names.size(); ++i) {
                 std::printf("%-34s %-16s", held_names[i].c_str(), held_class[i].c_str());
                 for (const char* v : {"classes", kOracle, "lsq", "tikhonov", "nnls"}) {
+                    if (!results[ni].count(v))
+                        continue;
                     const Score& s = results[ni][v][i];
                     std::printf("   %7.2f%% / %7.2f%%", 100 * s.relit, 100 * s.brdf);
                 }

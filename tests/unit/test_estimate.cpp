@@ -256,3 +256,48 @@ TEST(Estimate, MethodNames)
     EstimateMethod x;
     EXPECT_FALSE(parse_estimate_method("ridge", x));
 }
+
+TEST(Estimate, GramCachedByValuesWithoutDigest)
+{
+    const World& w = world();
+    std::size_t m = std::size_t(material_index(*w.basis, "synth-paint-red"));
+    ReflectanceMap map = map_of(*w.basis, w.sky, w.geo, m);
+    BasisImages img = w.sky;
+    img.digest.clear();
+    for (float& v : img.values) // values no other test uses, so the first fit computes the Gram
+        v *= 1.5f;
+    Estimate first = fit(img, map, EstimateOptions());
+    EXPECT_GT(first.seconds_gram, 0.0);
+    Estimate again = fit(img, map, EstimateOptions());
+    EXPECT_EQ(again.seconds_gram, 0.0);
+    EXPECT_EQ(again.weights, first.weights);
+    // Other values under the same (empty) digest are not confused with these.
+    img.values[img.pixels + 3] *= 2.0f;
+    Estimate changed = fit(img, map, EstimateOptions());
+    EXPECT_GT(changed.seconds_gram, 0.0);
+}
+
+TEST(Estimate, CandidatesStayInsideTheirClass)
+{
+    // Whole materials (default): a candidate uses only channels of materials
+    // with a channel in its class; the paper's recipe: only the class's members.
+    const World& w = world();
+    std::size_t m = std::size_t(material_index(*w.basis, "synth-plastic-red-rough"));
+    ReflectanceMap map = map_of(*w.basis, w.sky, w.geo, m);
+    for (bool whole : {true, false}) {
+        EstimateOptions o;
+        o.whole_materials = whole;
+        Estimate e = fit(w.sky, map, o);
+        for (const Candidate& cand : e.candidates) {
+            const MaterialClass& cl = w.model.classes[std::size_t(cand.class_index)];
+            std::vector<char> allowed(w.basis->brdfs(), 0);
+            for (int k : cl.members)
+                for (int c = 0; c < 3; ++c)
+                    allowed[std::size_t(whole ? k / 3 * 3 + c : k)] = 1;
+            for (int c = 0; c < 3; ++c)
+                for (std::size_t k = 0; k < allowed.size(); ++k)
+                    if (!allowed[k])
+                        EXPECT_EQ(cand.weights[c][k], 0.0f) << cl.name << " k=" << k;
+        }
+    }
+}

@@ -40,6 +40,10 @@ struct EstimateOptions {
     /// mixtures of measured BRDFs are physically plausible BRDFs).
     bool nonnegative = true;
     SelectionPrior selection = SelectionPrior::Mixture;
+    /// Classes method: a class candidate may use all three channels of every
+    /// material with a channel in the class (false: only the class's own
+    /// single-channel members, the paper's recipe).
+    bool whole_materials = true;
     /// Disk cache of the Gram matrices of basis images (keyed by
     /// BasisImages::digest); empty = memory only.
     std::string cache_dir;
