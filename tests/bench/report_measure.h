@@ -246,6 +246,25 @@ inline Json measure_group(const Config& cfg, const std::vector<Setting>& group, 
     shared["class_model"]
         = {{"cold", class_cold}, {"warm", class_warm}, {"classes", model.classes.size()}};
 
+    // One fit as a user runs it (the map of basis material 0, full basis): the
+    // peak RSS of render + class model + estimate is taken here, before any
+    // evaluation data (truths, leave-one-out copies, references) is loaded.
+    // ru_maxrss is the high-water mark of this process, which starts as a copy
+    // of the small parent.
+    {
+        merlfit::ReflectanceMap umap = geom;
+        umap.rgb = merlfit::rerender(images, merlfit::material_weights(*basis, 0));
+        merlfit::Estimate ue;
+        std::string e;
+        t = now_seconds();
+        bool ok = merlfit::estimate_brdf(
+            images, umap, model, estimate_options(s0, cfg.nthreads), ue, e);
+        shared["user_estimate"] = {{"material", basis->names()[0]}, {"ok", ok},
+            {"seconds", now_seconds() - t}, {"rmse", num(ue.rmse)}};
+        shared["rss_mb"] = self_peak_rss_mb();
+        shared["rss_start_mb"] = num(rss_start);
+    }
+
     // Truth maps: the held-out material's own column of the converged basis
     // images of the default database at this map size.
     double ref_seconds = 0;
@@ -326,11 +345,7 @@ inline Json measure_group(const Config& cfg, const std::vector<Setting>& group, 
             l.images.digest = digest;
             noisy[g].push_back(std::move(nest));
         }
-    // Peak RSS of the stages a user runs (render, classes, estimate), before
-    // the evaluation loads its references. ru_maxrss is the high-water mark of
-    // this process, which starts as a copy of the small parent.
-    shared["rss_mb"] = self_peak_rss_mb();
-    shared["rss_start_mb"] = num(rss_start);
+    shared["rss_after_loo_mb"] = self_peak_rss_mb();
     for (LooRun& l : runs)
         l.images = {};
 

@@ -276,8 +276,9 @@ std::string write_markdown(const Config& cfg, const Json& report, const std::vec
         "cache (includes storing the cache entry); *warm*: the same from the cache. *class*: "
         "class model without cache. *estimate*: `estimate_brdf`, median over the held-out "
         "maps. *total* = render cold + class + estimate (a first fit under a new probe).\n");
-    add("- RSS: peak resident set (ru_maxrss) of the stages a user runs (render, class model, "
-        "estimate), measured in a forked process per setting, so it is that setting's own "
+    add("- RSS: peak resident set (ru_maxrss) of the stages a user runs (basis images cold and "
+        "warm, class model, one estimate with the full basis), taken before any evaluation data "
+        "is loaded, in a forked process per group of settings, so it is that group's own "
         "high-water mark; it includes the parent's "
         + fnum("%.0f", report["parent_rss_mb"].get<double>())
         + " MB (libraries) inherited at fork.\n");
@@ -645,10 +646,11 @@ int main(int argc, char** argv)
                 const Json& res = r.result[k];
                 row["result"] = res;
                 bool finite = std::isfinite(get_num(res, "basis_error"))
-                    && std::isfinite(get_num(res, "loo_median")) && res.value("loo_ok", false);
+                    && std::isfinite(get_num(res, "loo_median")) && res.value("loo_ok", false)
+                    && res["user_estimate"].value("ok", false);
                 if (!finite) {
                     row["ok"] = false;
-                    std::string why = "a leave-one-out estimate failed or an error is not finite";
+                    std::string why = "an estimate failed or an error is not finite";
                     for (const Json& l : res["loo"])
                         if (l.contains("error"))
                             why += "; " + l["material"].get<std::string>() + ": "
