@@ -559,6 +559,10 @@ int main(int argc, char** argv)
         }
     }
     configure(cfg);
+    for (const std::string& f : self_check()) {
+        std::fprintf(stderr, "report_tradeoffs: self-check failed: %s\n", f.c_str());
+        return 1;
+    }
     double t_start = now_seconds();
 
     std::error_code ec;

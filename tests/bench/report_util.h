@@ -276,4 +276,32 @@ inline double get_num(const Json& j, const char* key)
     return j[key].get<double>();
 }
 
+/// Checks of this file's arithmetic on cases with known answers; returns the
+/// failures (run at start-up so that a broken report cannot pass).
+inline std::vector<std::string> self_check()
+{
+    std::vector<std::string> bad;
+    auto expect = [&](bool ok, const char* what) {
+        if (!ok)
+            bad.push_back(what);
+    };
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    std::vector<bool> f = pareto_front({1, 2, 3, 4}, {4, 3, 5, 1});
+    expect(f == std::vector<bool>({true, true, false, true}), "pareto_front: simple front");
+    f = pareto_front({1, 1, 2}, {2, 2, 2});
+    expect(f == std::vector<bool>({true, true, false}), "pareto_front: ties and a dominated point");
+    f = pareto_front({nan, 1, 2}, {0.1, 1, nan});
+    expect(f == std::vector<bool>({false, true, false}), "pareto_front: non-finite points");
+    expect(median({3, 1, 2}) == 2 && median({4, 1, 3, 2}) == 2.5, "median");
+    expect(std::isnan(median({1, nan, 2})) && std::isnan(median({})), "median of a failed value");
+    double a = 0,
+           b = fit_power_law({1, 2, 4, 8}, {3, 3 * std::pow(2, 1.5), 24, 3 * std::pow(8, 1.5)}, a);
+    expect(std::fabs(b - 1.5) < 1e-12 && std::fabs(a - std::log(3.0)) < 1e-12, "fit_power_law");
+    std::vector<float> x = {1, 2}, y = {2, 4};
+    expect(relative_rms(x, x) == 0 && std::fabs(relative_rms(y, x) - 1) < 1e-12, "relative_rms");
+    expect(
+        std::isnan(relative_rms(x, std::vector<float>{0, 0})), "relative_rms of a zero reference");
+    return bad;
+}
+
 } // namespace report
