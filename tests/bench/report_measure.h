@@ -383,6 +383,20 @@ inline Json measure_group(const Config& cfg, const std::vector<Setting>& group, 
         merlfit::BasisImages ref
             = reference_images(cfg, *basis, light.probe1, geom, ref_path, &ref_seconds);
         basis_error = relative_rms(images.values, ref.values);
+        // Per image (channel c, basis BRDF k): the worst and the median.
+        std::vector<double> per;
+        for (int c = 0; c < 3; ++c)
+            for (std::size_t k = 0; k < images.brdfs; ++k) {
+                double e = relative_rms(images.column(c, k), ref.column(c, k), images.pixels);
+                if (std::isfinite(e))
+                    per.push_back(e);
+            }
+        shared["basis_error_max"]
+            = num(per.empty() ? NAN : *std::max_element(per.begin(), per.end()));
+        shared["basis_error_median"] = num(median(per));
+    } else {
+        shared["basis_error_max"] = 0.0;
+        shared["basis_error_median"] = 0.0;
     }
     shared["basis_error"] = num(basis_error);
     shared["is_reference"] = s0.quality == cfg.ref_quality;

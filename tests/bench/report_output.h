@@ -54,7 +54,7 @@ struct Row {
     bool shared = false; ///< shares the basis images of another row (λ rule, method)
     double render_cold = NAN, render_warm = NAN, class_cold = NAN, estimate = NAN;
     double total_cold = NAN, total_warm = NAN, rss = NAN, basis_error = NAN, loo = NAN;
-    double loo_dir = NAN, loo_noisy = NAN;
+    double loo_dir = NAN, loo_noisy = NAN, basis_max = NAN;
     int env_width = 0;
     bool pareto_loo = false, pareto_basis = false;
 };
@@ -80,6 +80,7 @@ inline std::vector<Row> collect_rows(const Json& settings)
             r.total_warm = get_num(x, "total_warm");
             r.rss = get_num(x, "rss_mb");
             r.basis_error = get_num(x, "basis_error");
+            r.basis_max = get_num(x, "basis_error_max");
             r.loo = get_num(x, "loo_median");
             r.loo_dir = get_num(x, "loo_directional_median");
             r.loo_noisy = get_num(x, "loo_noisy_median");

@@ -284,15 +284,18 @@ std::string write_markdown(const Config& cfg, const Json& report, const std::vec
         + " MB (libraries) inherited at fork.\n");
     add("- Basis error: relative RMS over all 3n basis images of all channels against the "
         "converged reference (quality "
-        + std::to_string(cfg.ref_quality) + ").\n");
+        + std::to_string(cfg.ref_quality)
+        + "; render.h quotes its own distance to the exact sum over every texel); *worst "
+          "image*: the largest relative RMS of a single basis image (one light channel, one "
+          "basis BRDF).\n");
     add("- Marks: **D** default; **P** Pareto-optimal in (LOO error, total time); **b** "
         "Pareto-optimal in (basis error, render time).\n\n");
 
     add("## Settings\n\n");
     add("| setting | q | env | map | n | λ | method | render cold s | warm s | class s | "
-        "estimate ms | total s | RSS MB | basis err | LOO relit | LOO directional | LOO 1% noise "
-        "| marks |\n");
-    add("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+        "estimate ms | total s | RSS MB | basis err | worst image | LOO relit | LOO directional | "
+        "LOO 1% noise | marks |\n");
+    add("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     const Json& settings = report["settings"];
     for (std::size_t i = 0; i < rows.size(); ++i) {
         const Row& r = rows[i];
@@ -314,8 +317,8 @@ std::string write_markdown(const Config& cfg, const Json& report, const std::vec
             + " | " + fnum("%.3f", r.render_cold) + " | " + fnum("%.3f", r.render_warm) + " | "
             + fnum("%.3f", r.class_cold) + " | " + fnum("%.1f", 1000 * r.estimate) + " | "
             + fnum("%.2f", r.total_cold) + " | " + fnum("%.0f", r.rss) + " | "
-            + percent(r.basis_error) + " | " + percent(r.loo) + " | " + percent(r.loo_dir) + " | "
-            + percent(r.loo_noisy) + " | " + marks + " |\n");
+            + percent(r.basis_error) + " | " + percent(r.basis_max) + " | " + percent(r.loo) + " | "
+            + percent(r.loo_dir) + " | " + percent(r.loo_noisy) + " | " + marks + " |\n");
     }
     add("\n");
     Suggestions sg = suggest(rows);
