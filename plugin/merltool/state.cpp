@@ -35,8 +35,8 @@ StageTimer::~StageTimer() { m_shared.add_time(m_name, seconds()); }
 double StageTimer::seconds() const { return now_seconds() - m_start; }
 
 Shared::Shared(const Settings& settings)
+    : m_colors(std::make_unique<merlfit::ColorContext>(settings.colorconfig))
 {
-    m_colors = std::make_unique<merlfit::ColorContext>(settings.colorconfig);
 }
 
 template <class T>
