@@ -143,9 +143,10 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
     }
 
     OIIO::Timer timer;
-    std::string key;
+    // The key is also the images' digest (the estimator keys its Gram cache
+    // by it), so it is computed with or without a cache directory.
+    const std::string key = basis_images_key(basis, probe, geometry, options);
     if (!options.cache_dir.empty()) {
-        key = basis_images_key(basis, probe, geometry, options);
         bool hit = basis_images_read(options.cache_dir, key, npix, brdfs, images);
         st.seconds_cache += timer.lap();
         if (hit) {
@@ -264,7 +265,7 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
             options.progress("basis images", double(blk + 1) / nblocks);
     }
 
-    if (!key.empty()) {
+    if (!options.cache_dir.empty()) {
         std::string err;
         // A cache that cannot be written is not an error of the rendering.
         basis_images_write(options.cache_dir, images, err);

@@ -284,6 +284,28 @@ TEST(RenderPaths, CacheHitsAndMisses)
     std::filesystem::remove_all(opt.cache_dir);
 }
 
+// The digest keys the estimator's caches: set with or without a cache
+// directory, equal to the cached rendering's, different for another probe.
+TEST(RenderPaths, DigestWithoutCache)
+{
+    auto basis = Basis::from_tables(two_tables());
+    ReflectanceMap map = sphere_geometry(12);
+    Probe probe = constant_probe(32, ProbeLayout::LatLong);
+    std::string err;
+    RenderOptions opt;
+    BasisImages a, b, c;
+    ASSERT_TRUE(render_basis_images(*basis, probe, map, opt, a, err)) << err;
+    EXPECT_EQ(a.digest.size(), 32u);
+    RenderOptions cached = opt;
+    cached.cache_dir = scratch_dir("digest");
+    ASSERT_TRUE(render_basis_images(*basis, probe, map, cached, b, err)) << err;
+    EXPECT_EQ(a.digest, b.digest);
+    probe.rgb[7] *= 2;
+    ASSERT_TRUE(render_basis_images(*basis, probe, map, opt, c, err)) << err;
+    EXPECT_NE(a.digest, c.digest);
+    std::filesystem::remove_all(cached.cache_dir);
+}
+
 TEST(RenderPaths, Rejections)
 {
     auto basis = Basis::from_tables(two_tables());
