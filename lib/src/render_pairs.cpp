@@ -190,6 +190,22 @@ void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& t
                     c.focus_cos = -2.0f;
     }
     tree.base = int(tree.levels.size()) - 1;
+    // Lights: texels from their centre, coarser cells from their mean direction.
+    for (std::size_t l = 0; l < tree.levels.size(); ++l) {
+        auto& L = tree.levels[l];
+        L.lights.resize(L.cells.size());
+        OIIO::parallel_for_chunked(
+            0, int64_t(L.cells.size()), 4096,
+            [&](int64_t c0, int64_t c1) {
+                for (int64_t k = c0; k < c1; ++k) {
+                    const EnvCell& c = L.cells[k];
+                    Vec3 m = l == 0 ? load(c.centre) : load(c.mean);
+                    double len = length(m);
+                    make_light(len > 0 ? (1.0 / len) * m : Vec3{0, 0, 1}, len, L.lights[k]);
+                }
+            },
+            OIIO::paropt(options.nthreads));
+    }
 }
 
 namespace {
@@ -246,7 +262,92 @@ inline double atan_upper(double y, double x)
     return x < 0 ? kPi - a : a;
 }
 
+// θd index from |wi + wo| and |wi − wo| (θd = atan(ld / ls)): largest k
+// with tan(k°)·ls ≤ ld.
+inline int theta_d_bin(double ls, double ld)
+{
+    double td = ls > 0 ? atan_upper(ld, ls) : kPi / 2;
+    int kd = std::clamp(int(td * (kMerlThetaD / (kPi / 2))), 0, kMerlThetaD - 1);
+    while (kd + 1 < kMerlThetaD && kEdges.tan_d[kd + 1] * ls <= ld)
+        ++kd;
+    while (kd > 0 && kEdges.tan_d[kd] * ls > ld)
+        --kd;
+    return kd;
+}
+
+// φd index of the half-frame coordinates (x, y) of wi − wo, folded into [0, π).
+inline int phi_d_bin(double x, double y)
+{
+    if (y < 0 || (y == 0 && x < 0)) {
+        x = -x;
+        y = -y;
+    }
+    if (x == 0 && y == 0)
+        return 0; // wi = wo: φd = atan2(0, 0) = 0
+    // Largest k with angle(x, y) ≥ k°: cross(edge k, (x, y)) ≥ 0.
+    int kp = std::clamp(int(atan_upper(y, x) * (kMerlPhiD / kPi)), 0, kMerlPhiD - 1);
+    auto above = [&](int k) { return kEdges.cs_p[k][0] * y - kEdges.cs_p[k][1] * x >= 0; };
+    while (kp + 1 < kMerlPhiD && above(kp + 1))
+        ++kp;
+    while (kp > 0 && !above(kp))
+        --kp;
+    return kp;
+}
+
+// θh edges as squared chord lengths |n − h|² = 4 sin²(θ/2), increasing.
+struct ChordEdges {
+    double s2[kMerlThetaH + 1];
+    ChordEdges()
+    {
+        for (int k = 0; k <= kMerlThetaH; ++k) {
+            double u = double(k) / kMerlThetaH, s = std::sin(u * u * kPi / 4);
+            s2[k] = 4 * s * s;
+        }
+    }
+};
+const ChordEdges kChords;
+
+// Below this |n − h|² (θh < 1e-3) the float half frame of a light is too
+// coarse for φd: such pairs take fast_bin.
+constexpr double kExactChord2 = 1e-6;
+
 } // namespace
+
+void make_light(const Vec3& d, double len, CellLight& li)
+{
+    Vec3 sum = d + kViewDirection, dif = d - kViewDirection;
+    double ls = length(sum), ld = length(dif);
+    Vec3 h = ls > 0 ? (1.0 / ls) * sum : Vec3{0, 0, 1};
+    double hd = dot(h, d);
+    store(li.d, d);
+    store(li.h, h);
+    store(li.e, hd * h - d);
+    store(li.c, cross(h, d));
+    li.len = float(len);
+    li.kd = theta_d_bin(ls, ld);
+}
+
+uint32_t light_bin(
+    const CellLight& li, const Vec3& n, const Vec3& t, const Vec3& b, const Vec3& wo_local)
+{
+    double dx = n.x - li.h[0], dy = n.y - li.h[1], dz = n.z - li.h[2];
+    double s2 = dx * dx + dy * dy + dz * dz;
+    if (s2 < kExactChord2) {
+        Vec3 d = load(li.d);
+        return fast_bin(normalize(Vec3{dot(d, t), dot(d, b), dot(d, n)}), wo_local);
+    }
+    // θh = 2 asin(s/2): a series guess, then exact comparisons of s².
+    double q = 0.25 * s2, a = std::sqrt(q);
+    double th = 2 * a * (1 + q * (1.0 / 6 + q * (3.0 / 40 + q * (5.0 / 112))));
+    int kh = std::clamp(int(std::sqrt(th * (2 / kPi)) * kMerlThetaH), 0, kMerlThetaH - 1);
+    while (kh + 1 < kMerlThetaH && kChords.s2[kh + 1] <= s2)
+        ++kh;
+    while (kh > 0 && kChords.s2[kh] > s2)
+        --kh;
+    double x = n.x * li.e[0] + n.y * li.e[1] + n.z * li.e[2];
+    double y = n.x * li.c[0] + n.y * li.c[1] + n.z * li.c[2];
+    return merl_bin_index(kh, li.kd, phi_d_bin(x, y));
+}
 
 // MERL bin of a pair of unit local directions, as merl_bin computes it (the
 // half frame is built algebraically; results agree up to rounding at edges).
@@ -263,13 +364,7 @@ uint32_t fast_bin(const Vec3& wi, const Vec3& wo)
         ++kh;
     while (kh > 0 && kEdges.cos_h[kh] < h.z)
         --kh;
-    // θd = atan(ld / ls): largest k with tan(k°)·ls ≤ ld.
-    double td = ls > 0 ? atan_upper(ld, ls) : kPi / 2;
-    int kd = std::clamp(int(td * (kMerlThetaD / (kPi / 2))), 0, kMerlThetaD - 1);
-    while (kd + 1 < kMerlThetaD && kEdges.tan_d[kd + 1] * ls <= ld)
-        ++kd;
-    while (kd > 0 && kEdges.tan_d[kd] * ls > ld)
-        --kd;
+    int kd = theta_d_bin(ls, ld);
     // φd: angle of (x, y) of wi − wo in the half frame, folded into [0, π].
     double s = std::sqrt(h.x * h.x + h.y * h.y);
     double cp = 1, sp = 0;
@@ -280,20 +375,7 @@ uint32_t fast_bin(const Vec3& wi, const Vec3& wo)
     double x1 = cp * dif.x + sp * dif.y;
     double y = -sp * dif.x + cp * dif.y;
     double x = h.z * x1 - s * dif.z; // cos θh = h.z, sin θh = s
-    if (y < 0 || (y == 0 && x < 0)) {
-        x = -x;
-        y = -y;
-    }
-    if (x == 0 && y == 0)
-        return merl_bin_index(kh, kd, 0); // wi = wo: φd = atan2(0, 0) = 0
-    // Largest k with angle(x, y) ≥ k°: cross(edge k, (x, y)) ≥ 0.
-    int kp = std::clamp(int(atan_upper(y, x) * (kMerlPhiD / kPi)), 0, kMerlPhiD - 1);
-    auto above = [&](int k) { return kEdges.cs_p[k][0] * y - kEdges.cs_p[k][1] * x >= 0; };
-    while (kp + 1 < kMerlPhiD && above(kp + 1))
-        ++kp;
-    while (kp > 0 && !above(kp))
-        --kp;
-    return merl_bin_index(kh, kd, kp);
+    return merl_bin_index(kh, kd, phi_d_bin(x, y));
 }
 
 namespace {
@@ -398,15 +480,13 @@ struct Traversal {
                 out.push_back(leaf);
                 continue;
             }
-            Vec3 m = load(c.mean);
-            if (level == 0)
-                m = centre;
-            double cosv = dot(n, m);
-            if (!(cosv > 0))
+            const CellLight& li = L.lights[idx];
+            double nd = n.x * li.d[0] + n.y * li.d[1] + n.z * li.d[2];
+            if (!(nd > 0) || !(li.len > 0))
                 continue;
-            Vec3 wi = {dot(m, t), dot(m, b), dot(m, n)};
             Leaf leaf;
-            leaf.bin = fast_bin(normalize(wi), wo_local);
+            leaf.bin = light_bin(li, n, t, b, wo_local);
+            const double cosv = nd * li.len;
             for (int ch = 0; ch < 3; ++ch)
                 leaf.w[ch] = float(c.power[ch] * cosv);
             out.push_back(leaf);

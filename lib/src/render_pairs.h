@@ -35,12 +35,26 @@ struct EnvCell {
     float lum; ///< luminance power
 };
 
+/// A cell seen as one light, for the bins of its pairs. With the view fixed
+/// at +Z the half vector h and θd depend on the light direction d only; per
+/// pixel normal n, θh follows from |n − h| and φd from n·e and n·c (the half
+/// frame's axes are n×h and (n×h)×h), so a pair costs three dot products.
+struct CellLight {
+    float d[3]; ///< unit light direction (world)
+    float h[3]; ///< unit half vector of d and the view
+    float e[3]; ///< (h·d)h − d, so that x_φ ∝ n·e
+    float c[3]; ///< h × d, so that y_φ ∝ n·c
+    float len; ///< |mean direction| (1 for texels, 0: no light)
+    int kd; ///< θd index
+};
+
 /// Mip hierarchy of a probe: level 0 is the finest grid, each coarser level
 /// halves both axes (the last cell of a row or column may cover fewer texels).
 struct EnvTree {
     struct Level {
         int width = 0, height = 0;
         std::vector<EnvCell> cells;
+        std::vector<CellLight> lights; ///< per cell, from its mean direction
     };
     std::vector<Level> levels;
     int base = 0; ///< level the traversal starts from
@@ -71,8 +85,18 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
     PairSet& pairs, std::string& error);
 
 /// merl_bin of unit local directions with polynomial guesses and bin edges as
-/// comparisons (no libm inverse trigonometry); equal to merl_bin except for rounding exactly at edges.
+/// comparisons (no libm inverse trigonometry); equal to merl_bin except for rounding exactly at
+/// edges.
 uint32_t fast_bin(const Vec3& wi, const Vec3& wo);
+
+/// MERL bin of light `li` at a pixel of normal n (frame t, b; view wo_local
+/// in that frame) with n·d = nd > 0: fast_bin of the local directions up to
+/// rounding at edges (near-mirror pairs take fast_bin itself).
+uint32_t light_bin(
+    const CellLight& li, const Vec3& n, const Vec3& t, const Vec3& b, const Vec3& wo_local);
+
+/// Fills li for unit light direction d (world) of mean length len.
+void make_light(const Vec3& d, double len, CellLight& li);
 
 /// Orthonormal frame whose z axis is n (any tangent; BRDFs are isotropic).
 void local_frame(const Vec3& n, Vec3& t, Vec3& b);

@@ -100,6 +100,51 @@ TEST(RenderPaths, FastBinMatchesReference)
     EXPECT_EQ(detail::fast_bin(a, b), detail::fast_bin(b, a)); // reciprocity
 }
 
+// The per-light bin (half vector and θd of the light, three dot products per
+// normal) against merl_bin of the local directions: random pairs, and pairs
+// close to the mirror direction, where θh bins are smallest.
+TEST(RenderPaths, LightBinMatchesReference)
+{
+    std::mt19937_64 rng(11);
+    std::uniform_real_distribution<double> u(0, 1);
+    auto sphere = [&]() {
+        double z = 2 * u(rng) - 1, phi = 2 * kPi * u(rng), r = std::sqrt(std::max(0.0, 1 - z * z));
+        return Vec3{r * std::cos(phi), r * std::sin(phi), z};
+    };
+    int mismatches = 0, tried = 0;
+    const int n = 300000;
+    for (int k = 0; k < n; ++k) {
+        Vec3 nrm = sphere();
+        if (nrm.z < 0.01)
+            nrm.z = -nrm.z + 0.01;
+        nrm = normalize(nrm);
+        Vec3 d = sphere();
+        if (k % 3 == 0) {
+            // Near the mirror direction: θh from 1e-5 to 0.1 rad.
+            Vec3 r = (2 * nrm.z) * nrm - kViewDirection;
+            double eps = std::pow(10.0, -5 + 4 * u(rng));
+            d = normalize(r + eps * sphere());
+        }
+        detail::CellLight li;
+        detail::make_light(d, 1.0, li);
+        // The light holds a float direction: the reference sees the same one
+        // (within 1e-3 rad of the mirror, φd changes with its rounding).
+        d = {li.d[0], li.d[1], li.d[2]};
+        if (!(dot(nrm, d) > 0))
+            continue;
+        Vec3 t, b;
+        detail::local_frame(nrm, t, b);
+        Vec3 wo = {dot(kViewDirection, t), dot(kViewDirection, b), dot(kViewDirection, nrm)};
+        Vec3 wi = {dot(d, t), dot(d, b), dot(d, nrm)};
+        ++tried;
+        mismatches += detail::light_bin(li, nrm, t, b, wo) != merl_bin(wi, wo);
+    }
+    EXPECT_GT(tried, n / 2);
+    // Float half vectors shift only pairs within rounding of an edge.
+    EXPECT_LE(mismatches, tried / 20000) << "of " << tried;
+    std::printf("light_bin: %d of %d pairs in another bin than merl_bin\n", mismatches, tried);
+}
+
 // At the converged setting (no adaptivity, the probe's own grid) the fast
 // renderer is the SPEC sum: only float storage and summation order differ.
 TEST(RenderPaths, FastMatchesNaive)
