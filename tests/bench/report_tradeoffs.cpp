@@ -467,8 +467,13 @@ std::string write_markdown(const Config& cfg, const Json& report, const std::vec
             + st["target"].get<std::string>() + "` (the target), "
             + std::to_string(st["map"].get<int>()) + "² map, quality "
             + std::to_string(st["quality"].get<int>())
-            + "; relit error under probe 2 against the target's truth. Condition: the largest "
-              "condition estimate of the chosen candidate's three channel solves.\n\n");
+            + " (maps, basis images and relighting all at that quality, so the table isolates "
+              "the solver); relit error under probe 2 against the target's truth. Condition: the "
+              "largest condition estimate of the chosen candidate's three channel solves; path: "
+              "the solver paths it took. *result*: ok = finite weights and errors (or, for an "
+              "impossible solve, a rejection with a message); *recovered* = a material inside "
+              "the basis relit within 2%; *same weights* = max |Δw| ≤ 1e-3 max |w| against the "
+              "baseline after scaling probe and map together.\n\n");
         add("| case | condition | path | λ | fit rmse | relit error | time ms | result |\n"
             "|---|---|---|---|---|---|---|---|\n");
         for (const Json& c : st["cases"]) {
