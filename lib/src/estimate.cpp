@@ -26,6 +26,15 @@
 //          map × s gives weights × s. Members with a black basis image are
 //          left out (weight 0).
 // λ is the user's, kDefaultLambda, or chosen per class and channel by GCV.
+// Sparse early stop (sparse_bic, default): the Lawson–Hanson active set
+// enters one member per outer iteration; of the iterates on that path
+// (supports of p positive weights, p growing) the one with the smallest
+//   BIC = m·log(F/m) + p·log m   (m used pixels)
+// is kept, F the solve's objective RSS + λ-term (≈ RSS at the default λ; as
+// λ → ∞ only the full support reaches μ_j, so the limit stays μ_j). Without noise RSS keeps falling
+// by orders of magnitude and the full optimum wins; with noise, members that only explain noise
+// lower m·log RSS by about one each, less than log m, and stay at zero. Measured (bench_accuracy)
+// this is what makes the class solve beat NNLS on both the relit and the BRDF-space error.
 // Selection error of candidate j (smaller is better):
 //   E_j = Σ_c ||Y_c w_c − y_c||² / (2σ²) + Σ_c P(z(w_c)) − log π_j,
 //   σ = noise_sigma × RMS of the map values, z = projection·w + offset, and
@@ -55,6 +64,10 @@ namespace {
 
 constexpr int kGramFormat = 1;
 constexpr int kMemoryEntries = 6;
+// Residuals below this fraction of ||y||² are round-off (float maps, Gram
+// form): the BIC early stop treats them as equal, so it does not chase noise
+// in the last digits (which would break the invariance to probe scale).
+constexpr double kRssFloor = 1e-12;
 constexpr double kLambdaLo = 1e-9, kLambdaHi = 1e3; // GCV search range (relative)
 
 std::string fmt(double v)
@@ -225,8 +238,8 @@ struct Solved {
 
 /// One regularised (or non-negative) solve of a member subset of channel c.
 bool solve_subset(GramSet& gs, int c, const solver::NormalSystem& full,
-    const std::vector<int>& members, bool use_prior, bool nonneg, double lambda, bool lambda_auto,
-    double pixels, Solved& out, std::string& error)
+    const std::vector<int>& members, bool use_prior, bool nonneg, bool sparse_bic, double lambda,
+    bool lambda_auto, double pixels, Solved& out, std::string& error)
 {
     // Members whose basis image is black carry no information: weight 0.
     std::vector<int> idx;
@@ -297,10 +310,38 @@ bool solve_subset(GramSet& gs, int c, const solver::NormalSystem& full,
         reg.mean.clear();
     solver::SolveReport rep;
     std::vector<double> w;
-    bool ok = nonneg ? solver::solve_nonnegative(sub, reg, w, rep, error)
+    const bool bic = nonneg && sparse_bic;
+    std::vector<std::vector<double>> path;
+    bool ok = nonneg ? solver::solve_nonnegative(sub, reg, w, rep, error, bic ? &path : nullptr)
                      : solver::solve_regularised(sub, reg, w, rep, error);
     if (!ok)
         return false;
+    if (bic && !path.empty()) {
+        // Early stop on the active-set path where the Bayesian information
+        // criterion m·log(RSS/m) + p·log m is smallest.
+        const double m = pixels, floor = kRssFloor * sub.yy;
+        auto crit = [&](double rss, int p) {
+            return m * std::log(std::max(rss, floor) / m) + p * std::log(m);
+        };
+        double best
+            = crit(solver::objective(sub, reg, std::vector<double>(std::size_t(k), 0.0)), 0);
+        int arg = -1;
+        for (std::size_t t = 0; t < path.size(); ++t) {
+            int p = 0;
+            for (double v : path[t])
+                p += v > 0 ? 1 : 0;
+            double cr = crit(solver::objective(sub, reg, path[t]), p);
+            if (cr < best) {
+                best = cr;
+                arg = int(t);
+            }
+        }
+        if (arg < 0)
+            w.assign(std::size_t(k), 0.0);
+        else
+            w = path[std::size_t(arg)];
+        rep.path = "nnls+bic";
+    }
     for (std::size_t a = 0; a < pos.size(); ++a)
         out.w[pos[a]] = w[a];
     out.info.lambda = lam;
@@ -524,8 +565,8 @@ bool estimate_brdf(const BasisImages& images, const ReflectanceMap& map, const C
             } else {
                 bool nn = options.method == EstimateMethod::Nnls;
                 double lam = nn ? 0.0 : lambda;
-                if (!solve_subset(*gs, c, sys[c], all, false, nn, lam, !nn && options.lambda_auto,
-                        double(P), s, error)) {
+                if (!solve_subset(*gs, c, sys[c], all, false, nn, false, lam,
+                        !nn && options.lambda_auto, double(P), s, error)) {
                     error = "estimate_brdf: " + error;
                     return false;
                 }
@@ -561,8 +602,8 @@ bool estimate_brdf(const BasisImages& images, const ReflectanceMap& map, const C
                 continue;
             Solved s;
             std::string e;
-            if (!solve_subset(*gs, c, sys[c], members, true, options.nonnegative, lambda,
-                    options.lambda_auto, double(P), s, e)) {
+            if (!solve_subset(*gs, c, sys[c], members, true, options.nonnegative,
+                    options.sparse_bic, lambda, options.lambda_auto, double(P), s, e)) {
                 estimate.warnings.push_back("class " + cl.name + ": " + e);
                 ok = false;
                 break;

@@ -295,8 +295,10 @@ bool solve_regularised(const NormalSystem& sys, const Regulariser& reg, std::vec
 }
 
 bool solve_nonnegative(const NormalSystem& sys, const Regulariser& reg, std::vector<double>& w,
-    SolveReport& report, std::string& error)
+    SolveReport& report, std::string& error, std::vector<std::vector<double>>* path)
 {
+    if (path)
+        path->clear();
     report = SolveReport();
     if (!check_input("solve_nonnegative", sys, reg, error))
         return false;
@@ -381,6 +383,12 @@ bool solve_nonnegative(const NormalSystem& sys, const Regulariser& reg, std::vec
             blocked = j;
         } else {
             blocked = -1;
+        }
+        if (path) {
+            std::vector<double> it(std::size_t(sys.k), 0.0);
+            for (int a = 0; a < n; ++a)
+                it[e.keep[a]] = std::max(0.0, x[a]) * e.scale[a];
+            path->push_back(std::move(it));
         }
     }
     report.iterations = outer;

@@ -66,8 +66,11 @@ bool solve_regularised(const NormalSystem& sys, const Regulariser& reg, std::vec
 
 /// Same objective subject to w ≥ 0: Lawson–Hanson active set on the Gram form
 /// (equilibrated), each passive-set solve by Cholesky with COD fallback.
+/// `path`, when given, receives the feasible iterate after every outer
+/// iteration (one variable entered, w ≥ 0, original units): a nested sequence
+/// of supports from the empty one to the optimum, for early stopping.
 bool solve_nonnegative(const NormalSystem& sys, const Regulariser& reg, std::vector<double>& w,
-    SolveReport& report, std::string& error);
+    SolveReport& report, std::string& error, std::vector<std::vector<double>>* path = nullptr);
 
 /// Minimum-norm least squares (no regulariser): the pseudo-inverse solution of
 /// G w = b by complete orthogonal decomposition of G (relative threshold

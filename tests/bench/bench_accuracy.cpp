@@ -265,6 +265,16 @@ int main(int argc, char** argv)
         o = base;
         o.whole_materials = false;
         add("classes:channels", o);
+        o = base;
+        o.sparse_bic = false;
+        add("classes:no-bic", o);
+        // The paper's recipe: per-channel classes, ridge toward the class
+        // prior, no sign constraint, no early stop.
+        o = base;
+        o.whole_materials = false;
+        o.sparse_bic = false;
+        o.nonnegative = false;
+        add("classes:paper", o);
         o = EstimateOptions();
         o.method = EstimateMethod::Lsq;
         add("lsq", o);

@@ -93,6 +93,7 @@ TEST(Estimate, ProbeAndMapScaledTogetherGiveSameWeights)
         for (double s : {1e-6, 1e-3, 1e3, 1e6}) {
             // A probe × s renders basis images × s (the transport is linear).
             BasisImages img = w.sky;
+            img.digest.clear(); // edited values: the render digest no longer describes them
             for (float& v : img.values)
                 v = float(v * s);
             ReflectanceMap ms = map;

@@ -113,13 +113,19 @@ TEST(Stability, LambdaSweepContinuousTowardPrior)
             prev = res;
             prev_w = cand.weights;
         }
-        // λ = 1e12: every member weight of the candidate equals the prior mean β.
+        // λ = 1e12: every member weight of the candidate equals the prior mean
+        // β, members being all channels of the class's materials (default).
         const MaterialClass& cl = c.model.classes[0];
+        std::vector<int> members;
+        for (int k : cl.members)
+            for (int q = 0; q < 3; ++q)
+                if (std::find(members.begin(), members.end(), k / 3 * 3 + q) == members.end())
+                    members.push_back(k / 3 * 3 + q);
         for (int ch = 0; ch < 3; ++ch) {
             double w0 = prev_w[ch][std::size_t(cl.members[0])];
             EXPECT_GT(w0, 0.0);
-            for (int k : cl.members)
-                EXPECT_NEAR(prev_w[ch][std::size_t(k)], w0, 1e-6 * w0);
+            for (int k : members)
+                EXPECT_NEAR(prev_w[ch][std::size_t(k)], w0, 1e-6 * w0) << "BRDF " << k;
         }
     }
 }

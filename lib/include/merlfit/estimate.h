@@ -27,7 +27,7 @@ enum class SelectionPrior {
 };
 
 /// Default relative λ (see README): λ_eff = λ · median diag(G_members) / Σ_j².
-constexpr double kDefaultLambda = 1e-8;
+constexpr double kDefaultLambda = 1e-10;
 
 struct EstimateOptions {
     EstimateMethod method = EstimateMethod::Classes;
@@ -44,6 +44,12 @@ struct EstimateOptions {
     /// material with a channel in the class (false: only the class's own
     /// single-channel members, the paper's recipe).
     bool whole_materials = true;
+    /// Classes method with `nonnegative`: stop the active-set solve at the
+    /// support (set of positive weights, nested as variables enter) with the
+    /// smallest Bayesian information criterion m·log(RSS/m) + p·log m
+    /// (m used pixels, p positive weights), instead of its full optimum: the
+    /// members that only fit noise stay at zero (false: the paper's recipe).
+    bool sparse_bic = true;
     /// Disk cache of the Gram matrices of basis images (keyed by
     /// BasisImages::digest); empty = memory only.
     std::string cache_dir;
