@@ -383,6 +383,34 @@ TEST(Solver, NnlsMatchesBruteForceAndKkt)
     }
 }
 
+TEST(Solver, NnlsPathFeasibleDescendingAndEndsAtOptimum)
+{
+    // The path behind the BIC early stop: every iterate is feasible, one
+    // variable enters per outer iteration, the objective falls along it and
+    // the last iterate is the returned optimum.
+    for (uint64_t seed = 20; seed < 24; ++seed) {
+        Problem pr = random_problem(40, 9, seed, 0.5);
+        Regulariser reg = ridge(pr.k, 1e-3, 0.1);
+        std::vector<double> w;
+        std::vector<std::vector<double>> path;
+        SolveReport rep;
+        std::string err;
+        ASSERT_TRUE(solve_nonnegative(pr.sys, reg, w, rep, err, &path)) << err;
+        ASSERT_FALSE(path.empty());
+        EXPECT_EQ(int(path.size()), rep.iterations);
+        double prev = direct_objective(pr, reg, std::vector<double>(std::size_t(pr.k), 0.0));
+        for (const std::vector<double>& x : path) {
+            ASSERT_EQ(int(x.size()), pr.k);
+            for (double v : x)
+                EXPECT_GE(v, 0.0);
+            double f = direct_objective(pr, reg, x);
+            EXPECT_LT(f, prev * (1 + 1e-12)) << "seed " << seed;
+            prev = f;
+        }
+        EXPECT_LT(rel_diff(path.back(), w), 1e-12) << "seed " << seed;
+    }
+}
+
 TEST(Solver, MinNormMatchesReferenceOnRankDeficient)
 {
     // Rank 4 of 6: columns 4, 5 are combinations of the others.
