@@ -6,7 +6,9 @@
 // and under a directional light and compared with m's true renders (relative
 // RMSE over the sphere). The BRDF-space error is the cosine-weighted relative
 // RMSE of the estimated BRDF against m's over a lattice of measured bins; the
-// share of negative BRDF values measures plausibility. Basis images are
+// share of negative BRDF values measures plausibility. Medians are also
+// printed over the held-out materials without an exact scaled copy in the
+// rest of the basis (Lambertian channels are copies of each other). Basis images are
 // rendered once for the full basis and the held-out columns dropped (basis
 // images are per material, so this equals rendering the reduced basis).
 //
@@ -110,6 +112,35 @@ void add_noise(std::vector<float>& v, double level, uint64_t seed)
         double g = std::sqrt(-2 * std::log(uni())) * std::cos(2 * kPi * uni());
         x = float(x + level * rms * g);
     }
+}
+
+/// True when every channel of material m is, on the lattice, a positive
+/// multiple of some basis BRDF of another material (cosine > 1 − 1e-9).
+bool has_scaled_copy(
+    const std::vector<float>& table, const BrdfLattice& lat, std::size_t n3, std::size_t m)
+{
+    const std::size_t nb = lat.bins.size();
+    auto value = [&](std::size_t k, std::size_t b) { return std::max(0.0f, table[k * nb + b]); };
+    for (std::size_t c = 0; c < 3; ++c) {
+        const std::size_t t = 3 * m + c;
+        double tt = 0;
+        for (std::size_t b = 0; b < nb; ++b)
+            tt += lat.weight[b] * value(t, b) * value(t, b);
+        bool found = false;
+        for (std::size_t k = 0; k < n3 && !found; ++k) {
+            if (k / 3 == m)
+                continue;
+            double tk = 0, kk = 0;
+            for (std::size_t b = 0; b < nb; ++b) {
+                tk += lat.weight[b] * value(t, b) * value(k, b);
+                kk += lat.weight[b] * value(k, b) * value(k, b);
+            }
+            found = tt > 0 && kk > 0 && tk / std::sqrt(tt * kk) > 1 - 1e-9;
+        }
+        if (!found)
+            return false;
+    }
+    return true;
 }
 
 std::vector<std::string> split(const std::string& s)
@@ -294,6 +325,7 @@ int main(int argc, char** argv)
     int chosen_is_oracle[2] = {0, 0}, evaluated = 0;
     std::vector<std::string> held_names;
     std::vector<std::string> held_class;
+    std::vector<char> held_copy; // every channel has an exact scaled copy in the rest
 
     for (std::size_t m = 0; m < n; ++m) {
         const std::string& name = basis->names()[m];
@@ -370,6 +402,7 @@ int main(int argc, char** argv)
             s.negative = double(neg) / double(3 * nb);
         };
         held_names.push_back(name);
+        held_copy.push_back(has_scaled_copy(table, lat, n3, m));
         held_class.push_back(
             full_model.classes[std::size_t(full_model.assignment[3 * m + 1])].name);
         for (int ni = 0; ni < 2; ++ni) {
@@ -446,6 +479,26 @@ int main(int argc, char** argv)
                 median(f));
         }
         std::printf("class chosen = oracle class: %d of %d\n", chosen_is_oracle[ni], evaluated);
+        // Materials whose every channel is a scaled copy of another basis BRDF
+        // (Lambertian and same-roughness Oren–Nayar channels) are recovered
+        // exactly by any method; the medians over the others are the test.
+        std::vector<std::size_t> hard;
+        for (std::size_t i = 0; i < held_copy.size(); ++i)
+            if (!held_copy[i])
+                hard.push_back(i);
+        std::printf("without an exact scaled copy in the basis (%zu of %d), median relit / "
+                    "direct / brdf:\n",
+            hard.size(), evaluated);
+        for (const std::string& v : order) {
+            std::vector<double> a, b, c;
+            for (std::size_t i : hard) {
+                a.push_back(results[ni][v][i].relit);
+                b.push_back(results[ni][v][i].directional);
+                c.push_back(results[ni][v][i].brdf);
+            }
+            std::printf("%-22s %8.2f%% %8.2f%% %8.2f%%\n", v.c_str(), 100 * median(a),
+                100 * median(b), 100 * median(c));
+        }
         // Per class of the held-out material (full-basis model).
         std::map<std::string, std::vector<std::size_t>> by_class;
         for (std::size_t i = 0; i < held_class.size(); ++i)
