@@ -2,12 +2,13 @@
 //
 // Materials go in blocks of kBlock: the block's values at the used bins are
 // gathered (in parallel over its materials) into one bin-major float table of
-// 3·kBlock values per bin. The pairs are transposed once to bin-major order
-// per range of pixels, so the product reads the table sequentially (each row
-// once per range) and scatters into the range's accumulators, which stay in
-// cache: per pair, nine 8-wide FMAs (3 light channels × 24 values). Float
-// partial sums are flushed into double kFlushes times per pass, so the error
-// does not grow with the pair count.
+// 3·kBlock values per bin. The pairs come in tiles of 1024 positions sorted
+// by bin, so each tile reads its rows of the table forward and accumulates
+// into 1024 × 72 floats (295 KB) that stay in L2: per pair, nine 8-wide FMAs
+// (3 light channels × 24 values). Neighbouring pixels share few bins (2.3
+// pairs per row read at 1024 positions, 1.3 at 64), so smaller tiles would
+// read the table more often than their L1 accumulators save. Float partial sums are flushed into
+// double every kFlushEntries pairs, so the error does not grow with the pair count.
 
 #include "render_pairs.h"
 
@@ -55,69 +56,38 @@ AlignedFloats aligned_floats(std::size_t n)
 
 namespace {
 
-// The pairs of one range of pixel positions, bin-major (CSC): for every
-// compact bin, the positions (relative to the range) and light weights.
-struct BinMajor {
-    std::size_t pos0 = 0, pos1 = 0;
-    std::vector<uint64_t> offsets; // nbins + 1
-    std::vector<uint32_t> pos;
-    std::vector<float> weight; // 3 per entry
-};
+// Float partial sums of a tile are flushed into double every kFlushEntries
+// pairs, so the error does not grow with the pair count.
+constexpr std::size_t kFlushEntries = 16384;
+constexpr std::size_t kAccWidth = 3 * kRow; // light channels × row
 
-BinMajor transpose(const detail::PairSet& pairs, std::size_t pos0, std::size_t pos1)
+// acc[slot][c·kRow + k] = Σ w_c · row[k] over the tile's pairs (sorted by
+// bin, so the table is read forward): per pair, nine 8-wide FMAs into
+// accumulators that stay in L2.
+void tile_product(const std::vector<detail::PairSet::Entry>& entries, const float* table,
+    float* acc, double* total)
 {
-    BinMajor t;
-    t.pos0 = pos0;
-    t.pos1 = pos1;
-    const std::size_t nbins = pairs.bins.size();
-    t.offsets.assign(nbins + 1, 0);
-    const uint64_t q0 = pairs.offsets[pos0], q1 = pairs.offsets[pos1];
-    for (uint64_t q = q0; q < q1; ++q)
-        ++t.offsets[pairs.bin[q] + 1];
-    for (std::size_t b = 0; b < nbins; ++b)
-        t.offsets[b + 1] += t.offsets[b];
-    std::vector<uint64_t> fill(t.offsets.begin(), t.offsets.end() - 1);
-    t.pos.resize(q1 - q0);
-    t.weight.resize(3 * (q1 - q0));
-    for (std::size_t p = pos0; p < pos1; ++p)
-        for (uint64_t q = pairs.offsets[p]; q < pairs.offsets[p + 1]; ++q) {
-            uint64_t k = fill[pairs.bin[q]]++;
-            t.pos[k] = uint32_t(p - pos0);
-            for (int c = 0; c < 3; ++c)
-                t.weight[3 * k + c] = pairs.weight[3 * q + c];
-        }
-    return t;
-}
-
-// acc[pos][c·kRow + k] += w_c · row[k] over every entry of the range, walking
-// the table once in order; float partial sums (in cache) are flushed into
-// double `total` every 1/kFlushes of the bins.
-constexpr int kFlushes = 8;
-
-void product(const BinMajor& t, const float* table, std::size_t nbins, float* acc, double* total)
-{
-    const std::size_t npos = t.pos1 - t.pos0, width = 3 * kRow;
-    std::fill_n(acc, npos * width, 0.0f);
-    std::fill_n(total, npos * width, 0.0);
-    for (int f = 0; f < kFlushes; ++f) {
-        const std::size_t b0 = nbins * f / kFlushes, b1 = nbins * (f + 1) / kFlushes;
-        for (std::size_t b = b0; b < b1; ++b) {
-            const float* row = table + b * kRow;
+    constexpr std::size_t n = detail::PairSet::kTile * kAccWidth;
+    std::fill_n(acc, n, 0.0f);
+    std::fill_n(total, n, 0.0);
+    for (std::size_t e0 = 0; e0 < entries.size(); e0 += kFlushEntries) {
+        const std::size_t e1 = std::min(entries.size(), e0 + kFlushEntries);
+        for (std::size_t e = e0; e < e1; ++e) {
+            const detail::PairSet::Entry& en = entries[e];
+            const float* row = table + std::size_t(en.bin()) * kRow;
             const v8f v0 = *reinterpret_cast<const v8f*>(row);
             const v8f v1 = *reinterpret_cast<const v8f*>(row + 8);
             const v8f v2 = *reinterpret_cast<const v8f*>(row + 16);
-            for (uint64_t e = t.offsets[b]; e < t.offsets[b + 1]; ++e) {
-                v8f* a = reinterpret_cast<v8f*>(acc + std::size_t(t.pos[e]) * width);
-                const float* w = &t.weight[3 * e];
-                for (int c = 0; c < 3; ++c) {
-                    const v8f wc = {w[c], w[c], w[c], w[c], w[c], w[c], w[c], w[c]};
-                    a[3 * c + 0] += wc * v0;
-                    a[3 * c + 1] += wc * v1;
-                    a[3 * c + 2] += wc * v2;
-                }
+            v8f* a = reinterpret_cast<v8f*>(acc + std::size_t(en.slot()) * kAccWidth);
+            for (int c = 0; c < 3; ++c) {
+                const float w = en.w[c];
+                const v8f wc = {w, w, w, w, w, w, w, w};
+                a[3 * c + 0] += wc * v0;
+                a[3 * c + 1] += wc * v1;
+                a[3 * c + 2] += wc * v2;
             }
         }
-        for (std::size_t k = 0; k < npos * width; ++k) {
+        for (std::size_t k = 0; k < n; ++k) {
             total[k] += acc[k];
             acc[k] = 0.0f;
         }
@@ -162,7 +132,7 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
     st.seconds_pairs = timer.lap();
     st.pixels = npix;
     st.texels = pairs.cells;
-    st.pairs = pairs.bin.size();
+    st.pairs = pairs.pairs;
     st.bins = pairs.bins.size();
     st.env_width = pairs.env_width;
     if (options.progress)
@@ -179,35 +149,13 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
     AlignedFloats table = aligned_floats(std::max<std::size_t>(nbins, 1) * kRow);
     const int gather_threads = std::min(kBlock, threads);
 
-    // Pixel ranges of balanced pair counts, one per worker (72 float
-    // accumulators per pixel: 1.85 MB per range for a 128² map on 2 cores).
-    std::vector<BinMajor> ranges;
-    {
-        const std::size_t max_pos = 4096; // 4096 × 72 floats = 1.2 MB
-        std::size_t nranges = std::max<std::size_t>(threads, (npix + max_pos - 1) / max_pos);
-        std::vector<std::size_t> cuts{0};
-        const uint64_t total = pairs.offsets[npix];
-        for (std::size_t r = 1; r < nranges; ++r) {
-            uint64_t goal = total * r / nranges;
-            std::size_t pos = std::upper_bound(pairs.offsets.begin(), pairs.offsets.end(), goal)
-                - pairs.offsets.begin() - 1;
-            cuts.push_back(std::max(cuts.back(), std::min(pos, npix)));
-        }
-        cuts.push_back(npix);
-        ranges.resize(nranges);
-        detail::run_parallel(nranges, threads,
-            [&](std::size_t r, int) { ranges[r] = transpose(pairs, cuts[r], cuts[r + 1]); });
-        // The pixel-major copy is no longer needed: free it before the gather.
-        std::vector<uint32_t>().swap(pairs.bin);
-        std::vector<float>().swap(pairs.weight);
-    }
+    // Per worker: one tile's float and double accumulators.
     std::vector<AlignedFloats> acc_f;
-    std::vector<std::vector<double>> acc_d(ranges.size());
-    for (const BinMajor& t : ranges) {
-        acc_f.push_back(aligned_floats((t.pos1 - t.pos0) * 3 * kRow));
-        acc_d[acc_f.size() - 1].resize((t.pos1 - t.pos0) * 3 * kRow);
+    std::vector<std::vector<double>> acc_d(threads);
+    for (int w = 0; w < threads; ++w) {
+        acc_f.push_back(aligned_floats(detail::PairSet::kTile * kAccWidth));
+        acc_d[w].resize(detail::PairSet::kTile * kAccWidth);
     }
-    st.seconds_pairs += timer.lap();
     // One buffer per material of a block (3·nbins floats, channel-planar).
     std::vector<std::vector<float>> scratch(kBlock);
     const std::size_t nblocks = (nmat + kBlock - 1) / kBlock;
@@ -245,15 +193,14 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
             OIIO::paropt(options.nthreads));
         st.seconds_gather += timer.lap();
 
-        // Product: one range of positions per worker, each walking the table
-        // in bin order with its accumulators in cache.
-        detail::run_parallel(ranges.size(), threads, [&](std::size_t r, int) {
-            const BinMajor& t = ranges[r];
-            float* acc = acc_f[r].get();
-            double* total = acc_d[r].data();
-            product(t, table.get(), nbins, acc, total);
-            for (std::size_t pos = t.pos0; pos < t.pos1; ++pos) {
-                const double* v = total + (pos - t.pos0) * 3 * kRow;
+        // Product: tiles in parallel, each walking its pairs in bin order.
+        detail::run_parallel(pairs.tiles.size(), threads, [&](std::size_t tile, int worker) {
+            double* total = acc_d[worker].data();
+            tile_product(pairs.tiles[tile], table.get(), acc_f[worker].get(), total);
+            const std::size_t p0 = tile * detail::PairSet::kTile;
+            const std::size_t p1 = std::min(npix, p0 + detail::PairSet::kTile);
+            for (std::size_t pos = p0; pos < p1; ++pos) {
+                const double* v = total + (pos - p0) * kAccWidth;
                 const uint32_t p = pairs.order[pos];
                 for (int c = 0; c < 3; ++c)
                     for (std::size_t k = 0; k < 3 * mcount; ++k)

@@ -104,7 +104,7 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     st.seconds_pairs = timer.lap();
     st.pixels = geometry.size();
     st.texels = pairs.cells;
-    st.pairs = pairs.bin.size();
+    st.pairs = pairs.pairs;
     st.bins = pairs.bins.size();
     st.env_width = pairs.env_width;
     std::vector<float> table;
@@ -112,23 +112,23 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
         return false;
     st.seconds_gather = timer.lap();
     rgb.assign(3 * geometry.size(), 0.0f);
-    OIIO::parallel_for_chunked(
-        0, int64_t(geometry.size()), 64,
-        [&](int64_t p0, int64_t p1) {
-            for (int64_t pos = p0; pos < p1; ++pos) {
-                double acc[3] = {0, 0, 0};
-                for (uint64_t q = pairs.offsets[pos]; q < pairs.offsets[pos + 1]; ++q) {
-                    const float* row = &table[std::size_t(pairs.bin[q]) * 3];
-                    const float* w = &pairs.weight[q * 3];
-                    for (int c = 0; c < 3; ++c)
-                        acc[c] += double(w[c]) * row[c];
-                }
+    detail::run_parallel(
+        pairs.tiles.size(), detail::thread_count(options.nthreads), [&](std::size_t tile, int) {
+            double acc[detail::PairSet::kTile][3] = {};
+            for (const detail::PairSet::Entry& e : pairs.tiles[tile]) {
+                const float* row = &table[std::size_t(e.bin()) * 3];
+                double* a = acc[e.slot()];
+                for (int c = 0; c < 3; ++c)
+                    a[c] += double(e.w[c]) * row[c];
+            }
+            const std::size_t p0 = tile * detail::PairSet::kTile;
+            const std::size_t p1 = std::min(geometry.size(), p0 + detail::PairSet::kTile);
+            for (std::size_t pos = p0; pos < p1; ++pos) {
                 const uint32_t p = pairs.order[pos];
                 for (int c = 0; c < 3; ++c)
-                    rgb[std::size_t(p) * 3 + c] = float(acc[c]);
+                    rgb[std::size_t(p) * 3 + c] = float(acc[pos - p0][c]);
             }
-        },
-        OIIO::paropt(options.nthreads));
+        });
     st.seconds_product = timer.lap();
     return true;
 }

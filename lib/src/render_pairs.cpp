@@ -22,6 +22,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <memory>
 
 namespace merlfit {
 namespace detail {
@@ -547,76 +548,80 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
         pairs.cells += (c.power[0] > 0 || c.power[1] > 0 || c.power[2] > 0);
     pairs.order = tile_order(geometry);
 
+    using Entry = PairSet::Entry;
+    constexpr int kBits = PairSet::kTileBits;
     const std::size_t n = geometry.size();
-    constexpr std::size_t kChunk = 64;
-    const std::size_t nchunks = (n + kChunk - 1) / kChunk;
-    std::vector<std::vector<Leaf>> chunk_leaves(nchunks);
-    std::vector<std::vector<uint32_t>> chunk_counts(nchunks);
-    std::vector<std::size_t> chunk_raw(nchunks, 0);
-    OIIO::parallel_for_chunked(
-        0, int64_t(nchunks), 1,
-        [&](int64_t c0, int64_t c1) {
-            std::vector<Leaf> leaves;
-            std::vector<uint32_t> stack;
-            for (int64_t ck = c0; ck < c1; ++ck) {
-                auto& out = chunk_leaves[ck];
-                auto& counts = chunk_counts[ck];
-                std::size_t end = std::min(n, std::size_t(ck + 1) * kChunk);
-                for (std::size_t pos = std::size_t(ck) * kChunk; pos < end; ++pos) {
-                    const Vec3& nrm = geometry.normals[pairs.order[pos]];
-                    Vec3 t, b;
-                    local_frame(nrm, t, b);
-                    leaves.clear();
-                    trav.pixel(nrm, t, b, leaves, stack);
-                    chunk_raw[ck] += leaves.size();
-                    std::sort(leaves.begin(), leaves.end(),
-                        [](const Leaf& x, const Leaf& y) { return x.bin < y.bin; });
-                    std::size_t before = out.size();
-                    for (const Leaf& l : leaves) {
-                        if (out.size() > before && out.back().bin == l.bin) {
-                            for (int ch = 0; ch < 3; ++ch)
-                                out.back().w[ch] += l.w[ch];
-                        } else {
-                            out.push_back(l);
-                        }
-                    }
-                    counts.push_back(uint32_t(out.size() - before));
-                }
-            }
-        },
-        OIIO::paropt(options.nthreads));
-
-    // Concatenate, and number the bins in order of first use.
-    std::size_t total = 0;
-    for (std::size_t ck = 0; ck < nchunks; ++ck) {
-        total += chunk_leaves[ck].size();
-        pairs.leaves += chunk_raw[ck];
-    }
-    pairs.offsets.resize(n + 1);
-    pairs.bin.resize(total);
-    pairs.weight.resize(total * 3);
-    std::vector<int32_t> compact(kMerlBins, -1);
-    std::size_t k = 0, pos = 0;
-    for (std::size_t ck = 0; ck < nchunks; ++ck) {
-        std::size_t start = k;
-        for (uint32_t cnt : chunk_counts[ck]) {
-            pairs.offsets[pos++] = start;
-            start += cnt;
+    const std::size_t ntiles = (n + PairSet::kTile - 1) / PairSet::kTile;
+    pairs.tiles.resize(ntiles);
+    std::vector<std::size_t> tile_leaves(ntiles, 0);
+    std::unique_ptr<std::atomic<uint8_t>[]> used(new std::atomic<uint8_t>[kMerlBins]());
+    struct Scratch {
+        std::vector<Leaf> leaves;
+        std::vector<uint32_t> stack;
+        std::vector<Entry> raw, tmp;
+    };
+    const int threads = thread_count(options.nthreads);
+    std::vector<Scratch> scratch(threads);
+    run_parallel(ntiles, threads, [&](std::size_t tile, int worker) {
+        auto& [leaves, stack, raw, tmp] = scratch[worker];
+        raw.clear();
+        const std::size_t p0 = tile * PairSet::kTile, p1 = std::min(n, p0 + PairSet::kTile);
+        for (std::size_t pos = p0; pos < p1; ++pos) {
+            const Vec3& nrm = geometry.normals[pairs.order[pos]];
+            Vec3 t, b;
+            local_frame(nrm, t, b);
+            leaves.clear();
+            trav.pixel(nrm, t, b, leaves, stack);
+            const uint32_t slot = uint32_t(pos - p0);
+            for (const Leaf& l : leaves)
+                raw.push_back({(l.bin << kBits) | slot, {l.w[0], l.w[1], l.w[2]}});
         }
-        for (const Leaf& l : chunk_leaves[ck]) {
-            int32_t& slot = compact[l.bin];
-            if (slot < 0) {
-                slot = int32_t(pairs.bins.size());
-                pairs.bins.push_back(l.bin);
-            }
-            pairs.bin[k] = uint32_t(slot);
-            for (int ch = 0; ch < 3; ++ch)
-                pairs.weight[k * 3 + ch] = l.w[ch];
-            ++k;
+        tile_leaves[tile] = raw.size();
+        // Stable LSD radix sort by bin (the slots are already in order), in
+        // two passes of 11 bits over the 21-bit MERL bin.
+        tmp.resize(raw.size());
+        for (int pass = 0; pass < 2; ++pass) {
+            const int shift = kBits + 11 * pass;
+            uint32_t count[2049] = {};
+            for (const Entry& e : raw)
+                ++count[((e.key >> shift) & 2047) + 1];
+            for (int k = 0; k < 2048; ++k)
+                count[k + 1] += count[k];
+            for (const Entry& e : raw)
+                tmp[count[(e.key >> shift) & 2047]++] = e;
+            raw.swap(tmp);
         }
-        std::vector<Leaf>().swap(chunk_leaves[ck]);
+        // Merge the leaves of one pixel in one bin, and mark the bins used.
+        std::vector<Entry>& out = pairs.tiles[tile];
+        out.reserve(raw.size() / 2);
+        for (const Entry& e : raw) {
+            if (!out.empty() && out.back().key == e.key) {
+                for (int ch = 0; ch < 3; ++ch)
+                    out.back().w[ch] += e.w[ch];
+            } else {
+                out.push_back(e);
+                used[e.key >> kBits].store(1, std::memory_order_relaxed);
+            }
+        }
+        out.shrink_to_fit();
+    });
+    // Compact bins in increasing MERL order, so the tiles stay sorted.
+    std::vector<uint32_t> compact(kMerlBins, 0);
+    for (uint32_t bin = 0; bin < kMerlBins; ++bin)
+        if (used[bin].load(std::memory_order_relaxed)) {
+            compact[bin] = uint32_t(pairs.bins.size());
+            pairs.bins.push_back(bin);
+        }
+    used.reset();
+    std::vector<Scratch>().swap(scratch);
+    run_parallel(ntiles, threads, [&](std::size_t tile, int) {
+        for (Entry& e : pairs.tiles[tile])
+            e.key = (compact[e.key >> kBits] << kBits) | (e.key & (PairSet::kTile - 1));
+    });
+    for (std::size_t k = 0; k < ntiles; ++k) {
+        pairs.pairs += pairs.tiles[k].size();
+        pairs.leaves += tile_leaves[k];
     }
-    pairs.offsets[n] = k;
     return true;
 }
 

@@ -66,15 +66,25 @@ struct EnvTree {
 /// Builds the hierarchy for `options` (quality level or forced env_width).
 void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& tree);
 
-/// Pairs of every used pixel, merged per (pixel, bin), stored position-major:
-/// positions visit the map in 8×8 tiles so neighbouring pixels share bins.
+/// Pairs of every used pixel, merged per (pixel, bin), in tiles of kTile
+/// consecutive positions; positions visit the map in 8×8 tiles so that
+/// neighbouring pixels share bins. Inside a tile the pairs are sorted by bin,
+/// so a product walks the value table forward with the tile's accumulators in
+/// cache; there is no pixel-major copy to transpose.
 struct PairSet {
+    static constexpr int kTileBits = 10;
+    static constexpr std::size_t kTile = std::size_t(1) << kTileBits;
+    struct Entry {
+        uint32_t key; ///< compact bin << kTileBits | position within the tile
+        float w[3]; ///< Σ L_c Δω max(0, n·d) of the pair
+        uint32_t bin() const { return key >> kTileBits; }
+        uint32_t slot() const { return key & (kTile - 1); }
+    };
     std::size_t pixels = 0;
     std::vector<uint32_t> order; ///< pixel (index into the map's arrays) of each position
-    std::vector<uint64_t> offsets; ///< positions + 1 entries into bin/weight
-    std::vector<uint32_t> bin; ///< compact bin index (into bins) per pair
-    std::vector<float> weight; ///< 3 per pair: Σ L_c Δω max(0, n·d)
-    std::vector<uint32_t> bins; ///< MERL bin of each compact index, first-touch order
+    std::vector<std::vector<Entry>> tiles; ///< tile k: positions [k·kTile, (k+1)·kTile)
+    std::vector<uint32_t> bins; ///< MERL bin of each compact index, increasing
+    std::size_t pairs = 0; ///< entries over all tiles
     std::size_t leaves = 0; ///< (pixel, cell) leaves before merging
     std::size_t cells = 0; ///< cells of the finest grid holding light
     int env_width = 0;
