@@ -7,8 +7,9 @@
 // into 1024 × 72 floats (295 KB) that stay in L2: per pair, nine 8-wide FMAs
 // (3 light channels × 24 values). Neighbouring pixels share few bins (2.3
 // pairs per row read at 1024 positions, 1.3 at 64), so smaller tiles would
-// read the table more often than their L1 accumulators save. Float partial sums are flushed into
-// double every kFlushEntries pairs, so the error does not grow with the pair count.
+// read the table more often than their L1 accumulators save. Float partial
+// sums are flushed into double every kFlushEntries pairs, so the error does
+// not grow with the pair count.
 
 #include "render_pairs.h"
 
