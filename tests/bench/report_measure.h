@@ -523,13 +523,18 @@ inline Json measure_scaling(const Config& cfg)
         merlfit::RenderOptions ro;
         ro.quality = q;
         ro.nthreads = cfg.nthreads;
-        merlfit::BasisImages img;
-        double t = now_seconds();
-        require(merlfit::render_basis_images(*basis, p, g, ro, img, err, &st),
-            "render_basis_images (probe " + std::to_string(p.width) + ", quality "
-                + std::to_string(q) + ")",
-            err);
-        return now_seconds() - t;
+        // The faster of two runs: other processes share the cores.
+        double best = INFINITY;
+        for (int rep = 0; rep < 2; ++rep) {
+            merlfit::BasisImages img;
+            double t = now_seconds();
+            require(merlfit::render_basis_images(*basis, p, g, ro, img, err, &st),
+                "render_basis_images (probe " + std::to_string(p.width) + ", quality "
+                    + std::to_string(q) + ")",
+                err);
+            best = std::min(best, now_seconds() - t);
+        }
+        return best;
     };
     for (int w : cfg.scaling_widths) {
         std::string how;

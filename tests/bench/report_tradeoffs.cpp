@@ -211,8 +211,9 @@ Suggestions suggest(const std::vector<Row>& rows)
         if (!std::isfinite(r.loo) || !std::isfinite(r.total_cold) || r.knob == "lambda"
             || r.knob == "method")
             continue;
-        // Preview: the cheapest setting within 2× of the best error.
-        if (r.loo <= 2 * best && (s.preview < 0 || r.total_cold < rows[s.preview].total_cold))
+        // Preview: the cheapest setting within 2× of the best error or 1%.
+        if (r.loo <= std::max(2 * best, 0.01)
+            && (s.preview < 0 || r.total_cold < rows[s.preview].total_cold))
             s.preview = int(i);
         // Production: the cheapest setting within 10% of the best error.
         if (r.loo <= 1.1 * best
@@ -324,8 +325,8 @@ std::string write_markdown(const Config& cfg, const Json& report, const std::vec
     Suggestions sg = suggest(rows);
     if (sg.preview >= 0 && sg.production >= 0)
         add("Suggested rendering settings by the measured figures (rules, over the rows of the "
-            "rendering knobs: *preview* = the cheapest whose LOO error is within 2× of the best "
-            "measured, *production* = the cheapest within 10% of the best): preview **"
+            "rendering knobs: *preview* = the cheapest whose LOO error is below 1% or within 2× "
+            "of the best measured, *production* = the cheapest within 10% of the best): preview **"
             + rows[sg.preview].name + "** (" + fnum("%.2f", rows[sg.preview].total_cold) + " s, "
             + percent(rows[sg.preview].loo) + "), production **" + rows[sg.production].name + "** ("
             + fnum("%.2f", rows[sg.production].total_cold) + " s, "
@@ -386,7 +387,7 @@ std::string write_markdown(const Config& cfg, const Json& report, const std::vec
     const Json& sc = report["scaling"];
     if (sc.is_object() && sc.contains("runs")) {
         add("## Cost against environment resolution\n\n");
-        add("Cold basis rendering (no cache) of the default basis at a "
+        add("Cold basis rendering (no cache; the faster of two runs) of the default basis at a "
             + std::to_string(cfg.scaling_map)
             + "² map with probe 1 at "
               "several widths, per quality level (the level caps the finest grid of the adaptive "
