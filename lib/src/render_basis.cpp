@@ -2,9 +2,9 @@
 //
 // Materials go in blocks of kBlock: the block's values at the used bins are
 // gathered (in parallel over its materials) into one bin-major float table of
-// 3·kBlock values per bin. The pairs come in tiles of 1024 positions sorted
-// by bin, so each tile reads its rows of the table forward and accumulates
-// into 1024 × 72 floats (295 KB) that stay in L2: per pair, nine 8-wide FMAs
+// 3·kBlock values per bin. The pairs come in tiles of up to 2048 positions
+// sorted by bin, so each tile reads its rows of the table forward and
+// accumulates into ≤ 2048 × 72 floats (590 KB) that stay in L2: per pair, nine 8-wide FMAs
 // (3 light channels × 24 values). Neighbouring pixels share few bins (2.3
 // pairs per row read at 1024 positions, 1.3 at 64), so smaller tiles would
 // read the table more often than their L1 accumulators save. Float partial
@@ -59,16 +59,16 @@ namespace {
 
 // Float partial sums of a tile are flushed into double every kFlushEntries
 // pairs, so the error does not grow with the pair count.
-constexpr std::size_t kFlushEntries = 16384;
+constexpr std::size_t kFlushEntries = 65536;
 constexpr std::size_t kAccWidth = 3 * kRow; // light channels × row
 
 // acc[slot][c·kRow + k] = Σ w_c · row[k] over the tile's pairs (sorted by
 // bin, so the table is read forward): per pair, nine 8-wide FMAs into
 // accumulators that stay in L2.
 void tile_product(const std::vector<detail::PairSet::Entry>& entries, const float* table,
-    float* acc, double* total)
+    std::size_t slots, float* acc, double* total)
 {
-    constexpr std::size_t n = detail::PairSet::kTile * kAccWidth;
+    const std::size_t n = slots * kAccWidth;
     std::fill_n(acc, n, 0.0f);
     std::fill_n(total, n, 0.0);
     for (std::size_t e0 = 0; e0 < entries.size(); e0 += kFlushEntries) {
@@ -154,8 +154,8 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
     std::vector<AlignedFloats> acc_f;
     std::vector<std::vector<double>> acc_d(threads);
     for (int w = 0; w < threads; ++w) {
-        acc_f.push_back(aligned_floats(detail::PairSet::kTile * kAccWidth));
-        acc_d[w].resize(detail::PairSet::kTile * kAccWidth);
+        acc_f.push_back(aligned_floats(pairs.tile_size * kAccWidth));
+        acc_d[w].resize(pairs.tile_size * kAccWidth);
     }
     // One buffer per material of a block (3·nbins floats, channel-planar).
     std::vector<std::vector<float>> scratch(kBlock);
@@ -197,9 +197,9 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
         // Product: tiles in parallel, each walking its pairs in bin order.
         detail::run_parallel(pairs.tiles.size(), threads, [&](std::size_t tile, int worker) {
             double* total = acc_d[worker].data();
-            tile_product(pairs.tiles[tile], table.get(), acc_f[worker].get(), total);
-            const std::size_t p0 = tile * detail::PairSet::kTile;
-            const std::size_t p1 = std::min(npix, p0 + detail::PairSet::kTile);
+            const std::size_t p0 = std::min(npix, tile * pairs.tile_size);
+            const std::size_t p1 = std::min(npix, p0 + pairs.tile_size);
+            tile_product(pairs.tiles[tile], table.get(), p1 - p0, acc_f[worker].get(), total);
             for (std::size_t pos = p0; pos < p1; ++pos) {
                 const double* v = total + (pos - p0) * kAccWidth;
                 const uint32_t p = pairs.order[pos];

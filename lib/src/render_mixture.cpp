@@ -8,6 +8,7 @@
 #include <OpenImageIO/strutil.h>
 #include <OpenImageIO/timer.h>
 
+#include <array>
 #include <cmath>
 
 namespace merlfit {
@@ -114,15 +115,15 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     rgb.assign(3 * geometry.size(), 0.0f);
     detail::run_parallel(
         pairs.tiles.size(), detail::thread_count(options.nthreads), [&](std::size_t tile, int) {
-            double acc[detail::PairSet::kTile][3] = {};
+            std::vector<std::array<double, 3>> acc(pairs.tile_size, {0.0, 0.0, 0.0});
             for (const detail::PairSet::Entry& e : pairs.tiles[tile]) {
                 const float* row = &table[std::size_t(e.bin()) * 3];
-                double* a = acc[e.slot()];
+                double* a = acc[e.slot()].data();
                 for (int c = 0; c < 3; ++c)
                     a[c] += double(e.w[c]) * row[c];
             }
-            const std::size_t p0 = tile * detail::PairSet::kTile;
-            const std::size_t p1 = std::min(geometry.size(), p0 + detail::PairSet::kTile);
+            const std::size_t p0 = std::min(geometry.size(), tile * pairs.tile_size);
+            const std::size_t p1 = std::min(geometry.size(), p0 + pairs.tile_size);
             for (std::size_t pos = p0; pos < p1; ++pos) {
                 const uint32_t p = pairs.order[pos];
                 for (int c = 0; c < 3; ++c)

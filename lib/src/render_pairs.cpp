@@ -551,7 +551,15 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
     using Entry = PairSet::Entry;
     constexpr int kBits = PairSet::kTileBits;
     const std::size_t n = geometry.size();
-    const std::size_t ntiles = (n + PairSet::kTile - 1) / PairSet::kTile;
+    // Tiles as large as the slot bits allow (neighbouring pixels share few
+    // bins: the more positions per tile, the fewer reads of each table row),
+    // a multiple of the worker count so the product stays balanced.
+    const int threads = thread_count(options.nthreads);
+    const std::size_t per_round = std::size_t(threads) * PairSet::kMaxTile;
+    const std::size_t ntiles
+        = std::max<std::size_t>(1, std::size_t(threads) * ((n + per_round - 1) / per_round));
+    const std::size_t tile_size = std::max<std::size_t>(1, (n + ntiles - 1) / ntiles);
+    pairs.tile_size = tile_size;
     pairs.tiles.resize(ntiles);
     std::vector<std::size_t> tile_leaves(ntiles, 0);
     std::unique_ptr<std::atomic<uint8_t>[]> used(new std::atomic<uint8_t>[kMerlBins]());
@@ -560,12 +568,11 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
         std::vector<uint32_t> stack;
         std::vector<Entry> raw, tmp;
     };
-    const int threads = thread_count(options.nthreads);
     std::vector<Scratch> scratch(threads);
     run_parallel(ntiles, threads, [&](std::size_t tile, int worker) {
         auto& [leaves, stack, raw, tmp] = scratch[worker];
         raw.clear();
-        const std::size_t p0 = tile * PairSet::kTile, p1 = std::min(n, p0 + PairSet::kTile);
+        const std::size_t p0 = std::min(n, tile * tile_size), p1 = std::min(n, p0 + tile_size);
         for (std::size_t pos = p0; pos < p1; ++pos) {
             const Vec3& nrm = geometry.normals[pairs.order[pos]];
             Vec3 t, b;
@@ -616,7 +623,7 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
     std::vector<Scratch>().swap(scratch);
     run_parallel(ntiles, threads, [&](std::size_t tile, int) {
         for (Entry& e : pairs.tiles[tile])
-            e.key = (compact[e.key >> kBits] << kBits) | (e.key & (PairSet::kTile - 1));
+            e.key = (compact[e.key >> kBits] << kBits) | (e.key & (PairSet::kMaxTile - 1));
     });
     for (std::size_t k = 0; k < ntiles; ++k) {
         pairs.pairs += pairs.tiles[k].size();

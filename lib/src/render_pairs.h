@@ -66,23 +66,24 @@ struct EnvTree {
 /// Builds the hierarchy for `options` (quality level or forced env_width).
 void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& tree);
 
-/// Pairs of every used pixel, merged per (pixel, bin), in tiles of kTile
-/// consecutive positions; positions visit the map in 8×8 tiles so that
-/// neighbouring pixels share bins. Inside a tile the pairs are sorted by bin,
-/// so a product walks the value table forward with the tile's accumulators in
-/// cache; there is no pixel-major copy to transpose.
+/// Pairs of every used pixel, merged per (pixel, bin), in tiles of up to
+/// kMaxTile consecutive positions (as many per worker, balanced); positions visit the map in 8×8
+/// tiles so that neighbouring pixels share bins. Inside a tile the pairs are sorted by bin, so a
+/// product walks the value table forward with the tile's accumulators in cache; there is no
+/// pixel-major copy to transpose.
 struct PairSet {
-    static constexpr int kTileBits = 10;
-    static constexpr std::size_t kTile = std::size_t(1) << kTileBits;
+    static constexpr int kTileBits = 11; ///< 21 bits are left for a MERL bin
+    static constexpr std::size_t kMaxTile = std::size_t(1) << kTileBits;
     struct Entry {
         uint32_t key; ///< compact bin << kTileBits | position within the tile
         float w[3]; ///< Σ L_c Δω max(0, n·d) of the pair
         uint32_t bin() const { return key >> kTileBits; }
-        uint32_t slot() const { return key & (kTile - 1); }
+        uint32_t slot() const { return key & (kMaxTile - 1); }
     };
     std::size_t pixels = 0;
     std::vector<uint32_t> order; ///< pixel (index into the map's arrays) of each position
-    std::vector<std::vector<Entry>> tiles; ///< tile k: positions [k·kTile, (k+1)·kTile)
+    std::size_t tile_size = 0; ///< positions per tile (≤ kMaxTile)
+    std::vector<std::vector<Entry>> tiles; ///< tile k: positions [k·tile_size, (k+1)·tile_size)
     std::vector<uint32_t> bins; ///< MERL bin of each compact index, increasing
     std::size_t pairs = 0; ///< entries over all tiles
     std::size_t leaves = 0; ///< (pixel, cell) leaves before merging
