@@ -26,15 +26,20 @@
 //          map × s gives weights × s. Members with a black basis image are
 //          left out (weight 0).
 // λ is the user's, kDefaultLambda, or chosen per class and channel by GCV.
-// Sparse early stop (sparse_bic, default): the Lawson–Hanson active set
-// enters one member per outer iteration; of the iterates on that path
+// Sparse early stop (sparse_stop, default Akaike): the Lawson–Hanson active
+// set enters one member per outer iteration; of the iterates on that path
 // (supports of p positive weights, p growing) the one with the smallest
-//   BIC = m·log(F/m) + p·log m   (m used pixels)
+//   IC = m·log(F/m) + c·p   (m used pixels; c = 2 Akaike, c = log m Bayesian)
 // is kept, F the solve's objective RSS + λ-term (≈ RSS at the default λ; as
-// λ → ∞ only the full support reaches μ_j, so the limit stays μ_j). Without noise RSS keeps falling
-// by orders of magnitude and the full optimum wins; with noise, members that only explain noise
-// lower m·log RSS by about one each, less than log m, and stay at zero. Measured (bench_accuracy)
-// this is what makes the class solve beat NNLS on both the relit and the BRDF-space error.
+// λ → ∞ only the full support reaches μ_j, so the limit stays μ_j). Without
+// noise RSS keeps falling by orders of magnitude and the full optimum wins;
+// with noise, members that only explain noise lower m·log F by about one
+// each, less than c, and stay at zero. Akaike's criterion estimates the
+// prediction error (asymptotically leave-one-out), which is what relighting
+// needs; Bayesian's selects sparser supports. Measured (bench_accuracy, 100
+// materials, 1% noise) the Akaike stop is what makes the class solve beat
+// NNLS on both the relit and the BRDF-space error, also over the held-out
+// materials without an exact scaled copy in the basis.
 // Selection error of candidate j (smaller is better):
 //   E_j = Σ_c ||Y_c w_c − y_c||² / (2σ²) + Σ_c P(z(w_c)) − log π_j,
 //   σ = noise_sigma × RMS of the map values, z = projection·w + offset, and
@@ -238,7 +243,7 @@ struct Solved {
 
 /// One regularised (or non-negative) solve of a member subset of channel c.
 bool solve_subset(GramSet& gs, int c, const solver::NormalSystem& full,
-    const std::vector<int>& members, bool use_prior, bool nonneg, bool sparse_bic, double lambda,
+    const std::vector<int>& members, bool use_prior, bool nonneg, SparseStop stop, double lambda,
     bool lambda_auto, double pixels, Solved& out, std::string& error)
 {
     // Members whose basis image is black carry no information: weight 0.
@@ -310,19 +315,19 @@ bool solve_subset(GramSet& gs, int c, const solver::NormalSystem& full,
         reg.mean.clear();
     solver::SolveReport rep;
     std::vector<double> w;
-    const bool bic = nonneg && sparse_bic;
+    const bool early = nonneg && stop != SparseStop::None;
     std::vector<std::vector<double>> path;
-    bool ok = nonneg ? solver::solve_nonnegative(sub, reg, w, rep, error, bic ? &path : nullptr)
+    bool ok = nonneg ? solver::solve_nonnegative(sub, reg, w, rep, error, early ? &path : nullptr)
                      : solver::solve_regularised(sub, reg, w, rep, error);
     if (!ok)
         return false;
-    if (bic && !path.empty()) {
-        // Early stop on the active-set path where the Bayesian information
-        // criterion m·log(RSS/m) + p·log m is smallest.
+    if (early && !path.empty()) {
+        // Early stop on the active-set path where the information criterion
+        // m·log(F/m) + c·p is smallest (c = 2 Akaike, c = log m Bayesian).
         const double m = pixels, floor = kRssFloor * sub.yy;
-        auto crit = [&](double rss, int p) {
-            return m * std::log(std::max(rss, floor) / m) + p * std::log(m);
-        };
+        const double per = stop == SparseStop::Bic ? std::log(m) : 2.0;
+        auto crit
+            = [&](double rss, int p) { return m * std::log(std::max(rss, floor) / m) + per * p; };
         double best
             = crit(solver::objective(sub, reg, std::vector<double>(std::size_t(k), 0.0)), 0);
         int arg = -1;
@@ -340,7 +345,10 @@ bool solve_subset(GramSet& gs, int c, const solver::NormalSystem& full,
             w.assign(std::size_t(k), 0.0);
         else
             w = path[std::size_t(arg)];
-        rep.path = "nnls+bic";
+        rep.rank = 0;
+        for (double v : w)
+            rep.rank += v > 0 ? 1 : 0;
+        rep.path += stop == SparseStop::Bic ? "+bic" : "+aic";
     }
     for (std::size_t a = 0; a < pos.size(); ++a)
         out.w[pos[a]] = w[a];
@@ -565,7 +573,7 @@ bool estimate_brdf(const BasisImages& images, const ReflectanceMap& map, const C
             } else {
                 bool nn = options.method == EstimateMethod::Nnls;
                 double lam = nn ? 0.0 : lambda;
-                if (!solve_subset(*gs, c, sys[c], all, false, nn, false, lam,
+                if (!solve_subset(*gs, c, sys[c], all, false, nn, SparseStop::None, lam,
                         !nn && options.lambda_auto, double(P), s, error)) {
                     error = "estimate_brdf: " + error;
                     return false;
@@ -603,7 +611,7 @@ bool estimate_brdf(const BasisImages& images, const ReflectanceMap& map, const C
             Solved s;
             std::string e;
             if (!solve_subset(*gs, c, sys[c], members, true, options.nonnegative,
-                    options.sparse_bic, lambda, options.lambda_auto, double(P), s, e)) {
+                    options.sparse_stop, lambda, options.lambda_auto, double(P), s, e)) {
                 estimate.warnings.push_back("class " + cl.name + ": " + e);
                 ok = false;
                 break;

@@ -297,13 +297,15 @@ int main(int argc, char** argv)
         o.whole_materials = false;
         add("classes:channels", o);
         o = base;
-        o.sparse_bic = false;
-        add("classes:no-bic", o);
+        o.sparse_stop = SparseStop::None;
+        add("classes:no-stop", o);
+        o.sparse_stop = SparseStop::Bic;
+        add("classes:bic", o);
         // The paper's recipe: per-channel classes, ridge toward the class
         // prior, no sign constraint, no early stop.
         o = base;
         o.whole_materials = false;
-        o.sparse_bic = false;
+        o.sparse_stop = SparseStop::None;
         o.nonnegative = false;
         add("classes:paper", o);
         o = EstimateOptions();

@@ -303,12 +303,12 @@ TEST(Estimate, CandidatesStayInsideTheirClass)
     }
 }
 
-TEST(Estimate, BicEarlyStopKeepsNoiseOut)
+TEST(Estimate, EarlyStopKeepsNoiseOut)
 {
     // A Lambertian map with 1% noise: the full non-negative optimum spreads
-    // weight over members that only fit the noise; the BIC early stop keeps
-    // few members and relights closer to the truth. Without noise it keeps
-    // the exact fit.
+    // weight over members that only fit the noise; the information-criterion
+    // early stop keeps few members (Bayesian no more than Akaike) and relights
+    // closer to the truth. Without noise it keeps the exact fit.
     const World& w = world();
     std::size_t m = std::size_t(material_index(*w.basis, "synth-diffuse-red"));
     ReflectanceMap clean = map_of(*w.basis, w.sky, w.geo, m), noisy = clean;
@@ -320,8 +320,6 @@ TEST(Estimate, BicEarlyStopKeepsNoiseOut)
     for (float& v : noisy.rgb)
         v = float(v + 0.01 * rms * g.next());
     std::vector<float> truth = rerender(w.indoor, material_weights(*w.basis, m));
-    EstimateOptions bic, full;
-    full.sparse_bic = false;
     auto positives = [](const Estimate& e) {
         int n = 0;
         for (int c = 0; c < 3; ++c)
@@ -329,20 +327,26 @@ TEST(Estimate, BicEarlyStopKeepsNoiseOut)
                 n += v > 0 ? 1 : 0;
         return n;
     };
-    Estimate eb = fit(w.sky, noisy, bic), ef = fit(w.sky, noisy, full);
+    auto relit = [&](const Estimate& e) { return rel_rmse(rerender(w.indoor, e.weights), truth); };
+    EstimateOptions aic, bic, full;
+    bic.sparse_stop = SparseStop::Bic;
+    full.sparse_stop = SparseStop::None;
+    Estimate ea = fit(w.sky, noisy, aic), eb = fit(w.sky, noisy, bic), ef = fit(w.sky, noisy, full);
+    EXPECT_EQ(ea.channel[0].path, "nnls+aic");
     EXPECT_EQ(eb.channel[0].path, "nnls+bic");
-    EXPECT_EQ(ef.channel[0].path.rfind("nnls", 0), 0u);
-    EXPECT_NE(ef.channel[0].path, "nnls+bic");
-    EXPECT_LT(positives(eb), positives(ef));
+    EXPECT_EQ(ef.channel[0].path, "nnls");
+    EXPECT_LE(positives(eb), positives(ea));
+    EXPECT_LT(positives(ea), positives(ef));
     EXPECT_LE(positives(eb), 9); // at most a few members per channel
-    double rb = rel_rmse(rerender(w.indoor, eb.weights), truth),
-           rf = rel_rmse(rerender(w.indoor, ef.weights), truth);
-    EXPECT_LT(rb, rf) << "positives " << positives(eb) << " vs " << positives(ef) << ", relit "
-                      << rb << " vs " << rf;
-    EXPECT_LT(rb, 0.005);
+    EXPECT_LT(relit(ea), relit(ef)) << positives(ea) << " vs " << positives(ef) << " members";
+    EXPECT_LT(relit(eb), relit(ef)) << positives(eb) << " vs " << positives(ef) << " members";
+    EXPECT_LT(relit(eb), 0.005);
     // The data misfit stays at the noise level.
+    EXPECT_LT(ea.rmse, 0.0105);
     EXPECT_LT(eb.rmse, 0.0105);
-    Estimate ec = fit(w.sky, clean, bic);
-    EXPECT_LT(ec.rmse, 1e-4);
-    EXPECT_LT(rel_rmse(rerender(w.indoor, ec.weights), truth), 1e-3);
+    for (const EstimateOptions& o : {aic, bic}) {
+        Estimate ec = fit(w.sky, clean, o);
+        EXPECT_LT(ec.rmse, 1e-4);
+        EXPECT_LT(relit(ec), 1e-3);
+    }
 }

@@ -26,6 +26,13 @@ enum class SelectionPrior {
     None, ///< residual term only
 };
 
+/// Early stop of the non-negative class solve (see EstimateOptions::sparse_stop).
+enum class SparseStop {
+    None, ///< the full non-negative optimum (the paper's recipe has no stop)
+    Aic, ///< c = 2: Akaike, the prediction-error criterion (default, best measured)
+    Bic, ///< c = log m: Bayesian, sparser
+};
+
 /// Default relative λ (see README): λ_eff = λ · median diag(G_members) / Σ_j².
 constexpr double kDefaultLambda = 1e-10;
 
@@ -46,10 +53,10 @@ struct EstimateOptions {
     bool whole_materials = true;
     /// Classes method with `nonnegative`: stop the active-set solve at the
     /// support (set of positive weights, nested as variables enter) with the
-    /// smallest Bayesian information criterion m·log(RSS/m) + p·log m
-    /// (m used pixels, p positive weights), instead of its full optimum: the
-    /// members that only fit noise stay at zero (false: the paper's recipe).
-    bool sparse_bic = true;
+    /// smallest information criterion m·log(F/m) + c·p (m used pixels, p
+    /// positive weights, F the solve's objective), instead of its full
+    /// optimum, so members that only fit noise stay at zero.
+    SparseStop sparse_stop = SparseStop::Aic;
     /// Disk cache of the Gram matrices of basis images (keyed by
     /// BasisImages::digest); empty = memory only.
     std::string cache_dir;
@@ -59,7 +66,8 @@ struct EstimateOptions {
 struct ChannelSolve {
     double lambda = 0; ///< λ used (relative)
     double condition = 0; ///< condition estimate of the solved system
-    std::string path; ///< "cholesky", "cod", "svd", "nnls", …
+    std::string path; ///< "cholesky", "svd" (fallback), "cod" (lsq), "nnls", "nnls+svd", with
+                      ///< "+bic" after a BIC early stop, "none"
     double residual = 0; ///< ||Y w − y||² / ||y||²
 };
 
