@@ -34,7 +34,9 @@ step() { printf '\n== %s\n' "$1"; }
 # Relative RMS difference of the RGB of $1 against the reference $2.
 rel_rmse() {
   local err ms
-  err=$(oiiotool "$1" --ch R,G,B "$2" --ch R,G,B --diff 2>/dev/null | awk '/RMS error/ {print $4}')
+  # With --fail 0 oiiotool prints the error figures for any difference; PASS means none.
+  err=$( (oiiotool --fail 0 --warn 0 "$1" --ch R,G,B "$2" --ch R,G,B --diff 2>/dev/null || true) |
+        awk '/RMS error/ {print $4} /^PASS/ {print 0}')
   ms=$(oiiotool "$2" --ch R,G,B --printstats | awk '
     /Stats Avg:/    {for (i = 3; i <= 5; i++) a[i] = $i}
     /Stats StdDev:/ {for (i = 3; i <= 5; i++) s[i] = $i}
