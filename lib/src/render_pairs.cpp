@@ -549,6 +549,7 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
     pairs.order = tile_order(geometry);
 
     using Entry = PairSet::Entry;
+    constexpr std::size_t kMergeLeaves = 4096;
     constexpr int kBits = PairSet::kTileBits;
     const std::size_t n = geometry.size();
     // Tiles as large as the slot bits allow (neighbouring pixels share few
@@ -580,10 +581,28 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
             leaves.clear();
             trav.pixel(nrm, t, b, leaves, stack);
             const uint32_t slot = uint32_t(pos - p0);
+            if (leaves.size() > kMergeLeaves) {
+                // Fine grids give a pixel many leaves per bin: merge them
+                // now, so the tile holds pairs rather than leaves.
+                tile_leaves[tile] += leaves.size();
+                std::sort(leaves.begin(), leaves.end(),
+                    [](const Leaf& x, const Leaf& y) { return x.bin < y.bin; });
+                std::size_t m = 0;
+                for (std::size_t k = 0; k < leaves.size(); ++k) {
+                    if (m > 0 && leaves[m - 1].bin == leaves[k].bin) {
+                        for (int ch = 0; ch < 3; ++ch)
+                            leaves[m - 1].w[ch] += leaves[k].w[ch];
+                    } else {
+                        leaves[m++] = leaves[k];
+                    }
+                }
+                tile_leaves[tile] -= m; // counted again below
+                leaves.resize(m);
+            }
             for (const Leaf& l : leaves)
                 raw.push_back({(l.bin << kBits) | slot, {l.w[0], l.w[1], l.w[2]}});
         }
-        tile_leaves[tile] = raw.size();
+        tile_leaves[tile] += raw.size();
         // Stable LSD radix sort by bin (the slots are already in order), in
         // two passes of 11 bits over the 21-bit MERL bin.
         tmp.resize(raw.size());
@@ -599,18 +618,17 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
             raw.swap(tmp);
         }
         // Merge the leaves of one pixel in one bin, and mark the bins used.
-        std::vector<Entry>& out = pairs.tiles[tile];
-        out.reserve(raw.size() / 2);
-        for (const Entry& e : raw) {
-            if (!out.empty() && out.back().key == e.key) {
+        std::size_t m = 0;
+        for (std::size_t k = 0; k < raw.size(); ++k) {
+            if (m > 0 && raw[m - 1].key == raw[k].key) {
                 for (int ch = 0; ch < 3; ++ch)
-                    out.back().w[ch] += e.w[ch];
+                    raw[m - 1].w[ch] += raw[k].w[ch];
             } else {
-                out.push_back(e);
-                used[e.key >> kBits].store(1, std::memory_order_relaxed);
+                raw[m++] = raw[k];
+                used[raw[k].key >> kBits].store(1, std::memory_order_relaxed);
             }
         }
-        out.shrink_to_fit();
+        pairs.tiles[tile].assign(raw.begin(), raw.begin() + m);
     });
     // Compact bins in increasing MERL order, so the tiles stay sorted.
     std::vector<uint32_t> compact(kMerlBins, 0);
