@@ -22,18 +22,19 @@ namespace merlfit {
 /// the probe's power (a sun keeps its texels) and at the horizon.
 ///
 ///   level  finest  base  κ     pairs/px  max err  median err  time (s)
-///   0      256     16    0.60    245     7.8%     0.50%        2.8
-///   1      512     16    0.35    495    20.2%     0.28%        6.1
-///   2*    1024     16    0.25    883     0.49%    0.06%        7.4
-///   3     2048     32    0.15   1821     0.25%    0.02%       12.7
-///   4     4096     32    0.08   4455     0.04%    0.009%      26.1
+///   0      256     16    0.60    245     7.8%     0.50%        1.3
+///   1      512     16    0.35    495    20.2%     0.28%        1.9
+///   2*    1024     16    0.25    883     0.49%    0.06%        2.4
+///   3     2048     32    0.15   1821     0.25%    0.02%        3.7
+///   4     4096     32    0.08   4455     0.04%    0.009%       7.8
 ///
 /// Measured by tests/bench/bench_transport (100-material builtin:synth, 128²
 /// map, builtin:sky 1024×512, sun 3e4 × sky): error = relative RMS of each of
 /// the 900 basis images against the full-resolution sum over every texel;
-/// time = pairs + gather + product on 2 busy cores (load ≈ 6). Levels whose
-/// finest grid is coarser than the probe blur a sun: near-mirror metals pay
-/// for it (level 1: 20% worst image), diffuse materials do not.
+/// time = pairs + gather + product on 2 cores (load ≈ 1), of which the
+/// procedural gather of builtin:synth is about 40%. Levels whose finest grid
+/// is coarser than the probe blur a sun: near-mirror metals pay for it
+/// (level 1: 20% worst image), diffuse materials do not.
 constexpr int kDefaultQuality = 2;
 constexpr int kMaxQuality = 4;
 
