@@ -481,29 +481,37 @@ std::string model_key(const Basis& basis, const ClassModelOptions& o)
 
 } // namespace
 
-double ClassModel::neg_log_prior(const std::vector<double>& z) const
+double ClassModel::neg_log_component(std::size_t j, const std::vector<double>& z) const
 {
     const int N = dims;
+    const MaterialClass& c = classes[j];
+    if (int(c.mean.size()) != N || int(c.cov.size()) != N * N || int(z.size()) != N
+        || !(c.prior > 0))
+        return std::numeric_limits<double>::infinity();
+    Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> C(
+        c.cov.data(), N, N);
+    Eigen::LLT<Eigen::MatrixXd> llt{Eigen::MatrixXd(C)};
+    if (llt.info() != Eigen::Success)
+        return std::numeric_limits<double>::infinity();
+    Eigen::VectorXd d(N);
+    for (int i = 0; i < N; ++i)
+        d[i] = z[i] - c.mean[i];
+    Eigen::MatrixXd L = llt.matrixL();
+    Eigen::VectorXd s = L.triangularView<Eigen::Lower>().solve(d);
+    double logdet = 0;
+    for (int i = 0; i < N; ++i)
+        logdet += 2 * std::log(L(i, i));
+    return -std::log(c.prior) + 0.5 * (N * std::log(2 * kPi) + logdet) + 0.5 * s.squaredNorm();
+}
+
+double ClassModel::neg_log_prior(const std::vector<double>& z) const
+{
     std::vector<double> lp;
     lp.reserve(classes.size());
-    for (const MaterialClass& c : classes) {
-        if (int(c.mean.size()) != N || int(c.cov.size()) != N * N || !(c.prior > 0))
-            continue;
-        Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> C(
-            c.cov.data(), N, N);
-        Eigen::LLT<Eigen::MatrixXd> llt{Eigen::MatrixXd(C)};
-        if (llt.info() != Eigen::Success)
-            continue;
-        Eigen::VectorXd d(N);
-        for (int i = 0; i < N; ++i)
-            d[i] = z[i] - c.mean[i];
-        Eigen::MatrixXd L = llt.matrixL();
-        Eigen::VectorXd s = L.triangularView<Eigen::Lower>().solve(d);
-        double logdet = 0;
-        for (int i = 0; i < N; ++i)
-            logdet += 2 * std::log(L(i, i));
-        lp.push_back(
-            std::log(c.prior) - 0.5 * (N * std::log(2 * kPi) + logdet) - 0.5 * s.squaredNorm());
+    for (std::size_t j = 0; j < classes.size(); ++j) {
+        double nl = neg_log_component(j, z);
+        if (std::isfinite(nl))
+            lp.push_back(-nl);
     }
     if (lp.empty())
         return std::numeric_limits<double>::infinity();

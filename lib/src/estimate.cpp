@@ -200,25 +200,6 @@ std::shared_ptr<GramSet> gram_for(
     return g;
 }
 
-/// −log π_j N(z; m_j, C_j) for one class.
-double component_neg_log(const MaterialClass& c, const std::vector<double>& z, int N)
-{
-    Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> C(
-        c.cov.data(), N, N);
-    Eigen::LLT<Eigen::MatrixXd> llt{Eigen::MatrixXd(C)};
-    if (llt.info() != Eigen::Success || !(c.prior > 0))
-        return std::numeric_limits<double>::infinity();
-    Eigen::VectorXd d(N);
-    for (int i = 0; i < N; ++i)
-        d[i] = z[i] - c.mean[i];
-    Eigen::MatrixXd L = llt.matrixL();
-    Eigen::VectorXd s = L.triangularView<Eigen::Lower>().solve(d);
-    double logdet = 0;
-    for (int i = 0; i < N; ++i)
-        logdet += 2 * std::log(L(i, i));
-    return -std::log(c.prior) + 0.5 * (N * std::log(2 * kPi) + logdet) + 0.5 * s.squaredNorm();
-}
-
 std::vector<double> reduced(const ClassModel& model, const std::vector<float>& w)
 {
     const int N = model.dims;
@@ -592,7 +573,6 @@ bool estimate_brdf(const BasisImages& images, const ReflectanceMap& map, const C
     }
 
     // Classes: one candidate per class.
-    const int N = model.dims;
     int best = -1;
     std::vector<std::vector<std::string>> cand_warn(model.classes.size());
     for (std::size_t j = 0; j < model.classes.size(); ++j) {
@@ -638,7 +618,7 @@ bool estimate_brdf(const BasisImages& images, const ReflectanceMap& map, const C
                 break;
             std::vector<double> z = reduced(model, cand.weights[c]);
             prior += options.selection == SelectionPrior::Mixture ? model.neg_log_prior(z)
-                                                                  : component_neg_log(cl, z, N);
+                                                                  : model.neg_log_component(j, z);
         }
         if (options.selection == SelectionPrior::Mixture)
             prior -= std::log(std::max(cl.prior, 1e-300));
