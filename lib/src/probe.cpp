@@ -241,17 +241,24 @@ std::vector<Footprint> box_footprints(int n, int m)
     return out;
 }
 
-Probe latlong_box(const Probe& probe, int width)
+// An empty width × width/2 lat-long probe with the name and options of `probe`.
+Probe latlong_like(const Probe& probe, int width)
 {
-    const int height = width / 2;
     Probe out;
     out.name = probe.name;
     out.layout = ProbeLayout::LatLong;
     out.width = width;
-    out.height = height;
+    out.height = width / 2;
     out.rotate_deg = probe.rotate_deg;
     out.exposure_ev = probe.exposure_ev;
     out.clamped = probe.clamped;
+    return out;
+}
+
+Probe latlong_box(const Probe& probe, int width)
+{
+    const int height = width / 2;
+    Probe out = latlong_like(probe, width);
     out.rgb.assign(std::size_t(width) * height * 3, 0.0f);
     auto fu = box_footprints(probe.width, width);
     auto fv = box_footprints(probe.height, height);
@@ -295,14 +302,7 @@ Probe latlong_box(const Probe& probe, int width)
 Probe angular_to_latlong(const Probe& probe, int width)
 {
     const int height = width / 2;
-    Probe out;
-    out.name = probe.name;
-    out.layout = ProbeLayout::LatLong;
-    out.width = width;
-    out.height = height;
-    out.rotate_deg = probe.rotate_deg;
-    out.exposure_ev = probe.exposure_ev;
-    out.clamped = probe.clamped;
+    Probe out = latlong_like(probe, width);
     std::vector<double> power(std::size_t(width) * height * 3, 0.0),
         area(std::size_t(width) * height, 0.0);
     for (int j = 0; j < probe.height; ++j)
