@@ -86,11 +86,8 @@ public:
     bool gather(std::size_t m, const uint32_t* bins, std::size_t nbins, float* out,
         std::string& error) const override
     {
-        if (m >= m_tables.size()) {
-            error = "Basis::gather: material " + std::to_string(m) + " of "
-                + std::to_string(m_tables.size());
+        if (!check_material(m, error))
             return false;
-        }
         const MerlTable& t = m_tables[m];
         if (t.rgb.size() != 3 * kMerlBins) {
             error = "Basis::gather: table \"" + t.name + "\" has " + std::to_string(t.rgb.size())
@@ -194,11 +191,8 @@ public:
     bool gather(std::size_t m, const uint32_t* bins, std::size_t nbins, float* out,
         std::string& error) const override
     {
-        if (m >= m_paths.size()) {
-            error = "Basis::gather: material " + std::to_string(m) + " of "
-                + std::to_string(m_paths.size());
+        if (!check_material(m, error))
             return false;
-        }
         const std::string& path = m_paths[m];
         struct stat st;
         // The file may have changed since open: check it again.
@@ -274,11 +268,8 @@ public:
     bool gather(std::size_t m, const uint32_t* bins, std::size_t nbins, float* out,
         std::string& error) const override
     {
-        if (m >= m_keep.size()) {
-            error = "Basis::gather: material " + std::to_string(m) + " of "
-                + std::to_string(m_keep.size());
+        if (!check_material(m, error))
             return false;
-        }
         return m_inner->gather(m_keep[m], bins, nbins, out, error);
     }
 
@@ -348,6 +339,14 @@ bool read_list_file(const std::string& list, std::vector<std::string>& paths, st
 }
 
 } // namespace
+
+bool Basis::check_material(std::size_t m, std::string& error) const
+{
+    if (m < materials())
+        return true;
+    error = "Basis::gather: material " + std::to_string(m) + " of " + std::to_string(materials());
+    return false;
+}
 
 std::shared_ptr<Basis> Basis::from_tables(std::vector<MerlTable> tables)
 {

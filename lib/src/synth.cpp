@@ -559,11 +559,8 @@ public:
     bool gather(std::size_t m, const uint32_t* bins, std::size_t nbins, float* out,
         std::string& error) const override
     {
-        if (m >= m_tables.size()) {
-            error = "Basis::gather: material " + std::to_string(m) + " of "
-                + std::to_string(m_tables.size());
+        if (!check_material(m, error))
             return false;
-        }
         for (std::size_t q = 0; q < nbins; ++q) {
             if (bins[q] >= kMerlBins) {
                 error = "Basis::gather: bin " + std::to_string(bins[q]) + " out of range";

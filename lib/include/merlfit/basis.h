@@ -49,6 +49,9 @@ public:
         std::string& error) const = 0;
 
 protected:
+    /// False with a message naming m and the material count when m is out of range.
+    bool check_material(std::size_t m, std::string& error) const;
+
     std::vector<std::string> m_names;
     std::string m_digest;
     std::string m_source;
