@@ -48,6 +48,7 @@
 #include <merlfit/cache.h>
 #include <merlfit/estimate.h>
 
+#include "estimate_problem.h"
 #include "solver.h"
 
 #include <Eigen/Cholesky>
@@ -65,25 +66,7 @@
 
 namespace merlfit {
 
-namespace {
-
-constexpr int kGramFormat = 1;
-constexpr int kMemoryEntries = 6;
-// Residuals below this fraction of ||y||² are round-off (float maps, Gram
-// form): the BIC early stop treats them as equal, so it does not chase noise
-// in the last digits (which would break the invariance to probe scale).
-constexpr double kRssFloor = 1e-12;
-constexpr double kLambdaLo = 1e-9, kLambdaHi = 1e3; // GCV search range (relative)
-
-std::string fmt(double v)
-{
-    std::ostringstream s;
-    s.precision(3);
-    s << v;
-    return s.str();
-}
-
-const char* channel_name(int c) { return c == 0 ? "R" : c == 1 ? "G" : "B"; }
+namespace detail {
 
 /// Gram matrices of one set of basis images, plus eigen-decompositions of
 /// member blocks computed on demand (for GCV).
@@ -112,6 +95,32 @@ struct GramSet {
         return s;
     }
 };
+
+} // namespace detail
+
+namespace {
+
+using detail::FitProblem;
+using detail::GramSet;
+
+
+constexpr int kGramFormat = 1;
+constexpr int kMemoryEntries = 6;
+// Residuals below this fraction of ||y||² are round-off (float maps, Gram
+// form): the BIC early stop treats them as equal, so it does not chase noise
+// in the last digits (which would break the invariance to probe scale).
+constexpr double kRssFloor = 1e-12;
+constexpr double kLambdaLo = 1e-9, kLambdaHi = 1e3; // GCV search range (relative)
+
+std::string fmt(double v)
+{
+    std::ostringstream s;
+    s.precision(3);
+    s << v;
+    return s.str();
+}
+
+const char* channel_name(int c) { return c == 0 ? "R" : c == 1 ? "G" : "B"; }
 
 std::mutex g_cache_mutex;
 std::list<std::pair<std::string, std::shared_ptr<GramSet>>> g_cache; // most recent first
@@ -222,117 +231,172 @@ struct Solved {
     int rank = 0, k = 0;
 };
 
-/// One regularised (or non-negative) solve of a member subset of channel c.
-bool solve_subset(GramSet& gs, int c, const solver::NormalSystem& full,
-    const std::vector<int>& members, bool use_prior, bool nonneg, SparseStop stop, double lambda,
-    bool lambda_auto, double pixels, Solved& out, std::string& error)
+/// How one member subset of one channel is solved.
+struct SubsetSolve {
+    bool use_prior = false; ///< ridge toward the class-mean prior μ_j (else toward 0)
+    bool nonnegative = false;
+    SparseStop stop = SparseStop::None; ///< early stop on the non-negative path
+    double lambda = 0; ///< relative λ
+    bool lambda_auto = false; ///< λ by GCV instead
+};
+
+/// The members with a non-black basis image (the others carry no information
+/// and keep weight 0), their system, and the scale of λ.
+struct Informative {
+    std::vector<int> idx; ///< basis BRDF indices
+    std::vector<std::size_t> pos; ///< their positions in the member list
+    solver::NormalSystem sub;
+    double scale = 0; ///< median squared norm of their basis images
+};
+
+Informative informative_members(const solver::NormalSystem& full, const std::vector<int>& members)
 {
-    // Members whose basis image is black carry no information: weight 0.
-    std::vector<int> idx;
-    std::vector<std::size_t> pos;
+    Informative in;
     std::vector<double> diag;
     for (std::size_t a = 0; a < members.size(); ++a) {
         double g = full.gram[std::size_t(members[a]) * full.k + members[a]];
         if (g > 0) {
-            idx.push_back(members[a]);
-            pos.push_back(a);
+            in.idx.push_back(members[a]);
+            in.pos.push_back(a);
             diag.push_back(g);
         }
     }
+    if (in.idx.empty())
+        return in;
+    in.sub = solver::restrict_system(full, in.idx);
+    // Median, robust to a few very bright columns (e.g. mirror peaks).
+    std::nth_element(diag.begin(), diag.begin() + diag.size() / 2, diag.end());
+    in.scale = diag[diag.size() / 2];
+    return in;
+}
+
+/// Class prior of a subset: mean μ = β·1 with β the best non-negative fit of
+/// the class-mean BRDF; returns Σ_j² (1 without a prior).
+double class_prior(const solver::NormalSystem& sub, solver::Regulariser& reg)
+{
+    const int k = sub.k;
+    double sb = 0, sg = 0;
+    for (int i = 0; i < k; ++i) {
+        sb += sub.rhs[i];
+        for (int j = 0; j < k; ++j)
+            sg += sub.gram[std::size_t(i) * k + j];
+    }
+    double beta = sg > 0 ? std::max(0.0, sb / sg) : 0.0;
+    reg.mean.assign(std::size_t(k), beta);
+    return std::max((1.0 / k) * (1.0 - 1.0 / k), 0.5 / k);
+}
+
+/// Spectrum of a member block, from the Gram set's cache when there is one.
+std::shared_ptr<const solver::Spectrum> block_spectrum(GramSet* gs, int c,
+    const std::vector<int>& idx, const solver::NormalSystem& sub, std::string& error)
+{
+    if (gs)
+        return gs->spectrum(c, idx, sub, error);
+    auto s = std::make_shared<solver::Spectrum>();
+    if (!solver::spectrum(sub.gram, sub.k, *s, error))
+        return nullptr;
+    return s;
+}
+
+/// Relative λ minimising GCV for the ridge toward reg.mean.
+bool gcv_lambda(GramSet* gs, int c, const Informative& in, const solver::Regulariser& reg,
+    double sigma2, double pixels, double& lambda, std::string& error)
+{
+    const solver::NormalSystem& sub = in.sub;
+    const int k = sub.k;
+    std::vector<double> g = sub.rhs;
+    double r0 = sub.yy;
+    if (!reg.mean.empty()) {
+        // g = b − Gμ, r0 = ||y − Yμ||² = yy − 2μᵀb + μᵀGμ.
+        double mub = 0, mgm = 0;
+        for (int i = 0; i < k; ++i) {
+            double gm = 0;
+            for (int j = 0; j < k; ++j)
+                gm += sub.gram[std::size_t(i) * k + j] * reg.mean[j];
+            g[i] -= gm;
+            mub += reg.mean[i] * sub.rhs[i];
+            mgm += reg.mean[i] * gm;
+        }
+        r0 = std::max(0.0, sub.yy - 2 * mub + mgm);
+    }
+    auto spec = block_spectrum(gs, c, in.idx, sub, error);
+    if (!spec)
+        return false;
+    const double unit = in.scale / sigma2;
+    double t = solver::gcv_ridge(*spec, g, r0, pixels, kLambdaLo * unit, kLambdaHi * unit);
+    lambda = t / unit;
+    return true;
+}
+
+/// Early stop on the active-set path where the information criterion
+/// m·log(F/m) + c·p is smallest (c = 2 Akaike, c = log m Bayesian).
+std::vector<double> early_stop(const solver::NormalSystem& sub, const solver::Regulariser& reg,
+    const std::vector<std::vector<double>>& path, SparseStop stop, double pixels)
+{
+    const double m = pixels, floor = kRssFloor * sub.yy;
+    const double per = stop == SparseStop::Bic ? std::log(m) : 2.0;
+    auto crit = [&](double rss, int p) { return m * std::log(std::max(rss, floor) / m) + per * p; };
+    std::vector<double> zero(std::size_t(sub.k), 0.0);
+    double best = crit(solver::objective(sub, reg, zero), 0);
+    int arg = -1;
+    for (std::size_t t = 0; t < path.size(); ++t) {
+        int p = 0;
+        for (double v : path[t])
+            p += v > 0 ? 1 : 0;
+        double cr = crit(solver::objective(sub, reg, path[t]), p);
+        if (cr < best) {
+            best = cr;
+            arg = int(t);
+        }
+    }
+    return arg < 0 ? zero : path[std::size_t(arg)];
+}
+
+/// One regularised (or non-negative) solve of the member subset `members` of
+/// channel c: informative members → prior → λ → solve → early stop.
+bool solve_subset(GramSet* gs, int c, const solver::NormalSystem& full,
+    const std::vector<int>& members, const SubsetSolve& how, double pixels, Solved& out,
+    std::string& error)
+{
     out.w.assign(members.size(), 0.0);
     out.k = int(members.size());
-    if (idx.empty()) {
+    const Informative in = informative_members(full, members);
+    if (in.idx.empty()) {
         out.info.path = "none";
         out.info.residual = full.yy > 0 ? 1.0 : 0.0;
-        out.info.lambda = std::isfinite(lambda) ? lambda : 0.0;
+        out.info.lambda = std::isfinite(how.lambda) ? how.lambda : 0.0;
         return true;
     }
-    solver::NormalSystem sub = solver::restrict_system(full, idx);
+    const solver::NormalSystem& sub = in.sub;
     const int k = sub.k;
-    // Scale of λ: the median squared norm of the members' basis images (robust
-    // to a few very bright columns, e.g. mirror peaks).
-    std::nth_element(diag.begin(), diag.begin() + diag.size() / 2, diag.end());
-    const double scale = diag[diag.size() / 2];
     solver::Regulariser reg;
-    double sigma2 = 1;
-    if (use_prior) {
-        double sb = 0, sg = 0;
-        for (int i = 0; i < k; ++i) {
-            sb += sub.rhs[i];
-            for (int j = 0; j < k; ++j)
-                sg += sub.gram[std::size_t(i) * k + j];
-        }
-        double beta = sg > 0 ? std::max(0.0, sb / sg) : 0.0;
-        reg.mean.assign(k, beta);
-        sigma2 = std::max((1.0 / k) * (1.0 - 1.0 / k), 0.5 / k);
-    }
-    double lam = lambda;
-    if (lambda_auto && scale > 0) {
-        std::vector<double> g = sub.rhs;
-        double r0 = sub.yy;
-        if (!reg.mean.empty()) {
-            // g = b − Gμ, r0 = ||y − Yμ||² = yy − 2μᵀb + μᵀGμ.
-            double mub = 0, mgm = 0;
-            for (int i = 0; i < k; ++i) {
-                double gm = 0;
-                for (int j = 0; j < k; ++j)
-                    gm += sub.gram[std::size_t(i) * k + j] * reg.mean[j];
-                g[i] -= gm;
-                mub += reg.mean[i] * sub.rhs[i];
-                mgm += reg.mean[i] * gm;
-            }
-            r0 = std::max(0.0, sub.yy - 2 * mub + mgm);
-        }
-        auto spec = gs.spectrum(c, idx, sub, error);
-        if (!spec)
-            return false;
-        const double unit = scale / sigma2;
-        double t = solver::gcv_ridge(*spec, g, r0, pixels, kLambdaLo * unit, kLambdaHi * unit);
-        lam = t / unit;
-    }
-    if (lam > 0 && scale > 0)
-        reg.diag.assign(k, lam * scale / sigma2);
+    const double sigma2 = how.use_prior ? class_prior(sub, reg) : 1.0;
+    double lam = how.lambda;
+    if (how.lambda_auto && in.scale > 0
+        && !gcv_lambda(gs, c, in, reg, sigma2, pixels, lam, error))
+        return false;
+    if (lam > 0 && in.scale > 0)
+        reg.diag.assign(std::size_t(k), lam * in.scale / sigma2);
     else if (!reg.mean.empty() && reg.diag.empty())
         reg.mean.clear();
     solver::SolveReport rep;
     std::vector<double> w;
-    const bool early = nonneg && stop != SparseStop::None;
+    const bool early = how.nonnegative && how.stop != SparseStop::None;
     std::vector<std::vector<double>> path;
-    bool ok = nonneg ? solver::solve_nonnegative(sub, reg, w, rep, error, early ? &path : nullptr)
-                     : solver::solve_regularised(sub, reg, w, rep, error);
+    bool ok = how.nonnegative
+        ? solver::solve_nonnegative(sub, reg, w, rep, error, early ? &path : nullptr)
+        : solver::solve_regularised(sub, reg, w, rep, error);
     if (!ok)
         return false;
     if (early && !path.empty()) {
-        // Early stop on the active-set path where the information criterion
-        // m·log(F/m) + c·p is smallest (c = 2 Akaike, c = log m Bayesian).
-        const double m = pixels, floor = kRssFloor * sub.yy;
-        const double per = stop == SparseStop::Bic ? std::log(m) : 2.0;
-        auto crit
-            = [&](double rss, int p) { return m * std::log(std::max(rss, floor) / m) + per * p; };
-        double best
-            = crit(solver::objective(sub, reg, std::vector<double>(std::size_t(k), 0.0)), 0);
-        int arg = -1;
-        for (std::size_t t = 0; t < path.size(); ++t) {
-            int p = 0;
-            for (double v : path[t])
-                p += v > 0 ? 1 : 0;
-            double cr = crit(solver::objective(sub, reg, path[t]), p);
-            if (cr < best) {
-                best = cr;
-                arg = int(t);
-            }
-        }
-        if (arg < 0)
-            w.assign(std::size_t(k), 0.0);
-        else
-            w = path[std::size_t(arg)];
+        w = early_stop(sub, reg, path, how.stop, pixels);
         rep.rank = 0;
         for (double v : w)
             rep.rank += v > 0 ? 1 : 0;
-        rep.path += stop == SparseStop::Bic ? "+bic" : "+aic";
+        rep.path += how.stop == SparseStop::Bic ? "+bic" : "+aic";
     }
-    for (std::size_t a = 0; a < pos.size(); ++a)
-        out.w[pos[a]] = w[a];
+    for (std::size_t a = 0; a < in.pos.size(); ++a)
+        out.w[in.pos[a]] = w[a];
     out.info.lambda = lam;
     out.info.condition = rep.condition;
     out.info.path = rep.path;
@@ -418,40 +482,16 @@ std::vector<float> rerender(const BasisImages& images, const MixtureWeights& wei
     return out;
 }
 
-bool estimate_brdf(const BasisImages& images, const ReflectanceMap& map, const ClassModel& model,
-    const EstimateOptions& options, Estimate& estimate, std::string& error)
+namespace {
+
+/// Map values of channel c, with the count and first index of non-finite ones.
+bool map_channels(const ReflectanceMap& map, std::size_t P, std::vector<double> y[3],
+    double yy[3], std::string& error)
 {
-    auto t0 = std::chrono::steady_clock::now();
-    estimate = Estimate();
-    estimate.method = options.method;
-    const std::size_t P = images.pixels, k3 = images.brdfs;
-    if (P == 0 || k3 == 0) {
-        error = "estimate_brdf: no signal: " + std::to_string(P) + " used pixels, "
-            + std::to_string(k3) + " basis BRDFs";
-        return false;
-    }
-    if (map.size() != P || map.rgb.size() != 3 * P || images.values.size() != 3 * k3 * P) {
-        error = "estimate_brdf: the map has " + std::to_string(map.size()) + " used pixels and "
-            + std::to_string(map.rgb.size()) + " values, the basis images " + std::to_string(P)
-            + " pixels × " + std::to_string(k3) + " BRDFs (" + std::to_string(images.values.size())
-            + " values)";
-        return false;
-    }
-    const bool classes = options.method == EstimateMethod::Classes;
-    if (classes
-        && (model.assignment.size() != k3 || model.classes.empty()
-            || model.projection.size() != std::size_t(model.dims) * k3)) {
-        error = "estimate_brdf: the class model covers " + std::to_string(model.assignment.size())
-            + " basis BRDFs with " + std::to_string(model.classes.size())
-            + " classes, the basis images " + std::to_string(k3);
-        return false;
-    }
-    // Map values, checked.
-    std::vector<double> y[3];
-    double yy[3] = {0, 0, 0};
     std::size_t bad = 0, first_bad = 0;
     for (int c = 0; c < 3; ++c) {
         y[c].resize(P);
+        yy[c] = 0;
         for (std::size_t p = 0; p < P; ++p) {
             float v = map.rgb[3 * p + c];
             if (!std::isfinite(v)) {
@@ -468,164 +508,134 @@ bool estimate_brdf(const BasisImages& images, const ReflectanceMap& map, const C
             + " non-finite values (first at used pixel " + std::to_string(first_bad) + ")";
         return false;
     }
-    const double yy_all = yy[0] + yy[1] + yy[2];
-    if (!(yy_all > 0) || !std::isfinite(yy_all)) {
-        error = "estimate_brdf: no signal: the reflectance map is black at all " + std::to_string(P)
-            + " used pixels";
-        return false;
-    }
-    std::shared_ptr<GramSet> gs = gram_for(images, options.cache_dir, estimate.seconds_gram);
-    solver::NormalSystem sys[3];
-    bool any_light = false;
-    for (int c = 0; c < 3; ++c) {
-        sys[c].k = int(k3);
-        sys[c].gram = gs->gram[c];
-        sys[c].yy = yy[c];
-        solver::rhs_from_columns(images.column(c, 0), P, int(k3), y[c].data(), sys[c].rhs);
-        double tr = 0;
-        bool finite = true;
-        for (std::size_t i = 0; i < k3; ++i) {
-            double g = sys[c].gram[i * k3 + i];
-            tr += g;
-            finite = finite && std::isfinite(g) && std::isfinite(sys[c].rhs[i]);
-        }
-        if (!finite) {
-            error = std::string("estimate_brdf: non-finite values in the basis images of channel ")
-                + channel_name(c);
-            return false;
-        }
-        if (tr > 0)
-            any_light = true;
-        else if (yy[c] > 0)
-            estimate.warnings.push_back(std::string("channel ") + channel_name(c)
-                + ": the basis images are black but the map is not; "
-                  "its weights are 0");
-    }
-    if (!any_light) {
-        error = "estimate_brdf: no signal: every basis image is black at the " + std::to_string(P)
-            + " used pixels (is the probe black?)";
-        return false;
-    }
-    const double lambda = std::isnan(options.lambda) ? kDefaultLambda : options.lambda;
-    if (!(lambda >= 0) || !std::isfinite(lambda)) {
-        error = "estimate_brdf: lambda " + fmt(lambda) + " must be finite and >= 0";
-        return false;
-    }
-    const double sigma = std::max(options.noise_sigma, 1e-6);
-    const double sigma2 = sigma * sigma * yy_all / (3.0 * double(P));
+    return true;
+}
 
+/// Baselines: one solve over all 3n BRDFs per channel.
+bool solve_baselines(const FitProblem& pb, const EstimateOptions& options, Estimate& estimate,
+    std::string& error)
+{
+    const std::size_t k3 = pb.brdfs;
     std::vector<int> all(k3);
     for (std::size_t i = 0; i < k3; ++i)
         all[i] = int(i);
-
-    auto finish = [&](const MixtureWeights& w) {
-        estimate.weights = w;
-        std::vector<float> re = rerender(images, w);
-        double num = 0;
-        for (std::size_t i = 0; i < re.size(); ++i) {
-            double d = double(re[i]) - map.rgb[i];
-            num += d * d;
-        }
-        estimate.rmse = std::sqrt(num / yy_all);
-        estimate.seconds
-            = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    };
-
-    if (!classes) {
-        MixtureWeights w;
-        double lam_sum = 0;
-        for (int c = 0; c < 3; ++c) {
-            w[c].assign(k3, 0.0f);
-            if (yy[c] == 0)
-                continue;
-            Solved s;
-            if (options.method == EstimateMethod::Lsq) {
-                solver::SolveReport rep;
-                if (!solver::solve_min_norm(sys[c], s.w, rep, error)) {
-                    error = "estimate_brdf: " + error;
-                    return false;
-                }
-                s.info.path = rep.path;
-                s.info.condition = rep.condition;
-                s.info.residual = solver::residual(sys[c], s.w) / yy[c];
-                s.rank = rep.rank;
-                s.k = int(k3);
-                s.fell_back = false; // rank truncation is what min-norm means
-            } else {
-                bool nn = options.method == EstimateMethod::Nnls;
-                double lam = nn ? 0.0 : lambda;
-                if (!solve_subset(*gs, c, sys[c], all, false, nn, SparseStop::None, lam,
-                        !nn && options.lambda_auto, double(P), s, error)) {
-                    error = "estimate_brdf: " + error;
-                    return false;
-                }
-            }
-            if (s.fell_back)
-                estimate.warnings.push_back(fallback_warning(c, s));
-            for (std::size_t i = 0; i < k3; ++i)
-                w[c][i] = float(s.w[i]);
-            estimate.channel[c] = s.info;
-            lam_sum += s.info.lambda;
-        }
-        estimate.lambda = lam_sum / 3;
-        finish(w);
-        return true;
-    }
-
-    // Classes: one candidate per class.
-    int best = -1;
-    std::vector<std::vector<std::string>> cand_warn(model.classes.size());
-    for (std::size_t j = 0; j < model.classes.size(); ++j) {
-        const MaterialClass& cl = model.classes[j];
-        const std::vector<int> members
-            = options.whole_materials ? material_closure(cl.members, k3) : cl.members;
-        Candidate cand;
-        cand.class_index = int(j);
-        cand.class_name = cl.name;
-        bool ok = !members.empty();
-        double res_sum = 0;
-        for (int c = 0; c < 3 && ok; ++c) {
-            cand.weights[c].assign(k3, 0.0f);
-            if (yy[c] == 0)
-                continue;
-            Solved s;
-            std::string e;
-            if (!solve_subset(*gs, c, sys[c], members, true, options.nonnegative,
-                    options.sparse_stop, lambda, options.lambda_auto, double(P), s, e)) {
-                estimate.warnings.push_back("class " + cl.name + ": " + e);
-                ok = false;
-                break;
-            }
-            for (std::size_t a = 0; a < members.size(); ++a) {
-                float v = float(s.w[a]);
-                if (!std::isfinite(v)) {
-                    ok = false;
-                    break;
-                }
-                cand.weights[c][members[a]] = v;
-            }
-            if (s.fell_back)
-                cand_warn[j].push_back("class " + cl.name + ", " + fallback_warning(c, s));
-            cand.channel[c] = s.info;
-            res_sum += s.info.residual * yy[c];
-        }
-        if (!ok)
+    double lam_sum = 0;
+    for (int c = 0; c < 3; ++c) {
+        estimate.weights[c].assign(k3, 0.0f);
+        if (pb.sys[c].yy == 0)
             continue;
-        cand.residual_term = res_sum / (2 * sigma2);
-        double prior = 0;
-        for (int c = 0; c < 3; ++c) {
-            if (options.selection == SelectionPrior::None)
-                break;
-            std::vector<double> z = reduced(model, cand.weights[c]);
-            prior += options.selection == SelectionPrior::Mixture ? model.neg_log_prior(z)
-                                                                  : model.neg_log_component(j, z);
+        Solved s;
+        if (options.method == EstimateMethod::Lsq) {
+            solver::SolveReport rep;
+            if (!solver::solve_min_norm(pb.sys[c], s.w, rep, error)) {
+                error = "estimate_brdf: " + error;
+                return false;
+            }
+            s.info.path = rep.path;
+            s.info.condition = rep.condition;
+            s.info.residual = solver::residual(pb.sys[c], s.w) / pb.sys[c].yy;
+            s.rank = rep.rank;
+            s.k = int(k3);
+            s.fell_back = false; // rank truncation is what min-norm means
+        } else {
+            SubsetSolve how;
+            how.nonnegative = options.method == EstimateMethod::Nnls;
+            how.lambda = how.nonnegative ? 0.0 : pb.lambda;
+            how.lambda_auto = !how.nonnegative && options.lambda_auto;
+            if (!solve_subset(pb.gram.get(), c, pb.sys[c], all, how, double(pb.pixels), s, error)) {
+                error = "estimate_brdf: " + error;
+                return false;
+            }
         }
-        if (options.selection == SelectionPrior::Mixture)
-            prior -= std::log(std::max(cl.prior, 1e-300));
-        cand.prior_term = prior;
-        cand.error = cand.residual_term + cand.prior_term;
+        if (s.fell_back)
+            estimate.warnings.push_back(fallback_warning(c, s));
+        for (std::size_t i = 0; i < k3; ++i)
+            estimate.weights[c][i] = float(s.w[i]);
+        estimate.channel[c] = s.info;
+        lam_sum += s.info.lambda;
+    }
+    estimate.lambda = lam_sum / 3;
+    return true;
+}
+
+/// The weights of class j's candidate (all channels). False (with a warning
+/// in `warnings`) when a solve fails or gives non-finite weights.
+bool solve_class_candidate(const FitProblem& pb, const ClassModel& model, std::size_t j,
+    const EstimateOptions& options, Candidate& cand, std::vector<std::string>& fallbacks,
+    std::vector<std::string>& warnings)
+{
+    const std::size_t k3 = pb.brdfs;
+    const MaterialClass& cl = model.classes[j];
+    const std::vector<int> members
+        = options.whole_materials ? material_closure(cl.members, k3) : cl.members;
+    cand.class_index = int(j);
+    cand.class_name = cl.name;
+    if (members.empty())
+        return false;
+    SubsetSolve how;
+    how.use_prior = true;
+    how.nonnegative = options.nonnegative;
+    how.stop = options.sparse_stop;
+    how.lambda = pb.lambda;
+    how.lambda_auto = options.lambda_auto;
+    for (int c = 0; c < 3; ++c) {
+        cand.weights[c].assign(k3, 0.0f);
+        if (pb.sys[c].yy == 0)
+            continue;
+        Solved s;
+        std::string e;
+        if (!solve_subset(pb.gram.get(), c, pb.sys[c], members, how, double(pb.pixels), s, e)) {
+            warnings.push_back("class " + cl.name + ": " + e);
+            return false;
+        }
+        for (std::size_t a = 0; a < members.size(); ++a) {
+            float v = float(s.w[a]);
+            if (!std::isfinite(v))
+                return false;
+            cand.weights[c][members[a]] = v;
+        }
+        if (s.fell_back)
+            fallbacks.push_back("class " + cl.name + ", " + fallback_warning(c, s));
+        cand.channel[c] = s.info;
+    }
+    return true;
+}
+
+/// MAP selection error of a solved candidate: residual term + prior term.
+void score_candidate(const FitProblem& pb, const ClassModel& model, const EstimateOptions& options,
+    Candidate& cand)
+{
+    double res_sum = 0;
+    for (int c = 0; c < 3; ++c)
+        if (pb.sys[c].yy > 0)
+            res_sum += cand.channel[c].residual * pb.sys[c].yy;
+    cand.residual_term = res_sum / (2 * pb.sigma2);
+    const std::size_t j = std::size_t(cand.class_index);
+    double prior = 0;
+    for (int c = 0; c < 3 && options.selection != SelectionPrior::None; ++c) {
+        std::vector<double> z = reduced(model, cand.weights[c]);
+        prior += options.selection == SelectionPrior::Mixture ? model.neg_log_prior(z)
+                                                              : model.neg_log_component(j, z);
+    }
+    if (options.selection == SelectionPrior::Mixture)
+        prior -= std::log(std::max(model.classes[j].prior, 1e-300));
+    cand.prior_term = prior;
+    cand.error = cand.residual_term + cand.prior_term;
+}
+
+/// Classes: every candidate solved and scored; the smallest error wins.
+bool solve_classes(const FitProblem& pb, const ClassModel& model, const EstimateOptions& options,
+    Estimate& estimate, std::string& error)
+{
+    int best = -1;
+    std::vector<std::vector<std::string>> fallbacks(model.classes.size());
+    for (std::size_t j = 0; j < model.classes.size(); ++j) {
+        Candidate cand;
+        if (!solve_class_candidate(pb, model, j, options, cand, fallbacks[j], estimate.warnings))
+            continue;
+        score_candidate(pb, model, options, cand);
         if (!std::isfinite(cand.error)) {
-            estimate.warnings.push_back("class " + cl.name + ": non-finite selection error");
+            estimate.warnings.push_back("class " + cand.class_name + ": non-finite selection error");
             continue;
         }
         estimate.candidates.push_back(std::move(cand));
@@ -646,9 +656,134 @@ bool estimate_brdf(const BasisImages& images, const ReflectanceMap& map, const C
         lam_sum += win.channel[c].lambda;
     }
     estimate.lambda = lam_sum / 3;
-    for (const std::string& w : cand_warn[win.class_index])
+    for (const std::string& w : fallbacks[std::size_t(win.class_index)])
         estimate.warnings.push_back(w);
-    finish(win.weights);
+    estimate.weights = win.weights;
+    return true;
+}
+
+} // namespace
+
+namespace detail {
+
+bool validate_fit_inputs(const BasisImages& images, const ReflectanceMap& map,
+    const ClassModel& model, const EstimateOptions& options, std::string& error)
+{
+    const std::size_t P = images.pixels, k3 = images.brdfs;
+    if (P == 0 || k3 == 0) {
+        error = "estimate_brdf: no signal: " + std::to_string(P) + " used pixels, "
+            + std::to_string(k3) + " basis BRDFs";
+        return false;
+    }
+    if (map.size() != P || map.rgb.size() != 3 * P || images.values.size() != 3 * k3 * P) {
+        error = "estimate_brdf: the map has " + std::to_string(map.size()) + " used pixels and "
+            + std::to_string(map.rgb.size()) + " values, the basis images " + std::to_string(P)
+            + " pixels × " + std::to_string(k3) + " BRDFs (" + std::to_string(images.values.size())
+            + " values)";
+        return false;
+    }
+    if (options.method == EstimateMethod::Classes
+        && (model.assignment.size() != k3 || model.classes.empty()
+            || model.projection.size() != std::size_t(model.dims) * k3)) {
+        error = "estimate_brdf: the class model covers " + std::to_string(model.assignment.size())
+            + " basis BRDFs with " + std::to_string(model.classes.size())
+            + " classes, the basis images " + std::to_string(k3);
+        return false;
+    }
+    const double lambda = std::isnan(options.lambda) ? kDefaultLambda : options.lambda;
+    if (!(lambda >= 0) || !std::isfinite(lambda)) {
+        error = "estimate_brdf: lambda " + fmt(lambda) + " must be finite and >= 0";
+        return false;
+    }
+    return true;
+}
+
+bool build_fit_problem(const BasisImages& images, const ReflectanceMap& map,
+    const EstimateOptions& options, FitProblem& pb, double& seconds_gram, std::string& error)
+{
+    const std::size_t P = images.pixels, k3 = images.brdfs;
+    pb = FitProblem();
+    pb.pixels = P;
+    pb.brdfs = k3;
+    std::vector<double> y[3];
+    double yy[3];
+    if (!map_channels(map, P, y, yy, error))
+        return false;
+    pb.yy_all = yy[0] + yy[1] + yy[2];
+    if (!(pb.yy_all > 0) || !std::isfinite(pb.yy_all)) {
+        error = "estimate_brdf: no signal: the reflectance map is black at all " + std::to_string(P)
+            + " used pixels";
+        return false;
+    }
+    pb.gram = gram_for(images, options.cache_dir, seconds_gram);
+    bool any_light = false;
+    for (int c = 0; c < 3; ++c) {
+        solver::NormalSystem& s = pb.sys[c];
+        s.k = int(k3);
+        s.gram = pb.gram->gram[c];
+        s.yy = yy[c];
+        solver::rhs_from_columns(images.column(c, 0), P, int(k3), y[c].data(), s.rhs);
+        double tr = 0;
+        bool finite = true;
+        for (std::size_t i = 0; i < k3; ++i) {
+            double g = s.gram[i * k3 + i];
+            tr += g;
+            finite = finite && std::isfinite(g) && std::isfinite(s.rhs[i]);
+        }
+        if (!finite) {
+            error = std::string("estimate_brdf: non-finite values in the basis images of channel ")
+                + channel_name(c);
+            return false;
+        }
+        if (tr > 0)
+            any_light = true;
+        else if (yy[c] > 0)
+            pb.warnings.push_back(std::string("channel ") + channel_name(c)
+                + ": the basis images are black but the map is not; its weights are 0");
+    }
+    if (!any_light) {
+        error = "estimate_brdf: no signal: every basis image is black at the " + std::to_string(P)
+            + " used pixels (is the probe black?)";
+        return false;
+    }
+    pb.lambda = std::isnan(options.lambda) ? kDefaultLambda : options.lambda;
+    const double sigma = std::max(options.noise_sigma, 1e-6);
+    pb.sigma2 = sigma * sigma * pb.yy_all / (3.0 * double(P));
+    return true;
+}
+
+bool solve_fit_problem(const FitProblem& problem, const ClassModel& model,
+    const EstimateOptions& options, Estimate& estimate, std::string& error)
+{
+    estimate.method = options.method;
+    estimate.warnings.insert(
+        estimate.warnings.end(), problem.warnings.begin(), problem.warnings.end());
+    if (options.method == EstimateMethod::Classes)
+        return solve_classes(problem, model, options, estimate, error);
+    return solve_baselines(problem, options, estimate, error);
+}
+
+} // namespace detail
+
+bool estimate_brdf(const BasisImages& images, const ReflectanceMap& map, const ClassModel& model,
+    const EstimateOptions& options, Estimate& estimate, std::string& error)
+{
+    auto t0 = std::chrono::steady_clock::now();
+    estimate = Estimate();
+    estimate.method = options.method;
+    FitProblem problem;
+    if (!detail::validate_fit_inputs(images, map, model, options, error)
+        || !detail::build_fit_problem(images, map, options, problem, estimate.seconds_gram, error)
+        || !detail::solve_fit_problem(problem, model, options, estimate, error))
+        return false;
+    std::vector<float> re = rerender(images, estimate.weights);
+    double num = 0;
+    for (std::size_t i = 0; i < re.size(); ++i) {
+        double d = double(re[i]) - map.rgb[i];
+        num += d * d;
+    }
+    estimate.rmse = std::sqrt(num / problem.yy_all);
+    estimate.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return true;
 }
 

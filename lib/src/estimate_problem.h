@@ -1,0 +1,56 @@
+#pragma once
+/// \file estimate_problem.h
+/// Private: the stages of estimate_brdf along its data flow, for the unit tests
+/// and for fits that build their normal equations another way (a joint fit
+/// over several maps sums the G, b and yy of each map).
+///
+///   validate_fit_inputs → build_fit_problem → solve_fit_problem → rmse
+///
+/// solve_fit_problem: baselines solve all 3n BRDFs at once; the classes
+/// method solves one candidate per class (solve_class_candidate), scores it
+/// (selection error) and keeps the smallest.
+
+#include <merlfit/estimate.h>
+
+#include "solver.h"
+
+#include <cstddef>
+#include <memory>
+#include <string>
+
+namespace merlfit {
+namespace detail {
+
+struct GramSet; // Gram matrices of one set of basis images (estimate.cpp)
+
+/// The normal equations of a fit over the 3n basis BRDFs, per observed channel.
+struct FitProblem {
+    std::size_t pixels = 0; ///< data points per channel (summed over maps for a joint fit)
+    std::size_t brdfs = 0; ///< 3n
+    solver::NormalSystem sys[3]; ///< G_c, b_c, yy_c
+    double yy_all = 0; ///< Σ_c yy_c
+    /// Noise variance per data point, absolute units of the map (from
+    /// EstimateOptions::noise_sigma × RMS of the map values).
+    double sigma2 = 0;
+    double lambda = 0; ///< relative λ (user's or kDefaultLambda)
+    std::shared_ptr<GramSet> gram; ///< caches spectra for GCV; may be null
+    std::vector<std::string> warnings; ///< found while building (e.g. black basis channel)
+};
+
+/// Checks sizes, the class model (classes method) and λ; the map values are
+/// checked by build_fit_problem.
+bool validate_fit_inputs(const BasisImages& images, const ReflectanceMap& map,
+    const ClassModel& model, const EstimateOptions& options, std::string& error);
+
+/// Gram (cached by the images' digest), right-hand sides and noise scale of
+/// one map. `seconds_gram` receives the Gram time (0 when cached).
+bool build_fit_problem(const BasisImages& images, const ReflectanceMap& map,
+    const EstimateOptions& options, FitProblem& problem, double& seconds_gram, std::string& error);
+
+/// Weights, candidates, chosen class, λ and per-channel solves of the problem
+/// into `estimate` (everything but rmse, seconds and seconds_gram).
+bool solve_fit_problem(const FitProblem& problem, const ClassModel& model,
+    const EstimateOptions& options, Estimate& estimate, std::string& error);
+
+} // namespace detail
+} // namespace merlfit
