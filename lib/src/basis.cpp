@@ -18,6 +18,7 @@
 #include <merlfit/basis.h>
 #include <merlfit/cache.h>
 
+#include "basis_nbrdf.h"
 #include "merl_file.h"
 #include "synth.h"
 
@@ -278,6 +279,45 @@ private:
     std::vector<std::size_t> m_keep;
 };
 
+/// Materials of several bases in order (a list file mixing MERL files,
+/// neural-BRDF weight files and builtin or nbrdf sources).
+class MixedBasis final : public Basis {
+public:
+    bool init(const std::string& source,
+        std::vector<std::pair<std::shared_ptr<Basis>, std::size_t>> entries, std::string& error)
+    {
+        m_entries = std::move(entries);
+        m_source = source;
+        Digest d;
+        d.update(std::string("merlfit-mixed-1"));
+        std::set<std::string> seen;
+        for (const auto& [b, i] : m_entries) {
+            const std::string& name = b->names()[i];
+            if (!seen.insert(name).second) {
+                error = "Basis::open \"" + source + "\": two entries give the material name \""
+                    + name + "\"";
+                return false;
+            }
+            m_names.push_back(name);
+            d.update(b->digest());
+            d.update_int(int64_t(i));
+        }
+        m_digest = d.hex();
+        return true;
+    }
+
+    bool gather(std::size_t m, const uint32_t* bins, std::size_t nbins, float* out,
+        std::string& error) const override
+    {
+        if (!check_material(m, error))
+            return false;
+        return m_entries[m].first->gather(m_entries[m].second, bins, nbins, out, error);
+    }
+
+private:
+    std::vector<std::pair<std::shared_ptr<Basis>, std::size_t>> m_entries;
+};
+
 std::string list_some(const std::vector<std::string>& names)
 {
     std::string s;
@@ -331,11 +371,72 @@ bool read_list_file(const std::string& list, std::vector<std::string>& paths, st
         line = trim(line);
         if (line.empty())
             continue;
-        paths.push_back(line[0] == '/' ? line : base + line);
+        // Basis sources stay as they are (an nbrdf directory is relative to the list).
+        if (line.compare(0, 8, "builtin:") == 0)
+            paths.push_back(line);
+        else if (line.compare(0, 6, "nbrdf:") == 0)
+            paths.push_back(
+                line.size() > 6 && line[6] == '/' ? line : "nbrdf:" + base + line.substr(6));
+        else
+            paths.push_back(line[0] == '/' ? line : base + line);
     }
     // A binary file given as a list (e.g. a MERL file without .binary) would
     // give garbage lines; the per-file checks below then name the first one.
     return true;
+}
+
+/// True for a list entry that is not a MERL file path: a basis source
+/// (builtin:…, nbrdf:DIR) or a neural-BRDF weight file.
+bool is_mixed_entry(const std::string& e)
+{
+    return e.compare(0, 8, "builtin:") == 0 || e.compare(0, 6, "nbrdf:") == 0
+        || ends_with(e, ".f32");
+}
+
+/// A list file's entries in order: MERL files, *.f32 weight files, whole
+/// sources (builtin:synth[:count=N], nbrdf:DIR) and single synthetic
+/// materials (builtin:synth:NAME).
+std::shared_ptr<Basis> open_mixed(
+    const std::string& spec, const std::vector<std::string>& entries, std::string& error)
+{
+    std::vector<std::pair<std::shared_ptr<Basis>, std::size_t>> all;
+    std::shared_ptr<Basis> synth;
+    for (const std::string& e : entries) {
+        std::shared_ptr<Basis> b;
+        std::size_t only = std::size_t(-1);
+        if (e.compare(0, 14, "builtin:synth:") == 0 && e.compare(14, 6, "count=") != 0) {
+            if (!synth && !(synth = open_builtin_basis("builtin:synth", error)))
+                return nullptr;
+            const std::vector<std::string>& names = synth->names();
+            auto it = std::find(names.begin(), names.end(), e.substr(14));
+            if (it == names.end()) {
+                error = "Basis::open \"" + spec + "\": entry \"" + e
+                    + "\" names no synthetic material (available: " + list_some(names) + ")";
+                return nullptr;
+            }
+            b = synth;
+            only = std::size_t(it - names.begin());
+        } else if (e.compare(0, 8, "builtin:") == 0 || e.compare(0, 6, "nbrdf:") == 0) {
+            b = Basis::open(e, {}, error);
+        } else if (ends_with(e, ".f32")) {
+            NbrdfWeights w;
+            if (read_nbrdf(e, w, error))
+                b = nbrdf_basis({w}, e);
+        } else {
+            auto f = std::make_shared<FileBasis>();
+            if (f->init(e, {e}, error))
+                b = f;
+        }
+        if (!b)
+            return nullptr;
+        for (std::size_t i = 0; i < b->materials(); ++i)
+            if (only == std::size_t(-1) || i == only)
+                all.emplace_back(b, i);
+    }
+    auto mixed = std::make_shared<MixedBasis>();
+    if (!mixed->init(spec, std::move(all), error))
+        return nullptr;
+    return mixed;
 }
 
 } // namespace
@@ -361,6 +462,10 @@ std::shared_ptr<Basis> Basis::open(
         basis = open_builtin_basis(spec, error);
         if (!basis)
             return nullptr;
+    } else if (spec.compare(0, 6, "nbrdf:") == 0) {
+        basis = open_nbrdf_basis(spec, error);
+        if (!basis)
+            return nullptr;
     } else {
         struct stat st;
         if (spec.empty() || stat(spec.c_str(), &st) != 0) {
@@ -384,10 +489,16 @@ std::shared_ptr<Basis> Basis::open(
                 + ")";
             return nullptr;
         }
-        auto files = std::make_shared<FileBasis>();
-        if (!files->init(spec, std::move(paths), error))
-            return nullptr;
-        basis = files;
+        if (std::any_of(paths.begin(), paths.end(), is_mixed_entry)) {
+            basis = open_mixed(spec, paths, error);
+            if (!basis)
+                return nullptr;
+        } else {
+            auto files = std::make_shared<FileBasis>();
+            if (!files->init(spec, std::move(paths), error))
+                return nullptr;
+            basis = files;
+        }
     }
     if (exclude.empty())
         return basis;

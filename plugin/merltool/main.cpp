@@ -94,7 +94,7 @@ const std::vector<CommandDef>& command_table()
             [](State& st, const Invocation& inv) { st.settings.cache_dir = inv.args[0]; }},
         {"--no-cache", "", 0, "", G, "Neither read nor write the precomputation cache", {}, true,
             false, [](State& st, const Invocation&) { st.settings.cache_dir.clear(); }},
-        {"--basis", "", 1, "DIR|LIST|builtin:synth[:count=N]", G,
+        {"--basis", "", 1, "DIR|LIST|builtin:synth[:count=N]|nbrdf:DIR", G,
             "Basis database for the commands that follow (default builtin:synth)", {}, false, false,
             [](State& st, const Invocation& inv) { st.settings.basis_spec = inv.args[0]; }},
         {"--exclude", "", 1, "NAME[,NAME...]", G,
@@ -191,7 +191,8 @@ void print_help(std::FILE* f)
     }
     std::fprintf(f,
         "\nBuilt-in probes (no file): builtin:%s. Built-in basis: builtin:synth[:count=N] "
-        "(procedural, 100 materials by default).\n"
+        "(procedural, 100 materials by default); nbrdf:DIR reads neural-BRDF weight files "
+        "DIR/*.f32.\n"
         "Exit codes: 0 ok, 1 usage, 2 unreadable or invalid input, 3 estimation impossible "
         "(no signal), 4 output not written.\n"
         "\nExamples:\n"
