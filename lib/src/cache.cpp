@@ -3,7 +3,10 @@
 /// file "<kind>-<key>.bin": a 32-byte header (magic, format version, payload
 /// size, XXH3-64 of the payload) then the payload. A missing, truncated or
 /// corrupt entry reads as absent; entries are written to a temporary file in
-/// the same directory and renamed, so readers never see half an entry.
+/// the same directory and renamed, so readers never see half an entry (a task
+/// killed mid-write leaves only a temporary file, which cache_trim removes).
+/// Concurrent builders serialise on CacheLock (cache_lock.cpp); the directory
+/// is kept under a size limit (cache_limit.cpp).
 
 #include <merlfit/cache.h>
 
@@ -148,6 +151,11 @@ bool cache_read(const std::string& dir, const std::string& kind, const std::stri
         if (ok)
             blob.swap(data);
     }
+    if (ok) {
+        // The modification time is the time of last use (cache_limit.cpp).
+        const struct timespec times[2] = {{0, UTIME_OMIT}, {0, UTIME_NOW}};
+        futimens(fileno(f), times);
+    }
     std::fclose(f);
     return ok;
 }
@@ -163,6 +171,13 @@ bool cache_write(const std::string& dir, const std::string& kind, const std::str
         error = "cache_write: empty cache directory";
         return false;
     }
+    const uint64_t limit = cache_size_limit();
+    if (limit != 0 && sizeof(EntryHeader) + blob.size() > limit) {
+        error = "cache_write \"" + entry_path(dir, kind, key) + "\": an entry of "
+            + std::to_string(sizeof(EntryHeader) + blob.size())
+            + " bytes does not fit the cache size limit of " + std::to_string(limit) + " bytes";
+        return false;
+    }
     if (!make_dirs(dir, error))
         return false;
     EntryHeader h{};
@@ -170,13 +185,16 @@ bool cache_write(const std::string& dir, const std::string& kind, const std::str
     h.version = kFormatVersion;
     h.payload_bytes = blob.size();
     h.payload_hash = XXH3_64bits(blob.data(), blob.size());
-    return merl_atomic_write(
+    const bool ok = merl_atomic_write(
         entry_path(dir, kind, key), "cache_write",
         [&](std::FILE* f) {
             return std::fwrite(&h, sizeof h, 1, f) == 1
                 && (blob.empty() || std::fwrite(blob.data(), 1, blob.size(), f) == blob.size());
         },
         error);
+    if (ok)
+        cache_trim(dir, limit, kind + "-" + key + ".bin");
+    return ok;
 }
 
 } // namespace merlfit

@@ -538,15 +538,23 @@ bool build_class_model(
         return false;
     }
     const std::string key = model_key(basis, options);
+    CacheLock build_lock; // concurrent builders take turns (cache.h)
     if (!options.cache_dir.empty()) {
-        std::vector<char> blob;
-        ClassModel cached;
-        if (cache_read(options.cache_dir, "classes", key, blob) && deserialise(blob, cached)
-            && cached.basis_digest == basis.digest() && cached.dims == N
-            && int(cached.assignment.size()) == n3) {
-            model = std::move(cached);
+        auto read_cached = [&] {
+            std::vector<char> blob;
+            ClassModel cached;
+            if (cache_read(options.cache_dir, "classes", key, blob) && deserialise(blob, cached)
+                && cached.basis_digest == basis.digest() && cached.dims == N
+                && int(cached.assignment.size()) == n3) {
+                model = std::move(cached);
+                return true;
+            }
+            return false;
+        };
+        if (read_cached())
             return true;
-        }
+        if (build_lock.acquire(options.cache_dir, "classes", key) && read_cached())
+            return true;
     }
 
     // 1. Gather every material on the lattice (threads over materials).

@@ -117,8 +117,13 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
     // The key is also the images' digest (the estimator keys its Gram cache
     // by it), so it is computed with or without a cache directory.
     const std::string key = basis_images_key(basis, probe, geometry, options);
+    // Concurrent builders of the same images (farm tasks sharing the cache)
+    // take turns: the second waits for the first and reads what it wrote.
+    CacheLock build_lock;
     if (!options.cache_dir.empty()) {
         bool hit = basis_images_read(options.cache_dir, key, npix, brdfs, images);
+        if (!hit && build_lock.acquire(options.cache_dir, "basis-images", key))
+            hit = basis_images_read(options.cache_dir, key, npix, brdfs, images);
         st.seconds_cache += timer.lap();
         if (hit) {
             st.cache_hit = true;

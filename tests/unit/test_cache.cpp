@@ -1,16 +1,24 @@
 // Digests (streaming XXH3-128 against the one-shot function) and the on-disk
-// cache: round trip, absent, corrupt and truncated entries, atomic writes.
+// cache: round trip, absent, corrupt and truncated entries, atomic writes,
+// the size limit with LRU eviction and the build lock across threads and processes.
 
 #include <merlfit/cache.h>
 
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <csignal>
+#include <fcntl.h>
 #include <string>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <thread>
 #include <unistd.h>
 #include <vector>
 // Header-only xxHash: an independent copy of the functions the library uses.
@@ -143,4 +151,156 @@ TEST(Cache, RoundTripAndBadEntries)
     EXPECT_FALSE(cache_write(path + "/sub", "basis", "k", blob, err)); // under a file
     EXPECT_NE(err.find("basis-k.bin"), std::string::npos) << err;
     std::system(("rm -rf '" + root + "'").c_str());
+}
+
+TEST(Cache, ByteSizes)
+{
+    uint64_t b = 0;
+    EXPECT_TRUE(parse_byte_size("0", b) && b == 0);
+    EXPECT_TRUE(parse_byte_size("1234", b) && b == 1234);
+    EXPECT_TRUE(parse_byte_size("2K", b) && b == 2048);
+    EXPECT_TRUE(parse_byte_size("1.5MiB", b) && b == 1572864);
+    EXPECT_TRUE(parse_byte_size("10G", b) && b == (uint64_t(10) << 30));
+    EXPECT_TRUE(parse_byte_size("1TB", b) && b == (uint64_t(1) << 40));
+    for (const char* bad : {"", "-1", "G", "12Q", "1e30", "nan", "3 G"})
+        EXPECT_FALSE(parse_byte_size(bad, b)) << bad;
+
+    const char* saved = std::getenv("MERLFIT_CACHE_LIMIT");
+    std::string keep = saved ? saved : "";
+    unsetenv("MERLFIT_CACHE_LIMIT");
+    EXPECT_EQ(cache_size_limit(), kDefaultCacheSizeLimit);
+    setenv("MERLFIT_CACHE_LIMIT", "3M", 1);
+    EXPECT_EQ(cache_size_limit(), uint64_t(3) << 20);
+    set_cache_size_limit(77);
+    EXPECT_EQ(cache_size_limit(), 77u); // the process setting wins over the environment
+    set_cache_size_limit(kDefaultCacheSizeLimit);
+    if (saved)
+        setenv("MERLFIT_CACHE_LIMIT", keep.c_str(), 1);
+    else
+        unsetenv("MERLFIT_CACHE_LIMIT");
+}
+
+TEST(Cache, LeastRecentlyUsedEviction)
+{
+    std::string dir = temp_dir();
+    const std::vector<char> blob(1000 - 32, 'e'); // entries of 1000 bytes on disk
+    set_cache_size_limit(3500);
+    std::string err;
+    // Distinct, increasing times of use without sleeping.
+    auto age = [&](const std::string& key, int seconds_ago) {
+        struct timespec t[2];
+        clock_gettime(CLOCK_REALTIME, &t[0]);
+        t[0].tv_sec -= seconds_ago;
+        t[1] = t[0];
+        utimensat(AT_FDCWD, (dir + "/e-" + key + ".bin").c_str(), t, 0);
+    };
+    for (int k = 0; k < 3; ++k) {
+        ASSERT_TRUE(cache_write(dir, "e", std::to_string(k), blob, err)) << err;
+        age(std::to_string(k), 100 - k); // 0 oldest, 2 newest
+    }
+    std::vector<char> got;
+    ASSERT_TRUE(cache_read(dir, "e", "0", got)); // a use: 0 becomes the newest
+    ASSERT_TRUE(cache_write(dir, "e", "3", blob, err)) << err; // 4000 > 3500: one goes
+    EXPECT_TRUE(cache_read(dir, "e", "0", got));
+    EXPECT_FALSE(cache_read(dir, "e", "1", got)); // least recently used
+    EXPECT_TRUE(cache_read(dir, "e", "2", got));
+    EXPECT_TRUE(cache_read(dir, "e", "3", got));
+    EXPECT_LE(cache_trim(dir, 3500), 3500u);
+
+    // An entry larger than the whole limit is refused with the sizes; nothing is evicted for it.
+    EXPECT_FALSE(cache_write(dir, "e", "big", std::vector<char>(5000), err));
+    EXPECT_NE(err.find("3500"), std::string::npos) << err;
+    EXPECT_TRUE(cache_read(dir, "e", "2", got));
+
+    // Temporary files of killed writes go once an hour old; fresh ones stay.
+    for (const char* name : {"/e-9.bin.tmp.old123", "/e-9.bin.tmp.new123"})
+        std::ofstream(dir + name) << "partial";
+    struct timespec old[2];
+    clock_gettime(CLOCK_REALTIME, &old[0]);
+    old[0].tv_sec -= 7200;
+    old[1] = old[0];
+    utimensat(AT_FDCWD, (dir + "/e-9.bin.tmp.old123").c_str(), old, 0);
+    cache_trim(dir, 0);
+    EXPECT_NE(access((dir + "/e-9.bin.tmp.old123").c_str(), F_OK), 0);
+    EXPECT_EQ(access((dir + "/e-9.bin.tmp.new123").c_str(), F_OK), 0);
+    EXPECT_FALSE(cache_read(dir, "e", "9", got)); // a partial write is never an entry
+
+    // Limit 0: unlimited.
+    set_cache_size_limit(0);
+    for (int k = 10; k < 20; ++k)
+        ASSERT_TRUE(cache_write(dir, "e", std::to_string(k), blob, err)) << err;
+    EXPECT_TRUE(cache_read(dir, "e", "10", got));
+    set_cache_size_limit(kDefaultCacheSizeLimit);
+    std::system(("rm -rf '" + dir + "'").c_str());
+}
+
+TEST(CacheLock, ExcludesOtherProcessesAndRecoversFromKilledHolders)
+{
+    std::string dir = temp_dir() + "/locks";
+    int ready[2];
+    ASSERT_EQ(pipe(ready), 0);
+    pid_t child = fork();
+    ASSERT_GE(child, 0);
+    if (child == 0) {
+        CacheLock lock(dir, "basis-images", "k1", 5);
+        char c = lock.held() ? 'y' : 'n';
+        (void)!write(ready[1], &c, 1);
+        pause(); // holds the lock until killed
+        _exit(0);
+    }
+    char c = 0;
+    ASSERT_EQ(read(ready[0], &c, 1), 1);
+    ASSERT_EQ(c, 'y');
+    // Held by the child: a short wait times out, another key is free.
+    CacheLock busy(dir, "basis-images", "k1", 0.2);
+    EXPECT_FALSE(busy.held());
+    EXPECT_GE(busy.waited(), 0.2);
+    CacheLock other(dir, "basis-images", "k2", 0.2);
+    EXPECT_TRUE(other.held());
+    // The holder is killed (a task cancelled mid-render): the lock is free at once.
+    kill(child, SIGKILL);
+    waitpid(child, nullptr, 0);
+    CacheLock after(dir, "basis-images", "k1", 5);
+    EXPECT_TRUE(after.held());
+    EXPECT_LT(after.waited(), 1.0);
+    close(ready[0]);
+    close(ready[1]);
+    std::system(("rm -rf '" + dir + "'").c_str());
+}
+
+TEST(CacheLock, SecondBuilderWaitsAndReadsTheFirstOnesEntry)
+{
+    std::string dir = temp_dir();
+    // Four threads need the same entry: one builds it, the others read it.
+    std::atomic<int> built{0}, read_back{0};
+    auto task = [&] {
+        std::vector<char> got;
+        if (cache_read(dir, "x", "k", got)) {
+            read_back++;
+            return;
+        }
+        CacheLock lock(dir, "x", "k", 10);
+        EXPECT_TRUE(lock.held());
+        if (cache_read(dir, "x", "k", got)) {
+            read_back++;
+            return;
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(200)); // the expensive build
+        std::string err;
+        EXPECT_TRUE(cache_write(dir, "x", "k", std::vector<char>(100, 'b'), err)) << err;
+        built++;
+    };
+    std::vector<std::thread> threads;
+    for (int t = 0; t < 4; ++t)
+        threads.emplace_back(task);
+    for (auto& t : threads)
+        t.join();
+    EXPECT_EQ(built.load(), 1);
+    EXPECT_EQ(read_back.load(), 3);
+    // Eviction removes the lock file with its entry when no one holds it.
+    cache_trim(dir, 1);
+    EXPECT_NE(access((dir + "/x-k.lock").c_str(), F_OK), 0);
+    CacheLock again(dir, "x", "k", 1);
+    EXPECT_TRUE(again.held());
+    std::system(("rm -rf '" + dir + "'").c_str());
 }

@@ -35,8 +35,62 @@ std::string default_cache_dir();
 /// Reads entry `kind`-`key` of `dir`; false if absent or unreadable (never an error).
 bool cache_read(const std::string& dir, const std::string& kind, const std::string& key,
                 std::vector<char>& blob);
-/// Writes entry `kind`-`key` of `dir` whole or not at all (creates `dir`).
+/// Writes entry `kind`-`key` of `dir` whole or not at all (creates `dir`),
+/// then evicts least-recently-used entries while the directory holds more than
+/// cache_size_limit() bytes (never the entry just written). An entry larger than
+/// the limit is not written (false, with the sizes in `error`).
 bool cache_write(const std::string& dir, const std::string& kind, const std::string& key,
                  const std::vector<char>& blob, std::string& error);
+
+/// Default size limit of a cache directory in bytes: 10 GiB.
+constexpr uint64_t kDefaultCacheSizeLimit = uint64_t(10) << 30;
+
+/// Size limit of a cache directory in bytes (0 = unlimited): the value of
+/// set_cache_size_limit(), else $MERLFIT_CACHE_LIMIT (parse_byte_size()), else
+/// kDefaultCacheSizeLimit.
+uint64_t cache_size_limit();
+/// Sets the size limit of this process's cache writes (0 = unlimited).
+void set_cache_size_limit(uint64_t bytes);
+/// Parses "N", "N[KMGT]" or "N[KMGT]iB" (powers of 1024; "2.5G" works) into
+/// bytes; false for anything else, negative or overflowing values.
+bool parse_byte_size(const std::string& text, uint64_t& bytes);
+
+/// Evicts entries of `dir` (oldest use first; a read counts as a use) until
+/// they take at most `limit` bytes, keeping the entry named `keep` ("" keeps
+/// none); removes temporary files of writes killed more than an hour ago.
+/// Returns the bytes the entries take afterwards.
+uint64_t cache_trim(const std::string& dir, uint64_t limit, const std::string& keep = "");
+
+/// Exclusive claim on building entry `kind`-`key` of `dir`, shared by threads
+/// and processes (also on NFS) through an advisory lock on "<kind>-<key>.lock".
+/// A second builder waits, then reads what the first one wrote instead of
+/// computing it again. The kernel drops the lock of a killed process, so a
+/// lock is never stale; a lock that cannot be had within the timeout (a hung
+/// holder, a file system without locks) leaves held() false and the caller
+/// builds anyway: entries are written atomically, so that costs time only.
+class CacheLock {
+public:
+    CacheLock() = default;
+    /// Waits up to `timeout_s` seconds (< 0: cache_lock_timeout()).
+    CacheLock(const std::string& dir, const std::string& kind, const std::string& key,
+              double timeout_s = -1);
+    ~CacheLock();
+    CacheLock(const CacheLock&) = delete;
+    CacheLock& operator=(const CacheLock&) = delete;
+    /// Takes the lock (releasing one held before); returns held().
+    bool acquire(const std::string& dir, const std::string& kind, const std::string& key,
+                 double timeout_s = -1);
+    void release();
+    bool held() const { return m_fd >= 0; }
+    /// Seconds spent waiting for another holder in acquire().
+    double waited() const { return m_waited; }
+
+private:
+    int m_fd = -1;
+    double m_waited = 0;
+};
+
+/// Longest wait for a build lock in seconds: $MERLFIT_CACHE_LOCK_TIMEOUT, else 1800.
+double cache_lock_timeout();
 
 }  // namespace merlfit
