@@ -24,13 +24,17 @@ option(MERLFIT_BUILD_TESTS "Build the tests" ON)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(MerlfitDependencies)
+# Installed layout (GNUInstallDirs), mirrored in the build tree, and the
+# $ORIGIN-relative RUNPATHs that keep a prefix working after it is moved.
+include(MerlfitInstallLayout)
 
-# Where the library finds the bundled OCIO config when neither --colorconfig
-# nor $OCIO is given.
+# The bundled OCIO config, used by the tests; the library itself finds its copy
+# relative to its own file (share/merlfit/ocio_configs beside lib/).
 set(MERLFIT_OCIO_CONFIG ${CMAKE_CURRENT_SOURCE_DIR}/ocio_configs/merlfit.ocio)
 
 add_subdirectory(lib)
 add_subdirectory(plugin)
+include(MerlfitPackage)
 if(MERLFIT_BUILD_TESTS)
   enable_testing()
   # Environment of every test: the bundled config, the built plugin, quiet OIIO.

@@ -29,3 +29,13 @@ foreach(script IN LISTS MERLFIT_E2E_TESTS)
 endforeach()
 
 add_subdirectory(bench)
+
+# Install: a scratch prefix and the Debian package, each used with the build
+# tree out of every path (tests/install/*.sh).
+foreach(case installed_prefix debian_package)
+  add_test(NAME install.${case}
+    COMMAND ${CMAKE_COMMAND} -E env "MERLFIT_BUILD_DIR=${CMAKE_BINARY_DIR}"
+            "MERLFIT_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
+            bash ${CMAKE_CURRENT_SOURCE_DIR}/install/${case}.sh)
+  set_tests_properties(install.${case} PROPERTIES LABELS install)
+endforeach()

@@ -16,12 +16,6 @@ namespace OCIO = OCIO_NAMESPACE;
 
 namespace merlfit {
 
-#ifndef MERLFIT_DEFAULT_OCIO_CONFIG
-#define MERLFIT_DEFAULT_OCIO_CONFIG ""
-#endif
-
-std::string bundled_ocio_config() { return MERLFIT_DEFAULT_OCIO_CONFIG; }
-
 struct ColorContext::Impl {
     std::string path;
     std::string working;

@@ -5,3 +5,5 @@
 add_library(merl.imageio MODULE merlimageio.cpp)
 set_target_properties(merl.imageio PROPERTIES PREFIX "" OUTPUT_NAME "merl.imageio")
 target_link_libraries(merl.imageio PRIVATE merlfit::merlfit)
+merlfit_install_rpath(merl.imageio ${MERLFIT_INSTALL_PLUGINDIR})
+install(TARGETS merl.imageio LIBRARY DESTINATION ${MERLFIT_INSTALL_PLUGINDIR})

@@ -44,7 +44,9 @@ private:
     std::unique_ptr<Impl> m_impl;
 };
 
-/// Path of the bundled config (compiled in; used when $OCIO is unset).
+/// Path of the bundled config, used when $OCIO is unset:
+/// share/merlfit/ocio_configs/merlfit.ocio beside the library's own lib/
+/// folder, in the build tree and in an installed (or moved) prefix alike.
 std::string bundled_ocio_config();
 
 }  // namespace merlfit
