@@ -11,7 +11,7 @@ build=${MERLFIT_BUILD_DIR:-$top/build}
 packages=(build-essential cmake pkg-config libopenimageio-dev openimageio-tools
           libopencolorio-dev opencolorio-tools libopenexr-dev libeigen3-dev
           libgtest-dev nlohmann-json3-dev libxxhash-dev gnuplot-nox
-          slurm-wlm munge)
+          slurm-wlm munge jq)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -39,3 +39,6 @@ foreach(case installed_prefix debian_package)
             bash ${CMAKE_CURRENT_SOURCE_DIR}/install/${case}.sh)
   set_tests_properties(install.${case} PROPERTIES LABELS install)
 endforeach()
+
+# The Slurm farm case skips (77) where the daemons cannot start.
+set_tests_properties(e2e.slurm_farm PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)

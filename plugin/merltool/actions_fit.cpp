@@ -177,7 +177,7 @@ merlfit::EstimateOptions estimate_options(const Invocation& inv, std::string& la
 void cmd_probe(State& st, const Invocation& inv)
 {
     merlfit::ProbeOptions o = probe_options(inv);
-    const std::string& spec = inv.args.at(0);
+    const std::string spec = expand_pattern(inv.args.at(0), st.item); // per map in a batch
     st.probe = st.shared->probe(inv.name(), spec, o, st.settings);
     st.probe_spec = probe_key(spec, o);
 }
@@ -268,7 +268,7 @@ void cmd_relight(State& st, const Invocation& inv)
     need_estimate(st, cmd);
     auto basis = estimate_basis(st, cmd);
     merlfit::ProbeOptions o = probe_options(inv);
-    const std::string& spec = inv.args.at(0);
+    const std::string spec = expand_pattern(inv.args.at(0), st.item); // per map in a batch
     auto probe = st.shared->probe(cmd, spec, o, st.settings);
     const std::string key = probe_key(spec, o);
     merlfit::ReflectanceMap geometry = render_geometry(st, cmd);

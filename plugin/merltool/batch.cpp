@@ -1,14 +1,17 @@
 // --batch LIST: the commands after it run once per map, in parallel over maps.
 // Workers share the process caches (Shared), so the basis images of one probe
 // and map geometry are rendered once; a bad map is reported on one line and
-// the run goes on; the exit code is the worst of all maps.
+// the run goes on; the exit code is the worst of all maps. :shard=I/N runs one
+// share of the list (shard.h), :skip-done=1 skips maps whose outputs are done.
 
 #include "driver.h"
+#include "shard.h"
 
 #include <OpenImageIO/strutil.h>
 
 #include <algorithm>
 #include <atomic>
+#include <ctime>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -79,9 +82,48 @@ ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::siz
                         inv->args[0], items.size()));
         }
 
+    // The share of this shard: maps grouped by their probe (a --probe after
+    // --batch may name a per-map file with {dir}, {stem}, …).
+    Shard shard;
+    if (binv.mods.has("shard"))
+        shard = parse_shard(binv.mods.get("shard"), bcmd);
+    const bool skip_done = binv.mods.get_int("skip-done", 0, bcmd) != 0;
+    std::vector<std::string> outputs, inputs; // patterns of the body
+    const Invocation* probe_inv = nullptr;
+    for (const Invocation* inv : body) {
+        std::string n = inv->def->name;
+        if (n == "-o" || n == "--write-merl")
+            outputs.push_back(inv->args.at(0));
+        else if (n == "--probe" || n == "--relight" || n == "--render")
+            inputs.push_back(inv->args.at(0));
+        if (n == "--probe" && !probe_inv)
+            probe_inv = inv;
+    }
+    if (skip_done && outputs.empty())
+        throw ToolError(ExitCode::Usage, bcmd,
+            ":skip-done=1 can affect nothing: no -o or --write-merl follows --batch");
+    for (std::size_t k = 0; k < batch; ++k) // the probe given before --batch
+        if (std::string(program[k].def->name) == "--probe")
+            inputs.push_back(program[k].args.at(0));
+    auto item_of = [&](std::size_t k) {
+        BatchItem it;
+        it.active = true;
+        it.index = int(k);
+        it.path = items[k];
+        return it;
+    };
+    std::vector<std::string> groups(items.size(), base.probe_spec);
+    if (probe_inv)
+        for (std::size_t k = 0; k < items.size(); ++k)
+            groups[k] = expand_pattern(probe_inv->args.at(0), item_of(k));
+    const std::vector<std::size_t> mine = shard_items(groups, shard);
+    base.shared->report_set("shard",
+        {{"index", shard.index}, {"count", shard.count}, {"list", binv.args.at(0)},
+            {"list_size", items.size()}, {"maps", mine}, {"inputs", items}});
+
     const int hw = std::max(1u, std::thread::hardware_concurrency());
     const int nworkers = std::max(1,
-        std::min<int>(int(items.size()), base.settings.threads > 0 ? base.settings.threads : hw));
+        std::min<int>(int(mine.size()), base.settings.threads > 0 ? base.settings.threads : hw));
     Shared& shared = *base.shared;
     Settings settings = base.settings;
     if (nworkers > 1)
@@ -94,12 +136,29 @@ ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::siz
 
     std::atomic<std::size_t> next{0}, done{0};
     std::atomic<int> worst{0};
-    std::atomic<int> failed{0};
+    std::atomic<int> failed{0}, skipped{0};
     auto worker = [&]() {
         for (;;) {
-            std::size_t k = next++;
-            if (k >= items.size())
+            std::size_t j = next++;
+            if (j >= mine.size())
                 return;
+            const std::size_t k = mine[j];
+            if (skip_done) {
+                std::vector<std::string> outs, ins = {items[k]};
+                for (const std::string& o : outputs)
+                    outs.push_back(expand_pattern(o, item_of(k)));
+                for (const std::string& i : inputs)
+                    ins.push_back(expand_pattern(i, item_of(k)));
+                if (outputs_done(outs, ins)) {
+                    skipped++;
+                    shared.report_append("batch",
+                        {{"index", k}, {"input", items[k]}, {"exit_code", 0}, {"skipped", true},
+                            {"seconds", 0.0}, {"finished", double(std::time(nullptr))}});
+                    ++done;
+                    continue;
+                }
+            }
+            const double t0 = now_seconds();
             State st;
             st.shared = &shared;
             st.settings = settings;
@@ -128,14 +187,15 @@ ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::siz
                 int w = worst.load();
                 while (code > w && !worst.compare_exchange_weak(w, code)) { }
             }
-            nlohmann::json entry = {{"index", k}, {"input", items[k]}, {"exit_code", code}};
+            nlohmann::json entry = {{"index", k}, {"input", items[k]}, {"exit_code", code},
+                {"seconds", now_seconds() - t0}, {"finished", double(std::time(nullptr))}};
             if (code)
                 entry["error"] = message;
             shared.report_append("batch", std::move(entry));
             std::size_t d = ++done;
             if (nworkers > 1) {
                 Settings s = settings;
-                shared.progress(s, "batch", double(d) / double(items.size()));
+                shared.progress(s, "batch", double(d) / double(mine.size()));
             }
         }
     };
@@ -146,9 +206,14 @@ ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::siz
     for (auto& th : threads)
         th.join();
     shared.end_progress();
-    if (failed || settings.verbose)
-        std::fprintf(failed ? stderr : stdout, "merltool: batch: %zu maps, %d failed\n",
-            items.size(), failed.load());
+    if (failed || settings.verbose) {
+        std::string share = shard.count > 1
+            ? format(" (shard {}/{} of a list of {})", shard.index, shard.count, items.size())
+            : "";
+        std::string skips = skipped ? format(", {} done before", skipped.load()) : "";
+        std::fprintf(failed ? stderr : stdout, "merltool: batch: %zu maps%s, %d failed%s\n",
+            mine.size(), share.c_str(), failed.load(), skips.c_str());
+    }
     return ExitCode(worst.load());
 }
 

@@ -131,6 +131,8 @@ void print_runstats(const Shared& shared, double total)
     std::printf("  %-20s %6s %7.1f MB\n", "peak memory", "", peak_rss_mb());
 }
 
+} // namespace
+
 bool write_json(const std::string& path, const nlohmann::json& doc, std::string& error)
 {
     namespace fs = std::filesystem;
@@ -161,8 +163,6 @@ bool write_json(const std::string& path, const nlohmann::json& doc, std::string&
     }
     return true;
 }
-
-} // namespace
 
 int run_program(const std::vector<Invocation>& program, const std::string& command_line)
 {

@@ -23,6 +23,9 @@ int run_program(const std::vector<Invocation>& program, const std::string& comma
 /// Runs the commands after program[batch] once per map of its list (batch.cpp).
 ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::size_t batch);
 
+/// Writes `doc` to `path` atomically; false with `error` naming the file.
+bool write_json(const std::string& path, const nlohmann::json& doc, std::string& error);
+
 /// Prints "merltool ERROR: <command> : <message>".
 void print_error(const ToolError& e);
 

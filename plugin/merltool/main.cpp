@@ -4,6 +4,7 @@
 
 #include "commands.h"
 #include "driver.h"
+#include "shard.h"
 
 #include <merlfit/cache.h>
 #include <merlfit/imageio.h>
@@ -55,6 +56,30 @@ void set_exclude(State& st, const Invocation& inv)
 }
 
 void no_action(State&, const Invocation&) { }
+
+void summary_alone(State&, const Invocation&)
+{
+    throw ToolError(ExitCode::Usage, "--batch-summary",
+        "stands alone: merltool --batch-summary OUT.json REPORT.json...");
+}
+
+// merltool --batch-summary OUT.json REPORT.json...
+int run_batch_summary(int argc, char** argv)
+{
+    try {
+        if (argc < 4)
+            throw ToolError(ExitCode::Usage, "--batch-summary",
+                "needs OUT.json and at least one REPORT.json");
+        std::vector<std::string> reports(argv + 3, argv + argc);
+        std::string line;
+        int code = merge_batch_reports(argv[2], reports, line);
+        std::printf("%s\n", line.c_str());
+        return code;
+    } catch (const ToolError& e) {
+        print_error(e);
+        return int(e.code);
+    }
+}
 
 } // namespace
 
@@ -145,10 +170,17 @@ const std::vector<CommandDef>& command_table()
         {"--write-merl", "", 1, "FILE.binary", O, "Write the current estimate as a MERL file", {},
             false, false, cmd_write_merl},
 
-        {"--batch", "", 1, "LIST[:colorspace=CS]", B,
+        {"--batch", "", 1, "LIST[:colorspace=CS][:shard=I/N][:skip-done=1]", B,
             "Run the commands that follow once per map of LIST (a file of paths, one per line, "
-            "or a comma list); outputs take {stem} {name} {dir} {index}",
-            {"colorspace"}, false, true, no_action},
+            "or a comma list); outputs and --probe/--relight files take {stem} {name} {dir} "
+            "{index}; shard=I/N runs share I of N, skip-done=1 skips maps whose outputs are "
+            "newer than their inputs",
+            {"colorspace", "shard", "skip-done"}, false, true, no_action},
+        {"--batch-summary", "", 1, "OUT.json REPORT.json...", B,
+            "Merge the --json reports of the shards of a batch into OUT.json (done, failed, "
+            "missing maps, time per map); exits 0 when every map is done, else the worst code "
+            "(a map no report lists counts as 2). Stands alone on the command line",
+            {}, false, false, summary_alone},
 
         {"--synth-basis", "", 1, "DIR[:count=N][:only=NAME,...]", D,
             "Write the synthetic MERL-format database (default 100 materials)", {"count", "only"},
@@ -233,6 +265,8 @@ int main(int argc, char** argv)
     using namespace merltool;
     merlfit::register_merl_imageio();
 
+    if (argc >= 2 && std::string(argv[1]) == "--batch-summary")
+        return run_batch_summary(argc, argv);
     std::vector<Invocation> program;
     try {
         program = parse_command_line(argc, argv);

@@ -284,6 +284,12 @@ void Shared::report_append(const std::string& key, nlohmann::json value)
     m_report[key].push_back(std::move(value));
 }
 
+void Shared::report_set(const std::string& key, nlohmann::json value)
+{
+    std::lock_guard<std::mutex> lock(m_mutex);
+    m_report[key] = std::move(value);
+}
+
 nlohmann::json Shared::report() const
 {
     std::lock_guard<std::mutex> lock(m_mutex);

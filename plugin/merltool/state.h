@@ -125,6 +125,8 @@ public:
 
     /// Appends to the run's report under `key` (an array).
     void report_append(const std::string& key, nlohmann::json value);
+    /// Sets `key` of the run's report.
+    void report_set(const std::string& key, nlohmann::json value);
     nlohmann::json report() const;
 
 private:
