@@ -190,6 +190,9 @@ std::shared_ptr<GramSet> gram_for(
     std::vector<char> blob;
     bool loaded = !cache_dir.empty() && cache_read(cache_dir, "gram", disk_key, blob)
         && gram_from_blob(blob, *g);
+    CacheLock build_lock; // concurrent builders take turns (cache.h)
+    if (!loaded && !cache_dir.empty() && build_lock.acquire(cache_dir, "gram", disk_key))
+        loaded = cache_read(cache_dir, "gram", disk_key, blob) && gram_from_blob(blob, *g);
     if (!loaded) {
         for (int c = 0; c < 3; ++c)
             solver::gram_from_columns(
