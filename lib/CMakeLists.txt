@@ -1,4 +1,5 @@
-# One .cpp per concern under src/, mirroring include/merlfit/.
+# One .cpp per concern under src/ (private headers beside them); the public
+# headers of include/merlfit/ group the concerns by what a user touches.
 file(GLOB MERLFIT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 add_library(merlfit SHARED ${MERLFIT_SOURCES})
 add_library(merlfit::merlfit ALIAS merlfit)

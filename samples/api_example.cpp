@@ -3,12 +3,7 @@
 // estimate it from the other materials, and print the chosen class and the
 // error. ctest runs it (12 materials, a 32x32 map: well under a second of work).
 
-#include <merlfit/basis.h>
-#include <merlfit/classes.h>
-#include <merlfit/estimate.h>
-#include <merlfit/probe.h>
-#include <merlfit/reflectance_map.h>
-#include <merlfit/render.h>
+#include <merlfit/merlfit.h>
 
 #include <cmath>
 #include <cstdio>
@@ -32,8 +27,9 @@ int main()
         ++m;
 
     Probe sky;
-    if (!builtin_probe("sky", ProbeOptions(), sky, error)) {
-        std::fprintf(stderr, "api_example: %s\n", error.c_str());
+    Error failure; // calls whose failures differ in kind (no light, no signal) report an Error
+    if (!builtin_probe("sky", ProbeOptions(), sky, failure)) {
+        std::fprintf(stderr, "api_example: %s\n", failure.message.c_str());
         return 1;
     }
 
@@ -51,9 +47,12 @@ int main()
     BasisImages images;
     Estimate estimate;
     if (!build_class_model(*basis, ClassModelOptions(), model, error)
-        || !render_basis_images(*basis, sky, map, render, images, error)
-        || !estimate_brdf(images, map, model, EstimateOptions(), estimate, error)) {
+        || !render_basis_images(*basis, sky, map, render, images, error)) {
         std::fprintf(stderr, "api_example: %s\n", error.c_str());
+        return 1;
+    }
+    if (!estimate_brdf(images, map, model, EstimateOptions(), estimate, failure)) {
+        std::fprintf(stderr, "api_example: %s\n", failure.message.c_str());
         return 1;
     }
 

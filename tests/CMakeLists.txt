@@ -8,7 +8,9 @@ file(GLOB MERLFIT_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/
 foreach(src IN LISTS MERLFIT_UNIT_TESTS)
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
-  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/unit)
+  # Unit tests may test the library's private units (lib/src/*.h) too.
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/unit
+                             ${PROJECT_SOURCE_DIR}/lib/src)
   target_link_libraries(${name} PRIVATE merlfit::merlfit GTest::gtest GTest::gtest_main
                         nlohmann_json::nlohmann_json Threads::Threads)
   target_compile_definitions(${name} PRIVATE MERLFIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -16,9 +16,11 @@
 ///  - exclusion: the digest of the full basis and the kept names.
 
 #include <merlfit/basis.h>
-#include <merlfit/cache.h>
+
+#include <OpenImageIO/strutil.h>
 
 #include "basis_nbrdf.h"
+#include "cache.h"
 #include "merl_file.h"
 #include "synth.h"
 
@@ -523,6 +525,27 @@ std::shared_ptr<Basis> Basis::open(
         return nullptr;
     }
     return std::make_shared<SubsetBasis>(basis, std::move(keep));
+}
+
+std::vector<std::string> split_names(const std::string& list)
+{
+    std::vector<std::string> out;
+    std::size_t start = 0;
+    while (start <= list.size()) {
+        std::size_t end = list.find(',', start);
+        if (end == std::string::npos)
+            end = list.size();
+        std::string field = OIIO::Strutil::strip(list.substr(start, end - start));
+        if (!field.empty())
+            out.push_back(field);
+        start = end + 1;
+    }
+    return out;
+}
+
+std::string join_names(const std::vector<std::string>& names)
+{
+    return OIIO::Strutil::join(names, ",");
 }
 
 } // namespace merlfit

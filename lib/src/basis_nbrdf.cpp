@@ -10,8 +10,7 @@
 /// Digest: every file's name and all its bytes, in basis order.
 
 #include "basis_nbrdf.h"
-
-#include <merlfit/cache.h>
+#include "cache.h"
 
 #include <algorithm>
 #include <cerrno>

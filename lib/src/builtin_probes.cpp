@@ -4,7 +4,7 @@
 // (3×3 sub-samples), so small bright sources keep their power at any width.
 // Values are working-space (linear Rec.709) radiance.
 
-#include <merlfit/probe.h>
+#include <merlfit/scene.h>
 
 #include <OpenImageIO/parallel.h>
 #include <OpenImageIO/strutil.h>
@@ -15,7 +15,7 @@
 
 namespace merlfit {
 
-bool finish_builtin_probe(Probe& probe, std::string& error); // probe.cpp
+bool finish_builtin_probe(Probe& probe, Error& error); // probe.cpp
 
 namespace {
 
@@ -134,8 +134,7 @@ std::vector<std::string> builtin_probe_names()
     return names;
 }
 
-bool builtin_probe(
-    const std::string& spec, const ProbeOptions& options, Probe& probe, std::string& error)
+bool builtin_probe(const std::string& spec, const ProbeOptions& options, Probe& probe, Error& error)
 {
     // NAME[:width=W]
     auto parts = OIIO::Strutil::splits(spec, ":");
@@ -147,9 +146,10 @@ bool builtin_probe(
             width = OIIO::Strutil::stoi(kv[1]);
             continue;
         }
-        error = OIIO::Strutil::fmt::format("builtin_probe \"builtin:{}\": unknown option \"{}\" "
-                                           "(expected width=N)",
-            spec, parts[k]);
+        error = {ErrorKind::InvalidInput,
+            OIIO::Strutil::fmt::format("builtin_probe \"builtin:{}\": unknown option \"{}\" "
+                                       "(expected width=N)",
+                spec, parts[k])};
         return false;
     }
     const Builtin* found = nullptr;
@@ -157,16 +157,18 @@ bool builtin_probe(
         if (name == b.name)
             found = &b;
     if (!found) {
-        error = OIIO::Strutil::fmt::format("builtin_probe: unknown built-in probe \"builtin:{}\" "
-                                           "(known: {})",
-            name, OIIO::Strutil::join(builtin_probe_names(), ", "));
+        error = {ErrorKind::InvalidInput,
+            OIIO::Strutil::fmt::format("builtin_probe: unknown built-in probe \"builtin:{}\" "
+                                       "(known: {})",
+                name, OIIO::Strutil::join(builtin_probe_names(), ", "))};
         return false;
     }
     const bool angular = options.layout == ProbeLayout::Angular;
     if (width < 8 || width > 16384 || (!angular && width % 2)) {
-        error = OIIO::Strutil::fmt::format("builtin_probe \"builtin:{}\": width {} must be even "
-                                           "and within 8..16384",
-            spec, width);
+        error = {ErrorKind::InvalidInput,
+            OIIO::Strutil::fmt::format("builtin_probe \"builtin:{}\": width {} must be even "
+                                       "and within 8..16384",
+                spec, width)};
         return false;
     }
     probe = Probe();

@@ -8,8 +8,9 @@
 /// Concurrent builders serialise on CacheLock (cache_lock.cpp); the directory
 /// is kept under a size limit (cache_limit.cpp).
 
-#include <merlfit/cache.h>
+#include <merlfit/merlfit.h>
 
+#include "cache.h"
 #include "merl_file.h"
 
 #include <cerrno>

@@ -4,7 +4,7 @@
 /// modification time is the time of last use; after each write the oldest
 /// entries go until the directory fits the limit.
 
-#include <merlfit/cache.h>
+#include "cache.h"
 
 #include <algorithm>
 #include <atomic>

@@ -5,7 +5,7 @@
 /// NFS byte-range locks, so tasks on several nodes sharing a cache exclude each
 /// other too. The kernel releases them when the holder dies.
 
-#include <merlfit/cache.h>
+#include "cache.h"
 
 #include <cerrno>
 #include <chrono>

@@ -22,9 +22,9 @@
 // 5. Each BRDF goes to its most probable component; empty classes are dropped.
 // 6. Names from member statistics (see name_class below).
 
-#include <merlfit/cache.h>
-#include <merlfit/classes.h>
+#include <merlfit/estimate.h>
 
+#include "cache.h"
 #include "solver.h"
 
 #include <Eigen/Cholesky>

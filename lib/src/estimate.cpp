@@ -45,9 +45,9 @@
 //   σ = noise_sigma × RMS of the map values, z = projection·w + offset, and
 //   P the negative log density of the mixture (or of component j).
 
-#include <merlfit/cache.h>
 #include <merlfit/estimate.h>
 
+#include "cache.h"
 #include "estimate_problem.h"
 #include "solver.h"
 
@@ -670,39 +670,39 @@ bool solve_classes(const FitProblem& pb, const ClassModel& model, const Estimate
 namespace detail {
 
 bool validate_fit_inputs(const BasisImages& images, const ReflectanceMap& map,
-    const ClassModel& model, const EstimateOptions& options, std::string& error)
+    const ClassModel& model, const EstimateOptions& options, Error& error)
 {
     const std::size_t P = images.pixels, k3 = images.brdfs;
     if (P == 0 || k3 == 0) {
-        error = "estimate_brdf: no signal: " + std::to_string(P) + " used pixels, "
-            + std::to_string(k3) + " basis BRDFs";
+        error = {ErrorKind::NoSignal, "estimate_brdf: no signal: " + std::to_string(P) + " used pixels, "
+            + std::to_string(k3) + " basis BRDFs"};
         return false;
     }
     if (map.size() != P || map.rgb.size() != 3 * P || images.values.size() != 3 * k3 * P) {
-        error = "estimate_brdf: the map has " + std::to_string(map.size()) + " used pixels and "
+        error = {ErrorKind::InvalidInput, "estimate_brdf: the map has " + std::to_string(map.size()) + " used pixels and "
             + std::to_string(map.rgb.size()) + " values, the basis images " + std::to_string(P)
             + " pixels × " + std::to_string(k3) + " BRDFs (" + std::to_string(images.values.size())
-            + " values)";
+            + " values)"};
         return false;
     }
     if (options.method == EstimateMethod::Classes
         && (model.assignment.size() != k3 || model.classes.empty()
             || model.projection.size() != std::size_t(model.dims) * k3)) {
-        error = "estimate_brdf: the class model covers " + std::to_string(model.assignment.size())
+        error = {ErrorKind::InvalidInput, "estimate_brdf: the class model covers " + std::to_string(model.assignment.size())
             + " basis BRDFs with " + std::to_string(model.classes.size())
-            + " classes, the basis images " + std::to_string(k3);
+            + " classes, the basis images " + std::to_string(k3)};
         return false;
     }
     const double lambda = std::isnan(options.lambda) ? kDefaultLambda : options.lambda;
     if (!(lambda >= 0) || !std::isfinite(lambda)) {
-        error = "estimate_brdf: lambda " + fmt(lambda) + " must be finite and >= 0";
+        error = {ErrorKind::Usage, "estimate_brdf: lambda " + fmt(lambda) + " must be finite and >= 0"};
         return false;
     }
     return true;
 }
 
 bool build_fit_problem(const BasisImages& images, const ReflectanceMap& map,
-    const EstimateOptions& options, FitProblem& pb, double& seconds_gram, std::string& error)
+    const EstimateOptions& options, FitProblem& pb, double& seconds_gram, Error& error)
 {
     const std::size_t P = images.pixels, k3 = images.brdfs;
     pb = FitProblem();
@@ -710,12 +710,16 @@ bool build_fit_problem(const BasisImages& images, const ReflectanceMap& map,
     pb.brdfs = k3;
     std::vector<double> y[3];
     double yy[3];
-    if (!map_channels(map, P, y, yy, error))
+    std::string why;
+    if (!map_channels(map, P, y, yy, why)) {
+        error = {ErrorKind::InvalidInput, why};
         return false;
+    }
     pb.yy_all = yy[0] + yy[1] + yy[2];
     if (!(pb.yy_all > 0) || !std::isfinite(pb.yy_all)) {
-        error = "estimate_brdf: no signal: the reflectance map is black at all " + std::to_string(P)
-            + " used pixels";
+        error = {ErrorKind::NoSignal,
+            "estimate_brdf: no signal: the reflectance map is black at all " + std::to_string(P)
+                + " used pixels"};
         return false;
     }
     pb.gram = gram_for(images, options.cache_dir, seconds_gram);
@@ -734,8 +738,9 @@ bool build_fit_problem(const BasisImages& images, const ReflectanceMap& map,
             finite = finite && std::isfinite(g) && std::isfinite(s.rhs[i]);
         }
         if (!finite) {
-            error = std::string("estimate_brdf: non-finite values in the basis images of channel ")
-                + channel_name(c);
+            error = {ErrorKind::InvalidInput,
+                std::string("estimate_brdf: non-finite values in the basis images of channel ")
+                    + channel_name(c)};
             return false;
         }
         if (tr > 0)
@@ -745,8 +750,9 @@ bool build_fit_problem(const BasisImages& images, const ReflectanceMap& map,
                 + ": the basis images are black but the map is not; its weights are 0");
     }
     if (!any_light) {
-        error = "estimate_brdf: no signal: every basis image is black at the " + std::to_string(P)
-            + " used pixels (is the probe black?)";
+        error = {ErrorKind::NoSignal,
+            "estimate_brdf: no signal: every basis image is black at the " + std::to_string(P)
+                + " used pixels (is the probe black?)"};
         return false;
     }
     pb.lambda = std::isnan(options.lambda) ? kDefaultLambda : options.lambda;
@@ -756,20 +762,25 @@ bool build_fit_problem(const BasisImages& images, const ReflectanceMap& map,
 }
 
 bool solve_fit_problem(const FitProblem& problem, const ClassModel& model,
-    const EstimateOptions& options, Estimate& estimate, std::string& error)
+    const EstimateOptions& options, Estimate& estimate, Error& error)
 {
     estimate.method = options.method;
     estimate.warnings.insert(
         estimate.warnings.end(), problem.warnings.begin(), problem.warnings.end());
-    if (options.method == EstimateMethod::Classes)
-        return solve_classes(problem, model, options, estimate, error);
-    return solve_baselines(problem, options, estimate, error);
+    // Valid inputs that no solve can fit: estimation impossible.
+    std::string why;
+    const bool ok = options.method == EstimateMethod::Classes
+        ? solve_classes(problem, model, options, estimate, why)
+        : solve_baselines(problem, options, estimate, why);
+    if (!ok)
+        error = {ErrorKind::NoSignal, why};
+    return ok;
 }
 
 } // namespace detail
 
 bool estimate_brdf(const BasisImages& images, const ReflectanceMap& map, const ClassModel& model,
-    const EstimateOptions& options, Estimate& estimate, std::string& error)
+    const EstimateOptions& options, Estimate& estimate, Error& error)
 {
     auto t0 = std::chrono::steady_clock::now();
     estimate = Estimate();

@@ -40,17 +40,17 @@ struct FitProblem {
 /// Checks sizes, the class model (classes method) and λ; the map values are
 /// checked by build_fit_problem.
 bool validate_fit_inputs(const BasisImages& images, const ReflectanceMap& map,
-    const ClassModel& model, const EstimateOptions& options, std::string& error);
+    const ClassModel& model, const EstimateOptions& options, Error& error);
 
 /// Gram (cached by the images' digest), right-hand sides and noise scale of
 /// one map. `seconds_gram` receives the Gram time (0 when cached).
 bool build_fit_problem(const BasisImages& images, const ReflectanceMap& map,
-    const EstimateOptions& options, FitProblem& problem, double& seconds_gram, std::string& error);
+    const EstimateOptions& options, FitProblem& problem, double& seconds_gram, Error& error);
 
 /// Weights, candidates, chosen class, λ and per-channel solves of the problem
 /// into `estimate` (everything but rmse, seconds and seconds_gram).
 bool solve_fit_problem(const FitProblem& problem, const ClassModel& model,
-    const EstimateOptions& options, Estimate& estimate, std::string& error);
+    const EstimateOptions& options, Estimate& estimate, Error& error);
 
 } // namespace detail
 } // namespace merlfit

@@ -2,7 +2,6 @@
 /// OIIO ImageInput / ImageOutput for MERL .binary files (see imageio.h).
 /// Pixel (x, y) is bin y·180 + x, so the image is the table in bin order.
 
-#include <merlfit/imageio.h>
 #include <merlfit/merl.h>
 
 #include "merl_file.h"

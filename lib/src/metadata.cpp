@@ -1,14 +1,11 @@
 // The estimate metadata of SPEC §5 in an OIIO::ImageSpec, both directions.
 
-#include <merlfit/metadata.h>
+#include <merlfit/estimate.h>
+#include <merlfit/merlfit.h>
 
 #include <OpenImageIO/strutil.h>
 
 #include <cmath>
-
-#ifndef MERLFIT_VERSION
-#define MERLFIT_VERSION "unknown"
-#endif
 
 namespace merlfit {
 
@@ -73,29 +70,6 @@ bool get_float(const OIIO::ImageSpec& spec, const char* key, float& f, std::stri
 }
 
 } // namespace
-
-const char* version() { return MERLFIT_VERSION; }
-
-std::vector<std::string> split_names(const std::string& list)
-{
-    std::vector<std::string> out;
-    std::size_t start = 0;
-    while (start <= list.size()) {
-        std::size_t end = list.find(',', start);
-        if (end == std::string::npos)
-            end = list.size();
-        std::string field = OIIO::Strutil::strip(list.substr(start, end - start));
-        if (!field.empty())
-            out.push_back(field);
-        start = end + 1;
-    }
-    return out;
-}
-
-std::string join_names(const std::vector<std::string>& names)
-{
-    return OIIO::Strutil::join(names, ",");
-}
 
 void write_estimate_metadata(OIIO::ImageSpec& spec, const EstimateRecord& record)
 {

@@ -1,7 +1,7 @@
 // Light probes: reading (OIIO + OCIO), validation, rotation/exposure, and the
 // exact box-filtered lat-long downsampling used by the quality levels.
 
-#include <merlfit/probe.h>
+#include <merlfit/scene.h>
 
 #include <OpenImageIO/imagebuf.h>
 #include <OpenImageIO/strutil.h>
@@ -43,11 +43,12 @@ static const char* layout_name(ProbeLayout l)
 
 // Shared checks of a probe whose rgb is filled: layout from the aspect ratio,
 // finite values, negatives, black. `what` names the probe in messages.
-static bool validate_layout(const std::string& what, int w, int h, ProbeLayout requested,
-    ProbeLayout& layout, std::string& error)
+static bool validate_layout(
+    const std::string& what, int w, int h, ProbeLayout requested, ProbeLayout& layout, Error& error)
 {
     if (w <= 0 || h <= 0) {
-        error = format("read_probe \"{}\": empty image {}x{}", what, w, h);
+        error
+            = {ErrorKind::InvalidInput, format("read_probe \"{}\": empty image {}x{}", what, w, h)};
         return false;
     }
     layout = requested;
@@ -57,26 +58,29 @@ static bool validate_layout(const std::string& what, int w, int h, ProbeLayout r
         else if (w == h)
             layout = ProbeLayout::Angular;
         else {
-            error = format("read_probe \"{}\": size {}x{} is neither 2:1 (lat-long) nor 1:1 "
-                           "(angular map); force one with :layout=latlong|angular",
-                what, w, h);
+            error = {ErrorKind::InvalidInput,
+                format("read_probe \"{}\": size {}x{} is neither 2:1 (lat-long) nor 1:1 "
+                       "(angular map); force one with :layout=latlong|angular",
+                    what, w, h)};
             return false;
         }
     }
     if (layout == ProbeLayout::Angular && w != h) {
-        error = format("read_probe \"{}\": an angular map must be square, got {}x{}", what, w, h);
+        error = {ErrorKind::InvalidInput,
+            format("read_probe \"{}\": an angular map must be square, got {}x{}", what, w, h)};
         return false;
     }
     return true;
 }
 
 // Applies exposure and checks the radiance of texels that carry light.
-static bool finish_probe(const std::string& what, Probe& probe, std::string& error)
+static bool finish_probe(const std::string& what, Probe& probe, Error& error)
 {
     const double gain = std::exp2(probe.exposure_ev);
     if (!std::isfinite(gain) || gain <= 0) {
-        error = format(
-            "read_probe \"{}\": exposure {} EV gives gain {}", what, probe.exposure_ev, gain);
+        error = {ErrorKind::InvalidInput,
+            format(
+                "read_probe \"{}\": exposure {} EV gives gain {}", what, probe.exposure_ev, gain)};
         return false;
     }
     double maxv = 0;
@@ -88,9 +92,10 @@ static bool finish_probe(const std::string& what, Probe& probe, std::string& err
             for (int c = 0; c < 3; ++c) {
                 double v = double(px[c]) * gain;
                 if (!std::isfinite(float(v))) {
-                    error = format("read_probe \"{}\": exposure {} EV overflows float at texel "
-                                   "({}, {})",
-                        what, probe.exposure_ev, i, j);
+                    error = {ErrorKind::InvalidInput,
+                        format("read_probe \"{}\": exposure {} EV overflows float at texel "
+                               "({}, {})",
+                            what, probe.exposure_ev, i, j)};
                     return false;
                 }
                 px[c] = float(v);
@@ -98,20 +103,22 @@ static bool finish_probe(const std::string& what, Probe& probe, std::string& err
             }
         }
     if (!(maxv > 0)) {
-        error = format("{} probe \"{}\" ({}x{} {}) is black: every texel is 0", kNoLightPrefix,
-            what, probe.width, probe.height, layout_name(probe.layout));
+        error = {ErrorKind::NoSignal,
+            format("no light: probe \"{}\" ({}x{} {}) is black: every texel is 0", what,
+                probe.width, probe.height, layout_name(probe.layout))};
         return false;
     }
     return true;
 }
 
 bool read_probe(const std::string& path, const ProbeOptions& options, const ColorContext& colors,
-    Probe& probe, std::string& error)
+    Probe& probe, Error& error)
 {
     OIIO::ImageBuf file(path);
     if (!file.read(0, 0, true, OIIO::TypeDesc::FLOAT)) {
         std::string msg = file.geterror();
-        error = format("read_probe \"{}\": cannot read: {}", path, msg.empty() ? "unknown" : msg);
+        error = {ErrorKind::InvalidInput,
+            format("read_probe \"{}\": cannot read: {}", path, msg.empty() ? "unknown" : msg)};
         return false;
     }
     const OIIO::ImageSpec& spec = file.spec();
@@ -120,8 +127,9 @@ bool read_probe(const std::string& path, const ProbeOptions& options, const Colo
     if (!validate_layout(path, w, h, options.layout, layout, error))
         return false;
     if (nc != 1 && nc < 3) {
-        error = format(
-            "read_probe \"{}\": {} channels, expected 1 (grey) or at least 3 (RGB)", path, nc);
+        error = {ErrorKind::InvalidInput,
+            format(
+                "read_probe \"{}\": {} channels, expected 1 (grey) or at least 3 (RGB)", path, nc)};
         return false;
     }
 
@@ -159,18 +167,21 @@ bool read_probe(const std::string& path, const ProbeOptions& options, const Colo
         }
     }
     if (bad) {
-        error = format("read_probe \"{}\": {} NaN/Inf values, first at texel ({}, {})", path, bad,
-            bad_i, bad_j);
+        error = {ErrorKind::InvalidInput,
+            format("read_probe \"{}\": {} NaN/Inf values, first at texel ({}, {})", path, bad,
+                bad_i, bad_j)};
         return false;
     }
     if (minv < -1e-6 * maxv) {
-        error = format("read_probe \"{}\": negative radiance {} at texel ({}, {}) (max {})", path,
-            minv, min_i, min_j, maxv);
+        error = {ErrorKind::InvalidInput,
+            format("read_probe \"{}\": negative radiance {} at texel ({}, {}) (max {})", path, minv,
+                min_i, min_j, maxv)};
         return false;
     }
     rgb.set_pixels(OIIO::ROI(0, w, 0, h, 0, 1, 0, 3), OIIO::TypeDesc::FLOAT, px.data());
-    if (!colors.to_working(rgb, options.colorspace, error)) {
-        error = format("read_probe \"{}\": {}", path, error);
+    std::string why;
+    if (!colors.to_working(rgb, options.colorspace, why)) {
+        error = {ErrorKind::InvalidInput, format("read_probe \"{}\": {}", path, why)};
         return false;
     }
 
@@ -200,7 +211,7 @@ bool read_probe(const std::string& path, const ProbeOptions& options, const Colo
 }
 
 bool load_probe(const std::string& spec, const ProbeOptions& options, const ColorContext& colors,
-    Probe& probe, std::string& error)
+    Probe& probe, Error& error)
 {
     const std::string prefix = "builtin:";
     if (spec.compare(0, prefix.size(), prefix) == 0)
@@ -209,7 +220,7 @@ bool load_probe(const std::string& spec, const ProbeOptions& options, const Colo
 }
 
 // Used by builtin_probes.cpp: validates and finishes a procedurally filled probe.
-bool finish_builtin_probe(Probe& probe, std::string& error)
+bool finish_builtin_probe(Probe& probe, Error& error)
 {
     ProbeLayout layout;
     if (!validate_layout(probe.name, probe.width, probe.height, probe.layout, layout, error))

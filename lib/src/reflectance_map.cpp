@@ -1,7 +1,7 @@
 // Reflectance maps: the used pixels (disk ∩ alpha > 0.5) of a square sphere
 // image, their normals and working-space values.
 
-#include <merlfit/reflectance_map.h>
+#include <merlfit/scene.h>
 
 #include <OpenImageIO/strutil.h>
 
@@ -27,18 +27,20 @@ ReflectanceMap sphere_geometry(int width)
 }
 
 bool map_from_image(
-    const OIIO::ImageBuf& img, const std::string& name, ReflectanceMap& map, std::string& error)
+    const OIIO::ImageBuf& img, const std::string& name, ReflectanceMap& map, Error& error)
 {
     const OIIO::ImageSpec& spec = img.spec();
     const int w = spec.width, h = spec.height, nc = spec.nchannels;
     if (w <= 0 || w != h) {
-        error = format(
-            "map_from_image \"{}\": a reflectance map must be square, got {}x{}", name, w, h);
+        error = {ErrorKind::InvalidInput,
+            format(
+                "map_from_image \"{}\": a reflectance map must be square, got {}x{}", name, w, h)};
         return false;
     }
     if (nc != 1 && nc < 3) {
-        error = format(
-            "map_from_image \"{}\": {} channels, expected 1 (grey) or at least 3 (RGB)", name, nc);
+        error = {ErrorKind::InvalidInput,
+            format("map_from_image \"{}\": {} channels, expected 1 (grey) or at least 3 (RGB)",
+                name, nc)};
         return false;
     }
     int alpha = spec.alpha_channel;
@@ -86,18 +88,21 @@ bool map_from_image(
         }
     }
     if (bad) {
-        error = format("map_from_image \"{}\": {} used pixels with NaN/Inf, first at ({}, {})",
-            name, bad, bad_i, bad_j);
+        error = {ErrorKind::InvalidInput,
+            format("map_from_image \"{}\": {} used pixels with NaN/Inf, first at ({}, {})", name,
+                bad, bad_i, bad_j)};
         return false;
     }
     if (out.pixels.empty()) {
-        error = format("{} map \"{}\" ({}x{}) has no used pixel: {}", kNoSignalPrefix, name, w, h,
-            any_disk ? "the alpha mask is empty on the sphere" : "no pixel on the disk");
+        error = {ErrorKind::NoSignal,
+            format("no signal: map \"{}\" ({}x{}) has no used pixel: {}", name, w, h,
+                any_disk ? "the alpha mask is empty on the sphere" : "no pixel on the disk")};
         return false;
     }
     if (!(maxv > 0)) {
-        error = format("{} map \"{}\" ({}x{}) is black on all {} used pixels", kNoSignalPrefix,
-            name, w, h, out.pixels.size());
+        error = {ErrorKind::NoSignal,
+            format("no signal: map \"{}\" ({}x{}) is black on all {} used pixels", name, w, h,
+                out.pixels.size())};
         return false;
     }
     map = std::move(out);
@@ -105,30 +110,34 @@ bool map_from_image(
 }
 
 bool read_reflectance_map(const std::string& path, const std::string& colorspace,
-    const ColorContext& colors, ReflectanceMap& map, std::string& error)
+    const ColorContext& colors, ReflectanceMap& map, Error& error)
 {
     OIIO::ImageBuf img(path);
     if (!img.read(0, 0, true, OIIO::TypeDesc::FLOAT)) {
         std::string msg = img.geterror();
-        error = format(
-            "read_reflectance_map \"{}\": cannot read: {}", path, msg.empty() ? "unknown" : msg);
+        error = {ErrorKind::InvalidInput,
+            format("read_reflectance_map \"{}\": cannot read: {}", path,
+                msg.empty() ? "unknown" : msg)};
         return false;
     }
     const OIIO::ImageSpec& spec = img.spec();
     if (spec.width != spec.height) {
-        error = format("read_reflectance_map \"{}\": a reflectance map must be square, got {}x{}",
-            path, spec.width, spec.height);
+        error = {ErrorKind::InvalidInput,
+            format("read_reflectance_map \"{}\": a reflectance map must be square, got {}x{}", path,
+                spec.width, spec.height)};
         return false;
     }
     if (spec.nchannels >= 3) {
-        if (!colors.to_working(img, colorspace, error)) {
-            error = format("read_reflectance_map \"{}\": {}", path, error);
+        std::string why;
+        if (!colors.to_working(img, colorspace, why)) {
+            error = {ErrorKind::InvalidInput, format("read_reflectance_map \"{}\": {}", path, why)};
             return false;
         }
     } else if (!colorspace.empty() && !colors.has_space(colorspace)) {
-        error = format("read_reflectance_map \"{}\": unknown colour space \"{}\" in OCIO config "
-                       "\"{}\"",
-            path, colorspace, colors.config_path());
+        error = {ErrorKind::InvalidInput,
+            format("read_reflectance_map \"{}\": unknown colour space \"{}\" in OCIO config "
+                   "\"{}\"",
+                path, colorspace, colors.config_path())};
         return false;
     }
     return map_from_image(img, path, map, error);

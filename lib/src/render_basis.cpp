@@ -11,9 +11,8 @@
 // sums are flushed into double every kFlushEntries pairs, so the error does
 // not grow with the pair count.
 
+#include "cache.h"
 #include "render_pairs.h"
-
-#include <merlfit/cache.h>
 
 #include <OpenImageIO/parallel.h>
 #include <OpenImageIO/strutil.h>
@@ -28,8 +27,6 @@
 namespace merlfit {
 
 // render_cache.cpp
-std::string basis_images_key(const Basis& basis, const Probe& probe, const ReflectanceMap& geometry,
-    const RenderOptions& options);
 bool basis_images_read(const std::string& dir, const std::string& key, std::size_t pixels,
     std::size_t brdfs, BasisImages& images);
 bool basis_images_write(const std::string& dir, const BasisImages& images, std::string& error);
@@ -151,7 +148,7 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
     images.digest = key;
 
     const std::size_t nbins = pairs.bins.size();
-    const int threads = detail::thread_count(options.nthreads);
+    const int threads = thread_count(options.nthreads);
     AlignedFloats table = aligned_floats(std::max<std::size_t>(nbins, 1) * kRow);
     const int gather_threads = std::min(kBlock, threads);
 
@@ -196,7 +193,7 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
                                 : 0.0f; // missing (< 0) and padding → 0
                 }
             },
-            OIIO::paropt(options.nthreads));
+            OIIO::paropt(thread_count(options.nthreads)));
         st.seconds_gather += timer.lap();
 
         // Product: tiles in parallel, each walking its pairs in bin order.

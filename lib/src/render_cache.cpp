@@ -2,9 +2,8 @@
 // on: the probe's pixels and options, the map's geometry and mask, the basis
 // digest, the quality settings and a format version.
 
+#include "cache.h"
 #include "render_pairs.h"
-
-#include <merlfit/cache.h>
 
 #include <cstring>
 

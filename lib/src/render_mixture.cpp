@@ -114,7 +114,7 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     st.seconds_gather = timer.lap();
     rgb.assign(3 * geometry.size(), 0.0f);
     detail::run_parallel(
-        pairs.tiles.size(), detail::thread_count(options.nthreads), [&](std::size_t tile, int) {
+        pairs.tiles.size(), thread_count(options.nthreads), [&](std::size_t tile, int) {
             std::vector<std::array<double, 3>> acc(pairs.tile_size, {0.0, 0.0, 0.0});
             for (const detail::PairSet::Entry& e : pairs.tiles[tile]) {
                 const float* row = &table[std::size_t(e.bin()) * 3];

@@ -43,13 +43,6 @@ QualityParams quality_params(int quality)
     return q;
 }
 
-int thread_count(int nthreads)
-{
-    if (nthreads > 0)
-        return nthreads;
-    return std::max(1, int(std::thread::hardware_concurrency()));
-}
-
 void local_frame(const Vec3& n, Vec3& t, Vec3& b)
 {
     // Duff et al. 2017, "Building an orthonormal basis, revisited".
@@ -205,7 +198,7 @@ void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& t
                     make_light(len > 0 ? (1.0 / len) * m : Vec3{0, 0, 1}, len, L.lights[k]);
                 }
             },
-            OIIO::paropt(options.nthreads));
+            OIIO::paropt(thread_count(options.nthreads)));
     }
 }
 

@@ -5,6 +5,8 @@
 
 #include <merlfit/render.h>
 
+#include "parallel.h"
+
 #include <algorithm>
 #include <atomic>
 #include <cstdint>
@@ -116,9 +118,6 @@ void local_frame(const Vec3& n, Vec3& t, Vec3& b);
 /// table (bin-major, 3 per compact bin) of the mixture. Missing bins are 0.
 bool mixture_table(const Basis& basis, const MixtureWeights& weights,
     const std::vector<uint32_t>& bins, int nthreads, std::vector<float>& table, std::string& error);
-
-/// Worker count of an nthreads option (0: all cores).
-int thread_count(int nthreads);
 
 /// Runs task(i, worker) for i in [0, n) on up to `threads` workers pulling
 /// indices; worker ∈ [0, threads) names the caller's scratch space.

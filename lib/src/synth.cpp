@@ -22,8 +22,8 @@
 /// optical constants at about 650, 550 and 450 nm from published measurements).
 
 #include <merlfit/basis.h>
-#include <merlfit/cache.h>
 
+#include "cache.h"
 #include "merl_file.h"
 #include "synth.h"
 

@@ -3,7 +3,7 @@
 /// (<format>_imageio_version, _input_imageio_create, _input_extensions, and the
 /// output pair). The reader and writer live in libmerlfit (merl_imageio.cpp).
 
-#include <merlfit/imageio.h>
+#include <merlfit/merl.h>
 
 #include <OpenImageIO/oiioversion.h>
 

@@ -200,16 +200,15 @@ void cmd_estimate(State& st, const Invocation& inv)
     else
         model = std::make_shared<merlfit::ClassModel>();
     nlohmann::json counts = nlohmann::json::object();
-    auto images = st.shared->basis_images(
-        cmd, *basis, probe, st.probe_spec, map, quality, st.settings, &counts);
+    auto images = st.shared->basis_images(cmd, *basis, probe, map, quality, st.settings, &counts);
 
     merlfit::Estimate est;
-    std::string error;
+    merlfit::Error error;
     {
         StageTimer timer(*st.shared, "estimate");
         if (!merlfit::estimate_brdf(*images, map, *model, opt, est, error))
-            throw ToolError(ExitCode::NoSignal, cmd,
-                format("\"{}\" under \"{}\": {}", st.image.name, st.probe_spec, error));
+            throw ToolError(cmd, error.kind,
+                format("\"{}\" under \"{}\": {}", st.image.name, st.probe_spec, error.message));
     }
     for (const auto& w : est.warnings)
         st.shared->warn(st.settings, cmd, format("\"{}\": {}", st.image.name, w));

@@ -52,19 +52,6 @@ int worker_count(const Settings& settings)
     return std::max(1, settings.threads > 0 ? settings.threads : hw);
 }
 
-// True when every RGB value on the used pixels is zero (and finite).
-bool map_is_black(const OIIO::ImageBuf& buf)
-{
-    auto stats = OIIO::ImageBufAlgo::computePixelStats(buf);
-    const int nc = std::min(buf.nchannels(), 3);
-    if (int(stats.max.size()) < nc || nc == 0)
-        return false;
-    for (int c = 0; c < nc; ++c)
-        if (stats.nancount[c] || stats.infcount[c] || stats.max[c] > 0.0f)
-            return false;
-    return true;
-}
-
 // Disk ∩ alpha of a square image, without judging its values.
 merlfit::ReflectanceMap geometry_of(
     const OIIO::ImageBuf& buf, const std::string& name, const std::string& command)
@@ -123,12 +110,9 @@ const merlfit::ReflectanceMap& current_map(State& st, const std::string& command
         throw ToolError(ExitCode::Usage, command, "no current image (read a map with -i first)");
     if (!st.image.has_map) {
         merlfit::ReflectanceMap map;
-        std::string error;
-        if (!merlfit::map_from_image(st.image.buf, st.image.name, map, error)) {
-            bool black
-                = error.rfind(merlfit::kNoSignalPrefix, 0) == 0 || map_is_black(st.image.buf);
-            throw ToolError(black ? ExitCode::NoSignal : ExitCode::Input, command, error);
-        }
+        merlfit::Error error;
+        if (!merlfit::map_from_image(st.image.buf, st.image.name, map, error))
+            throw ToolError(command, error.kind, error.message);
         st.image.map = std::move(map);
         st.image.has_map = true;
     }

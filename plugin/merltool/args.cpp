@@ -7,6 +7,23 @@
 
 namespace merltool {
 
+ExitCode exit_code(merlfit::ErrorKind kind)
+{
+    switch (kind) {
+    case merlfit::ErrorKind::None:
+        return ExitCode::Ok;
+    case merlfit::ErrorKind::Usage:
+        return ExitCode::Usage;
+    case merlfit::ErrorKind::InvalidInput:
+        return ExitCode::Input;
+    case merlfit::ErrorKind::NoSignal:
+        return ExitCode::NoSignal;
+    case merlfit::ErrorKind::Output:
+        return ExitCode::Output;
+    }
+    return ExitCode::Input;
+}
+
 bool parse_double(const std::string& s, double& v)
 {
     if (s.empty())

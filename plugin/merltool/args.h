@@ -4,6 +4,8 @@
 // argument (--probe sky.exr:rotate=90), and the errors and exit codes the tool
 // reports.
 
+#include <merlfit/error.h>
+
 #include <map>
 #include <stdexcept>
 #include <string>
@@ -20,6 +22,9 @@ enum class ExitCode : int {
     Output = 4, ///< output could not be written
 };
 
+/// The exit code of a library error kind: the one place kinds become codes.
+ExitCode exit_code(merlfit::ErrorKind kind);
+
 /// The error of one command; caught by the driver, printed as
 /// "merltool ERROR: <command> : <message>".
 struct ToolError : std::runtime_error {
@@ -27,6 +32,11 @@ struct ToolError : std::runtime_error {
         : std::runtime_error(message)
         , code(code)
         , command(std::move(command))
+    {
+    }
+    /// A library failure of kind `kind`, reported with its exit code.
+    ToolError(std::string command, merlfit::ErrorKind kind, const std::string& message)
+        : ToolError(exit_code(kind), std::move(command), message)
     {
     }
     ExitCode code;

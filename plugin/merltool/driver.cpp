@@ -3,7 +3,7 @@
 
 #include "driver.h"
 
-#include <merlfit/cache.h>
+#include <merlfit/merlfit.h>
 
 #include <OpenImageIO/imageio.h>
 #include <OpenImageIO/strutil.h>

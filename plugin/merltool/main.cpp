@@ -6,9 +6,7 @@
 #include "driver.h"
 #include "shard.h"
 
-#include <merlfit/cache.h>
-#include <merlfit/imageio.h>
-#include <merlfit/probe.h>
+#include <merlfit/merlfit.h>
 
 #include <OpenImageIO/imageio.h>
 #include <OpenImageIO/strutil.h>

@@ -3,8 +3,6 @@
 
 #include "state.h"
 
-#include <merlfit/cache.h>
-
 #include <OpenImageIO/imagebufalgo.h>
 #include <OpenImageIO/strutil.h>
 
@@ -74,29 +72,6 @@ std::shared_ptr<const merlfit::Basis> Shared::basis(const std::string& command,
     return s->value;
 }
 
-namespace {
-
-// True when an image file reads as finite, non-negative and all zero: a
-// probe or map without any light (exit 3 rather than 2).
-bool file_is_black(const std::string& path)
-{
-    if (OIIO::Strutil::starts_with(path, "builtin:"))
-        return false;
-    OIIO::ImageBuf buf(path);
-    if (!buf.read(0, 0, true, OIIO::TypeFloat))
-        return false;
-    const int nc = std::min(buf.nchannels(), 3);
-    auto stats = OIIO::ImageBufAlgo::computePixelStats(buf);
-    if (stats.nancount.empty())
-        return false;
-    for (int c = 0; c < nc; ++c)
-        if (stats.nancount[c] || stats.infcount[c] || stats.max[c] > 0.0f)
-            return false;
-    return nc > 0;
-}
-
-} // namespace
-
 std::shared_ptr<const merlfit::Probe> Shared::probe(const std::string& command,
     const std::string& spec, const merlfit::ProbeOptions& options, const Settings& settings)
 {
@@ -112,7 +87,7 @@ std::shared_ptr<const merlfit::Probe> Shared::probe(const std::string& command,
                     m_colors->config_path()));
         } else {
             auto p = std::make_shared<merlfit::Probe>();
-            std::string error;
+            merlfit::Error error;
             if (merlfit::load_probe(spec, options, *m_colors, *p, error)) {
                 s->value = p;
                 if (settings.verbose)
@@ -121,13 +96,7 @@ std::shared_ptr<const merlfit::Probe> Shared::probe(const std::string& command,
                         p->layout == merlfit::ProbeLayout::Angular ? "angular" : "lat-long",
                         p->width, p->height, p->rotate_deg, p->exposure_ev);
             } else {
-                bool black = error.rfind(merlfit::kNoLightPrefix, 0) == 0 || file_is_black(spec);
-                ExitCode code = black ? ExitCode::NoSignal : ExitCode::Input;
-                if (error.empty())
-                    error = "cannot read probe \"" + spec + "\"";
-                if (code == ExitCode::NoSignal && error.find("black") == std::string::npos)
-                    error += " (the probe is all black: no light to estimate from)";
-                s->failure = ToolError(code, command, error);
+                s->failure = ToolError(command, error.kind, error.message);
             }
         }
         s->done = true;
@@ -165,24 +134,18 @@ std::shared_ptr<const merlfit::ClassModel> Shared::class_model(
 }
 
 std::shared_ptr<const merlfit::BasisImages> Shared::basis_images(const std::string& command,
-    const merlfit::Basis& basis, const merlfit::Probe& probe, const std::string& probe_key,
+    const merlfit::Basis& basis, const merlfit::Probe& probe,
     const merlfit::ReflectanceMap& geometry, int quality, const Settings& settings,
     nlohmann::json* counts)
 {
-    merlfit::Digest d;
-    d.update(basis.digest());
-    d.update(probe_key);
-    d.update_int(geometry.width);
-    d.update(geometry.pixels.data(), geometry.pixels.size() * sizeof(uint32_t));
-    d.update_int(quality);
-    auto s = slot(m_images, d.hex());
+    merlfit::RenderOptions opt;
+    opt.quality = quality;
+    opt.nthreads = settings.threads;
+    opt.cache_dir = settings.cache_dir;
+    auto s = slot(m_images, merlfit::basis_images_key(basis, probe, geometry, opt));
     std::lock_guard<std::mutex> lock(s->mutex);
     if (!s->done) {
         StageTimer t(*this, "basis images");
-        merlfit::RenderOptions opt;
-        opt.quality = quality;
-        opt.nthreads = settings.threads;
-        opt.cache_dir = settings.cache_dir;
         if (!settings.quiet && settings.render_progress)
             opt.progress
                 = [this, &settings](const char* stage, double f) { progress(settings, stage, f); };

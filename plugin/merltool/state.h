@@ -6,14 +6,7 @@
 
 #include "args.h"
 
-#include <merlfit/basis.h>
-#include <merlfit/classes.h>
-#include <merlfit/color.h>
-#include <merlfit/estimate.h>
-#include <merlfit/metadata.h>
-#include <merlfit/probe.h>
-#include <merlfit/reflectance_map.h>
-#include <merlfit/render.h>
+#include <merlfit/merlfit.h>
 
 #include <OpenImageIO/imagebuf.h>
 
@@ -98,9 +91,9 @@ public:
     std::shared_ptr<const merlfit::ClassModel> class_model(
         const std::string& command, const merlfit::Basis& basis, const Settings& settings);
     /// Renders (or reuses, across batch items) the basis images of a basis under a
-    /// probe at a map's geometry; `key` names everything they depend on.
+    /// probe at a map's geometry (keyed by merlfit::basis_images_key).
     std::shared_ptr<const merlfit::BasisImages> basis_images(const std::string& command,
-        const merlfit::Basis& basis, const merlfit::Probe& probe, const std::string& probe_key,
+        const merlfit::Basis& basis, const merlfit::Probe& probe,
         const merlfit::ReflectanceMap& geometry, int quality, const Settings& settings,
         nlohmann::json* counts);
 

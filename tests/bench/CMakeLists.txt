@@ -5,6 +5,7 @@ foreach(src IN LISTS MERLFIT_BENCHES)
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE merlfit::merlfit nlohmann_json::nlohmann_json Threads::Threads)
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/lib/src) # private units
   target_compile_definitions(${name} PRIVATE MERLFIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endforeach()
 

@@ -15,7 +15,6 @@
 //   bench_accuracy [--count N] [--quick] [--map W] [--quality Q]
 //                  [--probe1 SPEC] [--probe2 SPEC] [--only NAME,…] [--per-material]
 
-#include <merlfit/classes.h>
 #include <merlfit/estimate.h>
 #include <merlfit/render.h>
 
@@ -216,9 +215,10 @@ int main(int argc, char** argv)
     }
     ColorContext colors;
     Probe p1, p2;
-    if (!load_probe(probe1, ProbeOptions(), colors, p1, err)
-        || !load_probe(probe2, ProbeOptions(), colors, p2, err)) {
-        std::fprintf(stderr, "bench_accuracy: %s\n", err.c_str());
+    Error perr;
+    if (!load_probe(probe1, ProbeOptions(), colors, p1, perr)
+        || !load_probe(probe2, ProbeOptions(), colors, p2, perr)) {
+        std::fprintf(stderr, "bench_accuracy: %s\n", perr.message.c_str());
         return 2;
     }
     const ReflectanceMap geo = sphere_geometry(width);
@@ -414,14 +414,15 @@ int main(int argc, char** argv)
                 add_noise(map.rgb, noises[ni], 1234 + m);
             for (const Variant& v : variants) {
                 Estimate e;
-                if (!estimate_brdf(r1, map, model, v.options, e, err)) {
+                Error eerr;
+                if (!estimate_brdf(r1, map, model, v.options, e, eerr)) {
                     std::fprintf(stderr, "bench_accuracy: %s %s: %s\n", name.c_str(),
-                        v.name.c_str(), err.c_str());
+                        v.name.c_str(), eerr.message.c_str());
                     return 3;
                 }
                 // Warm timing: the Gram matrices are cached by digest now.
                 Estimate again;
-                estimate_brdf(r1, map, model, v.options, again, err);
+                estimate_brdf(r1, map, model, v.options, again, eerr);
                 if (v.name == "classes")
                     warm_ms.push_back(1e3 * again.seconds);
                 Score s;

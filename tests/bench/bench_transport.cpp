@@ -13,9 +13,8 @@
 #include <merlfit/basis.h>
 #include <merlfit/color.h>
 #include <merlfit/merl.h>
-#include <merlfit/probe.h>
-#include <merlfit/reflectance_map.h>
 #include <merlfit/render.h>
+#include <merlfit/scene.h>
 
 #include <OpenImageIO/timer.h>
 
@@ -141,8 +140,9 @@ int main(int argc, char** argv)
     std::string err;
     ColorContext colors;
     Probe probe;
-    if (!load_probe(probe_spec, {}, colors, probe, err))
-        fail("probe", err);
+    Error perr;
+    if (!load_probe(probe_spec, {}, colors, probe, perr))
+        fail("probe", perr.message);
     OIIO::Timer t_open;
     auto basis = Basis::open("builtin:synth:count=" + std::to_string(count), {}, err);
     if (!basis)

@@ -255,7 +255,7 @@ inline Json measure_group(const Config& cfg, const std::vector<Setting>& group, 
         merlfit::ReflectanceMap umap = geom;
         umap.rgb = merlfit::rerender(images, merlfit::material_weights(*basis, 0));
         merlfit::Estimate ue;
-        std::string e;
+        merlfit::Error e;
         t = now_seconds();
         bool ok = merlfit::estimate_brdf(
             images, umap, model, estimate_options(s0, cfg.nthreads), ue, e);
@@ -325,7 +325,7 @@ inline Json measure_group(const Config& cfg, const std::vector<Setting>& group, 
         for (LooRun& l : runs) {
             merlfit::EstimateOptions eo = estimate_options(group[g], cfg.nthreads);
             merlfit::Estimate est;
-            std::string e;
+            merlfit::Error e;
             // A digest per setting: estimate_brdf keeps Gram matrices per
             // digest, and every row should time a first fit.
             std::string digest = l.images.digest;
@@ -334,7 +334,7 @@ inline Json measure_group(const Config& cfg, const std::vector<Setting>& group, 
             bool ok = merlfit::estimate_brdf(l.images, l.map, l.model, eo, est, e);
             est_seconds[g].push_back(now_seconds() - t);
             est_ok[g].push_back(ok);
-            est_errors[g].push_back(e);
+            est_errors[g].push_back(e.message);
             estimates[g].push_back(std::move(est));
             // The noisy map (not timed; a failure leaves no candidates).
             merlfit::Estimate nest;
@@ -471,7 +471,9 @@ inline merlfit::Probe probe_at_width(
         merlfit::ColorContext colors;
         merlfit::Probe p;
         std::string spec = probe_spec(cfg.probe1, w);
-        require(merlfit::load_probe(spec, {}, colors, p, err), "load_probe \"" + spec + "\"", err);
+        merlfit::Error perr;
+        require(
+            merlfit::load_probe(spec, {}, colors, p, perr), "load_probe \"" + spec + "\"", perr);
         how = "generated";
         return p;
     }
@@ -579,7 +581,9 @@ inline Json measure_scaling(const Config& cfg)
     merlfit::ColorContext colors;
     merlfit::Probe probe;
     double t = now_seconds();
-    require(merlfit::load_probe(path, {}, colors, probe, err), "load_probe \"" + path + "\"", err);
+    merlfit::Error perr;
+    require(
+        merlfit::load_probe(path, {}, colors, probe, perr), "load_probe \"" + path + "\"", perr);
     double load_s = now_seconds() - t;
     fs::remove(path);
     out["big_probe"] = {{"width", probe.width}, {"height", probe.height}, {"source", how},

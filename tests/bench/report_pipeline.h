@@ -3,16 +3,10 @@
 /// Settings of report_tradeoffs and the library calls shared by its
 /// measurements: probes, bases, subsets of basis images, solve summaries.
 
+#include "cache.h"
 #include "report_util.h"
 
-#include <merlfit/basis.h>
-#include <merlfit/cache.h>
-#include <merlfit/classes.h>
-#include <merlfit/color.h>
-#include <merlfit/estimate.h>
-#include <merlfit/probe.h>
-#include <merlfit/reflectance_map.h>
-#include <merlfit/render.h>
+#include <merlfit/merlfit.h>
 
 #include <memory>
 #include <set>
@@ -74,6 +68,10 @@ inline void require(bool ok, const std::string& what, const std::string& error)
     if (!ok)
         throw std::runtime_error(what + ": " + error);
 }
+inline void require(bool ok, const std::string& what, const merlfit::Error& error)
+{
+    require(ok, what, error.message);
+}
 
 /// The two probes of the report, in the working space of the bundled config
 /// (or $OCIO).
@@ -95,7 +93,7 @@ inline Lighting load_lighting(const Config& cfg)
     if (!colors.ok())
         throw std::runtime_error("ColorContext: " + colors.error());
     Lighting l;
-    std::string err;
+    merlfit::Error err;
     for (auto [spec, probe] :
         {std::make_pair(cfg.probe1, &l.probe1), std::make_pair(cfg.probe2, &l.probe2)}) {
         std::string full = probe_spec(spec, cfg.probe_width);

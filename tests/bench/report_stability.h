@@ -154,7 +154,9 @@ inline Json measure_stability(const Config& cfg)
             ok = merlfit::build_class_model(*c.basis, co, model, err);
             if (ok) {
                 double t = now_seconds();
-                ok = merlfit::estimate_brdf(images, c.map, model, c.options, est, err);
+                merlfit::Error eerr;
+                ok = merlfit::estimate_brdf(images, c.map, model, c.options, est, eerr);
+                err = eerr.message;
                 j["seconds"] = now_seconds() - t;
             } else {
                 err = "build_class_model: " + err;

@@ -2,7 +2,6 @@
 // Shared scenes for the estimation tests: a small synthetic basis, its class
 // model, a built-in probe at low resolution and the basis images of a small map.
 
-#include <merlfit/classes.h>
 #include <merlfit/estimate.h>
 #include <merlfit/render.h>
 
@@ -43,7 +42,7 @@ struct Gauss {
 inline Probe builtin(const std::string& name, int width = 128)
 {
     Probe p;
-    std::string err;
+    Error err;
     EXPECT_TRUE(builtin_probe(name, ProbeOptions(), p, err)) << err;
     return width > 0 && width < p.width ? downsample_probe(p, width) : p;
 }

@@ -3,6 +3,8 @@
 
 #include <merlfit/basis.h>
 
+#include "synth.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>

@@ -2,7 +2,9 @@
 // cache: round trip, absent, corrupt and truncated entries, atomic writes,
 // the size limit with LRU eviction and the build lock across threads and processes.
 
-#include <merlfit/cache.h>
+#include "cache.h"
+
+#include <merlfit/merlfit.h>
 
 #include <gtest/gtest.h>
 

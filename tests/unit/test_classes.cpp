@@ -1,7 +1,7 @@
 // Class model: determinism, complete assignment, sensible grouping of the
 // synthetic families, the mixture density, the cache and --exclude.
 
-#include <merlfit/classes.h>
+#include <merlfit/estimate.h>
 
 #include <gtest/gtest.h>
 

@@ -34,7 +34,7 @@ const World& world()
 Estimate fit(const BasisImages& img, const ReflectanceMap& map, const EstimateOptions& o)
 {
     Estimate e;
-    std::string err;
+    Error err;
     EXPECT_TRUE(estimate_brdf(img, map, world().model, o, e, err)) << err;
     EXPECT_TRUE(all_finite(e.weights));
     return e;
@@ -212,38 +212,44 @@ TEST(Estimate, ClearFailures)
     const World& w = world();
     EstimateOptions o;
     Estimate e;
-    std::string err;
+    Error err;
     ReflectanceMap black = w.geo;
     black.rgb.assign(3 * w.geo.size(), 0.0f);
     EXPECT_FALSE(estimate_brdf(w.sky, black, w.model, o, e, err));
-    EXPECT_NE(err.find("no signal"), std::string::npos) << err;
-    EXPECT_NE(err.find("black"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("no signal"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("black"), std::string::npos) << err;
+    EXPECT_EQ(err.kind, ErrorKind::NoSignal) << err; // exit code follows the kind
 
     ReflectanceMap map = map_of(*w.basis, w.sky, w.geo, 0);
     BasisImages dark = w.sky;
     std::fill(dark.values.begin(), dark.values.end(), 0.0f);
     dark.digest.clear();
     EXPECT_FALSE(estimate_brdf(dark, map, w.model, o, e, err));
-    EXPECT_NE(err.find("no signal"), std::string::npos) << err;
-    EXPECT_NE(err.find("probe"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("no signal"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("probe"), std::string::npos) << err;
+    EXPECT_EQ(err.kind, ErrorKind::NoSignal) << err; // exit code follows the kind
 
     ReflectanceMap bad = map;
     bad.rgb[5] = std::nanf("");
     EXPECT_FALSE(estimate_brdf(w.sky, bad, w.model, o, e, err));
-    EXPECT_NE(err.find("non-finite"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("non-finite"), std::string::npos) << err;
+    EXPECT_EQ(err.kind, ErrorKind::InvalidInput) << err; // exit code follows the kind
 
     ReflectanceMap small = sphere_geometry(8);
     small.rgb.assign(3 * small.size(), 1.0f);
     EXPECT_FALSE(estimate_brdf(w.sky, small, w.model, o, e, err));
-    EXPECT_NE(err.find("used pixels"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("used pixels"), std::string::npos) << err;
+    EXPECT_EQ(err.kind, ErrorKind::InvalidInput) << err; // exit code follows the kind
 
     ClassModel other = model_of(*synth(12));
     EXPECT_FALSE(estimate_brdf(w.sky, map, other, o, e, err));
-    EXPECT_NE(err.find("class model"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("class model"), std::string::npos) << err;
+    EXPECT_EQ(err.kind, ErrorKind::InvalidInput) << err; // exit code follows the kind
 
     o.lambda = -1;
     EXPECT_FALSE(estimate_brdf(w.sky, map, w.model, o, e, err));
-    EXPECT_NE(err.find("lambda"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("lambda"), std::string::npos) << err;
+    EXPECT_EQ(err.kind, ErrorKind::Usage) << err; // exit code follows the kind
 }
 
 TEST(Estimate, MethodNames)

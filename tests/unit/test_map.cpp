@@ -1,7 +1,7 @@
 // Reflectance maps: the sphere geometry, the mask (disk ∩ alpha), the
 // rejections of SPEC §6, colour conversion on reading, and the RGBA output.
 
-#include <merlfit/reflectance_map.h>
+#include <merlfit/scene.h>
 
 #include <gtest/gtest.h>
 
@@ -66,7 +66,7 @@ TEST(Map, MaskAndValues)
             set(img, i, j, 3, 0.2f);
     set(img, 20, 16, 0, 0.9f);
     ReflectanceMap m;
-    std::string err;
+    Error err;
     ASSERT_TRUE(map_from_image(img, "half", m, err)) << err;
     ReflectanceMap disk = sphere_geometry(32);
     EXPECT_EQ(m.size(), disk.size() / 2);
@@ -103,33 +103,33 @@ TEST(Map, MaskAndValues)
 TEST(Map, Rejections)
 {
     ReflectanceMap m;
-    std::string err;
+    Error err;
     EXPECT_FALSE(map_from_image(make_map(32, 24, 3, 1.0f), "wide.exr", m, err));
-    EXPECT_NE(err.find("32x24"), std::string::npos) << err;
-    EXPECT_NE(err.find("wide.exr"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("32x24"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("wide.exr"), std::string::npos) << err;
 
     OIIO::ImageBuf nan = make_map(32, 32, 3, 1.0f);
     set(nan, 10, 8, 1, std::nanf(""));
     set(nan, 12, 20, 0, INFINITY);
     set(nan, 0, 0, 0, std::nanf("")); // off the disk: not a used pixel
     EXPECT_FALSE(map_from_image(nan, "nan.exr", m, err));
-    EXPECT_NE(err.find("2 used pixels"), std::string::npos) << err;
-    EXPECT_NE(err.find("(10, 8)"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("2 used pixels"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("(10, 8)"), std::string::npos) << err;
 
     EXPECT_FALSE(map_from_image(make_map(16, 16, 3, 0.0f), "black.exr", m, err));
-    EXPECT_EQ(err.rfind(kNoSignalPrefix, 0), 0u) << err;
-    EXPECT_NE(err.find("black"), std::string::npos) << err;
+    EXPECT_EQ(err.kind, ErrorKind::NoSignal) << err;
+    EXPECT_NE(err.message.find("black"), std::string::npos) << err;
 
     OIIO::ImageBuf masked = make_map(16, 16, 4, 1.0f);
     for (int j = 0; j < 16; ++j)
         for (int i = 0; i < 16; ++i)
             set(masked, i, j, 3, 0.0f);
     EXPECT_FALSE(map_from_image(masked, "masked.exr", m, err));
-    EXPECT_EQ(err.rfind(kNoSignalPrefix, 0), 0u) << err;
-    EXPECT_NE(err.find("mask"), std::string::npos) << err;
+    EXPECT_EQ(err.kind, ErrorKind::NoSignal) << err;
+    EXPECT_NE(err.message.find("mask"), std::string::npos) << err;
 
     EXPECT_FALSE(map_from_image(make_map(16, 16, 2, 1.0f), "two.exr", m, err));
-    EXPECT_NE(err.find("2 channels"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("2 channels"), std::string::npos) << err;
 }
 
 TEST(Map, ReadWithColourSpace)
@@ -142,23 +142,23 @@ TEST(Map, ReadWithColourSpace)
     std::string path = (dir / "map.exr").string();
     ASSERT_TRUE(make_map(16, 16, 4, 0.5f).write(path));
     ReflectanceMap lin, aces;
-    std::string err;
+    Error err;
     ASSERT_TRUE(read_reflectance_map(path, "", colors, lin, err)) << err;
     EXPECT_FLOAT_EQ(lin.rgb[0], 0.5f); // EXR is linear: unchanged
     ASSERT_TRUE(read_reflectance_map(path, "ACEScg", colors, aces, err)) << err;
     EXPECT_EQ(aces.size(), lin.size());
     EXPECT_NEAR(aces.rgb[0], 0.5f, 1e-3f); // grey stays grey (same white point)
     EXPECT_FALSE(read_reflectance_map(path, "Velvia", colors, aces, err));
-    EXPECT_NE(err.find("\"Velvia\""), std::string::npos) << err;
+    EXPECT_NE(err.message.find("\"Velvia\""), std::string::npos) << err;
     std::string png = (dir / "map.png").string();
     ASSERT_TRUE(make_map(24, 24, 3, 0.5f).write(png, OIIO::TypeDesc::UINT8));
     ReflectanceMap srgb;
     ASSERT_TRUE(read_reflectance_map(png, "", colors, srgb, err)) << err;
     EXPECT_NEAR(srgb.rgb[0], 0.214f, 5e-3f); // decoded from the PNG's sRGB
     EXPECT_FALSE(read_reflectance_map((dir / "none.exr").string(), "", colors, srgb, err));
-    EXPECT_NE(err.find("none.exr"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("none.exr"), std::string::npos) << err;
     ASSERT_TRUE(make_map(24, 20, 3, 0.5f).write((dir / "rect.exr").string()));
     EXPECT_FALSE(read_reflectance_map((dir / "rect.exr").string(), "", colors, srgb, err));
-    EXPECT_NE(err.find("24x20"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("24x20"), std::string::npos) << err;
     std::filesystem::remove_all(dir);
 }

@@ -2,7 +2,6 @@
 // MERL's reader (spherical coordinates and Rodrigues rotations), reciprocity,
 // bin centres, the exact file layout and every rejection path.
 
-#include <merlfit/imageio.h>
 #include <merlfit/merl.h>
 
 #include <OpenImageIO/imagebuf.h>

@@ -1,7 +1,8 @@
 // Estimate metadata (SPEC §5): every key through an actual OpenEXR file and
 // back, the types OpenEXR keeps, and the rejections of the reader.
 
-#include <merlfit/metadata.h>
+#include <merlfit/estimate.h>
+#include <merlfit/merlfit.h>
 
 #include <OpenImageIO/imagebuf.h>
 #include <OpenImageIO/imagebufalgo.h>

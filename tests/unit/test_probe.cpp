@@ -2,7 +2,7 @@
 // colour conversion, rotation, solid angles, exact box downsampling and the
 // built-in probes.
 
-#include <merlfit/probe.h>
+#include <merlfit/scene.h>
 
 #include <OpenImageIO/imagebuf.h>
 #include <gtest/gtest.h>
@@ -50,7 +50,7 @@ class ProbeTest : public ::testing::Test {
 protected:
     ColorContext colors;
     Probe probe;
-    std::string err;
+    Error err;
 };
 
 } // namespace
@@ -73,13 +73,13 @@ TEST_F(ProbeTest, DetectsLayouts)
 
     auto odd = write_exr("odd.exr", 64, 48, [](int, int, int) { return 1.0f; });
     EXPECT_FALSE(read_probe(odd, {}, colors, probe, err));
-    EXPECT_NE(err.find("64x48"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("64x48"), std::string::npos) << err;
     ProbeOptions forced;
     forced.layout = ProbeLayout::LatLong;
     EXPECT_TRUE(read_probe(odd, forced, colors, probe, err)) << err;
     forced.layout = ProbeLayout::Angular;
     EXPECT_FALSE(read_probe(odd, forced, colors, probe, err));
-    EXPECT_NE(err.find("square"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("square"), std::string::npos) << err;
 }
 
 TEST_F(ProbeTest, RejectsBadValues)
@@ -90,15 +90,15 @@ TEST_F(ProbeTest, RejectsBadValues)
         return 1.0f;
     });
     EXPECT_FALSE(read_probe(nan, {}, colors, probe, err));
-    EXPECT_NE(err.find("4 NaN/Inf"), std::string::npos) << err; // 1 + 3 channels
-    EXPECT_NE(err.find("(5, 3)"), std::string::npos) << err;
-    EXPECT_NE(err.find(nan), std::string::npos) << err;
+    EXPECT_NE(err.message.find("4 NaN/Inf"), std::string::npos) << err; // 1 + 3 channels
+    EXPECT_NE(err.message.find("(5, 3)"), std::string::npos) << err;
+    EXPECT_NE(err.message.find(nan), std::string::npos) << err;
 
     auto neg = write_exr(
         "neg.exr", 32, 16, [](int i, int j, int) { return i == 2 && j == 4 ? -0.5f : 1.0f; });
     EXPECT_FALSE(read_probe(neg, {}, colors, probe, err));
-    EXPECT_NE(err.find("-0.5"), std::string::npos) << err;
-    EXPECT_NE(err.find("(2, 4)"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("-0.5"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("(2, 4)"), std::string::npos) << err;
 
     auto tiny = write_exr(
         "tiny.exr", 32, 16, [](int i, int j, int) { return i == 2 && j == 4 ? -1e-9f : 1.0f; });
@@ -108,10 +108,10 @@ TEST_F(ProbeTest, RejectsBadValues)
 
     auto black = write_exr("black.exr", 32, 16, [](int, int, int) { return 0.0f; });
     EXPECT_FALSE(read_probe(black, {}, colors, probe, err));
-    EXPECT_EQ(err.rfind(kNoLightPrefix, 0), 0u) << err;
+    EXPECT_EQ(err.kind, ErrorKind::NoSignal) << err;
 
     EXPECT_FALSE(read_probe(temp_path("missing.exr"), {}, colors, probe, err));
-    EXPECT_NE(err.find("missing.exr"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("missing.exr"), std::string::npos) << err;
 }
 
 TEST_F(ProbeTest, ExposureAndColourSpace)
@@ -130,7 +130,7 @@ TEST_F(ProbeTest, ExposureAndColourSpace)
     EXPECT_GT(probe.clamped, 0u);
     o.colorspace = "Technicolor 3-strip";
     EXPECT_FALSE(read_probe(path, o, colors, probe, err));
-    EXPECT_NE(err.find("\"Technicolor 3-strip\""), std::string::npos) << err;
+    EXPECT_NE(err.message.find("\"Technicolor 3-strip\""), std::string::npos) << err;
 }
 
 TEST_F(ProbeTest, RotationAndSolidAngles)
@@ -225,8 +225,8 @@ TEST_F(ProbeTest, Builtins)
     ASSERT_TRUE(builtin_probe("indoor:width=64", o, probe, err)) << err;
     EXPECT_EQ(probe.rotate_deg, 45);
     EXPECT_FALSE(builtin_probe("moon", o, probe, err));
-    EXPECT_NE(err.find("moon"), std::string::npos) << err;
-    EXPECT_NE(err.find("sky"), std::string::npos) << err; // lists the known ones
+    EXPECT_NE(err.message.find("moon"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("sky"), std::string::npos) << err; // lists the known ones
     EXPECT_FALSE(builtin_probe("sky:width=7", o, probe, err));
     EXPECT_FALSE(builtin_probe("sky:height=8", o, probe, err));
 }

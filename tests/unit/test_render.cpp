@@ -157,9 +157,15 @@ TEST(Render, LatLongAndAngularAgree)
     ProbeOptions po;
     Probe ll, ang;
     std::string err;
-    ASSERT_TRUE(builtin_probe("indoor:width=256", po, ll, err)) << err;
+    {
+        Error pe;
+        ASSERT_TRUE(builtin_probe("indoor:width=256", po, ll, pe)) << pe;
+    }
     po.layout = ProbeLayout::Angular;
-    ASSERT_TRUE(builtin_probe("indoor:width=256", po, ang, err)) << err;
+    {
+        Error pe;
+        ASSERT_TRUE(builtin_probe("indoor:width=256", po, ang, pe)) << pe;
+    }
     for (std::size_t m = 0; m < basis->materials(); ++m) {
         std::vector<float> a, b;
         RenderOptions opt;
@@ -180,7 +186,10 @@ TEST(Render, Rotation)
     ProbeOptions po;
     Probe probe;
     std::string err;
-    ASSERT_TRUE(builtin_probe("indoor:width=256", po, probe, err)) << err;
+    {
+        Error pe;
+        ASSERT_TRUE(builtin_probe("indoor:width=256", po, probe, pe)) << pe;
+    }
     auto base = render(*basis, probe, map);
     Probe full = probe;
     full.rotate_deg = 360;
@@ -245,7 +254,10 @@ TEST(Render, StiffSunConverges)
     ProbeOptions po;
     Probe probe;
     std::string err;
-    ASSERT_TRUE(builtin_probe("sky:width=512", po, probe, err)) << err;
+    {
+        Error pe;
+        ASSERT_TRUE(builtin_probe("sky:width=512", po, probe, pe)) << pe;
+    }
     RenderOptions ref;
     ref.env_width = 512;
     for (std::size_t m = 0; m < 2; ++m) {

@@ -7,7 +7,7 @@
 
 #include <merlfit/render.h>
 
-#include "../../lib/src/render_pairs.h"
+#include "render_pairs.h"
 
 #include <gtest/gtest.h>
 
@@ -155,7 +155,10 @@ TEST(RenderPaths, FastMatchesNaive)
     ProbeOptions po;
     Probe probe;
     std::string err;
-    ASSERT_TRUE(builtin_probe("indoor:width=64", po, probe, err)) << err;
+    {
+        Error pe;
+        ASSERT_TRUE(builtin_probe("indoor:width=64", po, probe, pe)) << pe;
+    }
     probe.rotate_deg = 30;
     RenderOptions opt;
     opt.env_width = 64;
@@ -188,7 +191,10 @@ TEST(RenderPaths, MixtureMatchesBasisImages)
     ProbeOptions po;
     Probe probe;
     std::string err;
-    ASSERT_TRUE(builtin_probe("sky:width=256", po, probe, err)) << err;
+    {
+        Error pe;
+        ASSERT_TRUE(builtin_probe("sky:width=256", po, probe, pe)) << pe;
+    }
     RenderOptions opt;
     BasisImages images;
     ASSERT_TRUE(render_basis_images(*basis, probe, map, opt, images, err)) << err;
@@ -250,7 +256,10 @@ TEST(RenderPaths, QualityLevelsConverge)
     ReflectanceMap map = sphere_geometry(12);
     ProbeOptions po;
     Probe probe;
-    ASSERT_TRUE(builtin_probe("sky:width=512", po, probe, err)) << err;
+    {
+        Error pe;
+        ASSERT_TRUE(builtin_probe("sky:width=512", po, probe, pe)) << pe;
+    }
     RenderOptions ref_opt;
     ref_opt.env_width = 512;
     BasisImages ref;
@@ -285,7 +294,10 @@ TEST(RenderPaths, CacheHitsAndMisses)
     ProbeOptions po;
     Probe probe;
     std::string err;
-    ASSERT_TRUE(builtin_probe("indoor:width=128", po, probe, err)) << err;
+    {
+        Error pe;
+        ASSERT_TRUE(builtin_probe("indoor:width=128", po, probe, pe)) << pe;
+    }
     RenderOptions opt;
     opt.cache_dir = scratch_dir("cache");
     BasisImages first, second;

@@ -5,7 +5,7 @@
 
 #include <merlfit/basis.h>
 #include <merlfit/merl.h>
-#include <merlfit/probe.h>
+#include <merlfit/scene.h>
 
 #include <cmath>
 #include <functional>

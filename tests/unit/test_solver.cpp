@@ -2,7 +2,7 @@
 // of the stacked matrix, brute-force enumeration of NNLS active sets, and the
 // closed forms of the ridge path (λ → 0, λ → ∞).
 
-#include "../../lib/src/solver.h"
+#include "solver.h"
 
 #include <gtest/gtest.h>
 

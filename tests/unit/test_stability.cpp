@@ -75,7 +75,7 @@ const Case& sky_case()
 Estimate fit_ok(const Case& c, const ReflectanceMap& map, const EstimateOptions& o)
 {
     Estimate e;
-    std::string err;
+    Error err;
     EXPECT_TRUE(estimate_brdf(c.images, map, c.model, o, e, err)) << err;
     EXPECT_TRUE(all_finite(e.weights));
     EXPECT_TRUE(std::isfinite(e.rmse));
@@ -304,18 +304,20 @@ TEST(Stability, BlackMapOrProbeFailsClearly)
     ReflectanceMap black = c.geo;
     black.rgb.assign(3 * c.geo.size(), 0.0f);
     Estimate e;
-    std::string err;
+    Error err;
     for (EstimateMethod m : {EstimateMethod::Classes, EstimateMethod::Lsq, EstimateMethod::Tikhonov,
              EstimateMethod::Nnls}) {
         EstimateOptions o;
         o.method = m;
         EXPECT_FALSE(estimate_brdf(c.images, black, c.model, o, e, err));
-        EXPECT_EQ(err.find("estimate_brdf: no signal: the reflectance map is black"), 0u) << err;
+        EXPECT_EQ(err.message.find("estimate_brdf: no signal: the reflectance map is black"), 0u)
+            << err;
+        EXPECT_EQ(err.kind, ErrorKind::NoSignal) << err;
     }
     BasisImages dark = c.images;
     std::fill(dark.values.begin(), dark.values.end(), 0.0f);
     dark.digest.clear();
     ReflectanceMap map = in_basis(c, "synth-diffuse-white");
     EXPECT_FALSE(estimate_brdf(dark, map, c.model, EstimateOptions(), e, err));
-    EXPECT_NE(err.find("no signal: every basis image is black"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("no signal: every basis image is black"), std::string::npos) << err;
 }

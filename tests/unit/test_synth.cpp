@@ -6,6 +6,8 @@
 
 #include <merlfit/basis.h>
 
+#include "synth.h"
+
 #include <gtest/gtest.h>
 
 #include <algorithm>

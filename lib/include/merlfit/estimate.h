@@ -1,17 +1,65 @@
 #pragma once
 /// \file estimate.h
-/// Per-class regularised solve and MAP class selection (Cooper, Bieron & Peers
-/// 2019), baselines, and numerical safeguards.
+/// The fit (Cooper, Bieron & Peers 2019): material classes of a basis
+/// (lighting-independent: SVD of the 3n basis BRDFs, N kept dimensions, a
+/// K-component Gaussian mixture fitted by EM, each basis BRDF assigned to its
+/// most likely component), the per-class regularised solve and MAP class
+/// selection, baselines and numerical safeguards, and the estimate an image
+/// carries (SPEC §5: an EstimateRecord written into and read back from an
+/// OIIO::ImageSpec, so that a stored estimate can be relit without solving
+/// again; arrays are float, as OpenEXR drops int and double arrays).
 
-#include <merlfit/classes.h>
-#include <merlfit/reflectance_map.h>
+#include <merlfit/basis.h>
+#include <merlfit/error.h>
 #include <merlfit/render.h>
+#include <merlfit/scene.h>
+
+#include <OpenImageIO/imageio.h>
 
 #include <limits>
 #include <string>
 #include <vector>
 
 namespace merlfit {
+
+// ---- Material classes ---------------------------------------------------------
+
+struct ClassModelOptions {
+    int dims = 4; ///< N, kept SVD dimensions
+    int components = 4; ///< K, Gaussian mixture components = classes
+    std::string cache_dir; ///< empty = no cache
+    int nthreads = 0;
+};
+
+struct MaterialClass {
+    std::string name; ///< readable name from the documented rule
+    std::vector<int> members; ///< basis BRDF indices (0..3n-1)
+    double prior = 0; ///< mixture weight
+    std::vector<double> mean; ///< N, component mean in the reduced space
+    std::vector<double> cov; ///< N×N row-major, component covariance
+};
+
+struct ClassModel {
+    int dims = 0;
+    std::string basis_digest;
+    std::vector<MaterialClass> classes; ///< K entries (possibly fewer if empty ones are dropped)
+    std::vector<int> assignment; ///< class of each basis BRDF (3n)
+    /// Reduced coordinates of a mixture BRDF Σ w_k ρ_k: z = projection · w + offset,
+    /// projection N×3n row-major, offset N. Used for the prior of a candidate.
+    std::vector<double> projection;
+    std::vector<double> offset;
+
+    /// Negative log density of reduced coordinates z (N) under the mixture.
+    double neg_log_prior(const std::vector<double>& z) const;
+    /// −log(π_j N(z; mean_j, cov_j)) of class j alone; +∞ for a degenerate class.
+    double neg_log_component(std::size_t j, const std::vector<double>& z) const;
+};
+
+/// Builds (or loads from options.cache_dir, keyed by the basis digest, N, K) the class model.
+bool build_class_model(
+    const Basis& basis, const ClassModelOptions& options, ClassModel& model, std::string& error);
+
+// ---- Estimation -----------------------------------------------------------------
 
 enum class EstimateMethod { Classes, Lsq, Tikhonov, Nnls };
 
@@ -97,11 +145,57 @@ struct Estimate {
 };
 
 /// Fits `map.rgb` given basis images rendered at the same used pixels.
-/// Fails (for exit code 3) when there is no signal or no candidate is finite.
+/// ErrorKind::NoSignal when there is nothing to fit (black map, black basis
+/// images, too few pixels) or no candidate is finite; InvalidInput when the
+/// inputs do not match (sizes, class model of another basis, non-finite values);
+/// Usage for an invalid option value.
 bool estimate_brdf(const BasisImages& images, const ReflectanceMap& map, const ClassModel& model,
-    const EstimateOptions& options, Estimate& estimate, std::string& error);
+    const EstimateOptions& options, Estimate& estimate, Error& error);
 
 /// Re-rendering of an estimate from its basis images: 3 per used pixel.
 std::vector<float> rerender(const BasisImages& images, const MixtureWeights& weights);
+
+// ---- The estimate carried by an image (SPEC §5) -------------------------------
+
+/// Everything SPEC §5 stores about an estimate.
+struct EstimateRecord {
+    MixtureWeights weights; ///< merlfit:weights:R/G/B, 3n each, basis order
+    std::vector<std::string> basis_names; ///< merlfit:basis, material names in basis order
+    std::string basis_digest; ///< merlfit:basis_digest
+    std::string class_name; ///< merlfit:class ("none" for baselines)
+    int class_index = -1; ///< merlfit:class_index (-1 for baselines)
+    std::string method; ///< merlfit:method ("classes", "lsq", …)
+    float lambda = 0; ///< merlfit:lambda (relative, as EstimateOptions)
+    float rmse = 0; ///< merlfit:rmse, relative RMSE of the re-rendering
+    std::vector<float> candidate_errors; ///< merlfit:candidate_errors, one per class candidate
+    std::string probe; ///< merlfit:probe, the probe of the fit
+    float probe_rotate = 0; ///< merlfit:probe_rotate, degrees about +Y
+    std::string working_space; ///< merlfit:working_space, OCIO space of the solve
+    std::string version; ///< merlfit:version of the writer
+
+    /// True when the record holds weights (3n per channel, n = basis_names.size()).
+    bool valid() const
+    {
+        return !basis_names.empty() && weights[0].size() == 3 * basis_names.size()
+            && weights[1].size() == weights[0].size() && weights[2].size() == weights[0].size();
+    }
+};
+
+/// Writes every key of SPEC §5 (and merlfit:method) into `spec`; an empty
+/// candidate list (baseline methods) writes no merlfit:candidate_errors.
+void write_estimate_metadata(OIIO::ImageSpec& spec, const EstimateRecord& record);
+
+/// True when `spec` carries merlfit:weights:R (an image written with an estimate).
+bool has_estimate_metadata(const OIIO::ImageSpec& spec);
+
+/// Reads the record back. Fails, naming the key and the values, when a key is
+/// missing or has the wrong type, or when the weight counts do not match 3n
+/// for the n names of merlfit:basis, or a weight is not finite.
+bool read_estimate_metadata(
+    const OIIO::ImageSpec& spec, EstimateRecord& record, std::string& error);
+
+/// Checks that `basis` is the basis the record was fitted with (same names in
+/// the same order, same digest); `error` says what differs.
+bool check_record_basis(const EstimateRecord& record, const Basis& basis, std::string& error);
 
 } // namespace merlfit

@@ -4,8 +4,7 @@
 /// the used pixels of a reflectance map, and relighting of weighted mixtures.
 
 #include <merlfit/basis.h>
-#include <merlfit/probe.h>
-#include <merlfit/reflectance_map.h>
+#include <merlfit/scene.h>
 
 #include <array>
 #include <cstddef>
@@ -72,6 +71,12 @@ struct BasisImages {
 
 /// Weights of a mixture: weights[c][k] for observed channel c over the 3n basis BRDFs.
 using MixtureWeights = std::array<std::vector<float>, 3>;
+
+/// Key of everything the basis images of (basis, probe, geometry, options)
+/// depend on (probe pixels and options, map mask, basis digest, quality
+/// settings, format version): their cache key, on disk and in memory.
+std::string basis_images_key(const Basis& basis, const Probe& probe, const ReflectanceMap& geometry,
+    const RenderOptions& options);
 
 /// Renders all 3n basis images (uses and fills the cache of options.cache_dir).
 bool render_basis_images(const Basis& basis, const Probe& probe, const ReflectanceMap& geometry,

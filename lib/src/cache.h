@@ -1,6 +1,6 @@
 #pragma once
 /// \file cache.h
-/// Content digests (xxHash XXH3-128) and an on-disk cache of precomputations
+/// Private. Content digests (xxHash XXH3-128) and an on-disk cache of precomputations
 /// keyed by such digests; entries are written atomically.
 
 #include <cstddef>
@@ -19,7 +19,7 @@ public:
     Digest& operator=(const Digest&) = delete;
 
     void update(const void* data, std::size_t bytes);
-    void update(const std::string& s);  ///< length-prefixed
+    void update(const std::string& s); ///< length-prefixed
     void update_double(double v);
     void update_int(int64_t v);
     /// 32 hex digits of everything updated so far.
@@ -29,9 +29,6 @@ private:
     void* m_state;
 };
 
-/// Default cache directory: $MERLFIT_CACHE, else $XDG_CACHE_HOME/merlfit, else ~/.cache/merlfit.
-std::string default_cache_dir();
-
 /// Reads entry `kind`-`key` of `dir`; false if absent or unreadable (never an error).
 bool cache_read(const std::string& dir, const std::string& kind, const std::string& key,
                 std::vector<char>& blob);
@@ -40,7 +37,7 @@ bool cache_read(const std::string& dir, const std::string& kind, const std::stri
 /// cache_size_limit() bytes (never the entry just written). An entry larger than
 /// the limit is not written (false, with the sizes in `error`).
 bool cache_write(const std::string& dir, const std::string& kind, const std::string& key,
-                 const std::vector<char>& blob, std::string& error);
+    const std::vector<char>& blob, std::string& error);
 
 /// Default size limit of a cache directory in bytes: 10 GiB.
 constexpr uint64_t kDefaultCacheSizeLimit = uint64_t(10) << 30;
@@ -93,4 +90,4 @@ private:
 /// Longest wait for a build lock in seconds: $MERLFIT_CACHE_LOCK_TIMEOUT, else 1800.
 double cache_lock_timeout();
 
-}  // namespace merlfit
+} // namespace merlfit
