@@ -45,7 +45,7 @@ namespace merlfit {
 
 namespace {
 
-constexpr int kFormatVersion = 1;
+constexpr int kFormatVersion = 2; // 2: names from cosine-weighted grazing statistics
 constexpr int kThetaDStep = 3;
 constexpr int kPhiDStep = 12;
 constexpr double kCovFloor = 1e-3;
@@ -66,6 +66,7 @@ struct BinSet {
     std::vector<uint32_t> bins;
     std::vector<double> geo; // sqrt(cosθi cosθo J_b)
     std::vector<double> cosw; // cosθi cosθo J_b (albedo integrals)
+    std::vector<double> cosines; // cosθi cosθo
     std::vector<int> theta_h; // θh index
     std::vector<double> theta_d;
 };
@@ -89,6 +90,7 @@ BinSet lattice()
                 double J = std::cos(td) * std::sin(th) * std::sin(td) * dth;
                 s.bins.push_back(bin);
                 s.cosw.push_back(ci * co * J);
+                s.cosines.push_back(ci * co);
                 s.geo.push_back(std::sqrt(ci * co * J));
                 s.theta_h.push_back(i);
                 s.theta_d.push_back(td);
@@ -100,8 +102,10 @@ BinSet lattice()
 struct BrdfStats {
     double albedo = 0; // cosine-weighted mean reflectance (1 for ρ = 1/π)
     double diffuse = 0; // π × mean ρ off specular (θh > 40°, θd < 60°)
-    double peak = 0; // mean ρ near the specular direction (θh < ~0.5°, θd < 45°)
+    double peak = 0; // mean cosθi cosθo ρ near the specular direction (θh < 0.5°, θd < 45°)
+    double peak_cos = 1; // mean cosθi cosθo there
     double grazing = 0; // the same at θd in [65°, 80°] (Fresnel rise)
+    double grazing_cos = 1;
 };
 
 // ---- small serialiser for the cache blob ----
@@ -430,36 +434,40 @@ Mixture fit_gmm(const std::vector<Eigen::VectorXd>& x, int K, uint64_t seed)
     return mix;
 }
 
-/// Naming rule on the members' median statistics:
-///   sharpness s = π·peak / max(diffuse, 1e-3): specular peak over the
-///     off-specular level (θh > 40°);
-///   Fresnel rise r: the near-specular excess over the diffuse floor at
-///     θd 65–80° over the same excess at θd < 45°. Dielectrics rise several-fold toward grazing
-///     (Fresnel from ~4% to 100%), conductors stay nearly flat.
-///   s < 4            → "diffuse"        (no specular highlight)
-///   r < 2            → "metal"          (highlight without a dielectric Fresnel rise)
-///   s ≥ 200          → "specular-paint" (sharp highlight over a diffuse base)
-///   otherwise        → "glossy-plastic" (broad highlight over a diffuse base)
+/// Naming rule on the members' median statistics (all cosine-weighted at
+/// the specular direction θh < 0.5°, which cancels the 1/(cosθi cosθo) rise
+/// every microfacet lobe has toward grazing):
+///   sharpness s = π·(peak/peak_cos) / max(diffuse, 1e-3): the specular peak
+///     over the off-specular level (θh > 40°);
+///   Fresnel rise r: the specular excess over the diffuse floor at θd 65–80°
+///     over the same at θd < 45°. Dielectrics rise several-fold toward
+///     grazing (Fresnel from ~4% toward 100%), conductors stay flat;
+///   diffuse share f = diffuse / albedo: a conductor has no diffuse base.
+///   s < 4                → "diffuse"        (no specular highlight)
+///   r < 2 and f < 0.4    → "metal"          (highlight, no dielectric rise, no base)
+///   s ≥ 200              → "specular-paint" (sharp highlight over a diffuse base)
+///   otherwise            → "glossy-plastic" (broad highlight over a diffuse base)
 std::string name_class(
     const std::vector<BrdfStats>& st, const std::vector<int>& members, double& sharpness)
 {
-    std::vector<double> s, r;
+    std::vector<double> s, r, f;
     for (int k : members) {
         const BrdfStats& b = st[k];
-        s.push_back(kPi * b.peak / std::max(b.diffuse, 1e-3));
-        // Specular excess over the diffuse floor at both θd.
-        double floor = b.diffuse / kPi, sp = b.peak - floor, sg = b.grazing - floor;
+        s.push_back(kPi * b.peak / b.peak_cos / std::max(b.diffuse, 1e-3));
+        const double floor = b.diffuse / kPi;
+        const double sp = b.peak - floor * b.peak_cos, sg = b.grazing - floor * b.grazing_cos;
         r.push_back(sp > 1e-6 ? std::max(0.0, sg) / sp : 1.0);
+        f.push_back(b.albedo > 1e-9 ? b.diffuse / b.albedo : 1.0);
     }
     auto median = [](std::vector<double> v) {
         std::sort(v.begin(), v.end());
         return v.empty() ? 0.0 : v[v.size() / 2];
     };
-    double ms = median(s), mr = median(r);
+    const double ms = median(s), mr = median(r), mf = median(f);
     sharpness = ms;
     if (ms < 4)
         return "diffuse";
-    if (mr < 2)
+    if (mr < 2 && mf < 0.4)
         return "metal";
     if (ms >= 200)
         return "specular-paint";
@@ -518,84 +526,51 @@ double ClassModel::neg_log_prior(const std::vector<double>& z) const
     return -log_sum_exp(lp);
 }
 
-bool build_class_model(
-    const Basis& basis, const ClassModelOptions& options, ClassModel& model, std::string& error)
-{
-    const int n3 = int(basis.brdfs());
-    const int N = options.dims, K = options.components;
-    if (N < 1 || K < 1) {
-        error = "build_class_model: dims " + std::to_string(N) + " and components "
-            + std::to_string(K) + " must be at least 1";
-        return false;
-    }
-    if (n3 == 0) {
-        error = "build_class_model: empty basis \"" + basis.source() + "\"";
-        return false;
-    }
-    if (N > n3) {
-        error = "build_class_model: " + std::to_string(N) + " dims exceed the " + std::to_string(n3)
-            + " basis BRDFs of \"" + basis.source() + "\"";
-        return false;
-    }
-    const std::string key = model_key(basis, options);
-    CacheLock build_lock; // concurrent builders take turns (cache.h)
-    if (!options.cache_dir.empty()) {
-        auto read_cached = [&] {
-            std::vector<char> blob;
-            ClassModel cached;
-            if (cache_read(options.cache_dir, "classes", key, blob) && deserialise(blob, cached)
-                && cached.basis_digest == basis.digest() && cached.dims == N
-                && int(cached.assignment.size()) == n3) {
-                model = std::move(cached);
-                return true;
-            }
-            return false;
-        };
-        if (read_cached())
-            return true;
-        if (build_lock.acquire(options.cache_dir, "classes", key) && read_cached())
-            return true;
-    }
+namespace {
 
-    // 1. Gather every material on the lattice (threads over materials).
-    BinSet lat = lattice();
-    const std::size_t nb = lat.bins.size();
-    const std::size_t nm = basis.materials();
-    std::vector<float> raw(nm * 3 * nb);
-    {
-        std::atomic<std::size_t> next{0};
-        std::mutex mu;
-        std::string first_error;
-        unsigned hw = std::max(1u, std::thread::hardware_concurrency());
-        int nt = options.nthreads > 0 ? options.nthreads : int(hw);
-        nt = int(std::min<std::size_t>(std::size_t(nt), nm));
-        auto work = [&]() {
-            for (;;) {
-                std::size_t m = next++;
-                if (m >= nm)
-                    return;
-                std::string e;
-                if (!basis.gather(m, lat.bins.data(), nb, raw.data() + m * 3 * nb, e)) {
-                    std::lock_guard<std::mutex> lock(mu);
-                    if (first_error.empty())
-                        first_error = e;
-                }
+/// Every material's values on the lattice: raw[(m·3 + c)·nb + b] (threads over materials).
+bool gather_lattice(const Basis& basis, const BinSet& lat, int nthreads, std::vector<float>& raw,
+    std::string& error)
+{
+    const std::size_t nb = lat.bins.size(), nm = basis.materials();
+    raw.assign(nm * 3 * nb, 0.0f);
+    std::atomic<std::size_t> next{0};
+    std::mutex mu;
+    std::string first_error;
+    unsigned hw = std::max(1u, std::thread::hardware_concurrency());
+    int nt = nthreads > 0 ? nthreads : int(hw);
+    nt = int(std::min<std::size_t>(std::size_t(nt), nm));
+    auto work = [&]() {
+        for (;;) {
+            std::size_t m = next++;
+            if (m >= nm)
+                return;
+            std::string e;
+            if (!basis.gather(m, lat.bins.data(), nb, raw.data() + m * 3 * nb, e)) {
+                std::lock_guard<std::mutex> lock(mu);
+                if (first_error.empty())
+                    first_error = e;
             }
-        };
-        std::vector<std::thread> th;
-        for (int t = 1; t < nt; ++t)
-            th.emplace_back(work);
-        work();
-        for (auto& t : th)
-            t.join();
-        if (!first_error.empty()) {
-            error = "build_class_model: " + first_error;
-            return false;
         }
+    };
+    std::vector<std::thread> th;
+    for (int t = 1; t < nt; ++t)
+        th.emplace_back(work);
+    work();
+    for (auto& t : th)
+        t.join();
+    if (!first_error.empty()) {
+        error = "build_class_model: " + first_error;
+        return false;
     }
-    // 2. Keep bins measured (and finite) in every material and channel.
+    return true;
+}
+
+/// Lattice positions measured (and finite) in every material and channel.
+std::vector<std::size_t> measured_everywhere(const std::vector<float>& raw, std::size_t nb)
+{
     std::vector<char> keep(nb, 1);
-    for (std::size_t k = 0; k < nm * 3; ++k) {
+    for (std::size_t k = 0; k < raw.size() / nb; ++k) {
         const float* col = raw.data() + k * nb;
         for (std::size_t b = 0; b < nb; ++b)
             if (!(col[b] >= 0) || !std::isfinite(col[b]))
@@ -605,48 +580,68 @@ bool build_class_model(
     for (std::size_t b = 0; b < nb; ++b)
         if (keep[b])
             kept.push_back(b);
-    const std::size_t nk = kept.size();
-    if (nk < std::size_t(N) * 4) {
-        error = "build_class_model: only " + std::to_string(nk) + " of " + std::to_string(nb)
-            + " lattice bins are measured in every material of \"" + basis.source() + "\"";
-        return false;
-    }
-    // Statistics for the names, and the basis mean per bin.
-    std::vector<BrdfStats> stats(n3);
-    std::vector<double> mean_bin(nk, 0.0);
-    {
-        double norm = 0;
-        for (std::size_t a = 0; a < nk; ++a)
-            norm += lat.cosw[kept[a]] / kPi;
-        for (int k = 0; k < n3; ++k) {
-            const float* col = raw.data() + std::size_t(k) * nb;
-            double alb = 0, dsum = 0, psum = 0, gsum = 0;
-            int dn = 0, pn = 0, gn = 0;
-            for (std::size_t a = 0; a < nk; ++a) {
-                std::size_t b = kept[a];
-                double v = col[b];
-                mean_bin[a] += v / n3;
-                alb += v * lat.cosw[b];
-                if (lat.theta_h[b] >= 60 && lat.theta_d[b] < kPi / 3) { // θh > 40°
-                    dsum += v;
-                    ++dn;
-                }
-                if (lat.theta_h[b] <= 6 && lat.theta_d[b] < kPi / 4) { // θh < 0.4°
-                    psum += v;
+    return kept;
+}
+
+/// Naming statistics of every basis BRDF (see BrdfStats), and the mean of
+/// all basis BRDFs at each kept bin.
+void brdf_statistics(const std::vector<float>& raw, const BinSet& lat,
+    const std::vector<std::size_t>& kept, std::vector<BrdfStats>& stats,
+    std::vector<double>& mean_bin)
+{
+    const std::size_t nb = lat.bins.size(), nk = kept.size(), n3 = raw.size() / nb;
+    stats.assign(n3, BrdfStats());
+    mean_bin.assign(nk, 0.0);
+    double norm = 0;
+    for (std::size_t a = 0; a < nk; ++a)
+        norm += lat.cosw[kept[a]] / kPi;
+    for (std::size_t k = 0; k < n3; ++k) {
+        const float* col = raw.data() + k * nb;
+        double alb = 0, dsum = 0, psum = 0, pcos = 0, gsum = 0, gcos = 0;
+        int dn = 0, pn = 0, gn = 0;
+        for (std::size_t a = 0; a < nk; ++a) {
+            const std::size_t b = kept[a];
+            const double v = col[b], cc = lat.cosines[b];
+            mean_bin[a] += v / double(n3);
+            alb += v * lat.cosw[b];
+            if (lat.theta_h[b] >= 60 && lat.theta_d[b] < kPi / 3) { // θh > 40°
+                dsum += v;
+                ++dn;
+            }
+            if (lat.theta_h[b] <= 6) { // θh < 0.5°: the specular direction
+                if (lat.theta_d[b] < kPi / 4) {
+                    psum += v * cc;
+                    pcos += cc;
                     ++pn;
+                } else if (lat.theta_d[b] >= kPi * 65 / 180 && lat.theta_d[b] <= kPi * 80 / 180) {
+                    gsum += v * cc;
+                    gcos += cc;
+                    ++gn;
                 }
             }
-            stats[k].albedo = norm > 0 ? alb / norm : 0;
-            stats[k].diffuse = dn ? kPi * dsum / dn : 0;
-            stats[k].peak = pn ? psum / pn : 0;
-            stats[k].grazing = gn ? gsum / gn : 0;
         }
+        BrdfStats& s = stats[k];
+        s.albedo = norm > 0 ? alb / norm : 0;
+        s.diffuse = dn ? kPi * dsum / dn : 0;
+        s.peak = pn ? psum / pn : 0;
+        s.peak_cos = pn ? pcos / pn : 1;
+        s.grazing = gn ? gsum / gn : 0;
+        s.grazing_cos = gn ? gcos / gn : 1;
     }
+}
+
+/// Uncentred SVD of the weighted columns: the N×3n projection (largest N
+/// eigenpairs of the Gram XᵀX, deterministic orientation).
+bool reduced_projection(const std::vector<float>& raw, const BinSet& lat,
+    const std::vector<std::size_t>& kept, const std::vector<double>& mean_bin, int N,
+    std::vector<double>& projection, std::string& error)
+{
+    const std::size_t nb = lat.bins.size(), nk = kept.size();
+    const int n3 = int(raw.size() / nb);
     double mean_all = 0;
     for (double v : mean_bin)
         mean_all += v / double(nk);
     const double eps = 1e-3 * mean_all + 1e-30;
-    // 3. Weighted columns, Gram, eigen-decomposition.
     std::vector<float> X(std::size_t(n3) * nk);
     for (int k = 0; k < n3; ++k) {
         const float* col = raw.data() + std::size_t(k) * nb;
@@ -655,8 +650,6 @@ bool build_class_model(
             dst[a] = float(
                 col[kept[a]] * lat.geo[kept[a]] / std::pow(mean_bin[a] + eps, kCompression));
     }
-    raw.clear();
-    raw.shrink_to_fit();
     std::vector<double> gram;
     solver::gram_from_columns(X.data(), nk, n3, gram);
     solver::Spectrum spec;
@@ -664,60 +657,80 @@ bool build_class_model(
         error = "build_class_model: " + error;
         return false;
     }
-    // Largest N eigenpairs (values ascending in spec).
-    ClassModel out;
-    out.dims = N;
-    out.basis_digest = basis.digest();
-    out.projection.assign(std::size_t(N) * n3, 0.0);
-    out.offset.assign(N, 0.0);
+    projection.assign(std::size_t(N) * n3, 0.0);
     for (int i = 0; i < N; ++i) {
-        int e = n3 - 1 - i;
+        int e = n3 - 1 - i; // values ascending
         double s = std::sqrt(std::max(0.0, spec.values[e]));
         const double* v = spec.vectors.data() + std::size_t(e) * n3;
         double sum = 0;
         for (int k = 0; k < n3; ++k)
             sum += v[k];
-        double sign = sum < 0 ? -1.0 : 1.0; // deterministic orientation
+        double sign = sum < 0 ? -1.0 : 1.0;
         for (int k = 0; k < n3; ++k)
-            out.projection[std::size_t(i) * n3 + k] = sign * s * v[k];
+            projection[std::size_t(i) * n3 + k] = sign * s * v[k];
     }
-    // 4. Points z_k (column k of the projection), standardised for EM.
+    return true;
+}
+
+/// The Gaussian mixture of the points z_k (columns of the projection),
+/// fitted in standardised coordinates (best of kRestarts), with the
+/// standardisation μ, sd and each point's most probable component.
+struct FittedMixture {
+    Mixture mix;
+    Eigen::VectorXd mu, sd;
+    std::vector<int> assign;
+};
+
+FittedMixture fit_mixture(const std::vector<double>& projection, int N, int n3, int K)
+{
+    FittedMixture f;
     std::vector<Eigen::VectorXd> pts(n3, Eigen::VectorXd(N));
-    Eigen::VectorXd mu = Eigen::VectorXd::Zero(N), sd(N);
+    f.mu = Eigen::VectorXd::Zero(N);
+    f.sd = Eigen::VectorXd(N);
     for (int k = 0; k < n3; ++k) {
         for (int i = 0; i < N; ++i)
-            pts[k][i] = out.projection[std::size_t(i) * n3 + k];
-        mu += pts[k] / n3;
+            pts[k][i] = projection[std::size_t(i) * n3 + k];
+        f.mu += pts[k] / n3;
     }
     for (int i = 0; i < N; ++i) {
         double v = 0;
         for (int k = 0; k < n3; ++k)
-            v += (pts[k][i] - mu[i]) * (pts[k][i] - mu[i]) / n3;
-        sd[i] = v > 0 ? std::sqrt(v) : 1.0;
+            v += (pts[k][i] - f.mu[i]) * (pts[k][i] - f.mu[i]) / n3;
+        f.sd[i] = v > 0 ? std::sqrt(v) : 1.0;
     }
     std::vector<Eigen::VectorXd> u(n3);
     for (int k = 0; k < n3; ++k)
-        u[k] = (pts[k] - mu).cwiseQuotient(sd);
+        u[k] = (pts[k] - f.mu).cwiseQuotient(f.sd);
     const int Keff = std::min(K, n3);
-    Mixture best;
     for (int r = 0; r < kRestarts; ++r) {
         Mixture m = fit_gmm(u, Keff, 0x6d65726cull + 7919ull * uint64_t(r));
-        if (m.loglik > best.loglik + 1e-9 * std::abs(best.loglik) || best.comp.empty())
-            best = std::move(m);
+        if (m.loglik > f.mix.loglik + 1e-9 * std::abs(f.mix.loglik) || f.mix.comp.empty())
+            f.mix = std::move(m);
     }
-    // 5. Assignment.
-    std::vector<int> assign(n3, 0);
-    std::vector<double> lp(Keff);
+    f.assign.assign(n3, 0);
     for (int k = 0; k < n3; ++k) {
         int arg = 0;
+        double best = -std::numeric_limits<double>::infinity();
         for (int j = 0; j < Keff; ++j) {
-            lp[j] = std::log(best.comp[j].prior) + best.comp[j].log_pdf(u[k]);
-            if (lp[j] > lp[arg])
+            double lp = std::log(f.mix.comp[j].prior) + f.mix.comp[j].log_pdf(u[k]);
+            if (lp > best) {
+                best = lp;
                 arg = j;
+            }
         }
-        assign[k] = arg;
+        f.assign[k] = arg;
     }
-    // Kept components, back in z units: m = μ + sd∘m_u, C = diag(sd) C_u diag(sd).
+    return f;
+}
+
+/// Non-empty components as named classes in z units (m = μ + sd∘m_u,
+/// C = diag(sd) C_u diag(sd)), ordered by sharpness (diffuse first), names
+/// shared by several classes suffixed by sharpness rank; the assignment in
+/// that order.
+void named_classes(const FittedMixture& f, const std::vector<BrdfStats>& stats, int N,
+    ClassModel& out)
+{
+    const int n3 = int(f.assign.size()), Keff = int(f.mix.comp.size());
     struct Tmp {
         MaterialClass c;
         double sharp = 0;
@@ -728,25 +741,24 @@ bool build_class_model(
     for (int j = 0; j < Keff; ++j) {
         Tmp t;
         for (int k = 0; k < n3; ++k)
-            if (assign[k] == j)
+            if (f.assign[k] == j)
                 t.c.members.push_back(k);
         if (t.c.members.empty())
             continue;
-        const Gaussian& g = best.comp[j];
+        const Gaussian& g = f.mix.comp[j];
         t.c.prior = g.prior;
         prior_sum += g.prior;
         t.c.mean.resize(N);
         t.c.cov.resize(std::size_t(N) * N);
         for (int i = 0; i < N; ++i) {
-            t.c.mean[i] = mu[i] + sd[i] * g.mean[i];
+            t.c.mean[i] = f.mu[i] + f.sd[i] * g.mean[i];
             for (int q = 0; q < N; ++q)
-                t.c.cov[std::size_t(i) * N + q] = sd[i] * g.cov(i, q) * sd[q];
+                t.c.cov[std::size_t(i) * N + q] = f.sd[i] * g.cov(i, q) * f.sd[q];
         }
         t.c.name = name_class(stats, t.c.members, t.sharp);
         remap[j] = int(tmp.size());
         tmp.push_back(std::move(t));
     }
-    // Order classes by sharpness (diffuse first), then uniquify names.
     std::vector<int> order(tmp.size());
     for (std::size_t i = 0; i < order.size(); ++i)
         order[i] = int(i);
@@ -755,7 +767,6 @@ bool build_class_model(
     std::vector<int> rank(tmp.size());
     for (std::size_t i = 0; i < order.size(); ++i)
         rank[order[i]] = int(i);
-    // Names shared by several classes get a suffix by sharpness rank.
     std::map<std::string, int> total, seen;
     for (const Tmp& t : tmp)
         ++total[t.c.name];
@@ -778,8 +789,80 @@ bool build_class_model(
     }
     out.assignment.resize(n3);
     for (int k = 0; k < n3; ++k)
-        out.assignment[k] = rank[remap[assign[k]]];
+        out.assignment[k] = rank[remap[f.assign[k]]];
+}
 
+bool check_class_options(const Basis& basis, const ClassModelOptions& o, std::string& error)
+{
+    const int n3 = int(basis.brdfs()), N = o.dims, K = o.components;
+    if (N < 1 || K < 1) {
+        error = "build_class_model: dims " + std::to_string(N) + " and components "
+            + std::to_string(K) + " must be at least 1";
+        return false;
+    }
+    if (n3 == 0) {
+        error = "build_class_model: empty basis \"" + basis.source() + "\"";
+        return false;
+    }
+    if (N > n3) {
+        error = "build_class_model: " + std::to_string(N) + " dims exceed the " + std::to_string(n3)
+            + " basis BRDFs of \"" + basis.source() + "\"";
+        return false;
+    }
+    return true;
+}
+
+} // namespace
+
+bool build_class_model(
+    const Basis& basis, const ClassModelOptions& options, ClassModel& model, std::string& error)
+{
+    if (!check_class_options(basis, options, error))
+        return false;
+    const int n3 = int(basis.brdfs()), N = options.dims;
+    const std::string key = model_key(basis, options);
+    CacheLock build_lock; // concurrent builders take turns (cache.h)
+    if (!options.cache_dir.empty()) {
+        auto read_cached = [&] {
+            std::vector<char> blob;
+            ClassModel cached;
+            if (cache_read(options.cache_dir, "classes", key, blob) && deserialise(blob, cached)
+                && cached.basis_digest == basis.digest() && cached.dims == N
+                && int(cached.assignment.size()) == n3) {
+                model = std::move(cached);
+                return true;
+            }
+            return false;
+        };
+        if (read_cached())
+            return true;
+        if (build_lock.acquire(options.cache_dir, "classes", key) && read_cached())
+            return true;
+    }
+    // Lattice → features (statistics, reduced coordinates) → mixture → names.
+    const BinSet lat = lattice();
+    std::vector<float> raw;
+    if (!gather_lattice(basis, lat, options.nthreads, raw, error))
+        return false;
+    const std::vector<std::size_t> kept = measured_everywhere(raw, lat.bins.size());
+    if (kept.size() < std::size_t(N) * 4) {
+        error = "build_class_model: only " + std::to_string(kept.size()) + " of "
+            + std::to_string(lat.bins.size()) + " lattice bins are measured in every material of \""
+            + basis.source() + "\"";
+        return false;
+    }
+    std::vector<BrdfStats> stats;
+    std::vector<double> mean_bin;
+    brdf_statistics(raw, lat, kept, stats, mean_bin);
+    ClassModel out;
+    out.dims = N;
+    out.basis_digest = basis.digest();
+    out.offset.assign(N, 0.0);
+    if (!reduced_projection(raw, lat, kept, mean_bin, N, out.projection, error))
+        return false;
+    raw.clear();
+    raw.shrink_to_fit();
+    named_classes(fit_mixture(out.projection, N, n3, options.components), stats, N, out);
     if (!options.cache_dir.empty()) {
         std::string e;
         cache_write(options.cache_dir, "classes", key, serialise(out), e); // best effort

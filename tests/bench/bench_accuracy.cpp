@@ -14,9 +14,16 @@
 //
 //   bench_accuracy [--count N] [--quick] [--map W] [--quality Q]
 //                  [--probe1 SPEC] [--probe2 SPEC] [--only NAME,…] [--per-material]
+//
+// --measured NBRDF_DIR switches to leave-one-out on measured materials
+// (accuracy_measured.h); its probes default to $MERLFIT_DATA/probes (else the
+// data directory beside the source tree).
 
 #include <merlfit/estimate.h>
 #include <merlfit/render.h>
+
+#include "accuracy_measured.h"
+#include "accuracy_util.h"
 
 #include <algorithm>
 #include <chrono>
@@ -31,133 +38,7 @@
 #include <vector>
 
 using namespace merlfit;
-
-namespace {
-
-struct Variant {
-    std::string name;
-    EstimateOptions options;
-};
-
-struct Score {
-    double relit = 0, directional = 0, brdf = 0, negative = 0, fit = 0, ms = 0;
-    std::string cls;
-};
-
-double median(std::vector<double> v)
-{
-    if (v.empty())
-        return NAN;
-    std::sort(v.begin(), v.end());
-    std::size_t n = v.size();
-    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-double rel_rmse(const std::vector<float>& a, const std::vector<float>& b)
-{
-    double num = 0, den = 0;
-    for (std::size_t i = 0; i < a.size() && i < b.size(); ++i) {
-        double d = double(a[i]) - b[i];
-        num += d * d;
-        den += double(b[i]) * b[i];
-    }
-    return std::sqrt(num / std::max(den, 1e-300));
-}
-
-/// Lattice of bins for the BRDF-space error with cosine × measure weights.
-struct BrdfLattice {
-    std::vector<uint32_t> bins;
-    std::vector<double> weight;
-};
-
-BrdfLattice brdf_lattice()
-{
-    BrdfLattice L;
-    for (int i = 0; i < kMerlThetaH; i += 1)
-        for (int j = 0; j < kMerlThetaD; j += 5)
-            for (int k = 0; k < kMerlPhiD; k += 15) {
-                uint32_t bin = merl_bin_index(i, j, k);
-                double th, td, pd;
-                merl_bin_center(bin, th, td, pd);
-                double a = std::cos(th) * std::cos(td),
-                       b = std::sin(th) * std::sin(td) * std::cos(pd);
-                double ci = a - b, co = a + b;
-                if (ci <= 0.01 || co <= 0.01)
-                    continue;
-                double u = (i + 0.5) / kMerlThetaH;
-                double J = std::cos(td) * std::sin(th) * std::sin(td) * 2 * u;
-                L.bins.push_back(bin);
-                L.weight.push_back(ci * co * J);
-            }
-    return L;
-}
-
-/// Gaussian noise of relative level `level` (of the RMS value), fixed seed.
-void add_noise(std::vector<float>& v, double level, uint64_t seed)
-{
-    double rms = 0;
-    for (float x : v)
-        rms += double(x) * x;
-    rms = std::sqrt(rms / std::max<std::size_t>(1, v.size()));
-    uint64_t s = seed;
-    auto uni = [&]() {
-        uint64_t z = (s += 0x9e3779b97f4a7c15ull);
-        z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
-        z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
-        z ^= z >> 31;
-        return (double(z >> 11) + 0.5) / double(1ull << 53);
-    };
-    for (float& x : v) {
-        double g = std::sqrt(-2 * std::log(uni())) * std::cos(2 * kPi * uni());
-        x = float(x + level * rms * g);
-    }
-}
-
-/// True when every channel of material m is, on the lattice, a positive
-/// multiple of some basis BRDF of another material (cosine > 1 − 1e-9).
-bool has_scaled_copy(
-    const std::vector<float>& table, const BrdfLattice& lat, std::size_t n3, std::size_t m)
-{
-    const std::size_t nb = lat.bins.size();
-    auto value = [&](std::size_t k, std::size_t b) { return std::max(0.0f, table[k * nb + b]); };
-    for (std::size_t c = 0; c < 3; ++c) {
-        const std::size_t t = 3 * m + c;
-        double tt = 0;
-        for (std::size_t b = 0; b < nb; ++b)
-            tt += lat.weight[b] * value(t, b) * value(t, b);
-        bool found = false;
-        for (std::size_t k = 0; k < n3 && !found; ++k) {
-            if (k / 3 == m)
-                continue;
-            double tk = 0, kk = 0;
-            for (std::size_t b = 0; b < nb; ++b) {
-                tk += lat.weight[b] * value(t, b) * value(k, b);
-                kk += lat.weight[b] * value(k, b) * value(k, b);
-            }
-            found = tt > 0 && kk > 0 && tk / std::sqrt(tt * kk) > 1 - 1e-9;
-        }
-        if (!found)
-            return false;
-    }
-    return true;
-}
-
-std::vector<std::string> split(const std::string& s)
-{
-    std::vector<std::string> out;
-    std::size_t a = 0;
-    while (a <= s.size()) {
-        std::size_t b = s.find(',', a);
-        if (b == std::string::npos)
-            b = s.size();
-        if (b > a)
-            out.push_back(s.substr(a, b - a));
-        a = b + 1;
-    }
-    return out;
-}
-
-} // namespace
+using namespace merlfit_bench;
 
 int main(int argc, char** argv)
 {
@@ -166,6 +47,16 @@ int main(int argc, char** argv)
     std::string probe1 = "builtin:sky", probe2 = "builtin:indoor";
     std::vector<std::string> only, only_variants;
     int stride = 1;
+    bool probe1_set = false, probe2_set = false, map_set = false;
+    MeasuredArgs measured;
+    {
+        const std::string data = MERLFIT_SOURCE_DIR "/../shared/data";
+        const char* env = std::getenv("MERLFIT_DATA");
+        const std::string d = env ? env : data;
+        measured.probe1 = d + "/probes/ennis_256.hdr";
+        measured.probe2 = d + "/probes/pisa_256.hdr";
+        measured.sharp = d + "/probes/venice_sunset_1k.hdr";
+    }
     for (int i = 1; i < argc; ++i) {
         std::string a = argv[i];
         auto next = [&]() -> std::string {
@@ -180,13 +71,13 @@ int main(int argc, char** argv)
         else if (a == "--quick")
             quick = true;
         else if (a == "--map")
-            width = std::atoi(next().c_str());
+            width = std::atoi(next().c_str()), map_set = true;
         else if (a == "--quality")
             quality = std::atoi(next().c_str());
         else if (a == "--probe1")
-            probe1 = next();
+            probe1 = next(), probe1_set = true;
         else if (a == "--probe2")
-            probe2 = next();
+            probe2 = next(), probe2_set = true;
         else if (a == "--only")
             only = split(next());
         else if (a == "--stride")
@@ -195,12 +86,35 @@ int main(int argc, char** argv)
             only_variants = split(next());
         else if (a == "--per-material")
             per_material = true;
+        else if (a == "--measured")
+            measured.nbrdf_dir = next();
+        else if (a == "--sharp")
+            measured.sharp = next();
+        else if (a == "--cache")
+            measured.cache_dir = next();
+        else if (a == "--no-robust")
+            measured.robust = false;
+        else if (a == "--map-quality")
+            measured.map_quality = std::atoi(next().c_str());
         else {
             std::fprintf(stderr,
                 "usage: bench_accuracy [--count N] [--quick] [--map W] [--quality Q] "
-                "[--probe1 SPEC] [--probe2 SPEC] [--only NAME,...] [--per-material]\n");
+                "[--probe1 SPEC] [--probe2 SPEC] [--only NAME,...] [--per-material]\n"
+                "       bench_accuracy --measured NBRDF_DIR [--sharp PROBE] [--cache DIR] "
+                "[--no-robust] [--map-quality Q] [--map W] [--quality Q] [--stride S] "
+                "[--variants A,B]\n");
             return 1;
         }
+    }
+    if (!measured.nbrdf_dir.empty()) {
+        measured.probe1 = probe1_set ? probe1 : measured.probe1;
+        measured.probe2 = probe2_set ? probe2 : measured.probe2;
+        measured.width = map_set ? width : measured.width;
+        measured.fit_quality = quality;
+        measured.stride = stride;
+        measured.only = only;
+        measured.only_variants = only_variants;
+        return run_measured(measured);
     }
     if (quick) {
         count = std::min(count, 24);
@@ -258,67 +172,7 @@ int main(int argc, char** argv)
         std::printf(" %s(%zu)", c.name.c_str(), c.members.size());
     std::printf("\n");
 
-    std::vector<Variant> variants;
-    auto add = [&](const std::string& name, EstimateOptions o) {
-        // "classes" always runs: the oracle and the timing come from it.
-        if (name == "classes" || only_variants.empty()
-            || std::find(only_variants.begin(), only_variants.end(), name) != only_variants.end())
-            variants.push_back({name, o});
-    };
-    EstimateOptions base;
-    add("classes", base);
-    {
-        EstimateOptions o = base;
-        o.lambda_auto = true;
-        add("classes:gcv", o);
-        for (double l : {1e-2, 1e-6, 1e-8, 0.0}) {
-            o = base;
-            o.lambda = l;
-            char buf[32];
-            std::snprintf(buf, sizeof buf, "classes:l=%g", l);
-            add(buf, o);
-        }
-        o = base;
-        o.nonnegative = false;
-        add("classes:ridge", o);
-        o.lambda_auto = true;
-        add("classes:ridge+gcv", o);
-        o = base;
-        o.nonnegative = false;
-        o.lambda = 1e-2;
-        add("classes:ridge:l=1e-2", o);
-        o = base;
-        o.selection = SelectionPrior::Component;
-        add("classes:component", o);
-        o = base;
-        o.selection = SelectionPrior::None;
-        add("classes:no-prior", o);
-        o = base;
-        o.whole_materials = false;
-        add("classes:channels", o);
-        o = base;
-        o.sparse_stop = SparseStop::None;
-        add("classes:no-stop", o);
-        o.sparse_stop = SparseStop::Bic;
-        add("classes:bic", o);
-        // The paper's recipe: per-channel classes, ridge toward the class
-        // prior, no sign constraint, no early stop.
-        o = base;
-        o.whole_materials = false;
-        o.sparse_stop = SparseStop::None;
-        o.nonnegative = false;
-        add("classes:paper", o);
-        o = EstimateOptions();
-        o.method = EstimateMethod::Lsq;
-        add("lsq", o);
-        o.method = EstimateMethod::Tikhonov;
-        add("tikhonov", o);
-        o.lambda_auto = true;
-        add("tikhonov:gcv", o);
-        o = EstimateOptions();
-        o.method = EstimateMethod::Nnls;
-        add("nnls", o);
-    }
+    std::vector<Variant> variants = make_variants(only_variants);
     const char* kOracle = "classes:oracle";
     const double noises[2] = {0.0, 0.01};
     // results[noise][variant][material]

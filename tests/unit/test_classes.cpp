@@ -101,13 +101,15 @@ TEST(Classes, SyntheticFamiliesLandSensibly)
         EXPECT_GE(i, 0) << name;
         return i < 0 ? -1 : m.assignment[3 * i + c];
     };
-    // Lambertian materials are "diffuse"; a mirror metal is a "metal" class,
-    // all three of its channels together, apart from the diffuse ones.
+    // Lambertian materials are "diffuse"; a mirror metal is in a class with a
+    // highlight, all three of its channels together, apart from the diffuse
+    // ones (among 20 materials it shares its class with the sharp paints,
+    // whose name the majority gives: NamesDescribeTheSyntheticMembers).
     int diffuse = cls("synth-diffuse-white", 0);
     EXPECT_EQ(m.classes[diffuse].name, "diffuse");
     EXPECT_EQ(cls("synth-diffuse-red", 1), diffuse);
     int mirror = cls("synth-copper-mirror", 0);
-    EXPECT_EQ(m.classes[mirror].name.rfind("metal", 0), 0u) << m.classes[mirror].name;
+    EXPECT_NE(m.classes[mirror].name, "diffuse");
     EXPECT_EQ(cls("synth-copper-mirror", 1), mirror);
     EXPECT_EQ(cls("synth-copper-mirror", 2), mirror);
     EXPECT_NE(mirror, diffuse);
@@ -207,4 +209,95 @@ TEST(Classes, OptionsAndErrors)
     EXPECT_EQ(m.dims, 3);
     EXPECT_LE(m.classes.size(), 6u);
     EXPECT_EQ(m.projection.size(), 3 * basis->brdfs());
+}
+
+namespace {
+
+bool is_conductor(const std::string& n)
+{
+    for (const char* p : {"synth-gold-", "synth-silver-", "synth-copper-", "synth-aluminium-",
+             "synth-chrome-"})
+        if (n.rfind(p, 0) == 0)
+            return true;
+    return false;
+}
+
+/// Share of the members of class j whose material satisfies `pred`.
+template <class Pred>
+double share(const Basis& basis, const MaterialClass& c, Pred pred)
+{
+    int yes = 0;
+    for (int k : c.members)
+        yes += pred(basis.names()[std::size_t(k / 3)]) ? 1 : 0;
+    return c.members.empty() ? 0.0 : double(yes) / double(c.members.size());
+}
+
+} // namespace
+
+TEST(Classes, NamesDescribeTheSyntheticMembers)
+{
+    // The full synthetic database: every "metal" class is mostly conductors,
+    // every conductor mirror and polished finish is in a "metal" class, the
+    // "diffuse" class is mostly materials without a highlight, and no
+    // dielectric-named class is mostly conductors.
+    auto basis = synth(100);
+    ClassModel m = build(*basis);
+    auto no_highlight = [](const std::string& n) {
+        for (const char* p : {"synth-diffuse-", "synth-rough-diffuse-", "synth-velvet-",
+                 "synth-cloth-"})
+            if (n.rfind(p, 0) == 0)
+                return true;
+        return n.find("-rough") != std::string::npos && !is_conductor(n);
+    };
+    bool any_metal = false;
+    for (const MaterialClass& c : m.classes) {
+        if (c.name.rfind("metal", 0) == 0) {
+            any_metal = true;
+            EXPECT_GT(share(*basis, c, is_conductor), 0.5) << c.name;
+        } else {
+            EXPECT_LT(share(*basis, c, is_conductor), 0.5) << c.name;
+        }
+        if (c.name == "diffuse")
+            EXPECT_GT(share(*basis, c, no_highlight), 0.5) << c.name;
+    }
+    EXPECT_TRUE(any_metal);
+    for (std::size_t i = 0; i < basis->materials(); ++i) {
+        const std::string& n = basis->names()[i];
+        if (is_conductor(n)
+            && (n.find("-mirror") != std::string::npos || n.find("-polished") != std::string::npos))
+            for (int c = 0; c < 3; ++c)
+                EXPECT_EQ(m.classes[std::size_t(m.assignment[3 * i + c])].name.rfind("metal", 0), 0u)
+                    << n;
+    }
+}
+
+TEST(Classes, NamesDescribeTheMeasuredMembers)
+{
+    // The 51 measured materials (neural-BRDF fits): felts, papers, matte
+    // paints and spectralon land in a "diffuse" class, and no class named
+    // for a highlight is mostly made of them.
+    const char* env = std::getenv("MERLFIT_DATA");
+    std::filesystem::path data = env ? std::filesystem::path(env)
+                                     : std::filesystem::path(MERLFIT_SOURCE_DIR) / ".." / "shared" / "data";
+    if (!std::filesystem::exists(data / "nbrdf-rgl51"))
+        GTEST_SKIP() << "no measured data at " << data << " (set MERLFIT_DATA)";
+    std::string err;
+    auto basis = Basis::open("nbrdf:" + (data / "nbrdf-rgl51").string(), {}, err);
+    ASSERT_TRUE(basis) << err;
+    ClassModel m = build(*basis);
+    auto matte = [](const std::string& n) {
+        for (const char* p : {"acrylic_felt_", "paper_", "spectralon", "colodur_", "cardboard",
+                 "laika_"})
+            if (n.rfind(p, 0) == 0)
+                return true;
+        return false;
+    };
+    for (std::size_t i = 0; i < basis->materials(); ++i)
+        if (matte(basis->names()[i]))
+            for (int c = 0; c < 3; ++c)
+                EXPECT_EQ(m.classes[std::size_t(m.assignment[3 * i + c])].name, "diffuse")
+                    << basis->names()[i] << " channel " << c;
+    for (const MaterialClass& c : m.classes)
+        if (c.name != "diffuse")
+            EXPECT_LT(share(*basis, c, matte), 0.5) << c.name;
 }

@@ -1,0 +1,210 @@
+#pragma once
+// Helpers shared by the synthetic and the measured modes of bench_accuracy.
+
+#include <merlfit/classes.h>
+#include <merlfit/estimate.h>
+#include <merlfit/render.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace merlfit_bench {
+
+using namespace merlfit;
+
+struct Variant {
+    std::string name;
+    EstimateOptions options;
+};
+
+struct Score {
+    double relit = 0, directional = 0, brdf = 0, negative = 0, fit = 0, ms = 0;
+    std::string cls;
+};
+
+inline double median(std::vector<double> v)
+{
+    if (v.empty())
+        return NAN;
+    std::sort(v.begin(), v.end());
+    std::size_t n = v.size();
+    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+inline double rel_rmse(const std::vector<float>& a, const std::vector<float>& b)
+{
+    double num = 0, den = 0;
+    for (std::size_t i = 0; i < a.size() && i < b.size(); ++i) {
+        double d = double(a[i]) - b[i];
+        num += d * d;
+        den += double(b[i]) * b[i];
+    }
+    return std::sqrt(num / std::max(den, 1e-300));
+}
+
+/// Lattice of bins for the BRDF-space error with cosine × measure weights.
+struct BrdfLattice {
+    std::vector<uint32_t> bins;
+    std::vector<double> weight; ///< cosθi cosθo × measure
+    std::vector<double> cosines; ///< cosθi cosθo
+};
+
+inline BrdfLattice brdf_lattice()
+{
+    BrdfLattice L;
+    for (int i = 0; i < kMerlThetaH; i += 1)
+        for (int j = 0; j < kMerlThetaD; j += 5)
+            for (int k = 0; k < kMerlPhiD; k += 15) {
+                uint32_t bin = merl_bin_index(i, j, k);
+                double th, td, pd;
+                merl_bin_center(bin, th, td, pd);
+                double a = std::cos(th) * std::cos(td),
+                       b = std::sin(th) * std::sin(td) * std::cos(pd);
+                double ci = a - b, co = a + b;
+                if (ci <= 0.01 || co <= 0.01)
+                    continue;
+                double u = (i + 0.5) / kMerlThetaH;
+                double J = std::cos(td) * std::sin(th) * std::sin(td) * 2 * u;
+                L.bins.push_back(bin);
+                L.weight.push_back(ci * co * J);
+                L.cosines.push_back(ci * co);
+            }
+    return L;
+}
+
+/// Gaussian noise of relative level `level` (of the RMS value), fixed seed.
+inline void add_noise(std::vector<float>& v, double level, uint64_t seed)
+{
+    double rms = 0;
+    for (float x : v)
+        rms += double(x) * x;
+    rms = std::sqrt(rms / std::max<std::size_t>(1, v.size()));
+    uint64_t s = seed;
+    auto uni = [&]() {
+        uint64_t z = (s += 0x9e3779b97f4a7c15ull);
+        z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+        z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+        z ^= z >> 31;
+        return (double(z >> 11) + 0.5) / double(1ull << 53);
+    };
+    for (float& x : v) {
+        double g = std::sqrt(-2 * std::log(uni())) * std::cos(2 * kPi * uni());
+        x = float(x + level * rms * g);
+    }
+}
+
+/// True when every channel of material m is, on the lattice, a positive
+/// multiple of some basis BRDF of another material (cosine > 1 − 1e-9).
+inline bool has_scaled_copy(
+    const std::vector<float>& table, const BrdfLattice& lat, std::size_t n3, std::size_t m)
+{
+    const std::size_t nb = lat.bins.size();
+    auto value = [&](std::size_t k, std::size_t b) { return std::max(0.0f, table[k * nb + b]); };
+    for (std::size_t c = 0; c < 3; ++c) {
+        const std::size_t t = 3 * m + c;
+        double tt = 0;
+        for (std::size_t b = 0; b < nb; ++b)
+            tt += lat.weight[b] * value(t, b) * value(t, b);
+        bool found = false;
+        for (std::size_t k = 0; k < n3 && !found; ++k) {
+            if (k / 3 == m)
+                continue;
+            double tk = 0, kk = 0;
+            for (std::size_t b = 0; b < nb; ++b) {
+                tk += lat.weight[b] * value(t, b) * value(k, b);
+                kk += lat.weight[b] * value(k, b) * value(k, b);
+            }
+            found = tt > 0 && kk > 0 && tk / std::sqrt(tt * kk) > 1 - 1e-9;
+        }
+        if (!found)
+            return false;
+    }
+    return true;
+}
+
+inline std::vector<std::string> split(const std::string& s)
+{
+    std::vector<std::string> out;
+    std::size_t a = 0;
+    while (a <= s.size()) {
+        std::size_t b = s.find(',', a);
+        if (b == std::string::npos)
+            b = s.size();
+        if (b > a)
+            out.push_back(s.substr(a, b - a));
+        a = b + 1;
+    }
+    return out;
+}
+
+
+/// Every estimation variant the bench compares; `only` (names) restricts the
+/// list, "classes" always runs (the oracle comes from it).
+inline std::vector<Variant> make_variants(const std::vector<std::string>& only)
+{
+    std::vector<Variant> variants;
+    auto add = [&](const std::string& name, EstimateOptions o) {
+        if (name == "classes" || only.empty()
+            || std::find(only.begin(), only.end(), name) != only.end())
+            variants.push_back({name, o});
+    };
+    EstimateOptions base;
+    add("classes", base);
+    EstimateOptions o = base;
+    o.lambda_auto = true;
+    add("classes:gcv", o);
+    for (double l : {1e-2, 1e-6, 1e-8, 0.0}) {
+        o = base;
+        o.lambda = l;
+        char buf[32];
+        std::snprintf(buf, sizeof buf, "classes:l=%g", l);
+        add(buf, o);
+    }
+    o = base;
+    o.nonnegative = false;
+    add("classes:ridge", o);
+    o.lambda_auto = true;
+    add("classes:ridge+gcv", o);
+    o = base;
+    o.nonnegative = false;
+    o.lambda = 1e-2;
+    add("classes:ridge:l=1e-2", o);
+    o = base;
+    o.selection = SelectionPrior::Component;
+    add("classes:component", o);
+    o = base;
+    o.selection = SelectionPrior::None;
+    add("classes:no-prior", o);
+    o = base;
+    o.whole_materials = false;
+    add("classes:channels", o);
+    o = base;
+    o.sparse_stop = SparseStop::None;
+    add("classes:no-stop", o);
+    o.sparse_stop = SparseStop::Bic;
+    add("classes:bic", o);
+    // The paper's recipe: per-channel classes, ridge toward the class prior
+    // (relative λ 1e-6), no sign constraint, no early stop.
+    o = base;
+    o.whole_materials = false;
+    o.sparse_stop = SparseStop::None;
+    o.nonnegative = false;
+    o.lambda = 1e-6;
+    add("classes:paper", o);
+    o = EstimateOptions();
+    o.method = EstimateMethod::Lsq;
+    add("lsq", o);
+    o.method = EstimateMethod::Tikhonov;
+    add("tikhonov", o);
+    o.lambda_auto = true;
+    add("tikhonov:gcv", o);
+    o = EstimateOptions();
+    o.method = EstimateMethod::Nnls;
+    add("nnls", o);
+    return variants;
+}
+
+} // namespace merlfit_bench
