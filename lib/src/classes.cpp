@@ -727,8 +727,8 @@ FittedMixture fit_mixture(const std::vector<double>& projection, int N, int n3, 
 /// C = diag(sd) C_u diag(sd)), ordered by sharpness (diffuse first), names
 /// shared by several classes suffixed by sharpness rank; the assignment in
 /// that order.
-void named_classes(const FittedMixture& f, const std::vector<BrdfStats>& stats, int N,
-    ClassModel& out)
+void named_classes(
+    const FittedMixture& f, const std::vector<BrdfStats>& stats, int N, ClassModel& out)
 {
     const int n3 = int(f.assign.size()), Keff = int(f.mix.comp.size());
     struct Tmp {

@@ -103,7 +103,6 @@ namespace {
 using detail::FitProblem;
 using detail::GramSet;
 
-
 constexpr int kGramFormat = 1;
 constexpr int kMemoryEntries = 6;
 // Residuals below this fraction of ||y||² are round-off (float maps, Gram
@@ -241,6 +240,7 @@ struct SubsetSolve {
     SparseStop stop = SparseStop::None; ///< early stop on the non-negative path
     double lambda = 0; ///< relative λ
     bool lambda_auto = false; ///< λ by GCV instead
+    double noise2 = 0; ///< noise variance per data point (absolute), for the early stop
 };
 
 /// The members with a non-black basis image (the others carry no information
@@ -332,13 +332,15 @@ bool gcv_lambda(GramSet* gs, int c, const Informative& in, const solver::Regular
 }
 
 /// Early stop on the active-set path where the information criterion
-/// m·log(F/m) + c·p is smallest (c = 2 Akaike, c = log m Bayesian).
+/// F/σ² + c·p is smallest (F the objective, σ² the map's noise variance,
+/// p positive weights; c = 2 Akaike/Mallows, c = log m Bayesian): a member
+/// enters while it lowers F by more than c·σ², whatever the model error left.
 std::vector<double> early_stop(const solver::NormalSystem& sub, const solver::Regulariser& reg,
-    const std::vector<std::vector<double>>& path, SparseStop stop, double pixels)
+    const std::vector<std::vector<double>>& path, SparseStop stop, double pixels, double noise2)
 {
-    const double m = pixels, floor = kRssFloor * sub.yy;
-    const double per = stop == SparseStop::Bic ? std::log(m) : 2.0;
-    auto crit = [&](double rss, int p) { return m * std::log(std::max(rss, floor) / m) + per * p; };
+    const double per = stop == SparseStop::Bic ? std::log(pixels) : 2.0;
+    const double s2 = std::max(noise2, kRssFloor * sub.yy / pixels);
+    auto crit = [&](double f, int p) { return f / s2 + per * p; };
     std::vector<double> zero(std::size_t(sub.k), 0.0);
     double best = crit(solver::objective(sub, reg, zero), 0);
     int arg = -1;
@@ -353,6 +355,83 @@ std::vector<double> early_stop(const solver::NormalSystem& sub, const solver::Re
         }
     }
     return arg < 0 ? zero : path[std::size_t(arg)];
+}
+
+/// Scale-invariant tie-break among parallel members (cosine > 1 − 1e-9 in
+/// the Gram: exact or near copies up to a factor, e.g. Lambertian channels):
+/// their images are s_a·u, so the data fix only T = Σ s_a w_a, and which
+/// copy the solver used depends on rounding. Where the ridge is negligible
+/// (d_a < 1e-6 s_a², the default λ) the whole of T goes to the group's first
+/// member (sparse, ≥ 0 whenever T is); else the split is the ridge's own
+/// optimum, min Σ (w_a − μ_a)² subject to Σ s_a w_a = T (and w ≥ 0):
+/// w_a = μ_a + ν s_a (clamped at 0), ν solving the constraint. Both are the
+/// same under any scaling of probe and map.
+void split_parallel_members(const solver::NormalSystem& sub, const solver::Regulariser& reg,
+    bool nonneg, std::vector<double>& w)
+{
+    const int k = sub.k;
+    auto gram = [&](int a, int b) { return sub.gram[std::size_t(a) * k + b]; };
+    std::vector<char> done(std::size_t(k), 0);
+    for (int a = 0; a < k; ++a) {
+        if (done[a])
+            continue;
+        std::vector<int> g{a};
+        for (int b = a + 1; b < k; ++b)
+            if (!done[b] && gram(a, b) > 0
+                && gram(a, b) >= (1 - 1e-9) * std::sqrt(gram(a, a) * gram(b, b))) {
+                g.push_back(b);
+                done[b] = 1;
+            }
+        if (g.size() < 2)
+            continue;
+        std::vector<double> sv, mu;
+        double t = 0, s2max = 0;
+        bool negligible = reg.diag.empty();
+        for (int m : g) {
+            sv.push_back(std::sqrt(gram(m, m)));
+            mu.push_back(reg.mean.empty() ? 0.0 : reg.mean[std::size_t(m)]);
+            t += sv.back() * w[std::size_t(m)];
+            s2max = std::max(s2max, gram(m, m));
+            negligible = negligible || reg.diag[std::size_t(m)] < 1e-6 * gram(m, m);
+        }
+        if (negligible) {
+            for (std::size_t i = 0; i < g.size(); ++i)
+                w[std::size_t(g[i])] = i == 0 ? t / sv[0] : 0.0;
+            continue;
+        }
+        auto split = [&](double nu, std::size_t i) {
+            double v = mu[i] + nu * sv[i];
+            return nonneg ? std::max(v, 0.0) : v;
+        };
+        auto total = [&](double nu) {
+            double s = 0;
+            for (std::size_t i = 0; i < g.size(); ++i)
+                s += sv[i] * split(nu, i);
+            return s;
+        };
+        // total(ν) is non-decreasing: bracket and bisect (exact when signed).
+        double ss = 0, smu = 0;
+        for (std::size_t i = 0; i < g.size(); ++i) {
+            ss += sv[i] * sv[i];
+            smu += sv[i] * mu[i];
+        }
+        double nu = (t - smu) / ss;
+        if (nonneg && std::abs(total(nu) - t) > 1e-12 * std::max(std::abs(t), 1e-300)) {
+            double lo = nu, hi = nu, step = std::abs(nu) + 1.0 / std::sqrt(ss);
+            while (total(lo) > t)
+                lo -= (step *= 2);
+            step = std::abs(nu) + 1.0 / std::sqrt(ss);
+            while (total(hi) < t)
+                hi += (step *= 2);
+            for (int it = 0; it < 200; ++it) {
+                double mid = 0.5 * (lo + hi);
+                (total(mid) < t ? lo : hi) = mid;
+            }
+            nu = 0.5 * (lo + hi);
+        }
+        for (std::size_t i = 0; i < g.size(); ++i)
+            w[std::size_t(g[i])] = split(nu, i);
+    }
 }
 
 /// One regularised (or non-negative) solve of the member subset `members` of
@@ -375,8 +454,7 @@ bool solve_subset(GramSet* gs, int c, const solver::NormalSystem& full,
     solver::Regulariser reg;
     const double sigma2 = how.use_prior ? class_prior(sub, reg) : 1.0;
     double lam = how.lambda;
-    if (how.lambda_auto && in.scale > 0
-        && !gcv_lambda(gs, c, in, reg, sigma2, pixels, lam, error))
+    if (how.lambda_auto && in.scale > 0 && !gcv_lambda(gs, c, in, reg, sigma2, pixels, lam, error))
         return false;
     if (lam > 0 && in.scale > 0)
         reg.diag.assign(std::size_t(k), lam * in.scale / sigma2);
@@ -392,12 +470,13 @@ bool solve_subset(GramSet* gs, int c, const solver::NormalSystem& full,
     if (!ok)
         return false;
     if (early && !path.empty()) {
-        w = early_stop(sub, reg, path, how.stop, pixels);
+        w = early_stop(sub, reg, path, how.stop, pixels, how.noise2);
         rep.rank = 0;
         for (double v : w)
             rep.rank += v > 0 ? 1 : 0;
         rep.path += how.stop == SparseStop::Bic ? "+bic" : "+aic";
     }
+    split_parallel_members(sub, reg, how.nonnegative, w);
     for (std::size_t a = 0; a < in.pos.size(); ++a)
         out.w[in.pos[a]] = w[a];
     out.info.lambda = lam;
@@ -488,8 +567,8 @@ std::vector<float> rerender(const BasisImages& images, const MixtureWeights& wei
 namespace {
 
 /// Map values of channel c, with the count and first index of non-finite ones.
-bool map_channels(const ReflectanceMap& map, std::size_t P, std::vector<double> y[3],
-    double yy[3], std::string& error)
+bool map_channels(const ReflectanceMap& map, std::size_t P, std::vector<double> y[3], double yy[3],
+    std::string& error)
 {
     std::size_t bad = 0, first_bad = 0;
     for (int c = 0; c < 3; ++c) {
@@ -515,8 +594,8 @@ bool map_channels(const ReflectanceMap& map, std::size_t P, std::vector<double> 
 }
 
 /// Baselines: one solve over all 3n BRDFs per channel.
-bool solve_baselines(const FitProblem& pb, const EstimateOptions& options, Estimate& estimate,
-    std::string& error)
+bool solve_baselines(
+    const FitProblem& pb, const EstimateOptions& options, Estimate& estimate, std::string& error)
 {
     const std::size_t k3 = pb.brdfs;
     std::vector<int> all(k3);
@@ -581,6 +660,7 @@ bool solve_class_candidate(const FitProblem& pb, const ClassModel& model, std::s
     how.stop = options.sparse_stop;
     how.lambda = pb.lambda;
     how.lambda_auto = options.lambda_auto;
+    how.noise2 = pb.sigma2;
     for (int c = 0; c < 3; ++c) {
         cand.weights[c].assign(k3, 0.0f);
         if (pb.sys[c].yy == 0)
@@ -605,8 +685,8 @@ bool solve_class_candidate(const FitProblem& pb, const ClassModel& model, std::s
 }
 
 /// MAP selection error of a solved candidate: residual term + prior term.
-void score_candidate(const FitProblem& pb, const ClassModel& model, const EstimateOptions& options,
-    Candidate& cand)
+void score_candidate(
+    const FitProblem& pb, const ClassModel& model, const EstimateOptions& options, Candidate& cand)
 {
     double res_sum = 0;
     for (int c = 0; c < 3; ++c)
@@ -638,7 +718,8 @@ bool solve_classes(const FitProblem& pb, const ClassModel& model, const Estimate
             continue;
         score_candidate(pb, model, options, cand);
         if (!std::isfinite(cand.error)) {
-            estimate.warnings.push_back("class " + cand.class_name + ": non-finite selection error");
+            estimate.warnings.push_back(
+                "class " + cand.class_name + ": non-finite selection error");
             continue;
         }
         estimate.candidates.push_back(std::move(cand));
@@ -756,8 +837,9 @@ bool build_fit_problem(const BasisImages& images, const ReflectanceMap& map,
         return false;
     }
     pb.lambda = std::isnan(options.lambda) ? kDefaultLambda : options.lambda;
-    const double sigma = std::max(options.noise_sigma, 1e-6);
-    pb.sigma2 = sigma * sigma * pb.yy_all / (3.0 * double(P));
+    pb.noise = std::isnan(options.noise_sigma) ? std::max(estimate_map_noise(map), kMinNoise)
+                                               : std::max(options.noise_sigma, 1e-6);
+    pb.sigma2 = pb.noise * pb.noise * pb.yy_all / (3.0 * double(P));
     return true;
 }
 
@@ -765,6 +847,7 @@ bool solve_fit_problem(const FitProblem& problem, const ClassModel& model,
     const EstimateOptions& options, Estimate& estimate, Error& error)
 {
     estimate.method = options.method;
+    estimate.noise = problem.noise;
     estimate.warnings.insert(
         estimate.warnings.end(), problem.warnings.begin(), problem.warnings.end());
     // Valid inputs that no solve can fit: estimation impossible.

@@ -29,8 +29,9 @@ struct FitProblem {
     std::size_t brdfs = 0; ///< 3n
     solver::NormalSystem sys[3]; ///< G_c, b_c, yy_c
     double yy_all = 0; ///< Σ_c yy_c
-    /// Noise variance per data point, absolute units of the map (from
-    /// EstimateOptions::noise_sigma × RMS of the map values).
+    /// Relative noise σ / RMS (EstimateOptions::noise_sigma, else estimated from the map).
+    double noise = 0;
+    /// Noise variance per data point, absolute units of the map: (noise × RMS of the map)².
     double sigma2 = 0;
     double lambda = 0; ///< relative λ (user's or kDefaultLambda)
     std::shared_ptr<GramSet> gram; ///< caches spectra for GCV; may be null

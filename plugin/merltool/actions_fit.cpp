@@ -168,9 +168,11 @@ merlfit::EstimateOptions estimate_options(const Invocation& inv, std::string& la
         if (opt.lambda < 0)
             throw ToolError(ExitCode::Usage, cmd, ":lambda=" + lambda + " must be >= 0 or auto");
     }
-    opt.noise_sigma = inv.mods.get_double("noise", opt.noise_sigma, cmd);
-    if (!(opt.noise_sigma > 0))
-        throw ToolError(ExitCode::Usage, cmd, ":noise= must be > 0 (relative noise of the map)");
+    if (inv.mods.has("noise")) { // else estimated from the map
+        opt.noise_sigma = inv.mods.get_double("noise", 0, cmd);
+        if (!(opt.noise_sigma > 0))
+            throw ToolError(ExitCode::Usage, cmd, ":noise= must be > 0 (relative noise of the map)");
+    }
     return opt;
 }
 

@@ -70,16 +70,16 @@ inline std::string material_group(const std::string& n)
 
 inline bool is_conductor(const std::string& n)
 {
-    for (const char* p : {"synth-gold-", "synth-silver-", "synth-copper-", "synth-aluminium-",
-             "synth-chrome-"})
+    for (const char* p :
+        {"synth-gold-", "synth-silver-", "synth-copper-", "synth-aluminium-", "synth-chrome-"})
         if (n.compare(0, std::strlen(p), p) == 0)
             return true;
     return false;
 }
 
 /// Basis images restricted to the materials `keep` (in order).
-inline BasisImages columns_of(const BasisImages& full, const std::vector<std::size_t>& keep,
-    const std::string& tag)
+inline BasisImages columns_of(
+    const BasisImages& full, const std::vector<std::size_t>& keep, const std::string& tag)
 {
     BasisImages r;
     r.pixels = full.pixels;
@@ -164,8 +164,8 @@ inline int run_measured(const MeasuredArgs& args)
                 "%dx%d map (%zu px) at quality %d with %.0f%% noise, fit at quality %d under %s, "
                 "relit (quality %d) under %s + directional (%.2f %.2f %.2f); basis images %.1f s\n",
         measured.size(), args.nbrdf_dir.c_str(), conductors.size(), args.width, args.width, P,
-        args.map_quality, 100 * args.noise, args.fit_quality, args.probe1.c_str(),
-        args.map_quality, args.probe2.c_str(), light.x, light.y, light.z, t_render);
+        args.map_quality, 100 * args.noise, args.fit_quality, args.probe1.c_str(), args.map_quality,
+        args.probe2.c_str(), light.x, light.y, light.z, t_render);
     if (args.robust)
         std::printf("# robustness: %s (%dx%d) and its 256x128 box-filtered copy\n",
             args.sharp.c_str(), sharp.width, sharp.height);
@@ -315,11 +315,11 @@ inline int run_measured(const MeasuredArgs& args)
     std::set<std::string> measured_groups = all_groups;
     measured_groups.erase("metal");
     std::printf("\n## medians over %zu held-out measured materials (metals: %zu conductors)\n",
-        std::size_t(std::count_if(held.begin(), held.end(),
-            [](const std::string& h) { return !is_conductor(h); })),
+        std::size_t(std::count_if(
+            held.begin(), held.end(), [](const std::string& h) { return !is_conductor(h); })),
         std::size_t(std::count_if(held.begin(), held.end(), is_conductor)));
-    std::printf("%-22s %8s %8s %8s %8s %9s", "method", "relit", "direct", "brdflog", "fit",
-        "metal-rel");
+    std::printf(
+        "%-22s %8s %8s %8s %8s %9s", "method", "relit", "direct", "brdflog", "fit", "metal-rel");
     if (args.robust)
         std::printf(" %10s %10s", "sharp>soft", "soft>sharp");
     std::printf("\n");
@@ -348,7 +348,8 @@ inline int run_measured(const MeasuredArgs& args)
     for (const std::string& v : order) {
         std::printf("%-22s", v.c_str());
         for (const std::string& g : all_groups)
-            std::printf("   %6.2f%% %6.2f%% %6.3f", 100 * group_median(v, {g}, &MeasuredScore::relit),
+            std::printf("   %6.2f%% %6.2f%% %6.3f",
+                100 * group_median(v, {g}, &MeasuredScore::relit),
                 100 * group_median(v, {g}, &MeasuredScore::directional),
                 group_median(v, {g}, &MeasuredScore::brdf_log));
         std::printf("\n");

@@ -140,7 +140,6 @@ inline std::vector<std::string> split(const std::string& s)
     return out;
 }
 
-
 /// Every estimation variant the bench compares; `only` (names) restricts the
 /// list, "classes" always runs (the oracle comes from it).
 inline std::vector<Variant> make_variants(const std::vector<std::string>& only)

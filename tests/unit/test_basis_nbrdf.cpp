@@ -214,8 +214,8 @@ TEST_F(NbrdfTest, ListFileMixesSources)
                                         "builtin:synth:synth-copper-mirror\n";
     b = Basis::open((dir / "mixed.txt").string(), {}, err);
     ASSERT_TRUE(b) << err;
-    ASSERT_EQ(b->names(),
-        (std::vector<std::string>{"merl-grey", "b-paint", "synth-copper-mirror"}));
+    ASSERT_EQ(
+        b->names(), (std::vector<std::string>{"merl-grey", "b-paint", "synth-copper-mirror"}));
     auto synth = Basis::open("builtin:synth", {}, err);
     auto nb = Basis::open(spec(), {}, err);
     ASSERT_TRUE(synth && nb) << err;

@@ -215,16 +215,15 @@ namespace {
 
 bool is_conductor(const std::string& n)
 {
-    for (const char* p : {"synth-gold-", "synth-silver-", "synth-copper-", "synth-aluminium-",
-             "synth-chrome-"})
+    for (const char* p :
+        {"synth-gold-", "synth-silver-", "synth-copper-", "synth-aluminium-", "synth-chrome-"})
         if (n.rfind(p, 0) == 0)
             return true;
     return false;
 }
 
 /// Share of the members of class j whose material satisfies `pred`.
-template <class Pred>
-double share(const Basis& basis, const MaterialClass& c, Pred pred)
+template <class Pred> double share(const Basis& basis, const MaterialClass& c, Pred pred)
 {
     int yes = 0;
     for (int k : c.members)
@@ -243,8 +242,8 @@ TEST(Classes, NamesDescribeTheSyntheticMembers)
     auto basis = synth(100);
     ClassModel m = build(*basis);
     auto no_highlight = [](const std::string& n) {
-        for (const char* p : {"synth-diffuse-", "synth-rough-diffuse-", "synth-velvet-",
-                 "synth-cloth-"})
+        for (const char* p :
+            {"synth-diffuse-", "synth-rough-diffuse-", "synth-velvet-", "synth-cloth-"})
             if (n.rfind(p, 0) == 0)
                 return true;
         return n.find("-rough") != std::string::npos && !is_conductor(n);
@@ -257,17 +256,22 @@ TEST(Classes, NamesDescribeTheSyntheticMembers)
         } else {
             EXPECT_LT(share(*basis, c, is_conductor), 0.5) << c.name;
         }
-        if (c.name == "diffuse")
+        if (c.name == "diffuse") {
             EXPECT_GT(share(*basis, c, no_highlight), 0.5) << c.name;
+        }
     }
     EXPECT_TRUE(any_metal);
     for (std::size_t i = 0; i < basis->materials(); ++i) {
         const std::string& n = basis->names()[i];
         if (is_conductor(n)
-            && (n.find("-mirror") != std::string::npos || n.find("-polished") != std::string::npos))
-            for (int c = 0; c < 3; ++c)
-                EXPECT_EQ(m.classes[std::size_t(m.assignment[3 * i + c])].name.rfind("metal", 0), 0u)
+            && (n.find("-mirror") != std::string::npos
+                || n.find("-polished") != std::string::npos)) {
+            for (int c = 0; c < 3; ++c) {
+                EXPECT_EQ(
+                    m.classes[std::size_t(m.assignment[3 * i + c])].name.rfind("metal", 0), 0u)
                     << n;
+            }
+        }
     }
 }
 
@@ -277,8 +281,9 @@ TEST(Classes, NamesDescribeTheMeasuredMembers)
     // paints and spectralon land in a "diffuse" class, and no class named
     // for a highlight is mostly made of them.
     const char* env = std::getenv("MERLFIT_DATA");
-    std::filesystem::path data = env ? std::filesystem::path(env)
-                                     : std::filesystem::path(MERLFIT_SOURCE_DIR) / ".." / "shared" / "data";
+    std::filesystem::path data = env
+        ? std::filesystem::path(env)
+        : std::filesystem::path(MERLFIT_SOURCE_DIR) / ".." / "shared" / "data";
     if (!std::filesystem::exists(data / "nbrdf-rgl51"))
         GTEST_SKIP() << "no measured data at " << data << " (set MERLFIT_DATA)";
     std::string err;
@@ -286,18 +291,23 @@ TEST(Classes, NamesDescribeTheMeasuredMembers)
     ASSERT_TRUE(basis) << err;
     ClassModel m = build(*basis);
     auto matte = [](const std::string& n) {
-        for (const char* p : {"acrylic_felt_", "paper_", "spectralon", "colodur_", "cardboard",
-                 "laika_"})
+        for (const char* p :
+            {"acrylic_felt_", "paper_", "spectralon", "colodur_", "cardboard", "laika_"})
             if (n.rfind(p, 0) == 0)
                 return true;
         return false;
     };
-    for (std::size_t i = 0; i < basis->materials(); ++i)
-        if (matte(basis->names()[i]))
-            for (int c = 0; c < 3; ++c)
-                EXPECT_EQ(m.classes[std::size_t(m.assignment[3 * i + c])].name, "diffuse")
-                    << basis->names()[i] << " channel " << c;
-    for (const MaterialClass& c : m.classes)
-        if (c.name != "diffuse")
+    for (std::size_t i = 0; i < basis->materials(); ++i) {
+        if (!matte(basis->names()[i]))
+            continue;
+        for (int c = 0; c < 3; ++c) {
+            EXPECT_EQ(m.classes[std::size_t(m.assignment[3 * i + c])].name, "diffuse")
+                << basis->names()[i] << " channel " << c;
+        }
+    }
+    for (const MaterialClass& c : m.classes) {
+        if (c.name != "diffuse") {
             EXPECT_LT(share(*basis, c, matte), 0.5) << c.name;
+        }
+    }
 }

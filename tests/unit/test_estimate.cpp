@@ -343,7 +343,7 @@ TEST(Estimate, EarlyStopKeepsNoiseOut)
     EXPECT_EQ(ef.channel[0].path, "nnls");
     EXPECT_LE(positives(eb), positives(ea));
     EXPECT_LT(positives(ea), positives(ef));
-    EXPECT_LE(positives(eb), 9); // at most a few members per channel
+    EXPECT_LE(positives(eb), 9) << "noise " << eb.noise; // at most a few members per channel
     EXPECT_LT(relit(ea), relit(ef)) << positives(ea) << " vs " << positives(ef) << " members";
     EXPECT_LT(relit(eb), relit(ef)) << positives(eb) << " vs " << positives(ef) << " members";
     EXPECT_LT(relit(eb), 0.005);

@@ -321,3 +321,51 @@ TEST(Stability, BlackMapOrProbeFailsClearly)
     EXPECT_FALSE(estimate_brdf(dark, map, c.model, EstimateOptions(), e, err));
     EXPECT_NE(err.message.find("no signal: every basis image is black"), std::string::npos) << err;
 }
+
+TEST(Stability, WeightsUniqueUnderProbeAndMapScale)
+{
+    // A held-out material (not in the basis: the fit is not exact) with 1%
+    // noise, and the synthetic basis with its near-duplicate members (the
+    // Lambertian channels are copies up to a factor). Probe and map scaled by
+    // 1e∓6 are rendered again, so float rounding differs: the weights must
+    // not move by more than 1e-3 relative (scale-invariant tie-break among
+    // parallel members).
+    std::string err;
+    const std::string held = "synth-plastic-red-rough";
+    auto full = synth(kCount);
+    auto loo = Basis::open("builtin:synth:count=" + std::to_string(kCount), {held}, err);
+    ASSERT_TRUE(loo) << err;
+    const Probe sky = builtin("sky");
+    const ReflectanceMap geo = sphere_geometry(24);
+    Case c = make_case(loo, sky, geo);
+    BasisImages all = images_of(*full, sky, geo, 1);
+    ReflectanceMap map = map_of(*full, all, geo, std::size_t(material_index(*full, held)));
+    Gauss g(7);
+    double rms = 0;
+    for (float v : map.rgb)
+        rms += double(v) * v / map.rgb.size();
+    for (float& v : map.rgb)
+        v = float(v + 0.01 * std::sqrt(rms) * g.next());
+    EstimateOptions o;
+    Estimate ref = fit_ok(c, map, o);
+    for (double s : {1e-6, 1e6}) {
+        Probe p = sky;
+        for (float& v : p.rgb)
+            v = float(v * s);
+        Case cs = c;
+        cs.images = images_of(*loo, p, geo, 1);
+        ReflectanceMap ms = map;
+        for (float& v : ms.rgb)
+            v = float(v * s);
+        Estimate e = fit_ok(cs, ms, o);
+        EXPECT_EQ(e.class_index, ref.class_index);
+        double num = 0, den = 0;
+        for (int ch = 0; ch < 3; ++ch)
+            for (std::size_t k = 0; k < e.weights[ch].size(); ++k) {
+                double d = double(e.weights[ch][k]) - ref.weights[ch][k];
+                num += d * d;
+                den += double(ref.weights[ch][k]) * ref.weights[ch][k];
+            }
+        EXPECT_LT(std::sqrt(num / den), 1e-3) << "s=" << s;
+    }
+}

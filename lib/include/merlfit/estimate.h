@@ -89,7 +89,9 @@ struct EstimateOptions {
     /// λ, relative to the scale of the basis images (see README); NaN = default.
     double lambda = std::numeric_limits<double>::quiet_NaN();
     bool lambda_auto = false; ///< choose λ per class from the data (GCV)
-    double noise_sigma = 0.01; ///< expected relative noise of the map, for the MAP residual term
+    /// Relative noise of the map (σ / RMS of its values) for the MAP residual
+    /// term and the early stop; NaN (default): estimate_map_noise of the map.
+    double noise_sigma = std::numeric_limits<double>::quiet_NaN();
     int nthreads = 0;
     /// Classes method: constrain the class solve to w ≥ 0 (non-negative
     /// mixtures of measured BRDFs are physically plausible BRDFs).
@@ -137,6 +139,7 @@ struct Estimate {
     std::string class_name;
     double lambda = 0; ///< λ reported in metadata (chosen candidate, mean over channels)
     double rmse = 0; ///< relative RMSE of the re-rendering over used pixels
+    double noise = 0; ///< relative noise of the map used (given or estimated)
     std::vector<Candidate> candidates; ///< every class candidate (classes method)
     std::vector<std::string> warnings;
     double seconds = 0;
@@ -151,6 +154,14 @@ struct Estimate {
 /// Usage for an invalid option value.
 bool estimate_brdf(const BasisImages& images, const ReflectanceMap& map, const ClassModel& model,
     const EstimateOptions& options, Estimate& estimate, Error& error);
+
+/// Relative noise level σ / RMS of a map's values, estimated from the map
+/// alone (median absolute second difference of neighbouring pixels along
+/// rows and columns; see map_noise.cpp); 0 for a map too small or black.
+double estimate_map_noise(const ReflectanceMap& map);
+
+/// Smallest relative noise the estimator assumes (float maps, Gram form).
+constexpr double kMinNoise = 1e-4;
 
 /// Re-rendering of an estimate from its basis images: 3 per used pixel.
 std::vector<float> rerender(const BasisImages& images, const MixtureWeights& weights);

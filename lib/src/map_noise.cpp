@@ -1,0 +1,64 @@
+/// \file map_noise.cpp
+/// Noise level of a reflectance map from its own pixels (estimate.h).
+///
+/// Along rows and columns of the used pixels, the second difference
+/// d = y[i−1] − 2y[i] + y[i+1] of three neighbours removes the smooth shading
+/// of the sphere up to its curvature (O(1/W²)) and has variance 6σ² for
+/// independent noise of variance σ². The median absolute d over every
+/// channel, ×1.4826/√6 (the normal consistency of the MAD), is robust to the
+/// minority of triples that straddle a sharp highlight or the rim. Relative
+/// to the RMS of the map values, so scaling the map leaves it unchanged.
+
+#include <merlfit/estimate.h>
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+namespace merlfit {
+
+double estimate_map_noise(const ReflectanceMap& map)
+{
+    const int W = map.width;
+    const std::size_t P = map.size();
+    if (W < 3 || P == 0 || map.rgb.size() != 3 * P)
+        return 0.0;
+    // Used-pixel index of every image position (-1 where unused).
+    std::vector<int> at(std::size_t(W) * std::size_t(W), -1);
+    for (std::size_t p = 0; p < P; ++p)
+        if (map.pixels[p] < at.size())
+            at[map.pixels[p]] = int(p);
+    double ss = 0;
+    for (float v : map.rgb)
+        ss += double(v) * v;
+    const double rms = std::sqrt(ss / double(map.rgb.size()));
+    if (!(rms > 0) || !std::isfinite(rms))
+        return 0.0;
+    std::vector<float> d;
+    d.reserve(6 * P);
+    auto triple = [&](int a, int b, int c) {
+        if (a < 0 || b < 0 || c < 0)
+            return;
+        for (int ch = 0; ch < 3; ++ch) {
+            double v = double(map.rgb[3 * std::size_t(a) + ch])
+                - 2.0 * map.rgb[3 * std::size_t(b) + ch] + map.rgb[3 * std::size_t(c) + ch];
+            d.push_back(float(std::abs(v)));
+        }
+    };
+    for (int j = 0; j < W; ++j)
+        for (int i = 1; i + 1 < W; ++i) {
+            const std::size_t r = std::size_t(j) * W;
+            triple(at[r + i - 1], at[r + i], at[r + i + 1]);
+        }
+    for (int j = 1; j + 1 < W; ++j)
+        for (int i = 0; i < W; ++i)
+            triple(at[std::size_t(j - 1) * W + i], at[std::size_t(j) * W + i],
+                at[std::size_t(j + 1) * W + i]);
+    if (d.empty())
+        return 0.0;
+    std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());
+    const double mad = d[d.size() / 2];
+    return 1.4826 * mad / std::sqrt(6.0) / rms;
+}
+
+} // namespace merlfit
