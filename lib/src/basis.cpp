@@ -2,9 +2,10 @@
 /// Basis sources: MERL files (a directory or a list file), tables in memory,
 /// the procedural synthetic database (synth.cpp), and exclusion of materials.
 ///
-/// File bases read only the requested bins straight from a read-only mapping
-/// of the file, so no material is ever held in double precision; the page
-/// cache is shared by all threads gathering from the same file.
+/// File bases read only the requested bins, through pread of bounded windows
+/// (a file truncated while being read is an error, not a fault), so no
+/// material is ever held in double precision; the page cache is shared by all
+/// threads gathering from the same file.
 ///
 /// Digests (XXH3-128, cache.h):
 ///  - files: per material its name, file size, modification time (ns) and the
@@ -21,18 +22,19 @@
 
 #include "basis_nbrdf.h"
 #include "cache.h"
+#include "file_util.h"
 #include "merl_file.h"
 #include "synth.h"
 
 #include <algorithm>
 #include <cerrno>
+#include <cfloat>
 #include <cmath>
 #include <cstring>
 #include <dirent.h>
 #include <fcntl.h>
-#include <fstream>
+#include <sstream>
 #include <set>
-#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -119,31 +121,28 @@ private:
 
 // ---------------------------------------------------------------------------
 
-/// Reads and checks the 12-byte header and the size of a MERL file.
-bool check_merl_file(const std::string& path, const char* func, struct stat& st, std::string& error)
+/// Opens a MERL file and checks its 12-byte header and size; the descriptor
+/// or -1 with `error`.
+int open_merl_file(const std::string& path, const char* func, struct stat& st, std::string& error)
 {
-    int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-    if (fd < 0) {
-        error = std::string(func) + " \"" + path + "\": cannot open: " + std::strerror(errno);
-        return false;
-    }
-    bool ok = fstat(fd, &st) == 0 && S_ISREG(st.st_mode);
-    if (!ok) {
-        error = std::string(func) + " \"" + path + "\": not a regular file";
-    } else if (st.st_size < 12) {
+    int fd = open_regular_file(path, func, st, error);
+    if (fd < 0)
+        return -1;
+    bool ok = true;
+    if (st.st_size < 12) {
         error = std::string(func) + " \"" + path + "\": file has " + std::to_string(st.st_size)
             + " bytes, shorter than the 12-byte header";
         ok = false;
     } else {
         int32_t dims[3];
-        ok = pread(fd, dims, sizeof dims, 0) == ssize_t(sizeof dims);
-        if (!ok)
-            error = std::string(func) + " \"" + path + "\": cannot read the header";
-        else
-            ok = merl_check_header(path, func, dims, uint64_t(st.st_size), error);
+        ok = pread_exact(fd, dims, sizeof dims, 0, path, func, error)
+            && merl_check_header(path, func, dims, uint64_t(st.st_size), error);
     }
-    ::close(fd);
-    return ok;
+    if (!ok) {
+        ::close(fd);
+        return -1;
+    }
+    return fd;
 }
 
 class FileBasis final : public Basis {
@@ -158,8 +157,10 @@ public:
         std::vector<char> buf(64 * 1024);
         for (const std::string& p : m_paths) {
             struct stat st;
-            if (!check_merl_file(p, "Basis::open", st, error))
+            int fd = open_merl_file(p, "Basis::open", st, error);
+            if (fd < 0)
                 return false;
+            FdCloser closer(fd);
             std::string name = file_stem(p);
             if (!seen.insert(name).second) {
                 error = "Basis::open \"" + source + "\": two files give the material name \"" + name
@@ -170,18 +171,12 @@ public:
             d.update(name);
             d.update_int(int64_t(st.st_size));
             d.update_int(int64_t(st.st_mtim.tv_sec) * 1000000000 + st.st_mtim.tv_nsec);
-            int fd = ::open(p.c_str(), O_RDONLY | O_CLOEXEC);
-            if (fd < 0) {
-                error = "Basis::open \"" + p + "\": cannot open: " + std::strerror(errno);
-                return false;
-            }
             ssize_t n1 = pread(fd, buf.data(), buf.size(), 0);
             if (n1 > 0)
                 d.update(buf.data(), std::size_t(n1));
             ssize_t n2 = pread(fd, buf.data(), buf.size(), off_t(st.st_size) - off_t(buf.size()));
             if (n2 > 0)
                 d.update(buf.data(), std::size_t(n2));
-            ::close(fd);
             if (n1 < 0 || n2 < 0) {
                 error = "Basis::open \"" + p + "\": read error: " + std::strerror(errno);
                 return false;
@@ -197,51 +192,62 @@ public:
         if (!check_material(m, error))
             return false;
         const std::string& path = m_paths[m];
+        // The file may have changed since open: check it again, and read
+        // through pread (a file truncated meanwhile is an error, where a
+        // memory map would fault).
         struct stat st;
-        // The file may have changed since open: check it again.
-        if (!check_merl_file(path, "Basis::gather", st, error))
+        int fd = open_merl_file(path, "Basis::gather", st, error);
+        if (fd < 0)
             return false;
-        int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-        if (fd < 0) {
-            error = "Basis::gather \"" + path + "\": cannot open: " + std::strerror(errno);
+        FdCloser closer(fd);
+        // Bins in increasing order (callers usually pass them so).
+        std::vector<uint32_t> order;
+        if (!std::is_sorted(bins, bins + nbins)) {
+            order.resize(nbins);
+            for (std::size_t k = 0; k < nbins; ++k)
+                order[k] = uint32_t(k);
+            std::sort(order.begin(), order.end(),
+                [&](uint32_t a, uint32_t b) { return bins[a] < bins[b]; });
+        }
+        auto at = [&](std::size_t k) { return order.empty() ? k : std::size_t(order[k]); };
+        if (nbins && bins[at(nbins - 1)] >= kMerlBins) {
+            error = "Basis::gather: bin " + std::to_string(bins[at(nbins - 1)]) + " out of range";
             return false;
         }
-        void* map = mmap(nullptr, kMerlFileBytes, PROT_READ, MAP_PRIVATE, fd, 0);
-        int saved = errno;
-        ::close(fd);
-        if (map == MAP_FAILED) {
-            error = "Basis::gather \"" + path + "\": mmap failed: " + std::strerror(saved);
-            return false;
-        }
-        const unsigned char* base = static_cast<const unsigned char*>(map) + 12;
-        bool ok = true;
-        for (int c = 0; c < 3 && ok; ++c) {
-            const unsigned char* plane = base + std::size_t(c) * kMerlBins * sizeof(double);
+        // One read covers a run of bins less than 4 KiB apart (reading a
+        // page costs about a system call), within a 64 KiB window.
+        constexpr std::size_t kWindow = 8192, kGap = 512;
+        std::vector<double> window(kWindow);
+        for (int c = 0; c < 3; ++c) {
+            const uint64_t plane = 12 + uint64_t(c) * kMerlBins * sizeof(double);
             const double k = kMerlScale[c];
             float* dst = out + std::size_t(c) * nbins;
-            for (std::size_t i = 0; i < nbins; ++i) {
-                uint32_t b = bins[i];
-                if (b >= kMerlBins) {
-                    error = "Basis::gather: bin " + std::to_string(b) + " out of range";
-                    ok = false;
-                    break;
-                }
-                double v;
-                std::memcpy(&v, plane + std::size_t(b) * sizeof(double), sizeof v);
+            for (std::size_t i = 0; i < nbins;) {
+                const uint32_t b0 = bins[at(i)];
+                std::size_t j = i;
+                while (j + 1 < nbins && bins[at(j + 1)] < b0 + kWindow
+                    && bins[at(j + 1)] - bins[at(j)] <= kGap)
+                    ++j;
+                const std::size_t span = bins[at(j)] - b0 + 1;
+                if (!pread_exact(fd, window.data(), span * sizeof(double),
+                        plane + uint64_t(b0) * sizeof(double), path, "Basis::gather", error))
+                    return false;
+                for (; i <= j; ++i) {
+                    const uint32_t b = bins[at(i)];
+                    double v = window[b - b0];
 #if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__
-                v = __builtin_bswap64(v);
+                    v = __builtin_bswap64(v);
 #endif
-                if (!std::isfinite(v)) {
-                    error = "Basis::gather \"" + path + "\": NaN/Inf at channel "
-                        + std::to_string(c) + " bin " + std::to_string(b);
-                    ok = false;
-                    break;
+                    const double p = v * k;
+                    if (!(v < 0 ? v > -HUGE_VAL : p <= FLT_MAX)) { // NaN, Inf or beyond float
+                        error = "Basis::gather \"" + path + "\": " + merl_check_value(c, b, v);
+                        return false;
+                    }
+                    dst[at(i)] = v < 0 ? -1.0f : float(p);
                 }
-                dst[i] = v < 0 ? -1.0f : float(v * k);
             }
         }
-        munmap(map, kMerlFileBytes);
-        return ok;
+        return true;
     }
 
 private:
@@ -354,11 +360,10 @@ bool list_directory(const std::string& dir, std::vector<std::string>& paths, std
 
 bool read_list_file(const std::string& list, std::vector<std::string>& paths, std::string& error)
 {
-    std::ifstream in(list);
-    if (!in) {
-        error = "Basis::open \"" + list + "\": cannot read list file: " + std::strerror(errno);
+    std::string text;
+    if (!read_text_file(list, "Basis::open", 64u << 20, text, error))
         return false;
-    }
+    std::istringstream in(text);
     std::string base;
     std::size_t slash = list.find_last_of('/');
     if (slash != std::string::npos)
@@ -470,9 +475,10 @@ std::shared_ptr<Basis> Basis::open(
             return nullptr;
     } else {
         struct stat st;
-        if (spec.empty() || stat(spec.c_str(), &st) != 0) {
-            error = "Basis::open \"" + spec + "\": cannot access: "
-                + (spec.empty() ? std::string("empty path") : std::strerror(errno));
+        if (spec.empty() || stat(spec.c_str(), &st) != 0
+            || !(S_ISDIR(st.st_mode) || S_ISREG(st.st_mode))) {
+            // Names what the path is: no such file, a FIFO, a link loop, ...
+            check_input_file(spec, "Basis::open", error);
             return nullptr;
         }
         std::vector<std::string> paths;

@@ -11,6 +11,7 @@
 
 #include "basis_nbrdf.h"
 #include "cache.h"
+#include "file_util.h"
 
 #include <algorithm>
 #include <cerrno>
@@ -153,17 +154,13 @@ private:
 
 bool read_nbrdf(const std::string& path, NbrdfWeights& out, std::string& error)
 {
-    int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
-    if (fd < 0) {
-        error = "Basis::open \"" + path + "\": cannot open: " + std::strerror(errno);
-        return false;
-    }
     struct stat st;
+    int fd = open_regular_file(path, "Basis::open", st, error); // names a FIFO, a loop, ...
+    if (fd < 0)
+        return false;
     const std::size_t want = kNbrdfFloats * sizeof(float);
-    bool ok = fstat(fd, &st) == 0 && S_ISREG(st.st_mode);
-    if (!ok)
-        error = "Basis::open \"" + path + "\": not a regular file";
-    else if (std::size_t(st.st_size) != want) {
+    bool ok = true;
+    if (std::size_t(st.st_size) != want) {
         error = "Basis::open \"" + path + "\": neural-BRDF weight file has "
             + std::to_string(st.st_size) + " bytes, expected " + std::to_string(want) + " ("
             + std::to_string(kNbrdfFloats) + " float32 of a 6-21-21-3 perceptron)";

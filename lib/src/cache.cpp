@@ -11,7 +11,7 @@
 #include <merlfit/merlfit.h>
 
 #include "cache.h"
-#include "merl_file.h"
+#include "file_util.h"
 
 #include <cerrno>
 #include <cstdio>
@@ -134,20 +134,21 @@ bool cache_read(const std::string& dir, const std::string& kind, const std::stri
 {
     if (dir.empty() || !valid_component(kind) || !valid_component(key))
         return false;
-    std::FILE* f = std::fopen(entry_path(dir, kind, key).c_str(), "rb");
-    if (!f)
+    const std::string path = entry_path(dir, kind, key);
+    struct stat st;
+    std::string err;
+    int fd = open_regular_file(path, "cache_read", st, err);
+    if (fd < 0)
         return false;
+    FdCloser closer(fd);
     EntryHeader h;
-    bool ok = std::fread(&h, sizeof h, 1, f) == 1 && std::memcmp(h.magic, kMagic, 8) == 0
-        && h.version == kFormatVersion;
-    if (ok) {
-        struct stat st;
-        ok = fstat(fileno(f), &st) == 0
-            && uint64_t(st.st_size) == sizeof(EntryHeader) + h.payload_bytes;
-    }
+    bool ok = pread_exact(fd, &h, sizeof h, 0, path, "cache_read", err)
+        && std::memcmp(h.magic, kMagic, 8) == 0 && h.version == kFormatVersion
+        && h.payload_bytes <= uint64_t(st.st_size)
+        && uint64_t(st.st_size) == sizeof(EntryHeader) + h.payload_bytes;
     if (ok) {
         std::vector<char> data(h.payload_bytes);
-        ok = (data.empty() || std::fread(data.data(), 1, data.size(), f) == data.size())
+        ok = pread_exact(fd, data.data(), data.size(), sizeof h, path, "cache_read", err)
             && XXH3_64bits(data.data(), data.size()) == h.payload_hash;
         if (ok)
             blob.swap(data);
@@ -155,9 +156,8 @@ bool cache_read(const std::string& dir, const std::string& kind, const std::stri
     if (ok) {
         // The modification time is the time of last use (cache_limit.cpp).
         const struct timespec times[2] = {{0, UTIME_OMIT}, {0, UTIME_NOW}};
-        futimens(fileno(f), times);
+        futimens(fd, times);
     }
-    std::fclose(f);
     return ok;
 }
 
@@ -186,7 +186,7 @@ bool cache_write(const std::string& dir, const std::string& kind, const std::str
     h.version = kFormatVersion;
     h.payload_bytes = blob.size();
     h.payload_hash = XXH3_64bits(blob.data(), blob.size());
-    const bool ok = merl_atomic_write(
+    const bool ok = write_file_atomic_stdio(
         entry_path(dir, kind, key), "cache_write",
         [&](std::FILE* f) {
             return std::fwrite(&h, sizeof h, 1, f) == 1

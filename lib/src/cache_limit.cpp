@@ -110,7 +110,7 @@ uint64_t cache_trim(const std::string& dir, uint64_t limit, const std::string& k
         struct stat st;
         if (lstat(path.c_str(), &st) != 0 || !S_ISREG(st.st_mode))
             continue;
-        if (name.find(".bin.tmp.") != std::string::npos) {
+        if (name.find(".bin.tmp.") != std::string::npos || name.rfind(".mft-", 0) == 0) {
             // A write in progress renames its file within seconds; one an
             // hour old belongs to a killed task.
             if (now - st.st_mtime > 3600)

@@ -4,6 +4,7 @@
 // and aliases, which OIIO 2.4's ColorConfig does not expose.
 
 #include <merlfit/color.h>
+#include <merlfit/files.h>
 
 #include <OpenColorIO/OpenColorIO.h>
 #include <OpenImageIO/color.h>
@@ -97,6 +98,12 @@ ColorContext::ColorContext(const std::string& config_path)
     if (d.path.empty()) {
         const char* env = std::getenv("OCIO");
         d.path = (env && *env) ? env : bundled_ocio_config();
+    }
+    // A FIFO or directory given as the config would block or confuse OCIO.
+    std::string why;
+    if (!check_input_file(d.path, "ColorContext: OCIO config", why)) {
+        d.error = why;
+        return;
     }
     try {
         d.ocio = OCIO::Config::CreateFromFile(d.path.c_str());

@@ -4,10 +4,12 @@
 
 #include <merlfit/merl.h>
 
+#include "file_util.h"
 #include "merl_file.h"
 
 #include <algorithm>
 #include <cerrno>
+#include <cfloat>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -156,15 +158,23 @@ double merl_physical_to_stored(int c, double physical)
 bool merl_check_header(const std::string& path, const char* func, const int32_t dims[3],
     uint64_t file_bytes, std::string& error)
 {
-    uint64_t bins = uint64_t(int64_t(dims[0]) * dims[1] * dims[2]);
-    if (dims[0] <= 0 || dims[1] <= 0 || dims[2] <= 0)
-        bins = 0;
     if (dims[0] != kMerlThetaH || dims[1] != kMerlThetaD || dims[2] != kMerlPhiD) {
+        // Products in unsigned 64 bits with an overflow check: any header,
+        // including a file that is not MERL at all, gives a true message.
+        std::string bins;
+        if (dims[0] <= 0 || dims[1] <= 0 || dims[2] <= 0) {
+            bins = "no bins (a dim is not positive)";
+        } else {
+            uint64_t n = 0;
+            bool overflow = __builtin_mul_overflow(uint64_t(dims[0]), uint64_t(dims[1]), &n)
+                || __builtin_mul_overflow(n, uint64_t(dims[2]), &n);
+            bins = overflow ? "more than 2^64 bins" : std::to_string(n) + " bins";
+        }
         char buf[512];
         std::snprintf(buf, sizeof buf,
-            "%s \"%s\": dims %dx%dx%d give %llu bins, expected %dx%dx%d = %zu bins "
+            "%s \"%s\": dims %dx%dx%d give %s, expected %dx%dx%d = %zu bins "
             "(file has %llu bytes, expected %zu)",
-            func, path.c_str(), dims[0], dims[1], dims[2], (unsigned long long)bins, kMerlThetaH,
+            func, path.c_str(), dims[0], dims[1], dims[2], bins.c_str(), kMerlThetaH,
             kMerlThetaD, kMerlPhiD, kMerlBins, (unsigned long long)file_bytes, kMerlFileBytes);
         error = buf;
         return false;
@@ -182,6 +192,17 @@ bool merl_check_header(const std::string& path, const char* func, const int32_t 
     return true;
 }
 
+std::string merl_check_value(int c, std::size_t bin, double stored)
+{
+    if (std::isfinite(stored) && (stored < 0 || stored * kMerlScale[c] <= FLT_MAX))
+        return {};
+    char buf[256];
+    std::snprintf(buf, sizeof buf, "%s %g at channel %d bin %zu (theta_h %zu, theta_d %zu, phi_d %zu)",
+        std::isfinite(stored) ? "value overflowing float" : "NaN/Inf value", stored, c, bin,
+        bin / (kMerlThetaD * kMerlPhiD), (bin / kMerlPhiD) % kMerlThetaD, bin % kMerlPhiD);
+    return buf;
+}
+
 namespace {
 
 inline void to_little_endian(void* data, std::size_t count, std::size_t size)
@@ -197,30 +218,15 @@ inline void to_little_endian(void* data, std::size_t count, std::size_t size)
 #endif
 }
 
-struct FileCloser {
-    std::FILE* f;
-    ~FileCloser()
-    {
-        if (f)
-            std::fclose(f);
-    }
-};
-
 } // namespace
 
 bool read_merl(const std::string& path, MerlTable& table, std::string& error)
 {
-    std::FILE* f = std::fopen(path.c_str(), "rb");
-    if (!f) {
-        error = "read_merl \"" + path + "\": cannot open: " + std::strerror(errno);
-        return false;
-    }
-    FileCloser closer{f};
     struct stat st;
-    if (fstat(fileno(f), &st) != 0 || !S_ISREG(st.st_mode)) {
-        error = "read_merl \"" + path + "\": not a regular file";
+    int fd = open_regular_file(path, "read_merl", st, error);
+    if (fd < 0)
         return false;
-    }
+    FdCloser closer(fd);
     uint64_t bytes = uint64_t(st.st_size);
     if (bytes < 12) {
         error = "read_merl \"" + path + "\": file has " + std::to_string(bytes)
@@ -228,31 +234,30 @@ bool read_merl(const std::string& path, MerlTable& table, std::string& error)
         return false;
     }
     int32_t dims[3];
-    if (std::fread(dims, sizeof(int32_t), 3, f) != 3) {
-        error = "read_merl \"" + path + "\": cannot read the header";
+    if (!pread_exact(fd, dims, sizeof dims, 0, path, "read_merl", error))
         return false;
-    }
     to_little_endian(dims, 3, sizeof(int32_t));
     if (!merl_check_header(path, "read_merl", dims, bytes, error))
         return false;
 
     std::vector<double>& rgb = table.rgb;
     rgb.resize(3 * kMerlBins);
-    if (std::fread(rgb.data(), sizeof(double), rgb.size(), f) != rgb.size()) {
-        error = "read_merl \"" + path + "\": read error after the header: " + std::strerror(errno);
+    if (!pread_exact(fd, rgb.data(), rgb.size() * sizeof(double), 12, path, "read_merl", error)) {
+        rgb.clear();
         return false;
     }
     to_little_endian(rgb.data(), rgb.size(), sizeof(double));
 
-    std::size_t missing = 0, nonfinite = 0, first_bad = 0;
+    std::size_t missing = 0, bad = 0;
+    std::string first_bad;
     for (int c = 0; c < 3; ++c) {
         double* p = rgb.data() + std::size_t(c) * kMerlBins;
         const double k = kMerlScale[c];
         for (std::size_t i = 0; i < kMerlBins; ++i) {
             double v = p[i];
-            if (!std::isfinite(v)) {
-                if (nonfinite++ == 0)
-                    first_bad = std::size_t(c) * kMerlBins + i;
+            if (!(std::isfinite(v) && (v < 0 || v * k <= FLT_MAX))) {
+                if (bad++ == 0)
+                    first_bad = merl_check_value(c, i, v);
                 continue;
             }
             if (v < 0) {
@@ -263,15 +268,9 @@ bool read_merl(const std::string& path, MerlTable& table, std::string& error)
             }
         }
     }
-    if (nonfinite) {
-        std::size_t c = first_bad / kMerlBins, bin = first_bad % kMerlBins;
-        char buf[512];
-        std::snprintf(buf, sizeof buf,
-            "read_merl \"%s\": %zu NaN/Inf values, first at channel %zu bin %zu "
-            "(theta_h %zu, theta_d %zu, phi_d %zu)",
-            path.c_str(), nonfinite, c, bin, bin / (kMerlThetaD * kMerlPhiD),
-            (bin / kMerlPhiD) % kMerlThetaD, bin % kMerlPhiD);
-        error = buf;
+    if (bad) {
+        error = "read_merl \"" + path + "\": " + std::to_string(bad)
+            + " NaN/Inf or float-overflowing values, first: " + first_bad;
         rgb.clear();
         return false;
     }
@@ -284,48 +283,6 @@ bool read_merl(const std::string& path, MerlTable& table, std::string& error)
     if (dot != std::string::npos && dot > 0)
         stem = stem.substr(0, dot);
     table.name = stem;
-    return true;
-}
-
-bool merl_atomic_write(const std::string& path, const char* func,
-    const std::function<bool(std::FILE*)>& body, std::string& error)
-{
-    std::string tmpl = path + ".tmp.XXXXXX";
-    std::vector<char> name(tmpl.begin(), tmpl.end());
-    name.push_back('\0');
-    int fd = mkstemp(name.data());
-    if (fd < 0) {
-        error = std::string(func) + " \"" + path
-            + "\": cannot create a temporary file beside it: " + std::strerror(errno);
-        return false;
-    }
-    std::FILE* f = fdopen(fd, "wb");
-    if (!f) {
-        close(fd);
-        unlink(name.data());
-        error = std::string(func) + " \"" + path + "\": fdopen failed: " + std::strerror(errno);
-        return false;
-    }
-    bool ok = body(f);
-    ok = (std::fflush(f) == 0) && ok;
-    int saved = errno;
-    if (std::fclose(f) != 0)
-        ok = false;
-    if (!ok) {
-        unlink(name.data());
-        error = std::string(func) + " \"" + path + "\": write failed: " + std::strerror(saved);
-        return false;
-    }
-    // mkstemp makes the file 0600; give it the usual permissions.
-    mode_t mask = umask(0);
-    umask(mask);
-    chmod(name.data(), 0666 & ~mask);
-    if (std::rename(name.data(), path.c_str()) != 0) {
-        saved = errno;
-        unlink(name.data());
-        error = std::string(func) + " \"" + path + "\": rename failed: " + std::strerror(saved);
-        return false;
-    }
     return true;
 }
 
@@ -342,7 +299,7 @@ bool write_merl(const std::string& path, const MerlTable& table, std::string& er
             return false;
         }
     }
-    return merl_atomic_write(
+    return write_file_atomic_stdio(
         path, "write_merl",
         [&](std::FILE* f) {
             int32_t dims[3] = {kMerlThetaH, kMerlThetaD, kMerlPhiD};

@@ -1,13 +1,12 @@
 #pragma once
 /// \file merl_file.h
 /// Private helpers shared by merl.cpp, basis.cpp, synth.cpp and merl_imageio.cpp:
-/// the on-disk representation of MERL values and atomic file writes.
+/// the on-disk representation and validation of MERL values.
 
 #include <merlfit/merl.h>
 
 #include <cstdint>
 #include <cstdio>
-#include <functional>
 #include <string>
 
 namespace merlfit {
@@ -28,9 +27,9 @@ double merl_physical_to_stored(int c, double physical);
 bool merl_check_header(const std::string& path, const char* func, const int32_t dims[3],
     uint64_t file_bytes, std::string& error);
 
-/// Writes `path` whole or not at all: `body` writes into a temporary file in
-/// the same directory, which is renamed over `path` when everything succeeded.
-bool merl_atomic_write(const std::string& path, const char* func,
-    const std::function<bool(std::FILE*)>& body, std::string& error);
+/// "" when a stored value of channel c is valid (finite and, unless negative
+/// = missing, within float range once scaled); else a message naming the
+/// value, the channel and the bin.
+std::string merl_check_value(int c, std::size_t bin, double stored);
 
 } // namespace merlfit

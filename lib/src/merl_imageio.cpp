@@ -4,6 +4,7 @@
 
 #include <merlfit/merl.h>
 
+#include "file_util.h"
 #include "merl_file.h"
 
 #include <OpenImageIO/filesystem.h>
@@ -35,15 +36,16 @@ public:
 
     bool valid_file(const std::string& filename) const override
     {
-        std::FILE* f = std::fopen(filename.c_str(), "rb");
-        if (!f)
-            return false;
-        int32_t dims[3];
-        bool ok = std::fread(dims, sizeof(int32_t), 3, f) == 3;
-        std::fclose(f);
+        // Regular files only, opened without blocking: OIIO probes any path
+        // with every plugin, FIFOs included.
         struct stat st;
         std::string err;
-        return ok && stat(filename.c_str(), &st) == 0
+        int fd = open_regular_file(filename, "merl", st, err);
+        if (fd < 0)
+            return false;
+        FdCloser closer(fd);
+        int32_t dims[3];
+        return pread_exact(fd, dims, sizeof dims, 0, filename, "merl", err)
             && merl_check_header(filename, "merl", dims, uint64_t(st.st_size), err);
     }
 

@@ -1,6 +1,7 @@
 // Light probes: reading (OIIO + OCIO), validation, rotation/exposure, and the
 // exact box-filtered lat-long downsampling used by the quality levels.
 
+#include <merlfit/files.h>
 #include <merlfit/scene.h>
 
 #include <OpenImageIO/imagebuf.h>
@@ -114,6 +115,12 @@ static bool finish_probe(const std::string& what, Probe& probe, Error& error)
 bool read_probe(const std::string& path, const ProbeOptions& options, const ColorContext& colors,
     Probe& probe, Error& error)
 {
+    // Checked before OIIO opens it: a FIFO would block the read.
+    std::string why;
+    if (!check_input_file(path, "read_probe", why)) {
+        error = {ErrorKind::InvalidInput, why};
+        return false;
+    }
     OIIO::ImageBuf file(path);
     if (!file.read(0, 0, true, OIIO::TypeDesc::FLOAT)) {
         std::string msg = file.geterror();

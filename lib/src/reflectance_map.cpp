@@ -1,6 +1,7 @@
 // Reflectance maps: the used pixels (disk ∩ alpha > 0.5) of a square sphere
 // image, their normals and working-space values.
 
+#include <merlfit/files.h>
 #include <merlfit/scene.h>
 
 #include <OpenImageIO/strutil.h>
@@ -112,6 +113,12 @@ bool map_from_image(
 bool read_reflectance_map(const std::string& path, const std::string& colorspace,
     const ColorContext& colors, ReflectanceMap& map, Error& error)
 {
+    // Checked before OIIO opens it: a FIFO would block the read.
+    std::string why;
+    if (!check_input_file(path, "read_reflectance_map", why)) {
+        error = {ErrorKind::InvalidInput, why};
+        return false;
+    }
     OIIO::ImageBuf img(path);
     if (!img.read(0, 0, true, OIIO::TypeDesc::FLOAT)) {
         std::string msg = img.geterror();

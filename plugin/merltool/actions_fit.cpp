@@ -331,10 +331,17 @@ void cmd_render(State& st, const Invocation& inv)
     merlfit::MixtureWeights weights;
     {
         StageTimer timer(*st.shared, "load material");
-        if (fs::exists(what) || OIIO::Strutil::ends_with(OIIO::Strutil::lower(what), ".binary")) {
+        std::error_code ec; // a link loop or an over-long name is a file path too
+        if (fs::exists(what, ec) || ec
+            || OIIO::Strutil::ends_with(OIIO::Strutil::lower(what), ".binary")) {
             merlfit::MerlTable table;
             if (!merlfit::read_merl(what, table, error))
                 throw ToolError(ExitCode::Input, cmd, error);
+            if (table.missing == 3 * merlfit::kMerlBins)
+                throw ToolError(ExitCode::Input, cmd,
+                    format("\"{}\": every bin is missing (all values negative): nothing to "
+                           "render",
+                        what));
             material = table.name.empty() ? fs::path(what).stem().string() : table.name;
             std::vector<merlfit::MerlTable> tables;
             tables.push_back(std::move(table));

@@ -3,6 +3,7 @@
 
 #include "commands.h"
 
+#include <merlfit/files.h>
 #include <merlfit/merl.h>
 
 #include <OpenImageIO/filesystem.h>
@@ -168,8 +169,9 @@ void cmd_input(State& st, const Invocation& inv)
         throw ToolError(ExitCode::Input, cmd,
             format("unknown colour space \"{}\" for \"{}\" (config \"{}\")", cs, path,
                 colors.config_path()));
-    if (!fs::exists(path))
-        throw ToolError(ExitCode::Input, cmd, format("cannot read \"{}\": no such file", path));
+    std::string why;
+    if (!merlfit::check_input_file(path, "cannot read", why))
+        throw ToolError(ExitCode::Input, cmd, why);
     OIIO::ImageBuf buf(path);
     if (!buf.read(0, 0, true, OIIO::TypeFloat))
         throw ToolError(
@@ -244,36 +246,33 @@ void cmd_input(State& st, const Invocation& inv)
 
 namespace {
 
-std::atomic<int> g_temp_counter{0};
-
 // Writes `buf` to `path` whole or not at all: a temporary file in the same
 // directory, renamed over the target only once complete.
 void write_atomic(const OIIO::ImageBuf& buf, const std::string& path, OIIO::TypeDesc dtype,
     const std::string& command)
 {
-    fs::path target(path);
-    fs::path dir = target.parent_path();
-    if (dir.empty())
-        dir = ".";
     std::string ext = lower_extension(path);
     if (ext.empty())
         throw ToolError(ExitCode::Output, command,
             format("cannot write \"{}\": no file extension to choose a format", path));
-    std::string tmp = (dir
-        / format(".{}.merltool-{}-{}.tmp", target.filename().string(), getpid(), g_temp_counter++))
-                          .string();
-    if (!buf.write(tmp, dtype, ext)) {
-        std::string why = buf.geterror();
-        std::error_code ec;
-        fs::remove(tmp, ec);
-        throw ToolError(ExitCode::Output, command, format("cannot write \"{}\": {}", path, why));
-    }
-    if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-        std::string why = std::strerror(errno);
-        std::error_code ec;
-        fs::remove(tmp, ec);
-        throw ToolError(ExitCode::Output, command, format("cannot write \"{}\": {}", path, why));
-    }
+    if (!OIIO::ImageOutput::create(ext))
+        throw ToolError(ExitCode::Output, command,
+            format("cannot write \"{}\": no image format writes the extension \".{}\"", path,
+                ext));
+    std::string error;
+    bool ok = merlfit::write_file_atomic(
+        path, "cannot write",
+        [&](const std::string& tmp, std::string& why) {
+            if (buf.write(tmp, dtype, ext))
+                return true;
+            why = buf.geterror();
+            if (why.empty())
+                why = "the " + ext + " writer failed without a reason";
+            return false;
+        },
+        error);
+    if (!ok)
+        throw ToolError(ExitCode::Output, command, error);
 }
 
 } // namespace

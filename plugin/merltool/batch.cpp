@@ -7,6 +7,8 @@
 #include "driver.h"
 #include "shard.h"
 
+#include <merlfit/files.h>
+
 #include <OpenImageIO/strutil.h>
 
 #include <algorithm>
@@ -14,7 +16,7 @@
 #include <ctime>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
+#include <sstream>
 #include <thread>
 
 namespace merltool {
@@ -30,10 +32,13 @@ std::vector<std::string> read_list(const std::string& list, const std::string& c
 {
     std::vector<std::string> items;
     std::error_code ec;
-    if (fs::is_regular_file(list, ec)) {
-        std::ifstream in(list);
-        if (!in)
-            throw ToolError(ExitCode::Input, command, format("cannot read list \"{}\"", list));
+    const bool exists = fs::exists(list, ec);
+    if (exists || (ec && list.find(',') == std::string::npos)) {
+        // A FIFO, a directory, a link loop or an over-long name is named, not read.
+        std::string text, why;
+        if (!merlfit::read_text_file(list, "cannot read list", 64u << 20, text, why))
+            throw ToolError(ExitCode::Input, command, why);
+        std::istringstream in(text);
         fs::path base = fs::path(list).parent_path();
         std::string line;
         while (std::getline(in, line)) {
@@ -47,7 +52,7 @@ std::vector<std::string> read_list(const std::string& list, const std::string& c
             throw ToolError(ExitCode::Input, command, format("list \"{}\" names no map", list));
         return items;
     }
-    if (list.find(',') == std::string::npos && !fs::exists(list, ec))
+    if (list.find(',') == std::string::npos)
         throw ToolError(ExitCode::Input, command,
             format("cannot read list \"{}\": no such file (give a file of paths, "
                    "one per line, or a comma list)",
@@ -176,7 +181,10 @@ ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::siz
                 cmd_input(st, in);
                 for (const Invocation* inv : body)
                     inv->def->action(st, *inv);
-            } catch (const ToolError& e) {
+            } catch (const std::exception& ex) {
+                // A ToolError, or anything else (one bad map never ends the batch).
+                const ToolError* te = dynamic_cast<const ToolError*>(&ex);
+                ToolError e = te ? *te : ToolError(ExitCode::Input, in.name(), ex.what());
                 code = int(e.code);
                 message = e.what();
                 shared.end_progress();

@@ -3,6 +3,7 @@
 
 #include "driver.h"
 
+#include <merlfit/files.h>
 #include <merlfit/merlfit.h>
 
 #include <OpenImageIO/imageio.h>
@@ -135,33 +136,18 @@ void print_runstats(const Shared& shared, double total)
 
 bool write_json(const std::string& path, const nlohmann::json& doc, std::string& error)
 {
-    namespace fs = std::filesystem;
-    fs::path target(path);
-    fs::path dir = target.parent_path().empty() ? fs::path(".") : target.parent_path();
-    std::string tmp
-        = (dir / format(".{}.merltool-{}.tmp", target.filename().string(), getpid())).string();
-    {
-        std::ofstream out(tmp, std::ios::binary);
-        if (!out) {
-            error = format("cannot write \"{}\": {}", path, std::strerror(errno));
-            return false;
-        }
-        out << doc.dump(2) << "\n";
-        out.close();
-        if (!out) {
-            error = format("cannot write \"{}\": write failed", path);
-            std::error_code ec;
-            fs::remove(tmp, ec);
-            return false;
-        }
-    }
-    if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-        error = format("cannot write \"{}\": {}", path, std::strerror(errno));
-        std::error_code ec;
-        fs::remove(tmp, ec);
-        return false;
-    }
-    return true;
+    const std::string text = doc.dump(2) + "\n";
+    return merlfit::write_file_atomic(
+        path, "cannot write",
+        [&](const std::string& tmp, std::string& why) {
+            std::ofstream out(tmp, std::ios::binary);
+            out << text;
+            out.close();
+            if (!out)
+                why = std::string("write failed: ") + std::strerror(errno);
+            return bool(out);
+        },
+        error);
 }
 
 int run_program(const std::vector<Invocation>& program, const std::string& command_line)
@@ -212,6 +198,11 @@ int run_program(const std::vector<Invocation>& program, const std::string& comma
             }
         } catch (const ToolError& e) {
             fail(e);
+        } catch (const std::bad_alloc&) {
+            fail(ToolError(ExitCode::Input, "merltool", "out of memory (input too large?)"));
+        } catch (const std::exception& e) {
+            // Last resort: no run ends by an uncaught exception.
+            fail(ToolError(ExitCode::Input, "merltool", e.what()));
         }
     }
     shared.end_progress();

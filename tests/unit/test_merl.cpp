@@ -2,6 +2,7 @@
 // MERL's reader (spherical coordinates and Rodrigues rotations), reciprocity,
 // bin centres, the exact file layout and every rejection path.
 
+#include <merlfit/basis.h>
 #include <merlfit/merl.h>
 
 #include <OpenImageIO/imagebuf.h>
@@ -345,8 +346,9 @@ TEST_F(MerlFile, RejectsMissingPath)
     std::string err;
     EXPECT_FALSE(read_merl(path("nope.binary"), t, err));
     EXPECT_NE(err.find("read_merl \"" + path("nope.binary") + "\""), std::string::npos) << err;
-    EXPECT_NE(err.find("cannot open"), std::string::npos) << err;
+    EXPECT_NE(err.find("no such file"), std::string::npos) << err;
     EXPECT_FALSE(read_merl(m_dir, t, err)); // a directory
+    EXPECT_NE(err.find("is a directory"), std::string::npos) << err;
     EXPECT_NE(err.find(m_dir), std::string::npos) << err;
 }
 
@@ -408,6 +410,71 @@ TEST_F(MerlFile, RejectsNaNAndInf)
     EXPECT_FALSE(read_merl(path("i.binary"), t, err));
     EXPECT_NE(err.find("1 NaN/Inf"), std::string::npos) << err;
     EXPECT_NE(err.find("channel 0 bin 42"), std::string::npos) << err;
+}
+
+TEST_F(MerlFile, HugeDimsGiveTrueCounts)
+{
+    // Products that overflow 32 and 64 bits (no signed overflow: UBSan).
+    auto header_only = [&](const std::string& name, std::vector<int32_t> dims) {
+        std::ofstream out(path(name), std::ios::binary);
+        out.write(reinterpret_cast<const char*>(dims.data()), 12);
+    };
+    MerlTable t;
+    std::string err;
+    header_only("a.binary", {1 << 30, 3, 1});
+    EXPECT_FALSE(read_merl(path("a.binary"), t, err));
+    EXPECT_NE(err.find("1073741824x3x1 give 3221225472 bins"), std::string::npos) << err;
+    header_only("b.binary", {0x7fffffff, 0x7fffffff, 0x7fffffff});
+    EXPECT_FALSE(read_merl(path("b.binary"), t, err));
+    EXPECT_NE(err.find("more than 2^64 bins"), std::string::npos) << err;
+    header_only("c.binary", {-90, 90, 180});
+    EXPECT_FALSE(read_merl(path("c.binary"), t, err));
+    EXPECT_NE(err.find("not positive"), std::string::npos) << err;
+}
+
+TEST_F(MerlFile, RejectsValuesOverflowingFloat)
+{
+    std::vector<double> stored(3 * kMerlBins, 1.0);
+    stored[2 * kMerlBins + 5] = 1e300;
+    write_raw(path("h.binary"), {90, 90, 180}, stored);
+    MerlTable t;
+    std::string err;
+    EXPECT_FALSE(read_merl(path("h.binary"), t, err));
+    EXPECT_NE(err.find("h.binary"), std::string::npos) << err;
+    EXPECT_NE(err.find("overflowing float"), std::string::npos) << err;
+    EXPECT_NE(err.find("1e+300 at channel 2 bin 5"), std::string::npos) << err;
+    // A file basis refuses it too, naming the file, bin and value.
+    std::string gerr;
+    auto basis = Basis::open(path("h.binary"), {}, gerr);
+    ASSERT_TRUE(basis) << gerr;
+    std::vector<uint32_t> bins = {1, 5, 9};
+    std::vector<float> out(9);
+    EXPECT_FALSE(basis->gather(0, bins.data(), bins.size(), out.data(), gerr));
+    EXPECT_NE(gerr.find("1e+300 at channel 2 bin 5"), std::string::npos) << gerr;
+}
+
+TEST_F(MerlFile, BasisGatherReadsRequestedBinsInAnyOrder)
+{
+    std::vector<double> stored(3 * kMerlBins);
+    for (std::size_t i = 0; i < stored.size(); ++i)
+        stored[i] = (i % 7 == 0) ? -1.0 : double(i % 100000);
+    write_raw(path("g.binary"), {90, 90, 180}, stored);
+    std::string err;
+    auto basis = Basis::open(path("g.binary"), {}, err);
+    ASSERT_TRUE(basis) << err;
+    std::vector<uint32_t> bins = {1457999, 3, 700000, 0, 8193, 8192, 20000, 3};
+    std::vector<float> out(3 * bins.size());
+    ASSERT_TRUE(basis->gather(0, bins.data(), bins.size(), out.data(), err)) << err;
+    for (int c = 0; c < 3; ++c)
+        for (std::size_t k = 0; k < bins.size(); ++k) {
+            double s = stored[c * kMerlBins + bins[k]];
+            float want = s < 0 ? -1.0f : float(s * kMerlScale[c]);
+            EXPECT_EQ(out[c * bins.size() + k], want) << c << " " << bins[k];
+        }
+    // Truncated after open: an error naming the file, never a fault.
+    ASSERT_EQ(truncate(path("g.binary").c_str(), 1000), 0);
+    EXPECT_FALSE(basis->gather(0, bins.data(), bins.size(), out.data(), err));
+    EXPECT_NE(err.find("g.binary"), std::string::npos) << err;
 }
 
 TEST_F(MerlFile, WriteIsWholeOrNothing)

@@ -41,9 +41,9 @@ public:
 
     /// Physical values of material m at `nbins` bins: out[c·nbins + k] for
     /// channel c of bins[k]; missing measurements as -1. Thread-safe; keeps
-    /// no per-call state beyond `out`. File bases read just those bins from a
-    /// read-only mapping of the file (no double table; the page cache is
-    /// shared), so n threads gathering at once hold no whole material; the
+    /// no per-call state beyond `out`. File bases read just those bins through
+    /// bounded preads (no double table; the page cache is shared; a file
+    /// truncated meanwhile is an error), so n threads gathering at once hold no whole material; the
     /// builtin basis evaluates the analytic materials at the bin centres.
     virtual bool gather(std::size_t m, const uint32_t* bins, std::size_t nbins, float* out,
         std::string& error) const = 0;

@@ -1,0 +1,37 @@
+#pragma once
+/// \file files.h
+/// Safe file access shared by the library and its front ends: inputs must be
+/// regular files (a FIFO, device or directory is named, never opened and
+/// waited on), small text files are read with a size bound, and outputs are
+/// written whole or not at all.
+
+#include <cstddef>
+#include <functional>
+#include <string>
+
+namespace merlfit {
+
+/// True when `path` names a regular file (after following symbolic links).
+/// Otherwise false and `error` = `<func> "<path>": <what it is>`: no such file,
+/// a directory, a FIFO, a device, a socket, a symbolic link loop, a name too
+/// long. Never opens the file and never throws.
+bool check_input_file(const std::string& path, const std::string& func, std::string& error);
+
+/// Reads a whole regular file of at most `max_bytes` bytes (list files,
+/// configs) without blocking on special files.
+bool read_text_file(const std::string& path, const std::string& func, std::size_t max_bytes,
+    std::string& content, std::string& error);
+
+/// Writes `path` whole or not at all: `write` fills the temporary file whose
+/// path it is given (in the target's directory, a short name, so that any
+/// legal target name works) and returns false with a reason on failure. The
+/// temporary is then synced and renamed over the target. An existing target
+/// keeps its file mode, and a symbolic link keeps pointing where it did (its
+/// target is replaced). Temporaries left by killed runs in that directory are
+/// removed. On failure the target is untouched and `error` is
+/// `<func> "<path>": <reason>`.
+bool write_file_atomic(const std::string& path, const std::string& func,
+    const std::function<bool(const std::string& tmp_path, std::string& why)>& write,
+    std::string& error);
+
+} // namespace merlfit
