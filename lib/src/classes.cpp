@@ -24,6 +24,7 @@
 
 #include <merlfit/estimate.h>
 
+#include "blob.h"
 #include "cache.h"
 #include "solver.h"
 
@@ -45,7 +46,7 @@ namespace merlfit {
 
 namespace {
 
-constexpr int kFormatVersion = 1;
+constexpr int kFormatVersion = 2; // 2: blob.h fields (int32 member lists)
 constexpr int kThetaDStep = 3;
 constexpr int kPhiDStep = 12;
 constexpr double kCovFloor = 1e-3;
@@ -104,119 +105,29 @@ struct BrdfStats {
     double grazing = 0; // the same at θd in [65°, 80°] (Fresnel rise)
 };
 
-// ---- small serialiser for the cache blob ----
-struct Writer {
-    std::vector<char> b;
-    void raw(const void* p, std::size_t n)
-    {
-        const char* c = static_cast<const char*>(p);
-        b.insert(b.end(), c, c + n);
-    }
-    void i64(int64_t v) { raw(&v, sizeof v); }
-    void f64(double v) { raw(&v, sizeof v); }
-    void str(const std::string& s)
-    {
-        i64(int64_t(s.size()));
-        raw(s.data(), s.size());
-    }
-    void vec(const std::vector<double>& v)
-    {
-        i64(int64_t(v.size()));
-        raw(v.data(), v.size() * sizeof(double));
-    }
-    void ivec(const std::vector<int>& v)
-    {
-        i64(int64_t(v.size()));
-        for (int x : v)
-            i64(x);
-    }
-};
-struct Reader {
-    const std::vector<char>& b;
-    std::size_t pos = 0;
-    bool ok = true;
-    bool raw(void* p, std::size_t n)
-    {
-        if (!ok || pos + n > b.size())
-            return ok = false;
-        std::memcpy(p, b.data() + pos, n);
-        pos += n;
-        return true;
-    }
-    int64_t i64()
-    {
-        int64_t v = 0;
-        raw(&v, sizeof v);
-        return v;
-    }
-    double f64()
-    {
-        double v = 0;
-        raw(&v, sizeof v);
-        return v;
-    }
-    std::string str()
-    {
-        int64_t n = i64();
-        if (n < 0 || std::size_t(n) > b.size())
-            ok = false;
-        if (!ok)
-            return {};
-        std::string s(static_cast<std::size_t>(n), '\0');
-        raw(&s[0], std::size_t(n));
-        return s;
-    }
-    std::vector<double> vec()
-    {
-        int64_t n = i64();
-        if (n < 0 || std::size_t(n) * sizeof(double) > b.size())
-            ok = false;
-        if (!ok)
-            return {};
-        std::vector<double> v(static_cast<std::size_t>(n));
-        raw(v.data(), v.size() * sizeof(double));
-        return v;
-    }
-    std::vector<int> ivec()
-    {
-        int64_t n = i64();
-        if (n < 0 || std::size_t(n) * 8 > b.size())
-            ok = false;
-        if (!ok)
-            return {};
-        std::vector<int> v(static_cast<std::size_t>(n));
-        for (int& x : v)
-            x = int(i64());
-        return v;
-    }
-};
-
+// ---- cache entry (blob.h) ----
 std::vector<char> serialise(const ClassModel& m)
 {
-    Writer w;
-    w.str("merlfit-classes");
-    w.i64(kFormatVersion);
+    BlobWriter w("merlfit-classes", kFormatVersion);
     w.i64(m.dims);
     w.str(m.basis_digest);
     w.i64(int64_t(m.classes.size()));
     for (const MaterialClass& c : m.classes) {
         w.str(c.name);
-        w.ivec(c.members);
+        w.vec(c.members);
         w.f64(c.prior);
         w.vec(c.mean);
         w.vec(c.cov);
     }
-    w.ivec(m.assignment);
+    w.vec(m.assignment);
     w.vec(m.projection);
     w.vec(m.offset);
-    return w.b;
+    return std::move(w.bytes());
 }
 
 bool deserialise(const std::vector<char>& blob, ClassModel& m)
 {
-    Reader r{blob};
-    if (r.str() != "merlfit-classes" || r.i64() != kFormatVersion)
-        return false;
+    BlobReader r(blob, "merlfit-classes", kFormatVersion);
     m = ClassModel();
     m.dims = int(r.i64());
     m.basis_digest = r.str();
@@ -226,15 +137,43 @@ bool deserialise(const std::vector<char>& blob, ClassModel& m)
     m.classes.resize(std::size_t(n));
     for (MaterialClass& c : m.classes) {
         c.name = r.str();
-        c.members = r.ivec();
+        c.members = r.vec<int>();
         c.prior = r.f64();
-        c.mean = r.vec();
-        c.cov = r.vec();
+        c.mean = r.vec<double>();
+        c.cov = r.vec<double>();
     }
-    m.assignment = r.ivec();
-    m.projection = r.vec();
-    m.offset = r.vec();
-    return r.ok && r.pos == blob.size();
+    m.assignment = r.vec<int>();
+    m.projection = r.vec<double>();
+    m.offset = r.vec<double>();
+    return r.done();
+}
+
+// A read entry is used only if its content is what build_class_model makes
+// for a basis of n3 BRDFs and N dims: the checksum cannot tell a stale or
+// forged entry (a member index out of range would read out of bounds).
+bool valid_model(const ClassModel& m, int N, std::size_t n3)
+{
+    const std::size_t dn = std::size_t(N);
+    if (m.dims != N || m.classes.empty() || m.assignment.size() != n3
+        || m.projection.size() != dn * n3 || m.offset.size() != dn
+        || !all_finite(m.projection.data(), m.projection.size())
+        || !all_finite(m.offset.data(), m.offset.size()))
+        return false;
+    std::vector<char> seen(n3, 0);
+    for (const MaterialClass& c : m.classes) {
+        if (!(c.prior >= 0 && c.prior <= 1) || c.mean.size() != dn || c.cov.size() != dn * dn
+            || !all_finite(c.mean.data(), dn) || !all_finite(c.cov.data(), dn * dn))
+            return false;
+        for (int k : c.members) {
+            if (k < 0 || std::size_t(k) >= n3 || seen[std::size_t(k)])
+                return false;
+            seen[std::size_t(k)] = 1;
+        }
+    }
+    for (int a : m.assignment)
+        if (a < 0 || std::size_t(a) >= m.classes.size())
+            return false;
+    return true;
 }
 
 // ---- Gaussian mixture ----
@@ -544,8 +483,8 @@ bool build_class_model(
             std::vector<char> blob;
             ClassModel cached;
             if (cache_read(options.cache_dir, "classes", key, blob) && deserialise(blob, cached)
-                && cached.basis_digest == basis.digest() && cached.dims == N
-                && int(cached.assignment.size()) == n3) {
+                && cached.basis_digest == basis.digest()
+                && valid_model(cached, N, std::size_t(n3))) {
                 model = std::move(cached);
                 return true;
             }

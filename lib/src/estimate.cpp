@@ -47,6 +47,7 @@
 
 #include <merlfit/estimate.h>
 
+#include "blob.h"
 #include "cache.h"
 #include "estimate_problem.h"
 #include "solver.h"
@@ -104,7 +105,7 @@ using detail::FitProblem;
 using detail::GramSet;
 
 
-constexpr int kGramFormat = 1;
+constexpr int kGramFormat = 2; // 2: blob.h fields
 constexpr int kMemoryEntries = 6;
 // Residuals below this fraction of ||y||² are round-off (float maps, Gram
 // form): the BIC early stop treats them as equal, so it does not chase noise
@@ -127,35 +128,37 @@ std::list<std::pair<std::string, std::shared_ptr<GramSet>>> g_cache; // most rec
 
 std::vector<char> gram_blob(const GramSet& g)
 {
-    std::vector<char> b;
-    auto put = [&](const void* p, std::size_t n) {
-        const char* c = static_cast<const char*>(p);
-        b.insert(b.end(), c, c + n);
-    };
-    int64_t h[3] = {kGramFormat, int64_t(g.pixels), int64_t(g.brdfs)};
-    put(h, sizeof h);
+    BlobWriter w("merlfit-gram", kGramFormat);
+    w.i64(int64_t(g.pixels));
+    w.i64(int64_t(g.brdfs));
     for (int c = 0; c < 3; ++c)
-        put(g.gram[c].data(), g.gram[c].size() * sizeof(double));
-    return b;
+        w.vec(g.gram[c]);
+    return std::move(w.bytes());
 }
 
+// Reads a Gram entry and checks it is one: k×k per channel, finite, a
+// non-negative diagonal and |g_ij| <= sqrt(g_ii g_jj) (Cauchy-Schwarz).
 bool gram_from_blob(const std::vector<char>& b, GramSet& g)
 {
-    int64_t h[3];
-    if (b.size() < sizeof h)
+    BlobReader r(b, "merlfit-gram", kGramFormat);
+    if (std::size_t(r.i64()) != g.pixels || std::size_t(r.i64()) != g.brdfs)
         return false;
-    std::memcpy(h, b.data(), sizeof h);
-    if (h[0] != kGramFormat || std::size_t(h[1]) != g.pixels || std::size_t(h[2]) != g.brdfs)
-        return false;
-    std::size_t kk = g.brdfs * g.brdfs;
-    if (b.size() != sizeof h + 3 * kk * sizeof(double))
-        return false;
+    const std::size_t k = g.brdfs;
     for (int c = 0; c < 3; ++c) {
-        g.gram[c].resize(kk);
-        std::memcpy(
-            g.gram[c].data(), b.data() + sizeof h + c * kk * sizeof(double), kk * sizeof(double));
+        std::vector<double> m = r.vec<double>();
+        if (!r.ok || m.size() != k * k || !all_finite(m.data(), m.size()))
+            return false;
+        for (std::size_t i = 0; i < k; ++i) {
+            if (!(m[i * k + i] >= 0))
+                return false;
+            for (std::size_t j = 0; j < i; ++j)
+                if (std::fabs(m[i * k + j])
+                    > 1.000001 * std::sqrt(m[i * k + i] * m[j * k + j]) + 1e-300)
+                    return false;
+        }
+        g.gram[c] = std::move(m);
     }
-    return true;
+    return r.done();
 }
 
 std::shared_ptr<GramSet> gram_for(

@@ -2,6 +2,7 @@
 // on: the probe's pixels and options, the map's geometry and mask, the basis
 // digest, the quality settings and a format version.
 
+#include "blob.h"
 #include "cache.h"
 #include "render_pairs.h"
 
@@ -12,8 +13,7 @@ namespace merlfit {
 namespace {
 constexpr const char* kKind = "basis-images";
 // Bump when the rendering changes its results for the same inputs.
-constexpr int64_t kFormatVersion = 1;
-constexpr char kMagic[8] = {'M', 'F', 'B', 'I', 'M', 'G', '0', '1'};
+constexpr int64_t kFormatVersion = 2; // 2: blob.h fields
 } // namespace
 
 std::string basis_images_key(const Basis& basis, const Probe& probe, const ReflectanceMap& geometry,
@@ -53,34 +53,30 @@ bool basis_images_read(const std::string& dir, const std::string& key, std::size
     std::vector<char> blob;
     if (!cache_read(dir, kKind, key, blob))
         return false;
-    const std::size_t header = sizeof kMagic + 2 * sizeof(uint64_t);
-    const std::size_t count = 3 * brdfs * pixels;
-    if (blob.size() != header + count * sizeof(float) || std::memcmp(blob.data(), kMagic, 8) != 0)
+    BlobReader r(blob, kKind, kFormatVersion);
+    if (uint64_t(r.i64()) != pixels || uint64_t(r.i64()) != brdfs)
         return false;
-    uint64_t p = 0, k = 0;
-    std::memcpy(&p, blob.data() + 8, 8);
-    std::memcpy(&k, blob.data() + 16, 8);
-    if (p != pixels || k != brdfs)
+    std::vector<float> values = r.vec<float>();
+    // Rendered light is finite and non-negative: anything else is not an
+    // entry of ours (a NaN would fail every later solve).
+    if (!r.done() || values.size() != 3 * brdfs * pixels
+        || !all_finite(values.data(), values.size(), 0.0))
         return false;
     images = BasisImages();
     images.pixels = pixels;
     images.brdfs = brdfs;
     images.digest = key;
-    images.values.resize(count);
-    std::memcpy(images.values.data(), blob.data() + header, count * sizeof(float));
+    images.values = std::move(values);
     return true;
 }
 
 bool basis_images_write(const std::string& dir, const BasisImages& images, std::string& error)
 {
-    const std::size_t header = sizeof kMagic + 2 * sizeof(uint64_t);
-    std::vector<char> blob(header + images.values.size() * sizeof(float));
-    uint64_t p = images.pixels, k = images.brdfs;
-    std::memcpy(blob.data(), kMagic, 8);
-    std::memcpy(blob.data() + 8, &p, 8);
-    std::memcpy(blob.data() + 16, &k, 8);
-    std::memcpy(blob.data() + header, images.values.data(), images.values.size() * sizeof(float));
-    return cache_write(dir, kKind, images.digest, blob, error);
+    BlobWriter w(kKind, kFormatVersion);
+    w.i64(int64_t(images.pixels));
+    w.i64(int64_t(images.brdfs));
+    w.array(images.values.data(), images.values.size());
+    return cache_write(dir, kKind, images.digest, w.bytes(), error);
 }
 
 } // namespace merlfit

@@ -1,0 +1,128 @@
+#pragma once
+/// \file blob.h
+/// The one serializer of cache entry payloads (cache.h stores them): a tag
+/// string and a format version, then little fields in order. A reader never
+/// trusts a length: every count is checked against the bytes left before
+/// anything is allocated, and any failure leaves `ok` false. What the fields
+/// mean is checked by the owner of the entry after reading (ranges, sizes,
+/// finiteness): a checksum only proves the bytes are the ones written.
+
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <string>
+#include <vector>
+
+namespace merlfit {
+
+class BlobWriter {
+public:
+    /// Starts a payload with its tag and format version.
+    BlobWriter(const std::string& tag, int64_t version)
+    {
+        str(tag);
+        i64(version);
+    }
+    void raw(const void* p, std::size_t n)
+    {
+        const char* c = static_cast<const char*>(p);
+        m_bytes.insert(m_bytes.end(), c, c + n);
+    }
+    void i64(int64_t v) { raw(&v, sizeof v); }
+    void f64(double v) { raw(&v, sizeof v); }
+    void str(const std::string& s)
+    {
+        i64(int64_t(s.size()));
+        raw(s.data(), s.size());
+    }
+    template <class T> void vec(const std::vector<T>& v)
+    {
+        i64(int64_t(v.size()));
+        raw(v.data(), v.size() * sizeof(T));
+    }
+    /// Appends `count` values of T from `p` after their count (large arrays).
+    template <class T> void array(const T* p, std::size_t count)
+    {
+        i64(int64_t(count));
+        raw(p, count * sizeof(T));
+    }
+    std::vector<char>& bytes() { return m_bytes; }
+
+private:
+    std::vector<char> m_bytes;
+};
+
+class BlobReader {
+public:
+    /// Reads the tag and version; `ok` is false unless both match.
+    BlobReader(const std::vector<char>& bytes, const std::string& tag, int64_t version)
+        : m_bytes(bytes)
+    {
+        ok = str() == tag && i64() == version && ok;
+    }
+    bool raw(void* p, std::size_t n)
+    {
+        if (!ok || n > m_bytes.size() - m_pos)
+            return ok = false;
+        if (n)
+            std::memcpy(p, m_bytes.data() + m_pos, n);
+        m_pos += n;
+        return true;
+    }
+    int64_t i64()
+    {
+        int64_t v = 0;
+        raw(&v, sizeof v);
+        return v;
+    }
+    double f64()
+    {
+        double v = 0;
+        raw(&v, sizeof v);
+        return v;
+    }
+    std::string str()
+    {
+        std::size_t n = count(1);
+        std::string s(n, '\0');
+        raw(&s[0], n);
+        return s;
+    }
+    template <class T> std::vector<T> vec()
+    {
+        std::size_t n = count(sizeof(T));
+        std::vector<T> v(n);
+        raw(v.data(), n * sizeof(T));
+        return v;
+    }
+    /// True when every byte was read and nothing failed.
+    bool done() const { return ok && m_pos == m_bytes.size(); }
+
+    bool ok = true;
+
+private:
+    // A count that fits in the bytes left (0 after a failure).
+    std::size_t count(std::size_t elem)
+    {
+        int64_t n = i64();
+        if (!ok || n < 0 || uint64_t(n) > (m_bytes.size() - m_pos) / elem) {
+            ok = false;
+            return 0;
+        }
+        return std::size_t(n);
+    }
+
+    const std::vector<char>& m_bytes;
+    std::size_t m_pos = 0;
+};
+
+/// True when all values are finite (and >= lo).
+template <class T> bool all_finite(const T* p, std::size_t n, double lo = -HUGE_VAL)
+{
+    for (std::size_t i = 0; i < n; ++i)
+        if (!(std::isfinite(p[i]) && p[i] >= lo))
+            return false;
+    return true;
+}
+
+} // namespace merlfit

@@ -1,0 +1,146 @@
+// Cache entries with a valid checksum but forged content are misses: the
+// entry is rebuilt, replaced, and the result is the one of a cold run.
+
+#include <merlfit/basis.h>
+#include <merlfit/cache.h>
+#include <merlfit/classes.h>
+#include <merlfit/color.h>
+#include <merlfit/probe.h>
+#include <merlfit/reflectance_map.h>
+#include <merlfit/render.h>
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+
+using namespace merlfit;
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string scratch(const char* name)
+{
+    const char* base = std::getenv("MERLFIT_CACHE");
+    fs::path p = fs::path(base ? base : "/tmp") / name;
+    fs::remove_all(p);
+    return p.string();
+}
+
+// The key of the one entry of `kind` in `dir`.
+std::string only_key(const std::string& dir, const std::string& kind)
+{
+    std::string key;
+    for (const auto& e : fs::directory_iterator(dir)) {
+        std::string n = e.path().filename().string();
+        if (n.rfind(kind + "-", 0) == 0 && n.size() > kind.size() + 5
+            && n.compare(n.size() - 4, 4, ".bin") == 0) { // not the build locks
+            EXPECT_TRUE(key.empty()) << "two " << kind << " entries";
+            key = n.substr(kind.size() + 1, n.size() - kind.size() - 5);
+        }
+    }
+    return key;
+}
+
+int64_t i64_at(const std::vector<char>& b, std::size_t off)
+{
+    int64_t v;
+    std::memcpy(&v, b.data() + off, 8);
+    return v;
+}
+
+// Offset of field `skip` past the tag string and the version of a payload.
+std::size_t after_tag(const std::vector<char>& b) { return 8 + std::size_t(i64_at(b, 0)) + 8; }
+
+ClassModel build(const Basis& basis, const std::string& dir)
+{
+    ClassModelOptions o;
+    o.cache_dir = dir;
+    ClassModel m;
+    std::string err;
+    EXPECT_TRUE(build_class_model(basis, o, m, err)) << err;
+    return m;
+}
+
+} // namespace
+
+TEST(CacheEntries, ForgedClassMembersAreRebuilt)
+{
+    std::string err;
+    auto basis = Basis::open("builtin:synth:count=12", {}, err);
+    ASSERT_TRUE(basis) << err;
+    const std::string dir = scratch("test_cache_entries_classes");
+    ClassModel cold = build(*basis, dir);
+    const std::string key = only_key(dir, "classes");
+    ASSERT_FALSE(key.empty());
+    std::vector<char> good;
+    ASSERT_TRUE(cache_read(dir, "classes", key, good));
+
+    // Payload: tag, version, dims, digest, class count, then class 0: name,
+    // member count, members (int32).
+    std::size_t off = after_tag(good) + 8;
+    off += 8 + std::size_t(i64_at(good, off)) + 8;
+    off += 8 + std::size_t(i64_at(good, off));
+    ASSERT_GT(i64_at(good, off), 0);
+    const std::size_t member0 = off + 8;
+    for (int32_t bad : {int32_t(0x7fffffff), int32_t(-5)}) {
+        std::vector<char> forged = good;
+        std::memcpy(forged.data() + member0, &bad, 4);
+        ASSERT_TRUE(cache_write(dir, "classes", key, forged, err)) << err;
+        ClassModel warm = build(*basis, dir);
+        EXPECT_EQ(warm.assignment, cold.assignment);
+        ASSERT_EQ(warm.classes.size(), cold.classes.size());
+        for (std::size_t j = 0; j < cold.classes.size(); ++j)
+            EXPECT_EQ(warm.classes[j].members, cold.classes[j].members);
+        std::vector<char> now;
+        ASSERT_TRUE(cache_read(dir, "classes", key, now));
+        EXPECT_EQ(now, good) << "the forged entry was not replaced";
+    }
+    fs::remove_all(dir);
+}
+
+TEST(CacheEntries, NonFiniteBasisImagesAreRebuilt)
+{
+    std::string err;
+    auto basis = Basis::open("builtin:synth:count=3", {}, err);
+    ASSERT_TRUE(basis) << err;
+    ColorContext colors("");
+    ASSERT_TRUE(colors.ok()) << colors.error();
+    Probe probe;
+    ASSERT_TRUE(load_probe("builtin:sky", ProbeOptions(), colors, probe, err)) << err;
+    ReflectanceMap geometry = sphere_geometry(16);
+    RenderOptions options;
+    options.quality = 0;
+    options.cache_dir = scratch("test_cache_entries_images");
+
+    BasisImages cold, warm;
+    RenderStats stats;
+    ASSERT_TRUE(render_basis_images(*basis, probe, geometry, options, cold, err, &stats)) << err;
+    EXPECT_FALSE(stats.cache_hit);
+    const std::string key = only_key(options.cache_dir, "basis-images");
+    ASSERT_FALSE(key.empty());
+    std::vector<char> good;
+    ASSERT_TRUE(cache_read(options.cache_dir, "basis-images", key, good));
+
+    // Payload: tag, version, pixels, brdfs, value count, floats.
+    const std::size_t first = after_tag(good) + 24;
+    for (float bad : {std::nanf(""), float(HUGE_VAL), -1.0f}) {
+        std::vector<char> forged = good;
+        std::memcpy(forged.data() + first + 4 * 7, &bad, 4);
+        ASSERT_TRUE(cache_write(options.cache_dir, "basis-images", key, forged, err)) << err;
+        ASSERT_TRUE(render_basis_images(*basis, probe, geometry, options, warm, err, &stats))
+            << err;
+        EXPECT_FALSE(stats.cache_hit) << "a forged entry was trusted";
+        EXPECT_EQ(warm.values, cold.values);
+        std::vector<char> now;
+        ASSERT_TRUE(cache_read(options.cache_dir, "basis-images", key, now));
+        EXPECT_EQ(now, good) << "the forged entry was not replaced";
+    }
+    // The good entry is a hit.
+    ASSERT_TRUE(render_basis_images(*basis, probe, geometry, options, warm, err, &stats)) << err;
+    EXPECT_TRUE(stats.cache_hit);
+    EXPECT_EQ(warm.values, cold.values);
+    fs::remove_all(options.cache_dir);
+}
