@@ -125,4 +125,19 @@ template <class T> bool all_finite(const T* p, std::size_t n, double lo = -HUGE_
     return true;
 }
 
+struct ClassModel;
+struct BasisImages;
+
+namespace detail {
+
+/// The readers of cache entries (classes.cpp, render_cache.cpp): true only
+/// for a well-formed payload whose content is valid for `dims` reduced
+/// dimensions and `brdfs` basis BRDFs (resp. `pixels` × `brdfs` images).
+bool class_model_from_blob(
+    const std::vector<char>& blob, int dims, std::size_t brdfs, ClassModel& model);
+bool basis_images_from_blob(
+    const std::vector<char>& blob, std::size_t pixels, std::size_t brdfs, BasisImages& images);
+
+} // namespace detail
+
 } // namespace merlfit

@@ -420,6 +420,12 @@ std::string model_key(const Basis& basis, const ClassModelOptions& o)
 
 } // namespace
 
+bool detail::class_model_from_blob(
+    const std::vector<char>& blob, int dims, std::size_t brdfs, ClassModel& model)
+{
+    return deserialise(blob, model) && valid_model(model, dims, brdfs);
+}
+
 double ClassModel::neg_log_component(std::size_t j, const std::vector<double>& z) const
 {
     const int N = dims;
@@ -482,9 +488,9 @@ bool build_class_model(
         auto read_cached = [&] {
             std::vector<char> blob;
             ClassModel cached;
-            if (cache_read(options.cache_dir, "classes", key, blob) && deserialise(blob, cached)
-                && cached.basis_digest == basis.digest()
-                && valid_model(cached, N, std::size_t(n3))) {
+            if (cache_read(options.cache_dir, "classes", key, blob)
+                && detail::class_model_from_blob(blob, N, std::size_t(n3), cached)
+                && cached.basis_digest == basis.digest()) {
                 model = std::move(cached);
                 return true;
             }

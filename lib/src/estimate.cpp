@@ -56,6 +56,7 @@
 #include <Eigen/Core>
 
 #include <algorithm>
+#include <cfloat>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -697,8 +698,9 @@ bool validate_fit_inputs(const BasisImages& images, const ReflectanceMap& map,
         return false;
     }
     const double lambda = std::isnan(options.lambda) ? kDefaultLambda : options.lambda;
-    if (!(lambda >= 0) || !std::isfinite(lambda)) {
-        error = {ErrorKind::Usage, "estimate_brdf: lambda " + fmt(lambda) + " must be finite and >= 0"};
+    if (!(lambda >= 0 && lambda <= FLT_MAX)) { // stored as float metadata
+        error = {ErrorKind::Usage,
+            "estimate_brdf: lambda " + fmt(lambda) + " must be >= 0 and at most 3.4e38"};
         return false;
     }
     return true;

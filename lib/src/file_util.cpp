@@ -102,8 +102,8 @@ unsigned host_tag()
 std::string temp_name(unsigned host, unsigned long counter)
 {
     char buf[64];
-    std::snprintf(buf, sizeof buf, "%s%08x-%ld-%lu%s", kTmpPrefix, host, long(getpid()), counter,
-        kTmpSuffix);
+    std::snprintf(
+        buf, sizeof buf, "%s%08x-%ld-%lu%s", kTmpPrefix, host, long(getpid()), counter, kTmpSuffix);
     return buf;
 }
 
@@ -216,8 +216,8 @@ bool pread_exact(int fd, void* data, std::size_t bytes, uint64_t offset, const s
         }
         if (n == 0) {
             error = quoted(func, path) + "file ended at byte " + std::to_string(offset + done)
-                + " while reading " + std::to_string(bytes) + " bytes at "
-                + std::to_string(offset) + " (truncated while being read?)";
+                + " while reading " + std::to_string(bytes) + " bytes at " + std::to_string(offset)
+                + " (truncated while being read?)";
             return false;
         }
         done += std::size_t(n);
@@ -274,8 +274,8 @@ bool write_file_atomic(const std::string& path, const std::string& func,
         tmp = dir + "/" + temp_name(host, counter++);
         fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
         if (fd < 0 && errno != EEXIST)
-            return fail("cannot create a temporary file in \"" + dir
-                + "\": " + describe_errno(errno, tmp));
+            return fail(
+                "cannot create a temporary file in \"" + dir + "\": " + describe_errno(errno, tmp));
     }
     if (fd < 0)
         return fail("cannot create a temporary file in \"" + dir + "\"");
@@ -298,8 +298,8 @@ bool write_file_atomic(const std::string& path, const std::string& func,
     if (!synced)
         return discard(std::string("cannot sync the written data: ") + std::strerror(saved));
     if (std::rename(tmp.c_str(), target.c_str()) != 0)
-        return discard(std::string("cannot rename the temporary file over it: ")
-            + std::strerror(errno));
+        return discard(
+            std::string("cannot rename the temporary file over it: ") + std::strerror(errno));
     int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
     if (dfd >= 0) {
         fsync(dfd); // best effort: the rename survives a crash

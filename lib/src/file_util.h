@@ -19,8 +19,8 @@ std::string describe_file_type(const struct stat& st);
 /// Opens a regular file read-only; -1 with `error` otherwise. Opened with
 /// O_NONBLOCK so that a path swapped for a FIFO after the check cannot block,
 /// then fstat-ed to close that race. `st` receives the open file's status.
-int open_regular_file(const std::string& path, const std::string& func, struct stat& st,
-    std::string& error);
+int open_regular_file(
+    const std::string& path, const std::string& func, struct stat& st, std::string& error);
 
 /// Closes a descriptor at scope exit.
 class FdCloser {

@@ -100,13 +100,16 @@ static bool finish_probe(const std::string& what, Probe& probe, Error& error)
                     return false;
                 }
                 px[c] = float(v);
-                maxv = std::max(maxv, v);
+                // In float: an exposure that underflows every texel is black.
+                maxv = std::max(maxv, double(px[c]));
             }
         }
     if (!(maxv > 0)) {
         error = {ErrorKind::NoSignal,
-            format("no light: probe \"{}\" ({}x{} {}) is black: every texel is 0", what,
-                probe.width, probe.height, layout_name(probe.layout))};
+            format("no light: probe \"{}\" ({}x{} {}) is black: every texel is 0{}", what,
+                probe.width, probe.height, layout_name(probe.layout),
+                probe.exposure_ev != 0 ? format(" after exposure {} EV", probe.exposure_ev)
+                                       : "")};
         return false;
     }
     return true;

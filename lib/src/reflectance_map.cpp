@@ -10,6 +10,10 @@
 
 namespace merlfit {
 
+namespace {
+constexpr double kMaxMapValue = 1e18;
+} // namespace
+
 using OIIO::Strutil::fmt::format;
 
 ReflectanceMap sphere_geometry(int width)
@@ -71,7 +75,8 @@ bool map_from_image(
             bool finite = true;
             for (int c = 0; c < 3; ++c) {
                 rgb[c] = px[nc == 1 ? 0 : c];
-                finite = finite && std::isfinite(rgb[c]);
+                // Beyond 1e18 a square overflows float: as invalid as Inf.
+                finite = finite && std::fabs(rgb[c]) <= kMaxMapValue;
             }
             if (!finite) {
                 if (bad++ == 0) {
@@ -84,14 +89,15 @@ bool map_from_image(
             out.normals.push_back(n);
             for (int c = 0; c < 3; ++c) {
                 out.rgb.push_back(rgb[c]);
-                maxv = std::max(maxv, std::abs(double(rgb[c])));
+                maxv = std::max(maxv, double(rgb[c])); // light is positive
             }
         }
     }
     if (bad) {
         error = {ErrorKind::InvalidInput,
-            format("map_from_image \"{}\": {} used pixels with NaN/Inf, first at ({}, {})", name,
-                bad, bad_i, bad_j)};
+            format("map_from_image \"{}\": {} used pixels with NaN/Inf or a magnitude above "
+                   "{:g}, first at ({}, {})",
+                name, bad, kMaxMapValue, bad_i, bad_j)};
         return false;
     }
     if (out.pixels.empty()) {
@@ -102,8 +108,9 @@ bool map_from_image(
     }
     if (!(maxv > 0)) {
         error = {ErrorKind::NoSignal,
-            format("no signal: map \"{}\" ({}x{}) is black on all {} used pixels", name, w, h,
-                out.pixels.size())};
+            format("no signal: map \"{}\" ({}x{}) is black (no positive value) on all {} used "
+                   "pixels",
+                name, w, h, out.pixels.size())};
         return false;
     }
     map = std::move(out);

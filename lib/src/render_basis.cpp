@@ -12,6 +12,7 @@
 // not grow with the pair count.
 
 #include "cache.h"
+#include "memory.h"
 #include "render_pairs.h"
 
 #include <OpenImageIO/parallel.h>
@@ -105,6 +106,13 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
         error = "render_basis_images: the basis \"" + basis.source() + "\" has no material";
         return false;
     }
+    // Refused up front with the figures rather than failing mid-way.
+    if (!check_memory(render_memory_bytes(npix, options.quality, brdfs),
+            "render_basis_images: a map of " + std::to_string(npix) + " used pixels at quality "
+                + std::to_string(options.quality) + " with " + std::to_string(brdfs)
+                + " basis BRDFs",
+            error))
+        return false;
     if (npix == 0) {
         error = "render_basis_images: the map has no used pixel";
         return false;

@@ -47,12 +47,9 @@ std::string basis_images_key(const Basis& basis, const Probe& probe, const Refle
     return d.hex();
 }
 
-bool basis_images_read(const std::string& dir, const std::string& key, std::size_t pixels,
-    std::size_t brdfs, BasisImages& images)
+bool detail::basis_images_from_blob(
+    const std::vector<char>& blob, std::size_t pixels, std::size_t brdfs, BasisImages& images)
 {
-    std::vector<char> blob;
-    if (!cache_read(dir, kKind, key, blob))
-        return false;
     BlobReader r(blob, kKind, kFormatVersion);
     if (uint64_t(r.i64()) != pixels || uint64_t(r.i64()) != brdfs)
         return false;
@@ -65,8 +62,18 @@ bool basis_images_read(const std::string& dir, const std::string& key, std::size
     images = BasisImages();
     images.pixels = pixels;
     images.brdfs = brdfs;
-    images.digest = key;
     images.values = std::move(values);
+    return true;
+}
+
+bool basis_images_read(const std::string& dir, const std::string& key, std::size_t pixels,
+    std::size_t brdfs, BasisImages& images)
+{
+    std::vector<char> blob;
+    if (!cache_read(dir, kKind, key, blob)
+        || !detail::basis_images_from_blob(blob, pixels, brdfs, images))
+        return false;
+    images.digest = key;
     return true;
 }
 

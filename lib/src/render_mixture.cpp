@@ -2,6 +2,7 @@
 // combined into one 3-channel table over the used bins, which is rendered
 // once; no basis image is built.
 
+#include "memory.h"
 #include "render_pairs.h"
 
 #include <OpenImageIO/parallel.h>
@@ -99,6 +100,12 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     RenderStats& st = stats ? *stats : local;
     st = RenderStats();
     OIIO::Timer timer;
+    // Refused up front with the figures rather than failing mid-way.
+    if (!check_memory(render_memory_bytes(geometry.size(), options.quality, 0),
+            "render_mixture: a map of " + std::to_string(geometry.size())
+                + " used pixels at quality " + std::to_string(options.quality),
+            error))
+        return false;
     detail::PairSet pairs;
     if (!detail::build_pairs(probe, geometry, options, pairs, error))
         return false;
@@ -177,8 +184,16 @@ bool render_mixture_directional(const Basis& basis, const MixtureWeights& weight
     rgb.assign(3 * n, 0.0f);
     for (std::size_t p = 0; p < n; ++p)
         if (slot[p] >= 0)
-            for (int c = 0; c < 3; ++c)
-                rgb[p * 3 + c] = float(intensity * cosv[p] * table[std::size_t(slot[p]) * 3 + c]);
+            for (int c = 0; c < 3; ++c) {
+                const float v = float(intensity * cosv[p] * table[std::size_t(slot[p]) * 3 + c]);
+                if (!std::isfinite(v)) { // never an Inf pixel
+                    error = OIIO::Strutil::fmt::format("render_mixture_directional: intensity {} "
+                                                       "overflows float at pixel {}",
+                        intensity, geometry.pixels[p]);
+                    return false;
+                }
+                rgb[p * 3 + c] = v;
+            }
     return true;
 }
 

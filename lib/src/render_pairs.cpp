@@ -71,6 +71,8 @@ Vec3 latlong_dir(double u, double v)
     return {std::sin(theta) * std::sin(phi), std::cos(theta), -std::sin(theta) * std::cos(phi)};
 }
 
+constexpr int kMinFinestWidth = 64;
+
 double angle_between(const Vec3& a, const Vec3& b)
 {
     return std::atan2(length(cross(a, b)), dot(a, b));
@@ -85,7 +87,11 @@ void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& t
     tree.uniform = options.env_width > 0;
     int native
         = probe.layout == ProbeLayout::Angular ? ((probe.width * 5 / 4 + 1) / 2) * 2 : probe.width;
-    int finest = tree.uniform ? options.env_width : std::min(native, q.finest_width);
+    // A probe coarser than 64x32 (a 2x1 constant one) is upsampled: texel
+    // centres that coarse miss the cosine lobe (a white Lambertian sphere
+    // under a 4x2 grid reads 11% bright).
+    int finest = tree.uniform ? options.env_width
+                              : std::min(std::max(native, kMinFinestWidth), q.finest_width);
     finest = std::max(4, finest - finest % 2);
     Probe fine = downsample_probe(probe, finest);
     tree.finest_width = fine.width;

@@ -9,6 +9,8 @@
 
 #include <OpenImageIO/strutil.h>
 
+#include <algorithm>
+#include <cfloat>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -141,13 +143,19 @@ merlfit::Vec3 directional_light(const Invocation& inv, double& intensity)
     if (!ok)
         throw ToolError(ExitCode::Usage, cmd,
             "\"" + inv.args.at(0) + "\" is not a direction X,Y,Z (three numbers)");
-    d = {v[0], v[1], v[2]};
-    if (!(merlfit::length(d) > 0))
+    // Scaled by the largest component first, so 1e-300 or 1e30 components
+    // give their direction instead of underflowing or overflowing the length.
+    const double big = std::max({std::fabs(v[0]), std::fabs(v[1]), std::fabs(v[2])});
+    if (big > FLT_MAX)
+        throw ToolError(ExitCode::Usage, cmd,
+            "\"" + inv.args.at(0) + "\": a component is beyond float range (3.4e38)");
+    if (!(big > 0))
         throw ToolError(ExitCode::Usage, cmd, "the direction toward the light is zero");
-    d = merlfit::normalize(d);
+    d = merlfit::normalize(merlfit::Vec3{v[0] / big, v[1] / big, v[2] / big});
     intensity = inv.mods.get_double("intensity", merlfit::kPi, cmd);
-    if (intensity < 0)
-        throw ToolError(ExitCode::Usage, cmd, format(":intensity={} is negative", intensity));
+    if (!(intensity >= 0 && intensity <= FLT_MAX))
+        throw ToolError(ExitCode::Usage, cmd,
+            format(":intensity={} must be >= 0 and at most 3.4e38", intensity));
     return d;
 }
 
@@ -165,8 +173,9 @@ merlfit::EstimateOptions estimate_options(const Invocation& inv, std::string& la
         opt.lambda_auto = true;
     } else if (!lambda.empty()) {
         opt.lambda = inv.mods.get_double("lambda", 0, cmd);
-        if (opt.lambda < 0)
-            throw ToolError(ExitCode::Usage, cmd, ":lambda=" + lambda + " must be >= 0 or auto");
+        if (!(opt.lambda >= 0 && opt.lambda <= FLT_MAX)) // stored as float metadata
+            throw ToolError(ExitCode::Usage, cmd,
+                ":lambda=" + lambda + " must be >= 0 and at most 3.4e38, or auto");
     }
     opt.noise_sigma = inv.mods.get_double("noise", opt.noise_sigma, cmd);
     if (!(opt.noise_sigma > 0))
@@ -435,8 +444,12 @@ void check_arguments(const Invocation& inv)
     }
     if (n == "-o")
         output_type(inv.mods.get("type"), n);
-    if (n == "--synth-basis" && inv.mods.get_int("count", 100, n) < 1)
-        throw ToolError(ExitCode::Usage, n, ":count= must be at least 1");
+    if (n == "--synth-basis") {
+        const int count = inv.mods.get_int("count", 100, n);
+        const int most = int(merlfit::synth_material_names().size());
+        if (count < 1 || count > most)
+            throw ToolError(ExitCode::Usage, n, format(":count={} must be in 1..{}", count, most));
+    }
 }
 
 } // namespace merltool

@@ -305,7 +305,9 @@ void cmd_output(State& st, const Invocation& inv)
     StageTimer timer(*st.shared, "write image");
 
     OIIO::ImageBuf out;
-    out.copy(st.image.buf);
+    if (!out.copy(st.image.buf)) // e.g. out of memory for a huge image
+        throw ToolError(ExitCode::Output, cmd,
+            format("cannot write \"{}\": copying the image failed: {}", path, out.geterror()));
     std::string error;
     const std::string ext = lower_extension(path);
     const bool eight_bit = is_eight_bit_format(ext);
@@ -457,8 +459,9 @@ void cmd_synth_basis(State& st, const Invocation& inv)
     const std::string cmd = inv.name();
     const std::string dir = expand_pattern(inv.args.at(0), st.item);
     const int count = inv.mods.get_int("count", 100, cmd);
-    if (count < 1)
-        throw ToolError(ExitCode::Usage, cmd, format(":count={} must be at least 1", count));
+    const int most = int(merlfit::synth_material_names().size());
+    if (count < 1 || count > most)
+        throw ToolError(ExitCode::Usage, cmd, format(":count={} must be in 1..{}", count, most));
     StageTimer timer(*st.shared, "synth basis");
     std::string error;
     std::error_code ec;

@@ -11,8 +11,10 @@
 #include <OpenImageIO/imageio.h>
 #include <OpenImageIO/strutil.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <iostream>
+#include <thread>
 
 namespace merltool {
 
@@ -26,7 +28,9 @@ void set_threads(State& st, const Invocation& inv)
     if (!parse_int(inv.args[0], n) || n < 0)
         throw ToolError(ExitCode::Usage, inv.name(),
             "\"" + inv.args[0] + "\" is not a thread count (0 = all cores)");
-    st.settings.threads = n;
+    // More workers than 4 per core never help, and 100000 would fail to start.
+    const int most = 4 * int(std::max(1u, std::thread::hardware_concurrency()));
+    st.settings.threads = std::min(n, most);
 }
 
 void set_quality(State& st, const Invocation& inv)

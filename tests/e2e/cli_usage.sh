@@ -68,6 +68,6 @@ expect_err 'merltool ERROR: --render : :quality=7 is outside 0..4'
 expect_exit 1 "$MERLTOOL" -i x.exr -o y.exr:type=int128
 expect_err 'merltool ERROR: -o : :type=int128 is not one of half, float, uint8, uint16'
 expect_exit 1 "$MERLTOOL" --probe builtin:sky -i x.exr --estimate:lambda=-1
-expect_err 'merltool ERROR: --estimate : :lambda=-1 must be >= 0 or auto'
+expect_err 'merltool ERROR: --estimate : :lambda=-1 must be >= 0 and at most 3.4e38, or auto'
 expect_exit 1 "$MERLTOOL" --synth-basis db:count=0
 expect_err 'merltool ERROR: --synth-basis : :count= must be at least 1'

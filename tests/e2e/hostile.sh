@@ -127,6 +127,44 @@ case_ 0 '' "${M[@]}" "${common[@]}" --probe builtin:sky --resolution 8 --render 
 [ "$(stat -c %a target.exr)" = 640 ] || fail "mode of the replaced output is $(stat -c %a target.exr), not 640"
 cmp -s target.exr keep.orig && fail "the link target was not rewritten"
 
+# --- absurd numbers -----------------------------------------------------------
+oiiotool --pattern constant:color=-1,-1,-1,1 16x16 4 -d float -o negative.exr
+oiiotool --pattern constant:color=3e38,3e38,3e38,1 1x1 4 -d float keep.exr --paste +8+8 -o spike.exr
+case_ 3 'probe "builtin:sky".* is black: every texel is 0 after exposure -200 EV' \
+  "${M[@]}" --probe builtin:sky:exposure=-200 --resolution 16 --quality 0 --render good.binary -o keep.exr
+case_ 3 'no positive value' "${M[@]}" "${common[@]}" -i negative.exr --probe builtin:sky --estimate -o keep.exr
+case_ 2 '"spike.exr": 1 used pixels with NaN/Inf or a magnitude above 1e\+18, first at \(8, 8\)' \
+  "${M[@]}" "${common[@]}" -i spike.exr --probe builtin:sky --estimate -o keep.exr
+est=("${M[@]}" "${common[@]}" -i keep.exr --probe builtin:sky --estimate)
+case_ 1 ':intensity=1e\+300 must be >= 0 and at most 3.4e38' "${est[@]}" --directional 0,0,1:intensity=1e300 -o keep.exr
+case_ 1 ':intensity=-1 must be >= 0' "${est[@]}" --directional 0,0,1:intensity=-1 -o keep.exr
+case_ 1 'a component is beyond float range' "${est[@]}" --directional 1e300,1e300,1e300 -o keep.exr
+case_ 1 'the direction toward the light is zero' "${est[@]}" --directional 0,0,0 -o keep.exr
+case_ 0 '' "${est[@]}" --directional 1e30,1e30,1e30 -o tiny_ok.exr
+case_ 0 '' "${est[@]}" --directional 1e-300,1e-300,1e-300 -o huge_ok.exr
+expect_same tiny_ok.exr huge_ok.exr
+case_ 1 ':lambda=1e300 must be >= 0 and at most 3.4e38' "${M[@]}" "${common[@]}" -i keep.exr \
+  --probe builtin:sky --estimate:lambda=1e300 -o keep.exr
+case_ 1 ':count=101 must be in 1..100' "${M[@]}" --synth-basis synth_dir:count=101
+case_ 1 ':count=0 must be in 1..100' "${M[@]}" --synth-basis synth_dir:count=0
+[ ! -e synth_dir ] || fail "a refused --synth-basis made its directory"
+case_ 1 'is not a thread count' "${M[@]}" --threads -1 "${P[@]}" --render good.binary -o keep.exr
+case_ 0 '' "${M[@]}" --threads 100000 "${P[@]}" --render good.binary -o threads_ok.exr
+case_ 1 'quality' "${M[@]}" --quality 99 "${P[@]}" --render good.binary -o keep.exr
+# Probes coarser than the environment grid are upsampled: a white Lambertian
+# sphere under a 2x1 or 1x1 constant probe is lit as under a fine one.
+oiiotool --pattern constant:color=0.8,0.8,0.8,1 180x8100 4 -d float -o lambert.binary
+for s in 2x1 1x1 64x32; do oiiotool --pattern constant:color=1,1,1 "$s" 3 -d float -o "const_$s.exr"; done
+case_ 0 '' "${M[@]}" --probe const_64x32.exr --resolution 16 --render lambert.binary -o lit_fine.exr
+case_ 0 '' "${M[@]}" --probe const_2x1.exr --resolution 16 --render lambert.binary -o lit_2x1.exr
+case_ 0 '' "${M[@]}" --probe const_1x1.exr:layout=latlong --resolution 16 --render lambert.binary -o lit_1x1.exr
+expect_same lit_2x1.exr lit_fine.exr 0.01
+expect_same lit_1x1.exr lit_fine.exr 0.01
+# Memory is estimated before the big buffers: refused with the figure, never an abort.
+case_ 2 'needs about [0-9.]+ GiB, more than the [0-9.]+ GiB this process may use|out of memory' \
+  bash -c 'ulimit -v 8000000 && exec "$@"' sh "${M[@]}" --probe builtin:sky --resolution 16384 \
+  --render good.binary -o keep.exr
+
 # --- a bad entry of a batch list is one failed map, the batch goes on ----------
 printf 'keep.exr\nloop.exr\n%s.exr\nfifo.exr\n' "$long300" >list_bad.txt
 expect_exit 2 timeout 120 "${M[@]}" "${common[@]}" --probe builtin:sky --quality 0 --json batch.json \
