@@ -22,6 +22,30 @@ add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
 option(MERLFIT_BUILD_TESTS "Build the tests" ON)
 
+# AddressSanitizer + UndefinedBehaviorSanitizer, stopping at the first UBSan
+# report (README "What bad input gets" has the commands).
+option(MERLFIT_SANITIZE "Build with ASan and UBSan (halt on the first error)" OFF)
+# libFuzzer targets of tests/fuzz: need clang; on by default with clang.
+if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  set(_merlfit_fuzz_default ON)
+else()
+  set(_merlfit_fuzz_default OFF)
+endif()
+option(MERLFIT_FUZZ "Build the libFuzzer targets of tests/fuzz (clang only; implies MERLFIT_SANITIZE)"
+       ${_merlfit_fuzz_default})
+if(MERLFIT_FUZZ AND NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  message(FATAL_ERROR "MERLFIT_FUZZ needs clang: -DCMAKE_CXX_COMPILER=clang++-14")
+endif()
+if(MERLFIT_SANITIZE OR MERLFIT_FUZZ)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+if(MERLFIT_FUZZ)
+  # Coverage for the fuzzer in every object; the fuzz targets link libFuzzer.
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
+
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(MerlfitDependencies)
 # Installed layout (GNUInstallDirs), mirrored in the build tree, and the

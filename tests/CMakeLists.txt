@@ -44,3 +44,6 @@ endforeach()
 
 # The Slurm farm case skips (77) where the daemons cannot start.
 set_tests_properties(e2e.slurm_farm PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
+if(MERLFIT_FUZZ)
+  add_subdirectory(fuzz)
+endif()

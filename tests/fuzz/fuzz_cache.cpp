@@ -1,0 +1,84 @@
+// libFuzzer target: cache entries. The input is the file of an entry (its
+// 32-byte header and checksum included) read by cache_read, and also, as a
+// payload whose checksum is right by construction, the class-model and
+// basis-image readers with their content checks: whatever the bytes, a
+// reader either refuses the entry or returns one whose indices and sizes are
+// safe to use.
+
+#include <merlfit/cache.h>
+#include <merlfit/classes.h>
+#include <merlfit/render.h>
+
+#include "../../lib/src/blob.h"
+
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <string>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <vector>
+
+namespace {
+
+const std::string& scratch_dir()
+{
+    static std::string dir = [] {
+        const char* base = std::getenv("TMPDIR");
+        std::string d = std::string(base && *base ? base : "/tmp") + "/merlfit-fuzz-cache-"
+            + std::to_string(getpid());
+        mkdir(d.c_str(), 0700);
+        return d;
+    }();
+    return dir;
+}
+
+} // namespace
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size)
+{
+    using namespace merlfit;
+    // Input: 3 bytes of shape (dims, brdfs, pixels), then the bytes.
+    if (size < 3)
+        return 0;
+    const int dims = 1 + data[0] % 8;
+    const std::size_t brdfs = 1 + data[1];
+    const std::size_t pixels = data[2];
+    data += 3;
+    size -= 3;
+    const std::vector<char> bytes(data, data + size);
+
+    // As an entry file.
+    const std::string path = scratch_dir() + "/classes-fuzz.bin";
+    if (std::FILE* f = std::fopen(path.c_str(), "wb")) {
+        std::fwrite(data, 1, size, f);
+        std::fclose(f);
+    }
+    std::vector<char> blob;
+    (void)cache_read(scratch_dir(), "classes", "fuzz", blob);
+
+    // As payloads of that shape.
+    ClassModel model;
+    if (detail::class_model_from_blob(bytes, dims, brdfs, model)) {
+        // What estimate.cpp relies on.
+        for (const MaterialClass& c : model.classes) {
+            for (int k : c.members)
+                if (k < 0 || std::size_t(k) >= brdfs)
+                    __builtin_trap();
+            if (c.mean.size() != std::size_t(dims) || c.cov.size() != std::size_t(dims * dims))
+                __builtin_trap();
+        }
+        for (int a : model.assignment)
+            if (a < 0 || std::size_t(a) >= model.classes.size())
+                __builtin_trap();
+    }
+    BasisImages images;
+    if (detail::basis_images_from_blob(bytes, pixels, brdfs, images)) {
+        if (images.values.size() != 3 * pixels * brdfs)
+            __builtin_trap();
+        for (float v : images.values)
+            if (!(std::isfinite(v) && v >= 0))
+                __builtin_trap();
+    }
+    return 0;
+}
