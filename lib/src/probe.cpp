@@ -1,6 +1,7 @@
 // Light probes: reading (OIIO + OCIO), validation, rotation/exposure, and the
 // exact box-filtered lat-long downsampling used by the quality levels.
 
+#include <merlfit/files.h>
 #include <merlfit/scene.h>
 
 #include <OpenImageIO/imagebuf.h>
@@ -99,13 +100,16 @@ static bool finish_probe(const std::string& what, Probe& probe, Error& error)
                     return false;
                 }
                 px[c] = float(v);
-                maxv = std::max(maxv, v);
+                // In float: an exposure that underflows every texel is black.
+                maxv = std::max(maxv, double(px[c]));
             }
         }
     if (!(maxv > 0)) {
         error = {ErrorKind::NoSignal,
-            format("no light: probe \"{}\" ({}x{} {}) is black: every texel is 0", what,
-                probe.width, probe.height, layout_name(probe.layout))};
+            format("no light: probe \"{}\" ({}x{} {}) is black: every texel is 0{}", what,
+                probe.width, probe.height, layout_name(probe.layout),
+                probe.exposure_ev != 0 ? format(" after exposure {} EV", probe.exposure_ev)
+                                       : "")};
         return false;
     }
     return true;
@@ -114,6 +118,12 @@ static bool finish_probe(const std::string& what, Probe& probe, Error& error)
 bool read_probe(const std::string& path, const ProbeOptions& options, const ColorContext& colors,
     Probe& probe, Error& error)
 {
+    // Checked before OIIO opens it: a FIFO would block the read.
+    std::string why;
+    if (!check_input_file(path, "read_probe", why)) {
+        error = {ErrorKind::InvalidInput, why};
+        return false;
+    }
     OIIO::ImageBuf file(path);
     if (!file.read(0, 0, true, OIIO::TypeDesc::FLOAT)) {
         std::string msg = file.geterror();

@@ -1,6 +1,7 @@
 // Reflectance maps: the used pixels (disk ∩ alpha > 0.5) of a square sphere
 // image, their normals and working-space values.
 
+#include <merlfit/files.h>
 #include <merlfit/scene.h>
 
 #include <OpenImageIO/strutil.h>
@@ -8,6 +9,10 @@
 #include <cmath>
 
 namespace merlfit {
+
+namespace {
+constexpr double kMaxMapValue = 1e18;
+} // namespace
 
 using OIIO::Strutil::fmt::format;
 
@@ -70,7 +75,8 @@ bool map_from_image(
             bool finite = true;
             for (int c = 0; c < 3; ++c) {
                 rgb[c] = px[nc == 1 ? 0 : c];
-                finite = finite && std::isfinite(rgb[c]);
+                // Beyond 1e18 a square overflows float: as invalid as Inf.
+                finite = finite && std::fabs(rgb[c]) <= kMaxMapValue;
             }
             if (!finite) {
                 if (bad++ == 0) {
@@ -83,14 +89,15 @@ bool map_from_image(
             out.normals.push_back(n);
             for (int c = 0; c < 3; ++c) {
                 out.rgb.push_back(rgb[c]);
-                maxv = std::max(maxv, std::abs(double(rgb[c])));
+                maxv = std::max(maxv, double(rgb[c])); // light is positive
             }
         }
     }
     if (bad) {
         error = {ErrorKind::InvalidInput,
-            format("map_from_image \"{}\": {} used pixels with NaN/Inf, first at ({}, {})", name,
-                bad, bad_i, bad_j)};
+            format("map_from_image \"{}\": {} used pixels with NaN/Inf or a magnitude above "
+                   "{:g}, first at ({}, {})",
+                name, bad, kMaxMapValue, bad_i, bad_j)};
         return false;
     }
     if (out.pixels.empty()) {
@@ -101,8 +108,9 @@ bool map_from_image(
     }
     if (!(maxv > 0)) {
         error = {ErrorKind::NoSignal,
-            format("no signal: map \"{}\" ({}x{}) is black on all {} used pixels", name, w, h,
-                out.pixels.size())};
+            format("no signal: map \"{}\" ({}x{}) is black (no positive value) on all {} used "
+                   "pixels",
+                name, w, h, out.pixels.size())};
         return false;
     }
     map = std::move(out);
@@ -112,6 +120,12 @@ bool map_from_image(
 bool read_reflectance_map(const std::string& path, const std::string& colorspace,
     const ColorContext& colors, ReflectanceMap& map, Error& error)
 {
+    // Checked before OIIO opens it: a FIFO would block the read.
+    std::string why;
+    if (!check_input_file(path, "read_reflectance_map", why)) {
+        error = {ErrorKind::InvalidInput, why};
+        return false;
+    }
     OIIO::ImageBuf img(path);
     if (!img.read(0, 0, true, OIIO::TypeDesc::FLOAT)) {
         std::string msg = img.geterror();

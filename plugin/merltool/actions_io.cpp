@@ -3,6 +3,7 @@
 
 #include "commands.h"
 
+#include <merlfit/files.h>
 #include <merlfit/merl.h>
 
 #include <OpenImageIO/filesystem.h>
@@ -168,8 +169,9 @@ void cmd_input(State& st, const Invocation& inv)
         throw ToolError(ExitCode::Input, cmd,
             format("unknown colour space \"{}\" for \"{}\" (config \"{}\")", cs, path,
                 colors.config_path()));
-    if (!fs::exists(path))
-        throw ToolError(ExitCode::Input, cmd, format("cannot read \"{}\": no such file", path));
+    std::string why;
+    if (!merlfit::check_input_file(path, "cannot read", why))
+        throw ToolError(ExitCode::Input, cmd, why);
     OIIO::ImageBuf buf(path);
     if (!buf.read(0, 0, true, OIIO::TypeFloat))
         throw ToolError(
@@ -244,36 +246,33 @@ void cmd_input(State& st, const Invocation& inv)
 
 namespace {
 
-std::atomic<int> g_temp_counter{0};
-
 // Writes `buf` to `path` whole or not at all: a temporary file in the same
 // directory, renamed over the target only once complete.
 void write_atomic(const OIIO::ImageBuf& buf, const std::string& path, OIIO::TypeDesc dtype,
     const std::string& command)
 {
-    fs::path target(path);
-    fs::path dir = target.parent_path();
-    if (dir.empty())
-        dir = ".";
     std::string ext = lower_extension(path);
     if (ext.empty())
         throw ToolError(ExitCode::Output, command,
             format("cannot write \"{}\": no file extension to choose a format", path));
-    std::string tmp = (dir
-        / format(".{}.merltool-{}-{}.tmp", target.filename().string(), getpid(), g_temp_counter++))
-                          .string();
-    if (!buf.write(tmp, dtype, ext)) {
-        std::string why = buf.geterror();
-        std::error_code ec;
-        fs::remove(tmp, ec);
-        throw ToolError(ExitCode::Output, command, format("cannot write \"{}\": {}", path, why));
-    }
-    if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-        std::string why = std::strerror(errno);
-        std::error_code ec;
-        fs::remove(tmp, ec);
-        throw ToolError(ExitCode::Output, command, format("cannot write \"{}\": {}", path, why));
-    }
+    if (!OIIO::ImageOutput::create(ext))
+        throw ToolError(ExitCode::Output, command,
+            format("cannot write \"{}\": no image format writes the extension \".{}\"", path,
+                ext));
+    std::string error;
+    bool ok = merlfit::write_file_atomic(
+        path, "cannot write",
+        [&](const std::string& tmp, std::string& why) {
+            if (buf.write(tmp, dtype, ext))
+                return true;
+            why = buf.geterror();
+            if (why.empty())
+                why = "the " + ext + " writer failed without a reason";
+            return false;
+        },
+        error);
+    if (!ok)
+        throw ToolError(ExitCode::Output, command, error);
 }
 
 } // namespace
@@ -306,7 +305,9 @@ void cmd_output(State& st, const Invocation& inv)
     StageTimer timer(*st.shared, "write image");
 
     OIIO::ImageBuf out;
-    out.copy(st.image.buf);
+    if (!out.copy(st.image.buf)) // e.g. out of memory for a huge image
+        throw ToolError(ExitCode::Output, cmd,
+            format("cannot write \"{}\": copying the image failed: {}", path, out.geterror()));
     std::string error;
     const std::string ext = lower_extension(path);
     const bool eight_bit = is_eight_bit_format(ext);
@@ -458,8 +459,9 @@ void cmd_synth_basis(State& st, const Invocation& inv)
     const std::string cmd = inv.name();
     const std::string dir = expand_pattern(inv.args.at(0), st.item);
     const int count = inv.mods.get_int("count", 100, cmd);
-    if (count < 1)
-        throw ToolError(ExitCode::Usage, cmd, format(":count={} must be at least 1", count));
+    const int most = int(merlfit::synth_material_names().size());
+    if (count < 1 || count > most)
+        throw ToolError(ExitCode::Usage, cmd, format(":count={} must be in 1..{}", count, most));
     StageTimer timer(*st.shared, "synth basis");
     std::string error;
     std::error_code ec;
