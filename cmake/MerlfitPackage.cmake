@@ -49,7 +49,9 @@ set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
 set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
 # libmerlfit is found by $ORIGIN RUNPATH, which dpkg-shlibdeps is told here.
 set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS_PRIVATE_DIRS ${CMAKE_BINARY_DIR}/${CMAKE_INSTALL_LIBDIR})
-set(CPACK_DEBIAN_PACKAGE_DEPENDS "${MERLFIT_DEB_EXTRA_DEPENDS}")
+# Dependencies dpkg-shlibdeps cannot see (the Python module's interpreter and numpy).
+get_property(deb_depends GLOBAL PROPERTY MERLFIT_DEB_DEPENDS)
+list(JOIN deb_depends ", " CPACK_DEBIAN_PACKAGE_DEPENDS)
 set(CPACK_DEBIAN_PACKAGE_RECOMMENDS "openimageio-tools")
 set(CPACK_DEBIAN_PACKAGE_SUGGESTS "libopenimageio-dev, pkg-config, cmake")
 set(CPACK_GENERATOR DEB)

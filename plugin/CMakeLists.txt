@@ -1,2 +1,3 @@
 add_subdirectory(merl.imageio)
 add_subdirectory(merltool)
+add_subdirectory(python)

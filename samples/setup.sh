@@ -11,7 +11,8 @@ build=${MERLFIT_BUILD_DIR:-$top/build}
 packages=(build-essential cmake pkg-config libopenimageio-dev openimageio-tools
           libopencolorio-dev opencolorio-tools libopenexr-dev libeigen3-dev
           libgtest-dev nlohmann-json3-dev libxxhash-dev gnuplot-nox
-          slurm-wlm munge jq)
+          slurm-wlm munge jq
+          python3-dev pybind11-dev python3-numpy python3-pytest python3-openimageio)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -34,10 +34,14 @@ add_subdirectory(bench)
 
 # Install: a scratch prefix and the Debian package, each used with the build
 # tree out of every path (tests/install/*.sh).
-foreach(case installed_prefix debian_package)
+set(MERLFIT_INSTALL_CASES installed_prefix debian_package)
+if(TARGET merlfit_python)
+  list(APPEND MERLFIT_INSTALL_CASES python_module)
+endif()
+foreach(case IN LISTS MERLFIT_INSTALL_CASES)
   add_test(NAME install.${case}
     COMMAND ${CMAKE_COMMAND} -E env "MERLFIT_BUILD_DIR=${CMAKE_BINARY_DIR}"
-            "MERLFIT_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
+            "MERLFIT_SOURCE_DIR=${PROJECT_SOURCE_DIR}" "MERLFIT_PYTHON=$<TARGET_EXISTS:merlfit_python>"
             bash ${CMAKE_CURRENT_SOURCE_DIR}/install/${case}.sh)
   set_tests_properties(install.${case} PROPERTIES LABELS install)
 endforeach()

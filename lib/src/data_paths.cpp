@@ -25,7 +25,7 @@ std::filesystem::path library_folder()
     return std::filesystem::path(info.dli_fname).parent_path();
 }
 
-}  // namespace
+} // namespace
 
 std::string bundled_ocio_config()
 {
@@ -33,4 +33,4 @@ std::string bundled_ocio_config()
     return (data / "ocio_configs" / "merlfit.ocio").lexically_normal().string();
 }
 
-}  // namespace merlfit
+} // namespace merlfit

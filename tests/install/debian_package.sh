@@ -9,7 +9,9 @@ cpack -G DEB --config "$MERLFIT_BUILD_DIR/CPackConfig.cmake" -B "$WORK/deb" >cpa
 deb=$(ls deb/merlfit_*_*.deb)
 [ "$(dpkg-deb -f "$deb" Package)" = merlfit ] || fail "$deb: package name"
 depends=$(dpkg-deb -f "$deb" Depends)
-for d in libopenimageio2.4 libopencolorio2.1 libxxhash0 libstdc++6; do
+want="libopenimageio2.4 libopencolorio2.1 libxxhash0 libstdc++6"
+[ "${MERLFIT_PYTHON:-0}" = 1 ] && want+=" python3-numpy"
+for d in $want; do
   [[ "$depends" == *"$d"* ]] || fail "$deb: Depends lacks $d: $depends"
 done
 
@@ -20,10 +22,18 @@ for f in usr/bin/merltool usr/lib/merlfit/plugins/merl.imageio.so usr/lib/pkgcon
   grep -qx "$f" contents.txt || fail "$deb lacks $f"
 done
 grep -q '^usr/lib/libmerlfit\.so\.[0-9]' contents.txt || fail "$deb lacks the versioned library"
+if [ "${MERLFIT_PYTHON:-0}" = 1 ]; then
+  grep -q '^usr/lib/python3/dist-packages/merlfit\..*\.so$' contents.txt || fail "$deb lacks the Python module"
+fi
 
 dpkg -x "$deb" root
 expect_no_tree_paths root
 merltool_job "$WORK/root/usr" job
 info=$(in_prefix "$WORK/root/usr" iinfo job/est.binary)
 [[ "$info" == *"180 x 8100, 4 channel, float merl"* ]] || fail "iinfo job/est.binary: $info"
+if [ "${MERLFIT_PYTHON:-0}" = 1 ]; then
+  version=$(in_prefix "$WORK/root/usr" python3 -c 'import merlfit; print(merlfit.__version__)') ||
+    fail "import merlfit from the unpacked package"
+  [ "$version" = "$(dpkg-deb -f "$deb" Version)" ] || fail "merlfit.__version__ $version"
+fi
 echo "PASS debian_package"

@@ -99,4 +99,12 @@ bool render_mixture_directional(const Basis& basis, const MixtureWeights& weight
 /// Weights that select material m of the basis as a whole (R←m.R, G←m.G, B←m.B).
 MixtureWeights material_weights(const Basis& basis, std::size_t m);
 
+/// The mixture Σ_k weights[c][k] ρ_k as a whole MERL table (all bins, e.g. to
+/// write an estimate as a MERL file): a bin is missing where a material of
+/// non-zero weight is missing; negative sums are stored as 0 and counted in
+/// `clamped`. Fails (InvalidInput) on a weight count that does not match the
+/// basis, a non-finite weight or a basis read error.
+bool mixture_merl_table(const Basis& basis, const MixtureWeights& weights, int nthreads,
+    MerlTable& table, std::size_t& clamped, std::string& error);
+
 }  // namespace merlfit
