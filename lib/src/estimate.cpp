@@ -46,6 +46,7 @@
 //   P the negative log density of the mixture (or of component j).
 
 #include <merlfit/estimate.h>
+#include <merlfit/uncertainty.h>
 
 #include "cache.h"
 #include "estimate_problem.h"
@@ -401,6 +402,7 @@ bool solve_subset(GramSet* gs, int c, const solver::NormalSystem& full,
     for (std::size_t a = 0; a < in.pos.size(); ++a)
         out.w[in.pos[a]] = w[a];
     out.info.lambda = lam;
+    out.info.ridge = reg.diag.empty() ? 0.0 : reg.diag[0];
     out.info.condition = rep.condition;
     out.info.path = rep.path;
     out.info.residual = full.yy > 0 ? solver::residual(sub, w) / full.yy : 0.0;
@@ -661,6 +663,10 @@ bool solve_classes(const FitProblem& pb, const ClassModel& model, const Estimate
     estimate.lambda = lam_sum / 3;
     for (const std::string& w : fallbacks[std::size_t(win.class_index)])
         estimate.warnings.push_back(w);
+    estimate.class_probabilities = class_probabilities(estimate.candidates, 3.0 * double(pb.pixels));
+    std::string close = close_classes_warning(estimate);
+    if (!close.empty())
+        estimate.warnings.push_back(close);
     estimate.weights = win.weights;
     return true;
 }

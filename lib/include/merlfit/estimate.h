@@ -117,6 +117,7 @@ struct ChannelSolve {
     std::string path; ///< "cholesky", "svd" (fallback), "cod" (lsq), "nnls", "nnls+svd", with
                       ///< "+bic" after a BIC early stop, "none"
     double residual = 0; ///< ||Y w − y||² / ||y||²
+    double ridge = 0; ///< diagonal D of the solve's penalty (w − μ)ᵀD(w − μ), Gram units
 };
 
 /// One class candidate (all three channels).
@@ -138,6 +139,9 @@ struct Estimate {
     double lambda = 0; ///< λ reported in metadata (chosen candidate, mean over channels)
     double rmse = 0; ///< relative RMSE of the re-rendering over used pixels
     std::vector<Candidate> candidates; ///< every class candidate (classes method)
+    /// Posterior probability of every candidate, same order, sums to 1
+    /// (uncertainty.h: class_probabilities); empty for baselines.
+    std::vector<double> class_probabilities;
     std::vector<std::string> warnings;
     double seconds = 0;
     ChannelSolve channel[3]; ///< solves of the returned weights (per observed channel)

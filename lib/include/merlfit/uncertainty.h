@@ -1,0 +1,86 @@
+#pragma once
+/// \file uncertainty.h
+/// How sure an estimate is: the class posterior from the MAP selection errors,
+/// the posterior spread of the weights (Laplace approximation on the active
+/// set of the solve) and from it the predicted standard deviation of every
+/// pixel of a re-rendering, a relit image or a directional render.
+///
+/// Model (the solve's own): map noise Gaussian with variance σ² per value,
+/// σ = noise_sigma × RMS of the map, raised to the residual's own level when
+/// the fit leaves more than that (RSS/(m − p) > σ²: misfit the basis cannot
+/// explain counts as noise, so σ never claims more than the data show); the
+/// ridge toward the class prior; weights at zero (the non-negativity bound)
+/// held fixed. The negative log posterior of channel c is then
+/// F(w)/(2σ²), F = ||Y w − y||² + (w − μ)ᵀD(w − μ), whose Hessian on the
+/// active set A (weights ≠ 0) gives  Cov(w_A) = σ² (G_AA + D_A)⁻¹.
+
+#include <merlfit/estimate.h>
+#include <merlfit/render.h>
+
+#include <array>
+#include <string>
+#include <vector>
+
+namespace merlfit {
+
+/// Posterior probability of every class candidate, from its selection error E
+/// (a negative log posterior): p_j ∝ exp(−(E_j − E_min)/T). T ≥ 1 is the
+/// misfit of the best candidate, T = max(1, RSS/(σ²(m − p))) with m =
+/// `observations` (3 × used pixels) and p its non-zero weights: when the fit
+/// leaves T times the assumed noise, the errors are T times overconfident.
+/// Empty for no candidates; otherwise sums to 1.
+std::vector<double> class_probabilities(
+    const std::vector<Candidate>& candidates, double observations);
+
+/// A warning when the two most probable classes are close (the runner-up has
+/// at least kCloseClassRatio of the winner's probability); empty otherwise.
+constexpr double kCloseClassRatio = 0.2;
+std::string close_classes_warning(const Estimate& estimate);
+
+/// Cap on the factors kept per channel (see WeightPosterior::factors).
+constexpr int kMaxSigmaFactors = 32;
+
+/// Posterior covariance of the weights of each observed channel c as a
+/// factorisation Cov_c = Σ_i f_ci f_ciᵀ, each f_ci a vector over the 3n basis
+/// BRDFs (zero off the active set), so the variance of any linear image of the
+/// weights (a pixel under any light) is Σ_i (image of f_ci)². Factors are the
+/// scaled eigenvectors of the Hessian, ordered by their share of the variance
+/// of the fitted re-rendering; those beyond 99.9% of it (or kMaxSigmaFactors)
+/// are dropped.
+struct WeightPosterior {
+    std::array<std::vector<std::vector<float>>, 3> factors;
+    double noise_sigma[3] = {0, 0, 0}; ///< σ of each channel's values (map units)
+    int active[3] = {0, 0, 0}; ///< |A| per channel
+    /// Scalar summary: RMS predicted σ of the re-rendering over the used
+    /// pixels and channels, relative to the RMS of the map (as merlfit:rmse).
+    double relative_sigma = 0;
+
+    /// Most factors of any channel (the renders relit_sigma needs).
+    std::size_t rank() const;
+};
+
+/// The posterior of `estimate`, fitted from `images` and `map` with `options`
+/// (for a joint fit: the stacked images and values of joint.h). Fails on
+/// mismatched sizes or a failed decomposition.
+bool weight_posterior(const BasisImages& images, const ReflectanceMap& map,
+    const Estimate& estimate, const EstimateOptions& options, WeightPosterior& posterior,
+    std::string& error);
+
+/// Predicted σ (3 per used pixel) of the mixture's image given basis images at
+/// those pixels (the fit's own, or any other probe's).
+std::vector<float> pixel_sigma(const BasisImages& images, const WeightPosterior& posterior);
+
+/// Predicted σ (3 per used pixel of `geometry`) of the estimate relit under
+/// `probe`: basis images of just the materials the factors touch are rendered
+/// once, then as pixel_sigma.
+bool relit_sigma(const Basis& basis, const WeightPosterior& posterior, const Probe& probe,
+    const ReflectanceMap& geometry, const RenderOptions& options, std::vector<float>& sigma,
+    std::string& error);
+
+/// Predicted σ of the estimate under one directional light (as
+/// render_mixture_directional): one render per factor.
+bool directional_sigma(const Basis& basis, const WeightPosterior& posterior, const Vec3& to_light,
+    double intensity, const ReflectanceMap& geometry, std::vector<float>& sigma, std::string& error,
+    int nthreads = 0);
+
+} // namespace merlfit

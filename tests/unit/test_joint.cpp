@@ -1,0 +1,293 @@
+// Joint fit and uncertainty: the joint fit of one map is the single fit, a
+// second view of the same material improves the relit error, the weighting
+// makes the fit independent of each map's exposure, σ follows the noise, and
+// the class posterior is a distribution.
+
+#include "estimation_util.h"
+
+#include <merlfit/joint.h>
+#include <merlfit/uncertainty.h>
+
+#include <algorithm>
+
+using namespace merlfit_test;
+
+namespace {
+
+const char* kHeld = "synth-plastic-red-rough";
+
+struct World {
+    std::shared_ptr<Basis> full, rest; // rest: without kHeld
+    ClassModel model;
+    ReflectanceMap geo;
+    BasisImages sky, indoor, studio; // basis images of `rest`
+    std::vector<float> truth_sky, truth_indoor, truth_studio; // kHeld's renders
+};
+
+std::vector<float> render_of(
+    const Basis& b, std::size_t m, const std::string& probe, const ReflectanceMap& geo)
+{
+    RenderOptions ro;
+    ro.quality = 1;
+    std::vector<float> rgb;
+    std::string err;
+    EXPECT_TRUE(render_mixture(b, material_weights(b, m), builtin(probe), geo, ro, rgb, err))
+        << err;
+    return rgb;
+}
+
+const World& world()
+{
+    static World w = [] {
+        World x;
+        x.full = synth(16);
+        x.rest = synth(16, {kHeld});
+        x.model = model_of(*x.rest);
+        x.geo = sphere_geometry(32);
+        x.sky = images_of(*x.rest, builtin("sky"), x.geo, 1);
+        x.indoor = images_of(*x.rest, builtin("indoor"), x.geo, 1);
+        x.studio = images_of(*x.rest, builtin("studio"), x.geo, 1);
+        std::size_t m = std::size_t(material_index(*x.full, kHeld));
+        x.truth_sky = render_of(*x.full, m, "sky", x.geo);
+        x.truth_indoor = render_of(*x.full, m, "indoor", x.geo);
+        x.truth_studio = render_of(*x.full, m, "studio", x.geo);
+        return x;
+    }();
+    return w;
+}
+
+ReflectanceMap noisy(const std::vector<float>& truth, double level, uint64_t seed, float scale = 1)
+{
+    const World& w = world();
+    ReflectanceMap map = w.geo;
+    double ms = 0;
+    for (float v : truth)
+        ms += double(v) * v;
+    const double sd = level * std::sqrt(ms / double(truth.size()));
+    Gauss g(seed);
+    map.rgb.resize(truth.size());
+    for (std::size_t i = 0; i < truth.size(); ++i)
+        map.rgb[i] = scale * float(truth[i] + sd * g.next());
+    return map;
+}
+
+BasisImages scaled(const BasisImages& img, float s)
+{
+    BasisImages out = img;
+    out.digest.clear();
+    for (float& v : out.values)
+        v *= s;
+    return out;
+}
+
+Estimate joint(const std::vector<JointView>& views, const EstimateOptions& o = EstimateOptions())
+{
+    Estimate e;
+    std::string err;
+    EXPECT_TRUE(estimate_brdf_joint(views, world().model, o, e, err)) << err;
+    return e;
+}
+
+double weight_diff(const MixtureWeights& a, const MixtureWeights& b)
+{
+    double num = 0, den = 0;
+    for (int c = 0; c < 3; ++c)
+        for (std::size_t k = 0; k < a[c].size(); ++k) {
+            double d = double(a[c][k]) - b[c][k];
+            num += d * d;
+            den += double(b[c][k]) * b[c][k];
+        }
+    return std::sqrt(num / std::max(den, 1e-300));
+}
+
+} // namespace
+
+TEST(Joint, OneMapIsTheSingleFit)
+{
+    const World& w = world();
+    ReflectanceMap map = noisy(w.truth_sky, 0.01, 1);
+    Estimate single;
+    std::string err;
+    ASSERT_TRUE(estimate_brdf(w.sky, map, w.model, EstimateOptions(), single, err)) << err;
+    JointStack st;
+    Estimate j = joint({{&w.sky, &map, "sky"}});
+    for (int c = 0; c < 3; ++c)
+        EXPECT_EQ(j.weights[c], single.weights[c]);
+    EXPECT_EQ(j.class_index, single.class_index);
+    EXPECT_EQ(j.class_probabilities, single.class_probabilities);
+    EXPECT_DOUBLE_EQ(j.rmse, single.rmse);
+}
+
+TEST(Joint, SecondViewImprovesRelitError)
+{
+    const World& w = world();
+    ReflectanceMap a = noisy(w.truth_sky, 0.02, 2), b = noisy(w.truth_indoor, 0.02, 3);
+    Estimate one = joint({{&w.sky, &a, "sky"}});
+    Estimate two = joint({{&w.sky, &a, "sky"}, {&w.indoor, &b, "indoor"}});
+    double e1 = rel_rmse(rerender(w.studio, one.weights), w.truth_studio);
+    double e2 = rel_rmse(rerender(w.studio, two.weights), w.truth_studio);
+    EXPECT_LT(e2, e1) << "relit under studio: sky only " << e1 << ", sky + indoor " << e2;
+    // Each view is fitted: the joint re-renderings stay close to both maps.
+    std::vector<double> r
+        = view_rmse({{&w.sky, &a, "sky"}, {&w.indoor, &b, "indoor"}}, two.weights);
+    ASSERT_EQ(r.size(), 2u);
+    EXPECT_LT(r[0], 0.1);
+    EXPECT_LT(r[1], 0.1);
+}
+
+TEST(Joint, ExposureOfOneViewDoesNotChangeTheFit)
+{
+    // Map 2 three stops darker, lit by a probe three stops darker: same
+    // material, same weights (its noise weight compensates).
+    const World& w = world();
+    ReflectanceMap a = noisy(w.truth_sky, 0.01, 4), b = noisy(w.truth_indoor, 0.01, 5);
+    ReflectanceMap dim = noisy(w.truth_indoor, 0.01, 5, 0.125f);
+    BasisImages indoor_dim = scaled(w.indoor, 0.125f);
+    Estimate ref = joint({{&w.sky, &a, "a"}, {&w.indoor, &b, "b"}});
+    Estimate d = joint({{&w.sky, &a, "a"}, {&indoor_dim, &dim, "b dim"}});
+    EXPECT_EQ(d.class_index, ref.class_index);
+    EXPECT_LT(weight_diff(d.weights, ref.weights), 1e-3);
+    JointStack st;
+    std::string err;
+    ASSERT_TRUE(stack_views({{&w.sky, &a, "a"}, {&indoor_dim, &dim, "b dim"}}, st, err)) << err;
+    ASSERT_EQ(st.weights.size(), 2u);
+    // The dim view is weighted up, by about the square of its exposure.
+    EXPECT_GT(st.weights[1] / st.weights[0], 20.0);
+    // Both maps brighter by 4: weights × 4.
+    ReflectanceMap a4 = noisy(w.truth_sky, 0.01, 4, 4.0f),
+                   b4 = noisy(w.truth_indoor, 0.01, 5, 4.0f);
+    Estimate s = joint({{&w.sky, &a4, "a"}, {&w.indoor, &b4, "b"}});
+    MixtureWeights ref4 = ref.weights;
+    for (auto& c : ref4)
+        for (float& v : c)
+            v *= 4.0f;
+    EXPECT_LT(weight_diff(s.weights, ref4), 1e-3);
+}
+
+TEST(Joint, BadViewsFailWithTheirName)
+{
+    const World& w = world();
+    ReflectanceMap a = noisy(w.truth_sky, 0.01, 6);
+    ReflectanceMap black = a;
+    std::fill(black.rgb.begin(), black.rgb.end(), 0.0f);
+    JointStack st;
+    std::string err;
+    EXPECT_FALSE(stack_views({}, st, err));
+    EXPECT_FALSE(stack_views({{&w.sky, &a, "a.exr"}, {&w.indoor, &black, "black.exr"}}, st, err));
+    EXPECT_NE(err.find("black.exr"), std::string::npos) << err;
+    EXPECT_NE(err.find("no signal"), std::string::npos) << err;
+    ReflectanceMap small = sphere_geometry(16);
+    small.rgb.assign(3 * small.size(), 0.5f);
+    EXPECT_FALSE(stack_views({{&w.sky, &a, "a.exr"}, {&w.indoor, &small, "small.exr"}}, st, err));
+    EXPECT_NE(err.find("small.exr"), std::string::npos) << err;
+}
+
+TEST(Uncertainty, ClassProbabilitiesAreADistribution)
+{
+    const World& w = world();
+    for (double level : {0.0, 0.01, 0.05}) {
+        ReflectanceMap map = noisy(w.truth_sky, level, 7);
+        Estimate e = joint({{&w.sky, &map, "sky"}});
+        ASSERT_EQ(e.class_probabilities.size(), e.candidates.size());
+        double sum = 0;
+        std::size_t best = 0;
+        for (std::size_t j = 0; j < e.class_probabilities.size(); ++j) {
+            EXPECT_GE(e.class_probabilities[j], 0.0);
+            sum += e.class_probabilities[j];
+            if (e.class_probabilities[j] > e.class_probabilities[best])
+                best = j;
+        }
+        EXPECT_NEAR(sum, 1.0, 1e-12);
+        EXPECT_EQ(e.candidates[best].class_index, e.class_index);
+    }
+    // Hand-made candidates: equal errors are equally likely (and close).
+    std::vector<Candidate> c(3);
+    c[0].error = 10;
+    c[1].error = 10;
+    c[2].error = 1e9;
+    for (auto& x : c)
+        x.class_name = "k";
+    std::vector<double> p = class_probabilities(c, 100);
+    EXPECT_NEAR(p[0], 0.5, 1e-12);
+    EXPECT_NEAR(p[1], 0.5, 1e-12);
+    EXPECT_EQ(p[2], 0.0);
+    Estimate e;
+    e.candidates = c;
+    e.class_probabilities = p;
+    EXPECT_NE(close_classes_warning(e).find("close"), std::string::npos);
+    e.class_probabilities = {0.9, 0.05, 0.05};
+    EXPECT_TRUE(close_classes_warning(e).empty());
+}
+
+TEST(Uncertainty, SigmaShrinksWithLessNoise)
+{
+    const World& w = world();
+    double prev = 1e300;
+    for (double level : {0.05, 0.01, 0.002}) {
+        // The held-out material itself from the full basis: no model error,
+        // so σ follows the noise.
+        std::size_t m = std::size_t(material_index(*w.full, "synth-diffuse-white"));
+        BasisImages img = images_of(*w.full, builtin("sky"), w.geo, 1);
+        ReflectanceMap map = noisy(rerender(img, material_weights(*w.full, m)), level, 8);
+        ClassModel model = model_of(*w.full);
+        Estimate e;
+        std::string err;
+        ASSERT_TRUE(estimate_brdf(img, map, model, EstimateOptions(), e, err)) << err;
+        WeightPosterior post;
+        ASSERT_TRUE(weight_posterior(img, map, e, EstimateOptions(), post, err)) << err;
+        EXPECT_GT(post.relative_sigma, 0.0) << level;
+        EXPECT_LT(post.relative_sigma, prev) << level;
+        prev = post.relative_sigma;
+        std::vector<float> s = pixel_sigma(img, post);
+        ASSERT_EQ(s.size(), map.rgb.size());
+        for (float v : s)
+            EXPECT_TRUE(std::isfinite(v) && v >= 0);
+    }
+}
+
+TEST(Uncertainty, RelitSigmaMatchesTheFullBasisImages)
+{
+    const World& w = world();
+    ReflectanceMap map = noisy(w.truth_sky, 0.02, 9);
+    Estimate e = joint({{&w.sky, &map, "sky"}});
+    WeightPosterior post;
+    std::string err;
+    ASSERT_TRUE(weight_posterior(w.sky, map, e, EstimateOptions(), post, err)) << err;
+    ASSERT_GT(post.rank(), 0u);
+    RenderOptions ro;
+    ro.quality = 1;
+    std::vector<float> relit;
+    ASSERT_TRUE(relit_sigma(*w.rest, post, builtin("indoor"), w.geo, ro, relit, err)) << err;
+    std::vector<float> ref = pixel_sigma(w.indoor, post);
+    EXPECT_LT(rel_rmse(relit, ref), 1e-4);
+    double sum = 0;
+    for (float v : ref)
+        sum += v;
+    EXPECT_GT(sum, 0.0);
+    // Directional: non-negative, zero on the unlit side.
+    std::vector<float> dir;
+    ASSERT_TRUE(directional_sigma(*w.rest, post, Vec3{0, 0, 1}, M_PI, w.geo, dir, err)) << err;
+    ASSERT_EQ(dir.size(), 3 * w.geo.size());
+    for (float v : dir)
+        EXPECT_TRUE(std::isfinite(v) && v >= 0);
+    std::vector<float> back;
+    ASSERT_TRUE(directional_sigma(*w.rest, post, Vec3{0, 0, -1}, M_PI, w.geo, back, err)) << err;
+    for (float v : back)
+        EXPECT_EQ(v, 0.0f);
+}
+
+TEST(Uncertainty, JointPosteriorUsesTheStack)
+{
+    const World& w = world();
+    ReflectanceMap a = noisy(w.truth_sky, 0.02, 10), b = noisy(w.truth_indoor, 0.02, 11);
+    std::vector<JointView> views = {{&w.sky, &a, "sky"}, {&w.indoor, &b, "indoor"}};
+    JointStack st;
+    Estimate e;
+    std::string err;
+    ASSERT_TRUE(estimate_brdf_joint(views, w.model, EstimateOptions(), e, err, &st)) << err;
+    WeightPosterior post;
+    ASSERT_TRUE(weight_posterior(st.images, st.map, e, EstimateOptions(), post, err)) << err;
+    EXPECT_GT(post.relative_sigma, 0.0);
+    std::vector<float> s = pixel_sigma(w.indoor, post);
+    EXPECT_EQ(s.size(), b.rgb.size());
+}
