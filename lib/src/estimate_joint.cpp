@@ -1,18 +1,31 @@
-// Joint fit (joint.h): several (map, probe) views stacked into one system,
-// each weighted by its own noise level, then the single-map estimator.
+// Joint fit (joint.h): the normal equations of several (map, probe) views,
+// each weighted by its own noise level, summed into one fit problem solved by
+// the single-map stages of estimate_problem.h.
 
-#include <merlfit/cache.h>
 #include <merlfit/joint.h>
 
+#include "estimate_problem.h"
+
+#include <chrono>
 #include <cmath>
 
 namespace merlfit {
 
-bool stack_views(const std::vector<JointView>& views, JointStack& stack, std::string& error)
+namespace {
+
+std::string view_label(const std::vector<JointView>& views, std::size_t v)
 {
-    stack = JointStack();
+    return "map " + std::to_string(v + 1) + " \"" + views[v].name + "\"";
+}
+
+} // namespace
+
+bool view_weights(
+    const std::vector<JointView>& views, std::vector<double>& weights, std::string& error)
+{
+    weights.clear();
     if (views.empty()) {
-        error = "stack_views: no map to fit";
+        error = "estimate_brdf_joint: no map to fit";
         return false;
     }
     const std::size_t k3 = views[0].images ? views[0].images->brdfs : 0;
@@ -20,30 +33,30 @@ bool stack_views(const std::vector<JointView>& views, JointStack& stack, std::st
     double yy_all = 0, n_all = 0;
     for (std::size_t v = 0; v < views.size(); ++v) {
         const JointView& jv = views[v];
-        const std::string who = "map " + std::to_string(v + 1) + " \"" + jv.name + "\"";
         if (!jv.images || !jv.map) {
-            error = "stack_views: " + who + " has no basis images or values";
+            error
+                = "estimate_brdf_joint: " + view_label(views, v) + " has no basis images or values";
             return false;
         }
         const std::size_t P = jv.images->pixels;
-        if (jv.images->brdfs != k3 || jv.map->rgb.size() != 3 * P
-            || jv.images->values.size() != 3 * k3 * P || P == 0) {
-            error = "stack_views: " + who + ": " + std::to_string(jv.map->rgb.size() / 3)
-                + " used pixels, basis images of " + std::to_string(P) + " pixels × "
-                + std::to_string(jv.images->brdfs) + " BRDFs (map 1 has " + std::to_string(k3)
-                + ")";
+        if (P == 0 || jv.images->brdfs != k3 || jv.map->rgb.size() != 3 * P
+            || jv.images->values.size() != 3 * k3 * P) {
+            error = "estimate_brdf_joint: " + view_label(views, v) + ": "
+                + std::to_string(jv.map->rgb.size() / 3) + " used pixels, basis images of "
+                + std::to_string(P) + " pixels × " + std::to_string(jv.images->brdfs)
+                + " BRDFs (map 1: " + std::to_string(k3) + ")";
             return false;
         }
         double yy = 0;
         for (float x : jv.map->rgb)
             yy += double(x) * x;
         if (!std::isfinite(yy)) {
-            error = "stack_views: " + who + " has non-finite values";
+            error = "estimate_brdf_joint: " + view_label(views, v) + " has non-finite values";
             return false;
         }
         if (!(yy > 0)) {
-            error = "stack_views: no signal: " + who + " is black at all " + std::to_string(P)
-                + " used pixels";
+            error = "estimate_brdf_joint: no signal: " + view_label(views, v) + " is black at all "
+                + std::to_string(P) + " used pixels";
             return false;
         }
         ms[v] = yy / (3.0 * double(P));
@@ -51,51 +64,8 @@ bool stack_views(const std::vector<JointView>& views, JointStack& stack, std::st
         n_all += 3.0 * double(P);
     }
     const double pooled = yy_all / n_all;
-    std::size_t total = 0;
-    for (std::size_t v = 0; v < views.size(); ++v) {
-        stack.offsets.push_back(total);
-        total += views[v].images->pixels;
-        // One view: exactly 1, so the stack is the single fit bit for bit.
-        stack.weights.push_back(views.size() == 1 ? 1.0 : pooled / ms[v]);
-    }
-    stack.offsets.push_back(total);
-    if (views.size() == 1) {
-        stack.images = *views[0].images;
-        stack.map = *views[0].map;
-        return true;
-    }
-    BasisImages& img = stack.images;
-    img.pixels = total;
-    img.brdfs = k3;
-    img.values.resize(3 * k3 * total);
-    ReflectanceMap& map = stack.map;
-    map.rgb.resize(3 * total);
-    map.pixels.resize(total);
-    bool digests = true;
-    Digest d;
-    d.update(std::string("merlfit-joint-stack-v1"));
-    for (std::size_t v = 0; v < views.size(); ++v) {
-        const BasisImages& src = *views[v].images;
-        const std::size_t P = src.pixels, o = stack.offsets[v];
-        const float s = float(std::sqrt(stack.weights[v]));
-        for (int c = 0; c < 3; ++c)
-            for (std::size_t k = 0; k < k3; ++k) {
-                const float* from = src.column(c, k);
-                float* to = img.column(c, k) + o;
-                for (std::size_t p = 0; p < P; ++p)
-                    to[p] = s * from[p];
-            }
-        for (std::size_t i = 0; i < 3 * P; ++i)
-            map.rgb[3 * o + i] = s * views[v].map->rgb[i];
-        for (std::size_t p = 0; p < P; ++p)
-            map.pixels[o + p] = uint32_t(o + p);
-        digests = digests && !src.digest.empty();
-        d.update(src.digest);
-        d.update(&s, sizeof s);
-    }
-    // Repeated joint fits of the same views reuse the Gram of the stack.
-    if (digests)
-        img.digest = "joint-" + d.hex();
+    for (std::size_t v = 0; v < views.size(); ++v)
+        weights.push_back(views.size() == 1 ? 1.0 : pooled / ms[v]);
     return true;
 }
 
@@ -116,16 +86,70 @@ std::vector<double> view_rmse(const std::vector<JointView>& views, const Mixture
 }
 
 bool estimate_brdf_joint(const std::vector<JointView>& views, const ClassModel& model,
-    const EstimateOptions& options, Estimate& estimate, std::string& error, JointStack* stack)
+    const EstimateOptions& options, Estimate& estimate, std::string& error)
 {
-    JointStack local;
-    JointStack& st = stack ? *stack : local;
-    if (!stack_views(views, st, error))
+    auto t0 = std::chrono::steady_clock::now();
+    estimate = Estimate();
+    estimate.method = options.method;
+    std::vector<double> alpha;
+    if (!view_weights(views, alpha, error))
         return false;
-    if (!estimate_brdf(st.images, st.map, model, options, estimate, error)) {
-        error = "estimate_brdf_joint (" + std::to_string(views.size()) + " maps): " + error;
-        return false;
+    detail::FitProblem sum;
+    for (std::size_t v = 0; v < views.size(); ++v) {
+        detail::FitProblem one;
+        double seconds = 0;
+        if (!detail::validate_fit_inputs(*views[v].images, *views[v].map, model, options, error)
+            || !detail::build_fit_problem(
+                *views[v].images, *views[v].map, options, one, seconds, error)) {
+            if (views.size() > 1)
+                error = view_label(views, v) + ": " + error;
+            return false;
+        }
+        estimate.seconds_gram += seconds;
+        if (views.size() == 1) {
+            sum = std::move(one);
+            break;
+        }
+        const double a = alpha[v];
+        if (v == 0) {
+            sum.brdfs = one.brdfs;
+            sum.lambda = one.lambda;
+            for (int c = 0; c < 3; ++c) {
+                sum.sys[c].k = one.sys[c].k;
+                sum.sys[c].gram.assign(one.sys[c].gram.size(), 0.0);
+                sum.sys[c].rhs.assign(one.sys[c].rhs.size(), 0.0);
+            }
+        }
+        sum.pixels += one.pixels;
+        for (int c = 0; c < 3; ++c) {
+            solver::NormalSystem& s = sum.sys[c];
+            for (std::size_t i = 0; i < s.gram.size(); ++i)
+                s.gram[i] += a * one.sys[c].gram[i];
+            for (std::size_t i = 0; i < s.rhs.size(); ++i)
+                s.rhs[i] += a * one.sys[c].rhs[i];
+            s.yy += a * one.sys[c].yy;
+        }
+        sum.yy_all += a * one.yy_all;
+        for (const std::string& w : one.warnings)
+            sum.warnings.push_back(view_label(views, v) + ": " + w);
     }
+    if (views.size() > 1) {
+        // σ² as in the single fit, over the weighted values of all views.
+        const double sigma = std::max(options.noise_sigma, 1e-6);
+        sum.sigma2 = sigma * sigma * sum.yy_all / (3.0 * double(sum.pixels));
+    }
+    if (!detail::solve_fit_problem(sum, model, options, estimate, error))
+        return false;
+    double num = 0;
+    for (std::size_t v = 0; v < views.size(); ++v) {
+        std::vector<float> re = rerender(*views[v].images, estimate.weights);
+        for (std::size_t i = 0; i < re.size(); ++i) {
+            double d = double(re[i]) - views[v].map->rgb[i];
+            num += alpha[v] * d * d;
+        }
+    }
+    estimate.rmse = std::sqrt(num / sum.yy_all);
+    estimate.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return true;
 }
 

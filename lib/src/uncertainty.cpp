@@ -107,24 +107,34 @@ bool weight_posterior(const BasisImages& images, const ReflectanceMap& map,
     const Estimate& estimate, const EstimateOptions& options, WeightPosterior& posterior,
     std::string& error)
 {
+    return weight_posterior({{&images, &map, "map"}}, estimate, options, posterior, error);
+}
+
+bool weight_posterior(const std::vector<JointView>& views, const Estimate& estimate,
+    const EstimateOptions& options, WeightPosterior& posterior, std::string& error)
+{
     posterior = WeightPosterior();
-    const std::size_t P = images.pixels, k3 = images.brdfs;
-    if (P == 0 || map.rgb.size() != 3 * P || images.values.size() != 3 * k3 * P) {
-        error = "weight_posterior: the map has " + std::to_string(map.rgb.size() / 3)
-            + " used pixels, the basis images " + std::to_string(P);
+    std::vector<double> alpha;
+    if (!view_weights(views, alpha, error)) {
+        error = "weight_posterior: " + error;
         return false;
     }
+    const std::size_t k3 = views[0].images->brdfs;
     for (int c = 0; c < 3; ++c)
         if (estimate.weights[c].size() != k3) {
             error = "weight_posterior: " + std::to_string(estimate.weights[c].size())
                 + " weights for " + std::to_string(k3) + " basis BRDFs";
             return false;
         }
-    double yy_all = 0;
-    for (float v : map.rgb)
-        yy_all += double(v) * v;
+    // Weighted totals, as the joint fit sees them (one view: α = 1).
+    double yy_all = 0, pixels = 0;
+    for (std::size_t v = 0; v < views.size(); ++v) {
+        for (float x : views[v].map->rgb)
+            yy_all += alpha[v] * double(x) * x;
+        pixels += double(views[v].images->pixels);
+    }
     const double noise = std::max(options.noise_sigma, 1e-6);
-    const double sigma0 = noise * noise * yy_all / (3.0 * double(P));
+    const double sigma0 = noise * noise * yy_all / (3.0 * pixels);
     double var_total = 0;
     for (int c = 0; c < 3; ++c) {
         const std::vector<float>& w = estimate.weights[c];
@@ -137,33 +147,43 @@ bool weight_posterior(const BasisImages& images, const ReflectanceMap& map,
         posterior.noise_sigma[c] = std::sqrt(sigma0);
         if (a == 0)
             continue;
-        // Residual of this channel, and the Gram of the active columns.
-        std::vector<double> fit(P, 0.0);
-        for (int i = 0; i < a; ++i) {
-            const float* col = images.column(c, std::size_t(act[i]));
-            const double wi = w[std::size_t(act[i])];
-            for (std::size_t p = 0; p < P; ++p)
-                fit[p] += wi * col[p];
-        }
+        // Weighted residual of this channel and Gram of the active columns.
         double rss = 0;
-        for (std::size_t p = 0; p < P; ++p) {
-            double d = fit[p] - map.rgb[3 * p + c];
-            rss += d * d;
-        }
-        double s2 = sigma0;
-        if (double(P) > a && rss / (double(P) - a) > s2)
-            s2 = rss / (double(P) - a);
-        posterior.noise_sigma[c] = std::sqrt(s2);
-        std::vector<double> h(std::size_t(a) * a);
-        for (int i = 0; i < a; ++i)
-            for (int j = 0; j <= i; ++j) {
-                const float* x = images.column(c, std::size_t(act[i]));
-                const float* y = images.column(c, std::size_t(act[j]));
-                double s = 0;
+        std::vector<double> h(std::size_t(a) * a, 0.0);
+        for (std::size_t v = 0; v < views.size(); ++v) {
+            const BasisImages& img = *views[v].images;
+            const std::vector<float>& y = views[v].map->rgb;
+            const std::size_t P = img.pixels;
+            std::vector<double> fit(P, 0.0);
+            for (int i = 0; i < a; ++i) {
+                const float* col = img.column(c, std::size_t(act[i]));
+                const double wi = w[std::size_t(act[i])];
                 for (std::size_t p = 0; p < P; ++p)
-                    s += double(x[p]) * y[p];
-                h[std::size_t(i) * a + j] = h[std::size_t(j) * a + i] = s;
+                    fit[p] += wi * col[p];
             }
+            double r = 0;
+            for (std::size_t p = 0; p < P; ++p) {
+                double d = fit[p] - y[3 * p + c];
+                r += d * d;
+            }
+            rss += alpha[v] * r;
+            for (int i = 0; i < a; ++i)
+                for (int j = 0; j <= i; ++j) {
+                    const float* x = img.column(c, std::size_t(act[i]));
+                    const float* z = img.column(c, std::size_t(act[j]));
+                    double s = 0;
+                    for (std::size_t p = 0; p < P; ++p)
+                        s += double(x[p]) * z[p];
+                    h[std::size_t(i) * a + j] += alpha[v] * s;
+                }
+        }
+        for (int i = 0; i < a; ++i)
+            for (int j = 0; j < i; ++j)
+                h[std::size_t(j) * a + i] = h[std::size_t(i) * a + j];
+        double s2 = sigma0;
+        if (pixels > a && rss / (pixels - a) > s2)
+            s2 = rss / (pixels - a);
+        posterior.noise_sigma[c] = std::sqrt(s2);
         const double ridge = estimate.channel[c].ridge;
         for (int i = 0; i < a; ++i)
             h[std::size_t(i) * a + i] += ridge;

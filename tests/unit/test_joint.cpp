@@ -109,7 +109,6 @@ TEST(Joint, OneMapIsTheSingleFit)
     Estimate single;
     std::string err;
     ASSERT_TRUE(estimate_brdf(w.sky, map, w.model, EstimateOptions(), single, err)) << err;
-    JointStack st;
     Estimate j = joint({{&w.sky, &map, "sky"}});
     for (int c = 0; c < 3; ++c)
         EXPECT_EQ(j.weights[c], single.weights[c]);
@@ -147,12 +146,12 @@ TEST(Joint, ExposureOfOneViewDoesNotChangeTheFit)
     Estimate d = joint({{&w.sky, &a, "a"}, {&indoor_dim, &dim, "b dim"}});
     EXPECT_EQ(d.class_index, ref.class_index);
     EXPECT_LT(weight_diff(d.weights, ref.weights), 1e-3);
-    JointStack st;
+    std::vector<double> alpha;
     std::string err;
-    ASSERT_TRUE(stack_views({{&w.sky, &a, "a"}, {&indoor_dim, &dim, "b dim"}}, st, err)) << err;
-    ASSERT_EQ(st.weights.size(), 2u);
+    ASSERT_TRUE(view_weights({{&w.sky, &a, "a"}, {&indoor_dim, &dim, "b dim"}}, alpha, err)) << err;
+    ASSERT_EQ(alpha.size(), 2u);
     // The dim view is weighted up, by about the square of its exposure.
-    EXPECT_GT(st.weights[1] / st.weights[0], 20.0);
+    EXPECT_GT(alpha[1] / alpha[0], 20.0);
     // Both maps brighter by 4: weights × 4.
     ReflectanceMap a4 = noisy(w.truth_sky, 0.01, 4, 4.0f),
                    b4 = noisy(w.truth_indoor, 0.01, 5, 4.0f);
@@ -170,15 +169,18 @@ TEST(Joint, BadViewsFailWithTheirName)
     ReflectanceMap a = noisy(w.truth_sky, 0.01, 6);
     ReflectanceMap black = a;
     std::fill(black.rgb.begin(), black.rgb.end(), 0.0f);
-    JointStack st;
+    std::vector<double> alpha;
     std::string err;
-    EXPECT_FALSE(stack_views({}, st, err));
-    EXPECT_FALSE(stack_views({{&w.sky, &a, "a.exr"}, {&w.indoor, &black, "black.exr"}}, st, err));
+    EXPECT_FALSE(view_weights({}, alpha, err));
+    Estimate e;
+    EXPECT_FALSE(estimate_brdf_joint({{&w.sky, &a, "a.exr"}, {&w.indoor, &black, "black.exr"}},
+        w.model, EstimateOptions(), e, err));
     EXPECT_NE(err.find("black.exr"), std::string::npos) << err;
     EXPECT_NE(err.find("no signal"), std::string::npos) << err;
     ReflectanceMap small = sphere_geometry(16);
     small.rgb.assign(3 * small.size(), 0.5f);
-    EXPECT_FALSE(stack_views({{&w.sky, &a, "a.exr"}, {&w.indoor, &small, "small.exr"}}, st, err));
+    EXPECT_FALSE(
+        view_weights({{&w.sky, &a, "a.exr"}, {&w.indoor, &small, "small.exr"}}, alpha, err));
     EXPECT_NE(err.find("small.exr"), std::string::npos) << err;
 }
 
@@ -276,18 +278,26 @@ TEST(Uncertainty, RelitSigmaMatchesTheFullBasisImages)
         EXPECT_EQ(v, 0.0f);
 }
 
-TEST(Uncertainty, JointPosteriorUsesTheStack)
+TEST(Uncertainty, JointPosteriorUsesEveryView)
 {
     const World& w = world();
     ReflectanceMap a = noisy(w.truth_sky, 0.02, 10), b = noisy(w.truth_indoor, 0.02, 11);
     std::vector<JointView> views = {{&w.sky, &a, "sky"}, {&w.indoor, &b, "indoor"}};
-    JointStack st;
     Estimate e;
     std::string err;
-    ASSERT_TRUE(estimate_brdf_joint(views, w.model, EstimateOptions(), e, err, &st)) << err;
-    WeightPosterior post;
-    ASSERT_TRUE(weight_posterior(st.images, st.map, e, EstimateOptions(), post, err)) << err;
+    ASSERT_TRUE(estimate_brdf_joint(views, w.model, EstimateOptions(), e, err)) << err;
+    WeightPosterior post, one;
+    ASSERT_TRUE(weight_posterior(views, e, EstimateOptions(), post, err)) << err;
     EXPECT_GT(post.relative_sigma, 0.0);
+    // The same weights seen from the first map alone are less certain.
+    ASSERT_TRUE(weight_posterior(w.sky, a, e, EstimateOptions(), one, err)) << err;
+    std::vector<float> s1 = pixel_sigma(w.studio, one), s2 = pixel_sigma(w.studio, post);
+    double v1 = 0, v2 = 0;
+    for (std::size_t i = 0; i < s1.size(); ++i) {
+        v1 += double(s1[i]) * s1[i];
+        v2 += double(s2[i]) * s2[i];
+    }
+    EXPECT_LT(v2, v1);
     std::vector<float> s = pixel_sigma(w.indoor, post);
     EXPECT_EQ(s.size(), b.rgb.size());
 }

@@ -3,10 +3,10 @@
 /// Joint fit of one BRDF to several reflectance maps of the same material,
 /// each under its own probe (and its own mask, size and exposure).
 ///
-/// The views' systems are stacked: rows of view v (its used pixels, 3
-/// channels) are scaled by √α_v and the single-map estimator runs once over
-/// all rows, so the class solve and the MAP selection see every pixel of
-/// every map. One map is the one-view case: α = 1, nothing scaled.
+/// The views' systems are stacked: the least-squares rows of view v (its used
+/// pixels, 3 channels) weighted by α_v, i.e. G = Σ α_v G_v, b = Σ α_v b_v,
+/// and the class solve and the MAP selection run once over every pixel of
+/// every map. One map is the one-view case: α = 1.
 ///
 /// Weighting rule: the noise of a map is taken as relative to its own level
 /// (σ_v = noise_sigma × RMS_v, as in the single fit), so each row is
@@ -31,25 +31,20 @@ struct JointView {
     std::string name; ///< for messages (the map's file name)
 };
 
-/// The stacked system of several views.
-struct JointStack {
-    BasisImages images; ///< every view's rows, view v scaled by √α_v
-    ReflectanceMap map; ///< stacked values, same scaling (pixels numbered 0..)
-    std::vector<double> weights; ///< α_v per view
-    std::vector<std::size_t> offsets; ///< first stacked pixel of each view, then the total
-};
-
-/// Stacks `views` (at least one). Fails, naming the view, when sizes do not
-/// match, a value is not finite or a map is black (no signal).
-bool stack_views(const std::vector<JointView>& views, JointStack& stack, std::string& error);
+/// The weight α_v of every view (the rule above; 1 for a single view).
+/// Fails, naming the view, when sizes do not match, a value is not finite or
+/// a map is black (no signal).
+bool view_weights(
+    const std::vector<JointView>& views, std::vector<double>& weights, std::string& error);
 
 /// Relative RMSE of the estimate's re-rendering of each view (unweighted).
 std::vector<double> view_rmse(const std::vector<JointView>& views, const MixtureWeights& weights);
 
-/// Fits one estimate to every view: stack_views then estimate_brdf on the
-/// stack (estimate.rmse is the weighted RMSE over all views).
+/// Fits one estimate to every view: the normal equations of each view (its
+/// Gram cached as for a single fit) summed with the weights α_v, then the
+/// class solve and selection once. estimate.rmse is over all views, each
+/// weighted by α_v. One view gives exactly estimate_brdf's result.
 bool estimate_brdf_joint(const std::vector<JointView>& views, const ClassModel& model,
-    const EstimateOptions& options, Estimate& estimate, std::string& error,
-    JointStack* stack = nullptr);
+    const EstimateOptions& options, Estimate& estimate, std::string& error);
 
 } // namespace merlfit

@@ -15,6 +15,7 @@
 /// active set A (weights ≠ 0) gives  Cov(w_A) = σ² (G_AA + D_A)⁻¹.
 
 #include <merlfit/estimate.h>
+#include <merlfit/joint.h>
 #include <merlfit/render.h>
 
 #include <array>
@@ -59,12 +60,16 @@ struct WeightPosterior {
     std::size_t rank() const;
 };
 
-/// The posterior of `estimate`, fitted from `images` and `map` with `options`
-/// (for a joint fit: the stacked images and values of joint.h). Fails on
-/// mismatched sizes or a failed decomposition.
+/// The posterior of `estimate`, fitted from `images` and `map` with `options`.
+/// Fails on mismatched sizes or a failed decomposition.
 bool weight_posterior(const BasisImages& images, const ReflectanceMap& map,
     const Estimate& estimate, const EstimateOptions& options, WeightPosterior& posterior,
     std::string& error);
+
+/// The same for a joint fit of `views` (joint.h): the Hessian and the residual
+/// sum over the views with their weights α_v.
+bool weight_posterior(const std::vector<JointView>& views, const Estimate& estimate,
+    const EstimateOptions& options, WeightPosterior& posterior, std::string& error);
 
 /// Predicted σ (3 per used pixel) of the mixture's image given basis images at
 /// those pixels (the fit's own, or any other probe's).
