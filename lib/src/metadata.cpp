@@ -32,12 +32,13 @@ bool get_floats(
         return false;
     }
     OIIO::TypeDesc t = p->type();
-    if (t.basetype != OIIO::TypeDesc::FLOAT || t.aggregate != OIIO::TypeDesc::SCALAR) {
+    // OpenEXR gives 2 and 3 floats back as float2 / float3 (vec aggregates).
+    if (t.basetype != OIIO::TypeDesc::FLOAT || t.aggregate > OIIO::TypeDesc::VEC4) {
         error = OIIO::Strutil::fmt::format(
             "read_estimate_metadata: key {} has type {}, expected float[]", key, t.c_str());
         return false;
     }
-    std::size_t n = std::size_t(p->nvalues()) * std::size_t(t.numelements());
+    std::size_t n = std::size_t(p->nvalues()) * t.basevalues();
     const float* data = static_cast<const float*>(p->data());
     v.assign(data, data + n);
     return true;
@@ -83,6 +84,21 @@ void write_estimate_metadata(OIIO::ImageSpec& spec, const EstimateRecord& record
     spec.attribute("merlfit:lambda", record.lambda);
     spec.attribute("merlfit:rmse", record.rmse);
     put_floats(spec, "merlfit:candidate_errors", record.candidate_errors);
+    put_floats(spec, "merlfit:class_probabilities", record.class_probabilities);
+    if (record.maps > 0) {
+        spec.attribute("merlfit:maps", record.maps);
+        spec.attribute("merlfit:probes", join_names(record.probes));
+        spec.attribute("merlfit:map_names", join_names(record.map_names));
+    } else {
+        for (const char* k : {"merlfit:maps", "merlfit:probes", "merlfit:map_names"})
+            spec.erase_attribute(k);
+    }
+    put_floats(spec, "merlfit:map_weights", record.map_weights);
+    put_floats(spec, "merlfit:map_rmse", record.map_rmse);
+    if (record.uncertainty >= 0)
+        spec.attribute("merlfit:uncertainty", record.uncertainty);
+    else
+        spec.erase_attribute("merlfit:uncertainty");
     spec.attribute("merlfit:probe", record.probe);
     spec.attribute("merlfit:probe_rotate", record.probe_rotate);
     spec.attribute("merlfit:working_space", record.working_space);
@@ -146,6 +162,27 @@ bool read_estimate_metadata(const OIIO::ImageSpec& spec, EstimateRecord& record,
         return false;
     if (const OIIO::ParamValue* m = spec.find_attribute("merlfit:method", OIIO::TypeString))
         r.method = m->get_string();
+    // Optional keys of joint fits and uncertainty (older writers lack them).
+    for (auto kv : {std::make_pair("merlfit:class_probabilities", &r.class_probabilities),
+             std::make_pair("merlfit:map_weights", &r.map_weights),
+             std::make_pair("merlfit:map_rmse", &r.map_rmse)})
+        if (spec.find_attribute(kv.first) && !get_floats(spec, kv.first, *kv.second, error))
+            return false;
+    if (const OIIO::ParamValue* m = spec.find_attribute("merlfit:maps")) {
+        if (m->type().basetype != OIIO::TypeDesc::INT32 || m->type().aggregate != 1) {
+            error = "read_estimate_metadata: key merlfit:maps has type "
+                + std::string(m->type().c_str()) + ", expected int";
+            return false;
+        }
+        r.maps = m->get_int();
+    }
+    if (const OIIO::ParamValue* p = spec.find_attribute("merlfit:probes", OIIO::TypeString))
+        r.probes = split_names(p->get_string());
+    if (const OIIO::ParamValue* p = spec.find_attribute("merlfit:map_names", OIIO::TypeString))
+        r.map_names = split_names(p->get_string());
+    if (spec.find_attribute("merlfit:uncertainty")
+        && !get_float(spec, "merlfit:uncertainty", r.uncertainty, error))
+        return false;
     record = std::move(r);
     return true;
 }

@@ -233,3 +233,38 @@ TEST(Metadata, RecordBasisCheck)
 }
 
 } // namespace
+
+TEST(Metadata, JointAndUncertaintyKeysRoundTrip)
+{
+    EstimateRecord r = sample_record();
+    r.class_probabilities = {0.125f, 0.5f, 0.375f, 0.0f};
+    r.maps = 2;
+    r.probes = {"builtin:sky", "probes/court.exr"};
+    r.map_names = {"a.exr", "b.exr"};
+    r.map_weights = {0.5f, 8.0f};
+    r.map_rmse = {0.01f, 0.02f};
+    r.uncertainty = 0.0042f;
+    OIIO::ImageSpec spec;
+    merlfit::write_estimate_metadata(spec, r);
+    OIIO::ImageSpec back = through_exr(spec, "joint.exr");
+    const OIIO::ParamValue* maps = back.find_attribute("merlfit:maps");
+    ASSERT_TRUE(maps);
+    EXPECT_EQ(maps->type(), OIIO::TypeInt);
+    EXPECT_EQ(back.get_string_attribute("merlfit:probes"), "builtin:sky,probes/court.exr");
+    EstimateRecord q;
+    std::string error;
+    ASSERT_TRUE(merlfit::read_estimate_metadata(back, q, error)) << error;
+    EXPECT_EQ(q.class_probabilities, r.class_probabilities);
+    EXPECT_EQ(q.maps, 2);
+    EXPECT_EQ(q.probes, r.probes);
+    EXPECT_EQ(q.map_names, r.map_names);
+    EXPECT_EQ(q.map_weights, r.map_weights);
+    EXPECT_EQ(q.map_rmse, r.map_rmse);
+    EXPECT_EQ(q.uncertainty, r.uncertainty);
+    // Not computed: no key; a single map without maps set writes no joint keys.
+    EstimateRecord plain = sample_record();
+    OIIO::ImageSpec s2;
+    merlfit::write_estimate_metadata(s2, plain);
+    EXPECT_FALSE(s2.find_attribute("merlfit:uncertainty"));
+    EXPECT_FALSE(s2.find_attribute("merlfit:maps"));
+}

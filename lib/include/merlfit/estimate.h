@@ -172,6 +172,16 @@ struct EstimateRecord {
     float lambda = 0; ///< merlfit:lambda (relative, as EstimateOptions)
     float rmse = 0; ///< merlfit:rmse, relative RMSE of the re-rendering
     std::vector<float> candidate_errors; ///< merlfit:candidate_errors, one per class candidate
+    /// merlfit:class_probabilities, class order as candidate_errors, sums to 1
+    std::vector<float> class_probabilities;
+    int maps = 0; ///< merlfit:maps, maps fitted together (0: not written)
+    std::vector<std::string> probes; ///< merlfit:probes, the probe of each map, map order
+    std::vector<std::string> map_names; ///< merlfit:map_names, the file of each map
+    std::vector<float> map_weights; ///< merlfit:map_weights, α of each map (joint.h)
+    std::vector<float> map_rmse; ///< merlfit:map_rmse, relative RMSE of each map's re-rendering
+    /// merlfit:uncertainty, RMS predicted σ of the fit's re-rendering relative
+    /// to the RMS of the map(s) (uncertainty.h); < 0: not computed, not written.
+    float uncertainty = -1;
     std::string probe; ///< merlfit:probe, the probe of the fit
     float probe_rotate = 0; ///< merlfit:probe_rotate, degrees about +Y
     std::string working_space; ///< merlfit:working_space, OCIO space of the solve

@@ -1,0 +1,327 @@
+// Joint fit and calibration of the predicted σ, leave-one-out.
+//
+// For each held-out material m (the basis without m fits, its class model
+// rebuilt without m): maps of m under the fitting probes (1%, 5% noise),
+// fitted from the first one, the first two, the first three
+// (estimate_brdf_joint), relit under a probe no fit used and compared with
+// m's true render there (relative RMSE over the sphere). Calibration: for the
+// fit from one probe, the share of pixel values whose true relit error lies
+// within the predicted 1σ and 2σ (uncertainty.h; a calibrated Gaussian gives
+// 68% and 95%). Medians per class of m (full-basis class model). Basis images
+// are rendered once for the full basis and m's columns dropped.
+//
+//   bench_joint [--basis SPEC] [--count N] [--map W] [--quality Q] [--stride S]
+//               [--fit P1,P2,P3] [--relight P] [--relight-rotate DEG] [--quick]
+
+#include <merlfit/classes.h>
+#include <merlfit/estimate.h>
+#include <merlfit/joint.h>
+#include <merlfit/render.h>
+#include <merlfit/uncertainty.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+using namespace merlfit;
+
+namespace {
+
+constexpr int kViews = 3;
+const double kNoises[2] = {0.01, 0.05};
+
+double median(std::vector<double> v)
+{
+    if (v.empty())
+        return NAN;
+    std::sort(v.begin(), v.end());
+    std::size_t n = v.size();
+    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+double rel_rmse(const std::vector<float>& a, const std::vector<float>& b)
+{
+    double num = 0, den = 0;
+    for (std::size_t i = 0; i < a.size() && i < b.size(); ++i) {
+        double d = double(a[i]) - b[i];
+        num += d * d;
+        den += double(b[i]) * b[i];
+    }
+    return std::sqrt(num / std::max(den, 1e-300));
+}
+
+/// Gaussian noise of relative level `level` (of the RMS value), fixed seed.
+void add_noise(std::vector<float>& v, double level, uint64_t seed)
+{
+    double rms = 0;
+    for (float x : v)
+        rms += double(x) * x;
+    rms = std::sqrt(rms / std::max<std::size_t>(1, v.size()));
+    uint64_t s = seed;
+    auto uni = [&]() {
+        uint64_t z = (s += 0x9e3779b97f4a7c15ull);
+        z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+        z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+        z ^= z >> 31;
+        return (double(z >> 11) + 0.5) / double(1ull << 53);
+    };
+    for (float& x : v) {
+        double g = std::sqrt(-2 * std::log(uni())) * std::cos(2 * M_PI * uni());
+        x = float(x + level * rms * g);
+    }
+}
+
+std::vector<std::string> split(const std::string& s)
+{
+    std::vector<std::string> out;
+    std::size_t a = 0;
+    while (a <= s.size()) {
+        std::size_t b = s.find(',', a);
+        if (b == std::string::npos)
+            b = s.size();
+        if (b > a)
+            out.push_back(s.substr(a, b - a));
+        a = b + 1;
+    }
+    return out;
+}
+
+/// Basis images without material m's three columns.
+BasisImages drop_material(const BasisImages& img, std::size_t m, const std::string& tag)
+{
+    BasisImages r;
+    r.pixels = img.pixels;
+    r.brdfs = img.brdfs - 3;
+    r.values.resize(3 * r.brdfs * r.pixels);
+    r.digest = img.digest.empty() ? std::string() : img.digest + "-minus-" + tag;
+    for (int c = 0; c < 3; ++c) {
+        std::size_t a = 0;
+        for (std::size_t k = 0; k < img.brdfs; ++k)
+            if (k / 3 != m)
+                std::memcpy(r.column(c, a++), img.column(c, k), img.pixels * sizeof(float));
+    }
+    return r;
+}
+
+/// Per class and overall: the values of one measure.
+struct Table {
+    std::map<std::string, std::vector<double>> by_class;
+    void add(const std::string& cls, double v)
+    {
+        by_class[cls].push_back(v);
+        by_class["all"].push_back(v);
+    }
+    double med(const std::string& cls) const
+    {
+        auto it = by_class.find(cls);
+        return it == by_class.end() ? NAN : median(it->second);
+    }
+    double mean(const std::string& cls) const
+    {
+        auto it = by_class.find(cls);
+        if (it == by_class.end() || it->second.empty())
+            return NAN;
+        double s = 0;
+        for (double v : it->second)
+            s += v;
+        return s / double(it->second.size());
+    }
+};
+
+[[noreturn]] void fail(const std::string& e)
+{
+    std::fprintf(stderr, "bench_joint: %s\n", e.c_str());
+    std::exit(2);
+}
+
+} // namespace
+
+int main(int argc, char** argv)
+{
+    std::string basis_spec;
+    int count = 100, width = 64, quality = 1, stride = 1;
+    double relight_rotate = 0;
+    std::vector<std::string> fit_probes = {"builtin:sky", "builtin:indoor", "builtin:studio"};
+    std::string relight = "builtin:sky";
+    bool rotate_given = false;
+    for (int i = 1; i < argc; ++i) {
+        std::string a = argv[i];
+        auto next = [&]() -> std::string {
+            if (i + 1 >= argc)
+                fail(a + " needs a value");
+            return argv[++i];
+        };
+        if (a == "--basis")
+            basis_spec = next();
+        else if (a == "--count")
+            count = std::atoi(next().c_str());
+        else if (a == "--map")
+            width = std::atoi(next().c_str());
+        else if (a == "--quality")
+            quality = std::atoi(next().c_str());
+        else if (a == "--stride")
+            stride = std::max(1, std::atoi(next().c_str()));
+        else if (a == "--fit")
+            fit_probes = split(next());
+        else if (a == "--relight")
+            relight = next();
+        else if (a == "--relight-rotate") {
+            relight_rotate = std::atof(next().c_str());
+            rotate_given = true;
+        } else if (a == "--quick") {
+            count = 16;
+            width = 32;
+            quality = 0;
+        } else {
+            std::fprintf(stderr,
+                "usage: bench_joint [--basis SPEC] [--count N] [--map W] [--quality Q] "
+                "[--stride S] [--fit P1,P2,P3] [--relight P] [--relight-rotate DEG] [--quick]\n");
+            return 1;
+        }
+    }
+    // Default unused probe: the sky turned by 120° (its sun where no fit had it).
+    if (!rotate_given && relight == "builtin:sky")
+        relight_rotate = 120;
+    if (fit_probes.size() != std::size_t(kViews))
+        fail("--fit needs 3 probes");
+    if (basis_spec.empty())
+        basis_spec = "builtin:synth:count=" + std::to_string(count);
+    std::string err;
+    auto basis = Basis::open(basis_spec, {}, err);
+    if (!basis)
+        fail(err);
+    ColorContext colors;
+    std::vector<Probe> probes(kViews);
+    for (int v = 0; v < kViews; ++v)
+        if (!load_probe(
+                fit_probes[std::size_t(v)], ProbeOptions(), colors, probes[std::size_t(v)], err))
+            fail(err);
+    ProbeOptions ro_opts;
+    ro_opts.rotate_deg = relight_rotate;
+    Probe unused;
+    if (!load_probe(relight, ro_opts, colors, unused, err))
+        fail(err);
+    const ReflectanceMap geo = sphere_geometry(width);
+    RenderOptions ro;
+    ro.quality = quality;
+    auto t0 = std::chrono::steady_clock::now();
+    std::vector<BasisImages> img(kViews);
+    BasisImages img_unused;
+    for (int v = 0; v < kViews; ++v)
+        if (!render_basis_images(*basis, probes[std::size_t(v)], geo, ro, img[std::size_t(v)], err))
+            fail(err);
+    if (!render_basis_images(*basis, unused, geo, ro, img_unused, err))
+        fail(err);
+    ClassModel full_model;
+    ClassModelOptions co;
+    if (!build_class_model(*basis, co, full_model, err))
+        fail(err);
+    const std::size_t n = basis->materials(), P = geo.size();
+    std::printf("# bench_joint: %s, %zu materials, %dx%d map (%zu px), quality %d, fit %s, %s, %s;"
+                " relit under %s rotated %g deg; setup %.1f s\n",
+        basis->source().c_str(), n, width, width, P, quality, fit_probes[0].c_str(),
+        fit_probes[1].c_str(), fit_probes[2].c_str(), relight.c_str(), relight_rotate,
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+
+    // relit[noise][views-1], within1/2[noise], ms of the fit and of σ.
+    Table relit[2][kViews], within1[2], within2[2], rel_sigma[2], changed[2];
+    std::vector<double> ms_fit, ms_post, ms_sigma;
+    int held = 0;
+    for (std::size_t m = 0; m < n; m += std::size_t(stride)) {
+        const std::string& name = basis->names()[m];
+        auto reduced = Basis::open(basis->source(), {name}, err);
+        if (!reduced)
+            fail(err);
+        ClassModel model;
+        if (!build_class_model(*reduced, co, model, err))
+            fail(err);
+        const std::string cls
+            = full_model.classes[std::size_t(full_model.assignment[3 * m + 1])].name;
+        std::vector<BasisImages> rimg;
+        for (int v = 0; v < kViews; ++v)
+            rimg.push_back(drop_material(img[std::size_t(v)], m, name));
+        BasisImages runused = drop_material(img_unused, m, name);
+        const MixtureWeights truth_w = material_weights(*basis, m);
+        const std::vector<float> truth_unused = rerender(img_unused, truth_w);
+        for (int ni = 0; ni < 2; ++ni) {
+            std::vector<ReflectanceMap> maps(kViews, geo);
+            for (int v = 0; v < kViews; ++v) {
+                maps[std::size_t(v)].rgb = rerender(img[std::size_t(v)], truth_w);
+                add_noise(maps[std::size_t(v)].rgb, kNoises[ni], 977 * m + 31 * v + ni);
+            }
+            std::vector<JointView> views;
+            for (int v = 0; v < kViews; ++v) {
+                views.push_back(
+                    {&rimg[std::size_t(v)], &maps[std::size_t(v)], fit_probes[std::size_t(v)]});
+                std::vector<JointView> used(views.begin(), views.end());
+                Estimate e;
+                EstimateOptions eo;
+                auto f0 = std::chrono::steady_clock::now();
+                if (!estimate_brdf_joint(used, model, eo, e, err))
+                    fail(name + ": " + err);
+                auto f1 = std::chrono::steady_clock::now();
+                relit[ni][v].add(cls, rel_rmse(rerender(runused, e.weights), truth_unused));
+                if (v != 0)
+                    continue;
+                ms_fit.push_back(std::chrono::duration<double, std::milli>(f1 - f0).count());
+                // Calibration of σ for the fit from one probe.
+                WeightPosterior post;
+                if (!weight_posterior(used, e, eo, post, err))
+                    fail(name + ": " + err);
+                auto f2 = std::chrono::steady_clock::now();
+                std::vector<float> sigma = pixel_sigma(runused, post);
+                auto f3 = std::chrono::steady_clock::now();
+                ms_post.push_back(std::chrono::duration<double, std::milli>(f2 - f1).count());
+                ms_sigma.push_back(std::chrono::duration<double, std::milli>(f3 - f2).count());
+                std::vector<float> est = rerender(runused, e.weights);
+                double in1 = 0, in2 = 0;
+                for (std::size_t i = 0; i < est.size(); ++i) {
+                    double d = std::fabs(double(est[i]) - truth_unused[i]);
+                    in1 += d <= sigma[i] ? 1 : 0;
+                    in2 += d <= 2 * sigma[i] ? 1 : 0;
+                }
+                within1[ni].add(cls, in1 / double(est.size()));
+                within2[ni].add(cls, in2 / double(est.size()));
+                rel_sigma[ni].add(cls, post.relative_sigma);
+            }
+        }
+        ++held;
+    }
+    std::printf("# %d held-out materials\n\n", held);
+    std::vector<std::string> classes;
+    for (const auto& kv : relit[0][0].by_class)
+        if (kv.first != "all")
+            classes.push_back(kv.first);
+    classes.push_back("all");
+    for (int ni = 0; ni < 2; ++ni) {
+        std::printf("## relit error under the unused probe, noise %g%% (median relative RMSE)\n\n",
+            100 * kNoises[ni]);
+        std::printf("| class | materials | 1 probe | 2 probes | 3 probes | 1 → 3 |\n");
+        std::printf("|---|---|---|---|---|---|\n");
+        for (const std::string& c : classes) {
+            double a = relit[ni][0].med(c), b = relit[ni][1].med(c), d = relit[ni][2].med(c);
+            std::printf("| %s | %zu | %.2f%% | %.2f%% | %.2f%% | %+.0f%% |\n", c.c_str(),
+                relit[ni][0].by_class[c].size(), 100 * a, 100 * b, 100 * d, 100 * (d / a - 1));
+        }
+        std::printf("\n");
+    }
+    std::printf("## calibration of the predicted sigma, fit from 1 probe, relit under the unused"
+                " probe\n\n");
+    std::printf("| class | noise | within 1σ | within 2σ | median σ/RMS (fit) |\n");
+    std::printf("|---|---|---|---|---|\n");
+    for (const std::string& c : classes)
+        for (int ni = 0; ni < 2; ++ni)
+            std::printf("| %s | %g%% | %.0f%% | %.0f%% | %.3f%% |\n", c.c_str(), 100 * kNoises[ni],
+                100 * within1[ni].mean(c), 100 * within2[ni].mean(c), 100 * rel_sigma[ni].med(c));
+    std::printf("\n# cost per map (median ms): fit %.1f, weight posterior %.2f, sigma image %.2f\n",
+        median(ms_fit), median(ms_post), median(ms_sigma));
+    return 0;
+}
