@@ -18,6 +18,10 @@ namespace {
 // Hessian eigenvalues below this fraction of the largest carry no
 // information (a pseudo-inverse drops them, as the min-norm solve does).
 constexpr double kEigenFloor = 1e-12;
+// Gibbs sweeps of the non-negative posterior sample: burn-in, then one
+// sample every kThinSweeps (neighbouring sweeps are strongly correlated).
+constexpr int kBurnInSweeps = 100;
+constexpr int kThinSweeps = 10;
 
 /// The materials `index` of `parent`, in that order (for rendering only the
 /// basis images a posterior touches).
@@ -48,6 +52,195 @@ private:
     const Basis& m_parent;
     std::vector<std::size_t> m_index;
 };
+
+/// Every channel of every material with a channel in `members` (sorted).
+std::vector<int> material_closure(const std::vector<int>& members, std::size_t k3)
+{
+    std::vector<char> in(k3, 0);
+    for (int k : members)
+        for (int c = 0; c < 3; ++c)
+            if (std::size_t(k / 3 * 3 + c) < k3)
+                in[std::size_t(k / 3 * 3 + c)] = 1;
+    std::vector<int> out;
+    for (std::size_t k = 0; k < k3; ++k)
+        if (in[k])
+            out.push_back(int(k));
+    return out;
+}
+
+/// The weighted normal equations of one channel over a member set (members
+/// with a black basis image in every view dropped), and the estimate there.
+struct ChannelSystem {
+    std::vector<int> index; ///< basis BRDF of each unknown
+    std::vector<double> gram, rhs, w;
+    double rss = 0; ///< weighted ||Y ŵ − y||²
+};
+
+bool channel_system(const std::vector<JointView>& views, const std::vector<double>& alpha, int c,
+    const std::vector<int>& members, const std::vector<float>& weights, ChannelSystem& out,
+    std::string& error)
+{
+    const std::size_t m = members.size();
+    std::vector<double> gram(m * m, 0.0), rhs(m, 0.0);
+    double rss = 0;
+    for (std::size_t v = 0; v < views.size(); ++v) {
+        const BasisImages& img = *views[v].images;
+        const std::size_t P = img.pixels;
+        std::vector<float> cols(m * P);
+        for (std::size_t i = 0; i < m; ++i)
+            std::copy_n(img.column(c, std::size_t(members[i])), P, cols.data() + i * P);
+        std::vector<double> y(P), fit(P, 0.0), g, b;
+        for (std::size_t p = 0; p < P; ++p)
+            y[p] = views[v].map->rgb[3 * p + std::size_t(c)];
+        solver::gram_from_columns(cols.data(), P, int(m), g);
+        solver::rhs_from_columns(cols.data(), P, int(m), y.data(), b);
+        for (std::size_t i = 0; i < m; ++i) {
+            const double wi = weights[std::size_t(members[i])];
+            if (wi != 0)
+                for (std::size_t p = 0; p < P; ++p)
+                    fit[p] += wi * cols[i * P + p];
+        }
+        double r = 0;
+        for (std::size_t p = 0; p < P; ++p)
+            r += (fit[p] - y[p]) * (fit[p] - y[p]);
+        rss += alpha[v] * r;
+        for (std::size_t i = 0; i < m * m; ++i)
+            gram[i] += alpha[v] * g[i];
+        for (std::size_t i = 0; i < m; ++i)
+            rhs[i] += alpha[v] * b[i];
+    }
+    for (double x : gram)
+        if (!std::isfinite(x)) {
+            error = "weight_posterior: non-finite basis images of channel "
+                + std::string(1, "RGB"[c]);
+            return false;
+        }
+    std::vector<std::size_t> keep;
+    for (std::size_t i = 0; i < m; ++i)
+        if (gram[i * m + i] > 0)
+            keep.push_back(i);
+    out = ChannelSystem();
+    out.rss = rss;
+    const std::size_t k = keep.size();
+    out.gram.resize(k * k);
+    for (std::size_t i = 0; i < k; ++i) {
+        out.index.push_back(members[keep[i]]);
+        out.rhs.push_back(rhs[keep[i]]);
+        out.w.push_back(weights[std::size_t(members[keep[i]])]);
+        for (std::size_t j = 0; j < k; ++j)
+            out.gram[i * k + j] = gram[keep[i] * m + keep[j]];
+    }
+    return true;
+}
+
+double quadratic(const std::vector<double>& a, const std::vector<double>& x)
+{
+    const std::size_t k = x.size();
+    double s = 0;
+    for (std::size_t i = 0; i < k; ++i) {
+        double r = 0;
+        for (std::size_t j = 0; j < k; ++j)
+            r += a[i * k + j] * x[j];
+        s += x[i] * r;
+    }
+    return s;
+}
+
+/// Deterministic random numbers (SplitMix64), so σ images are reproducible.
+struct Random {
+    uint64_t s;
+    double uniform()
+    {
+        uint64_t z = (s += 0x9e3779b97f4a7c15ull);
+        z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+        z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+        z ^= z >> 31;
+        return (double(z >> 11) + 0.5) / double(1ull << 53);
+    }
+    double normal() { return std::sqrt(-2 * std::log(uniform())) * std::cos(2 * kPi * uniform()); }
+    /// Standard normal conditioned on z ≥ a: rejection from the normal for
+    /// a ≤ 0.5, else from an exponential (Robert 1995).
+    double normal_above(double a)
+    {
+        if (a <= 0.5) {
+            for (;;) {
+                double z = normal();
+                if (z >= a)
+                    return z;
+            }
+        }
+        const double lam = 0.5 * (a + std::sqrt(a * a + 4));
+        for (;;) {
+            double z = a - std::log(uniform()) / lam;
+            if (uniform() <= std::exp(-0.5 * (z - lam) * (z - lam)))
+                return z;
+        }
+    }
+};
+
+/// Posterior sample of w ≥ 0 under exp(−(wᵀHw − 2bᵀw)/(2σ²)) by Gibbs
+/// sweeps (each weight from its truncated-normal conditional), started at the
+/// estimate ŵ. Returns (w_s − ŵ)/√S for S samples: factors whose outer
+/// products sum to the second moment about ŵ (the spread and the offset of
+/// the estimate from the posterior bulk, both of which a relit image shows).
+std::vector<std::vector<double>> truncated_sample(const std::vector<double>& h,
+    const std::vector<double>& b, const std::vector<double>& w0, double s2, uint64_t seed)
+{
+    const std::size_t k = w0.size();
+    std::vector<double> w = w0, hw(k, 0.0);
+    for (std::size_t i = 0; i < k; ++i)
+        for (std::size_t j = 0; j < k; ++j)
+            hw[i] += h[i * k + j] * w[j];
+    Random rng{seed};
+    std::vector<std::vector<double>> out;
+    const double norm = 1.0 / std::sqrt(double(kPosteriorSamples));
+    const int sweeps = kBurnInSweeps + kPosteriorSamples * kThinSweeps;
+    for (int t = 1; t <= sweeps; ++t) {
+        for (std::size_t i = 0; i < k; ++i) {
+            const double hii = h[i * k + i];
+            const double mean = (b[i] - (hw[i] - hii * w[i])) / hii;
+            const double sd = std::sqrt(s2 / hii);
+            const double wn = mean + sd * rng.normal_above(-mean / sd);
+            const double d = wn - w[i];
+            if (d != 0 && std::isfinite(d)) {
+                for (std::size_t j = 0; j < k; ++j)
+                    hw[j] += d * h[j * k + i];
+                w[i] = wn;
+            }
+        }
+        if (t > kBurnInSweeps && (t - kBurnInSweeps) % kThinSweeps == 0) {
+            std::vector<double> f(k);
+            for (std::size_t i = 0; i < k; ++i)
+                f[i] = (w[i] - w0[i]) * norm;
+            out.push_back(std::move(f));
+        }
+    }
+    return out;
+}
+
+/// Laplace factors of an unconstrained solve: √(σ²/λ_i) v_i for the
+/// eigenpairs of H, least constrained first (they matter most under a light
+/// the fit did not see), at most kMaxSigmaFactors.
+bool laplace_factors(const std::vector<double>& h, double s2, std::vector<std::vector<double>>& out,
+    std::string& error)
+{
+    const int k = int(std::lround(std::sqrt(double(h.size()))));
+    solver::Spectrum spec;
+    if (!solver::spectrum(h, k, spec, error))
+        return false;
+    const double top = spec.values.empty() ? 0.0 : spec.values.back();
+    for (int i = 0; i < k && int(out.size()) < kMaxSigmaFactors; ++i) {
+        const double lam = spec.values[std::size_t(i)];
+        if (!(lam > kEigenFloor * top))
+            continue;
+        const double scale = std::sqrt(s2 / lam);
+        std::vector<double> f(static_cast<std::size_t>(k), 0.0);
+        for (int j = 0; j < k; ++j)
+            f[std::size_t(j)] = scale * spec.vectors[std::size_t(i) * k + j];
+        out.push_back(std::move(f));
+    }
+    return true;
+}
 
 } // namespace
 
@@ -104,14 +297,15 @@ std::size_t WeightPosterior::rank() const
 }
 
 bool weight_posterior(const BasisImages& images, const ReflectanceMap& map,
-    const Estimate& estimate, const EstimateOptions& options, WeightPosterior& posterior,
-    std::string& error)
+    const Estimate& estimate, const ClassModel& model, const EstimateOptions& options,
+    WeightPosterior& posterior, std::string& error)
 {
-    return weight_posterior({{&images, &map, "map"}}, estimate, options, posterior, error);
+    return weight_posterior({{&images, &map, "map"}}, estimate, model, options, posterior, error);
 }
 
 bool weight_posterior(const std::vector<JointView>& views, const Estimate& estimate,
-    const EstimateOptions& options, WeightPosterior& posterior, std::string& error)
+    const ClassModel& model, const EstimateOptions& options, WeightPosterior& posterior,
+    std::string& error)
 {
     posterior = WeightPosterior();
     std::vector<double> alpha;
@@ -126,6 +320,23 @@ bool weight_posterior(const std::vector<JointView>& views, const Estimate& estim
                 + " weights for " + std::to_string(k3) + " basis BRDFs";
             return false;
         }
+    const bool classes = estimate.method == EstimateMethod::Classes;
+    if (classes
+        && (estimate.class_index < 0
+            || std::size_t(estimate.class_index) >= model.classes.size())) {
+        error = "weight_posterior: class " + std::to_string(estimate.class_index)
+            + " is not in the class model (" + std::to_string(model.classes.size()) + " classes)";
+        return false;
+    }
+    std::vector<int> members;
+    if (classes) {
+        const auto& own = model.classes[std::size_t(estimate.class_index)].members;
+        members = options.whole_materials ? material_closure(own, k3) : own;
+    } else {
+        for (std::size_t k = 0; k < k3; ++k)
+            members.push_back(int(k));
+    }
+    const bool nonneg = classes ? options.nonnegative : estimate.method == EstimateMethod::Nnls;
     // Weighted totals, as the joint fit sees them (one view: α = 1).
     double yy_all = 0, pixels = 0;
     for (std::size_t v = 0; v < views.size(); ++v) {
@@ -137,75 +348,38 @@ bool weight_posterior(const std::vector<JointView>& views, const Estimate& estim
     const double sigma0 = noise * noise * yy_all / (3.0 * pixels);
     double var_total = 0;
     for (int c = 0; c < 3; ++c) {
-        const std::vector<float>& w = estimate.weights[c];
-        std::vector<int> act;
-        for (std::size_t k = 0; k < k3; ++k)
-            if (w[k] != 0.0f)
-                act.push_back(int(k));
-        const int a = int(act.size());
-        posterior.active[c] = a;
         posterior.noise_sigma[c] = std::sqrt(sigma0);
-        if (a == 0)
+        ChannelSystem sys;
+        if (!channel_system(views, alpha, c, members, estimate.weights[c], sys, error))
+            return false;
+        const int k = int(sys.index.size());
+        posterior.active[c] = k;
+        if (k == 0)
             continue;
-        // Weighted residual of this channel and Gram of the active columns.
-        double rss = 0;
-        std::vector<double> h(std::size_t(a) * a, 0.0);
-        for (std::size_t v = 0; v < views.size(); ++v) {
-            const BasisImages& img = *views[v].images;
-            const std::vector<float>& y = views[v].map->rgb;
-            const std::size_t P = img.pixels;
-            std::vector<double> fit(P, 0.0);
-            for (int i = 0; i < a; ++i) {
-                const float* col = img.column(c, std::size_t(act[i]));
-                const double wi = w[std::size_t(act[i])];
-                for (std::size_t p = 0; p < P; ++p)
-                    fit[p] += wi * col[p];
-            }
-            double r = 0;
-            for (std::size_t p = 0; p < P; ++p) {
-                double d = fit[p] - y[3 * p + c];
-                r += d * d;
-            }
-            rss += alpha[v] * r;
-            for (int i = 0; i < a; ++i)
-                for (int j = 0; j <= i; ++j) {
-                    const float* x = img.column(c, std::size_t(act[i]));
-                    const float* z = img.column(c, std::size_t(act[j]));
-                    double s = 0;
-                    for (std::size_t p = 0; p < P; ++p)
-                        s += double(x[p]) * z[p];
-                    h[std::size_t(i) * a + j] += alpha[v] * s;
-                }
-        }
-        for (int i = 0; i < a; ++i)
-            for (int j = 0; j < i; ++j)
-                h[std::size_t(j) * a + i] = h[std::size_t(i) * a + j];
+        int p = 0;
+        for (double x : sys.w)
+            p += x != 0 ? 1 : 0;
         double s2 = sigma0;
-        if (pixels > a && rss / (pixels - a) > s2)
-            s2 = rss / (pixels - a);
+        if (pixels > p && sys.rss / (pixels - p) > s2)
+            s2 = sys.rss / (pixels - p);
         posterior.noise_sigma[c] = std::sqrt(s2);
+        std::vector<double> h = sys.gram;
         const double ridge = estimate.channel[c].ridge;
-        for (int i = 0; i < a; ++i)
-            h[std::size_t(i) * a + i] += ridge;
-        solver::Spectrum spec;
-        if (!solver::spectrum(h, a, spec, error)) {
+        for (int i = 0; i < k; ++i)
+            h[std::size_t(i) * k + i] += ridge;
+        std::vector<std::vector<double>> f;
+        if (nonneg)
+            f = truncated_sample(h, sys.rhs, sys.w, s2, 0x6a09e667f3bcc908ull + uint64_t(c));
+        else if (!laplace_factors(h, s2, f, error)) {
             error = "weight_posterior: channel " + std::string(1, "RGB"[c]) + ": " + error;
             return false;
         }
-        const double top = spec.values.empty() ? 0.0 : spec.values.back();
-        // Ascending eigenvalues: the least constrained directions come first,
-        // the ones that matter most under a light the fit did not see.
-        for (int i = 0; i < a && int(posterior.factors[c].size()) < kMaxSigmaFactors; ++i) {
-            const double lam = spec.values[std::size_t(i)];
-            if (!(lam > kEigenFloor * top))
-                continue;
-            const double scale = std::sqrt(s2 / lam);
-            std::vector<float> f(k3, 0.0f);
-            for (int j = 0; j < a; ++j)
-                f[std::size_t(act[j])] = float(scale * spec.vectors[std::size_t(i) * a + j]);
-            posterior.factors[c].push_back(std::move(f));
-            // fᵀG f = s2 (λ − D)/λ: the factor's variance in the re-rendering.
-            var_total += s2 * std::max(0.0, lam - ridge) / lam;
+        for (const std::vector<double>& x : f) {
+            std::vector<float> full(k3, 0.0f);
+            for (int i = 0; i < k; ++i)
+                full[std::size_t(sys.index[std::size_t(i)])] = float(x[std::size_t(i)]);
+            posterior.factors[c].push_back(std::move(full));
+            var_total += quadratic(sys.gram, x); // its variance in the re-rendering
         }
     }
     posterior.relative_sigma = yy_all > 0 ? std::sqrt(var_total / yy_all) : 0.0;

@@ -232,7 +232,8 @@ int main(int argc, char** argv)
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
 
     // relit[noise][views-1], within1/2[noise], ms of the fit and of σ.
-    Table relit[2][kViews], within1[2], within2[2], rel_sigma[2], changed[2];
+    Table relit[2][kViews], within1[2], within2[2], rel_sigma[2];
+    Table in_within1[2], in_within2[2]; // the material kept in the basis: noise only
     std::vector<double> ms_fit, ms_post, ms_sigma;
     int held = 0;
     for (std::size_t m = 0; m < n; m += std::size_t(stride)) {
@@ -274,7 +275,7 @@ int main(int argc, char** argv)
                 ms_fit.push_back(std::chrono::duration<double, std::milli>(f1 - f0).count());
                 // Calibration of σ for the fit from one probe.
                 WeightPosterior post;
-                if (!weight_posterior(used, e, eo, post, err))
+                if (!weight_posterior(used, e, model, eo, post, err))
                     fail(name + ": " + err);
                 auto f2 = std::chrono::steady_clock::now();
                 std::vector<float> sigma = pixel_sigma(runused, post);
@@ -291,6 +292,24 @@ int main(int argc, char** argv)
                 within1[ni].add(cls, in1 / double(est.size()));
                 within2[ni].add(cls, in2 / double(est.size()));
                 rel_sigma[ni].add(cls, post.relative_sigma);
+                // The same map fitted with m in the basis: the spread of
+                // the noise alone, which the Laplace posterior models.
+                std::vector<JointView> full_view = {{&img[0], &maps[0], fit_probes[0]}};
+                Estimate fe;
+                WeightPosterior fp;
+                if (!estimate_brdf_joint(full_view, full_model, eo, fe, err)
+                    || !weight_posterior(full_view, fe, full_model, eo, fp, err))
+                    fail(name + " (in basis): " + err);
+                std::vector<float> fs = pixel_sigma(img_unused, fp);
+                std::vector<float> fest = rerender(img_unused, fe.weights);
+                in1 = in2 = 0;
+                for (std::size_t i = 0; i < fest.size(); ++i) {
+                    double d = std::fabs(double(fest[i]) - truth_unused[i]);
+                    in1 += d <= fs[i] ? 1 : 0;
+                    in2 += d <= 2 * fs[i] ? 1 : 0;
+                }
+                in_within1[ni].add(cls, in1 / double(fest.size()));
+                in_within2[ni].add(cls, in2 / double(fest.size()));
             }
         }
         ++held;
@@ -315,12 +334,17 @@ int main(int argc, char** argv)
     }
     std::printf("## calibration of the predicted sigma, fit from 1 probe, relit under the unused"
                 " probe\n\n");
-    std::printf("| class | noise | within 1σ | within 2σ | median σ/RMS (fit) |\n");
-    std::printf("|---|---|---|---|---|\n");
+    std::printf("(held out: the material is not in the basis; in basis: the same map fitted with"
+                " it, noise only)\n\n");
+    std::printf("| class | noise | held out: within 1σ | within 2σ | in basis: within 1σ | within"
+                " 2σ | median σ/RMS (fit) |\n");
+    std::printf("|---|---|---|---|---|---|---|\n");
     for (const std::string& c : classes)
         for (int ni = 0; ni < 2; ++ni)
-            std::printf("| %s | %g%% | %.0f%% | %.0f%% | %.3f%% |\n", c.c_str(), 100 * kNoises[ni],
-                100 * within1[ni].mean(c), 100 * within2[ni].mean(c), 100 * rel_sigma[ni].med(c));
+            std::printf("| %s | %g%% | %.0f%% | %.0f%% | %.0f%% | %.0f%% | %.3f%% |\n", c.c_str(),
+                100 * kNoises[ni], 100 * within1[ni].mean(c), 100 * within2[ni].mean(c),
+                100 * in_within1[ni].mean(c), 100 * in_within2[ni].mean(c),
+                100 * rel_sigma[ni].med(c));
     std::printf("\n# cost per map (median ms): fit %.1f, weight posterior %.2f, sigma image %.2f\n",
         median(ms_fit), median(ms_post), median(ms_sigma));
     return 0;

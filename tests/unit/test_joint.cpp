@@ -236,7 +236,7 @@ TEST(Uncertainty, SigmaShrinksWithLessNoise)
         std::string err;
         ASSERT_TRUE(estimate_brdf(img, map, model, EstimateOptions(), e, err)) << err;
         WeightPosterior post;
-        ASSERT_TRUE(weight_posterior(img, map, e, EstimateOptions(), post, err)) << err;
+        ASSERT_TRUE(weight_posterior(img, map, e, model, EstimateOptions(), post, err)) << err;
         EXPECT_GT(post.relative_sigma, 0.0) << level;
         EXPECT_LT(post.relative_sigma, prev) << level;
         prev = post.relative_sigma;
@@ -254,7 +254,7 @@ TEST(Uncertainty, RelitSigmaMatchesTheFullBasisImages)
     Estimate e = joint({{&w.sky, &map, "sky"}});
     WeightPosterior post;
     std::string err;
-    ASSERT_TRUE(weight_posterior(w.sky, map, e, EstimateOptions(), post, err)) << err;
+    ASSERT_TRUE(weight_posterior(w.sky, map, e, w.model, EstimateOptions(), post, err)) << err;
     ASSERT_GT(post.rank(), 0u);
     RenderOptions ro;
     ro.quality = 1;
@@ -287,10 +287,10 @@ TEST(Uncertainty, JointPosteriorUsesEveryView)
     std::string err;
     ASSERT_TRUE(estimate_brdf_joint(views, w.model, EstimateOptions(), e, err)) << err;
     WeightPosterior post, one;
-    ASSERT_TRUE(weight_posterior(views, e, EstimateOptions(), post, err)) << err;
+    ASSERT_TRUE(weight_posterior(views, e, w.model, EstimateOptions(), post, err)) << err;
     EXPECT_GT(post.relative_sigma, 0.0);
     // The same weights seen from the first map alone are less certain.
-    ASSERT_TRUE(weight_posterior(w.sky, a, e, EstimateOptions(), one, err)) << err;
+    ASSERT_TRUE(weight_posterior(w.sky, a, e, w.model, EstimateOptions(), one, err)) << err;
     std::vector<float> s1 = pixel_sigma(w.studio, one), s2 = pixel_sigma(w.studio, post);
     double v1 = 0, v2 = 0;
     for (std::size_t i = 0; i < s1.size(); ++i) {

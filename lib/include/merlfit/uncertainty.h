@@ -8,12 +8,17 @@
 /// Model (the solve's own): map noise Gaussian with variance σ² per value,
 /// σ = noise_sigma × RMS of the map, raised to the residual's own level when
 /// the fit leaves more than that (RSS/(m − p) > σ²: misfit the basis cannot
-/// explain counts as noise, so σ never claims more than the data show); the
-/// ridge toward the class prior; weights at zero (the non-negativity bound)
-/// held fixed. The negative log posterior of channel c is then
-/// F(w)/(2σ²), F = ||Y w − y||² + (w − μ)ᵀD(w − μ), whose Hessian on the
-/// active set A (weights ≠ 0) gives  Cov(w_A) = σ² (G_AA + D_A)⁻¹.
+/// explain counts as noise); the solve's penalty; the unknowns the solve could
+/// use (every channel of the chosen class's materials; all 3n for baselines).
+/// The negative log posterior of channel c is F(w)/(2σ²),
+/// F = ||Y w − y||² + (w − μ)ᵀD(w − μ). Unconstrained solves: Laplace,
+/// Cov(w) = σ² (G + D)⁻¹. Non-negative solves: a Gaussian with the bound is
+/// wrong near the boundary (most weights sit at 0, and the directions the fit
+/// cannot see are bounded only by w ≥ 0), so the posterior on w ≥ 0 is
+/// sampled (Gibbs sweeps of truncated normals, kPosteriorSamples samples) and
+/// its second moment about the estimate is used.
 
+#include <merlfit/classes.h>
 #include <merlfit/estimate.h>
 #include <merlfit/joint.h>
 #include <merlfit/render.h>
@@ -40,18 +45,19 @@ std::string close_classes_warning(const Estimate& estimate);
 
 /// Cap on the factors kept per channel (see WeightPosterior::factors).
 constexpr int kMaxSigmaFactors = 32;
+/// Posterior samples of a non-negative solve (one factor each).
+constexpr int kPosteriorSamples = 32;
 
 /// Posterior covariance of the weights of each observed channel c as a
 /// factorisation Cov_c = Σ_i f_ci f_ciᵀ, each f_ci a vector over the 3n basis
-/// BRDFs (zero off the active set), so the variance of any linear image of the
-/// weights (a pixel under any light) is Σ_i (image of f_ci)². Factors are the
-/// scaled eigenvectors of the Hessian, ordered by their share of the variance
-/// of the fitted re-rendering; those beyond 99.9% of it (or kMaxSigmaFactors)
-/// are dropped.
+/// BRDFs (zero off the solve's unknowns), so the variance of any linear image
+/// of the weights (a pixel under any light) is Σ_i (image of f_ci)². Factors
+/// are scaled sample deviations (non-negative solves) or scaled Hessian
+/// eigenvectors, least constrained first, at most kMaxSigmaFactors.
 struct WeightPosterior {
     std::array<std::vector<std::vector<float>>, 3> factors;
     double noise_sigma[3] = {0, 0, 0}; ///< σ of each channel's values (map units)
-    int active[3] = {0, 0, 0}; ///< |A| per channel
+    int active[3] = {0, 0, 0}; ///< unknowns of each channel's posterior
     /// Scalar summary: RMS predicted σ of the re-rendering over the used
     /// pixels and channels, relative to the RMS of the map (as merlfit:rmse).
     double relative_sigma = 0;
@@ -63,13 +69,14 @@ struct WeightPosterior {
 /// The posterior of `estimate`, fitted from `images` and `map` with `options`.
 /// Fails on mismatched sizes or a failed decomposition.
 bool weight_posterior(const BasisImages& images, const ReflectanceMap& map,
-    const Estimate& estimate, const EstimateOptions& options, WeightPosterior& posterior,
-    std::string& error);
+    const Estimate& estimate, const ClassModel& model, const EstimateOptions& options,
+    WeightPosterior& posterior, std::string& error);
 
 /// The same for a joint fit of `views` (joint.h): the Hessian and the residual
 /// sum over the views with their weights α_v.
 bool weight_posterior(const std::vector<JointView>& views, const Estimate& estimate,
-    const EstimateOptions& options, WeightPosterior& posterior, std::string& error);
+    const ClassModel& model, const EstimateOptions& options, WeightPosterior& posterior,
+    std::string& error);
 
 /// Predicted σ (3 per used pixel) of the mixture's image given basis images at
 /// those pixels (the fit's own, or any other probe's).
