@@ -474,4 +474,43 @@ bool directional_sigma(const Basis& basis, const WeightPosterior& posterior, con
     return true;
 }
 
+bool append_sigma_channels(const OIIO::ImageBuf& image, const ReflectanceMap& geometry,
+    const std::vector<float>& sigma, OIIO::ImageBuf& out, std::string& error)
+{
+    const OIIO::ImageSpec& in = image.spec();
+    const int w = geometry.width;
+    if (in.width != w || in.height != w || in.nchannels < 1
+        || sigma.size() != 3 * geometry.size()) {
+        error = "append_sigma_channels: image " + std::to_string(in.width) + "x"
+            + std::to_string(in.height) + " with " + std::to_string(in.nchannels)
+            + " channels, map " + std::to_string(w) + "x" + std::to_string(w) + " with "
+            + std::to_string(geometry.size()) + " used pixels, " + std::to_string(sigma.size())
+            + " sigma values";
+        return false;
+    }
+    const int nc = in.nchannels;
+    std::vector<float> px(std::size_t(w) * w * std::size_t(nc));
+    image.get_pixels(OIIO::ROI(0, w, 0, w, 0, 1, 0, nc), OIIO::TypeDesc::FLOAT, px.data());
+    OIIO::ImageSpec spec = in;
+    spec.set_format(OIIO::TypeDesc::FLOAT);
+    spec.channelformats.clear();
+    spec.nchannels = nc + 3;
+    for (const char* name : kSigmaChannels)
+        spec.channelnames.push_back(name);
+    std::vector<float> all(std::size_t(w) * w * std::size_t(nc + 3), 0.0f);
+    for (std::size_t i = 0; i < std::size_t(w) * w; ++i)
+        std::copy_n(&px[i * std::size_t(nc)], nc, &all[i * std::size_t(nc + 3)]);
+    for (std::size_t p = 0; p < geometry.size(); ++p)
+        for (int c = 0; c < 3; ++c)
+            all[std::size_t(geometry.pixels[p]) * std::size_t(nc + 3) + std::size_t(nc + c)]
+                = sigma[3 * p + std::size_t(c)];
+    out.reset(spec);
+    if (!out.set_pixels(
+            OIIO::ROI(0, w, 0, w, 0, 1, 0, nc + 3), OIIO::TypeDesc::FLOAT, all.data())) {
+        error = "append_sigma_channels: " + out.geterror();
+        return false;
+    }
+    return true;
+}
+
 } // namespace merlfit

@@ -301,3 +301,30 @@ TEST(Uncertainty, JointPosteriorUsesEveryView)
     std::vector<float> s = pixel_sigma(w.indoor, post);
     EXPECT_EQ(s.size(), b.rgb.size());
 }
+
+TEST(Uncertainty, SigmaChannelsAppended)
+{
+    ReflectanceMap geo = sphere_geometry(8);
+    std::vector<float> rgb(3 * geo.size(), 0.5f), sigma(3 * geo.size());
+    for (std::size_t i = 0; i < sigma.size(); ++i)
+        sigma[i] = float(i % 3 + 1);
+    OIIO::ImageBuf img = map_to_image(geo, rgb), out;
+    img.specmod().attribute("merlfit:class", "diffuse");
+    std::string err;
+    ASSERT_TRUE(append_sigma_channels(img, geo, sigma, out, err)) << err;
+    const OIIO::ImageSpec& s = out.spec();
+    ASSERT_EQ(s.nchannels, 7);
+    EXPECT_EQ(s.channelnames[4], "sigma.R");
+    EXPECT_EQ(s.channelnames[6], "sigma.B");
+    EXPECT_EQ(s.alpha_channel, 3);
+    EXPECT_EQ(s.get_string_attribute("merlfit:class"), "diffuse");
+    const uint32_t p = geo.pixels[0];
+    float px[7];
+    out.getpixel(int(p % 8), int(p / 8), px, 7);
+    EXPECT_EQ(px[0], 0.5f);
+    EXPECT_EQ(px[4], 1.0f);
+    EXPECT_EQ(px[6], 3.0f);
+    out.getpixel(0, 0, px, 7); // off the sphere
+    EXPECT_EQ(px[5], 0.0f);
+    EXPECT_FALSE(append_sigma_channels(img, sphere_geometry(4), sigma, out, err));
+}

@@ -23,6 +23,8 @@
 #include <merlfit/joint.h>
 #include <merlfit/render.h>
 
+#include <OpenImageIO/imagebuf.h>
+
 #include <array>
 #include <string>
 #include <vector>
@@ -94,5 +96,14 @@ bool relit_sigma(const Basis& basis, const WeightPosterior& posterior, const Pro
 bool directional_sigma(const Basis& basis, const WeightPosterior& posterior, const Vec3& to_light,
     double intensity, const ReflectanceMap& geometry, std::vector<float>& sigma, std::string& error,
     int nthreads = 0);
+
+/// Channel names of the σ of an image (SPEC §7).
+constexpr const char* kSigmaChannels[3] = {"sigma.R", "sigma.G", "sigma.B"};
+
+/// `image` (RGBA of `geometry`, as map_to_image) with three more float
+/// channels sigma.R, sigma.G, sigma.B: `sigma` (3 per used pixel) on used
+/// pixels, 0 elsewhere; metadata kept. Fails when the sizes do not match.
+bool append_sigma_channels(const OIIO::ImageBuf& image, const ReflectanceMap& geometry,
+    const std::vector<float>& sigma, OIIO::ImageBuf& out, std::string& error);
 
 } // namespace merlfit
