@@ -180,13 +180,25 @@ void cmd_probe(State& st, const Invocation& inv)
     const std::string spec = expand_pattern(inv.args.at(0), st.item); // per map in a batch
     st.probe = st.shared->probe(inv.name(), spec, o, st.settings);
     st.probe_spec = probe_key(spec, o);
+    remember_probe(st);
 }
 
 void cmd_estimate(State& st, const Invocation& inv)
 {
     const std::string cmd = inv.name();
-    const merlfit::ReflectanceMap& map = current_map(st, cmd);
-    const merlfit::Probe& probe = need_probe(st, cmd);
+    const bool joint = inv.mods.get_int("joint", 0, cmd) != 0;
+    std::vector<FitInput> inputs;
+    if (joint) {
+        inputs = joint_inputs(st, cmd);
+    } else {
+        FitInput f;
+        f.name = st.image.name;
+        f.map = current_map(st, cmd);
+        need_probe(st, cmd);
+        f.probe = st.probe;
+        f.probe_spec = st.probe_spec;
+        inputs.push_back(std::move(f));
+    }
 
     std::string lambda;
     merlfit::EstimateOptions opt = estimate_options(inv, lambda);
@@ -199,20 +211,39 @@ void cmd_estimate(State& st, const Invocation& inv)
         model = st.shared->class_model(cmd, *basis, st.settings);
     else
         model = std::make_shared<merlfit::ClassModel>();
+    auto fit = std::make_shared<FitContext>();
     nlohmann::json counts = nlohmann::json::object();
-    auto images = st.shared->basis_images(cmd, *basis, probe, map, quality, st.settings, &counts);
+    std::vector<merlfit::JointView> views;
+    for (const FitInput& f : inputs) {
+        fit->images.push_back(st.shared->basis_images(
+            cmd, *basis, *f.probe, f.map, quality, st.settings, &counts));
+        fit->maps.push_back(f.map);
+        fit->names.push_back(f.name);
+    }
+    for (std::size_t v = 0; v < inputs.size(); ++v)
+        views.push_back({fit->images[v].get(), &fit->maps[v], fit->names[v]});
 
-    merlfit::Estimate est;
+    merlfit::Estimate& est = fit->estimate;
     merlfit::Error error;
     {
         StageTimer timer(*st.shared, "estimate");
-        if (!merlfit::estimate_brdf(*images, map, *model, opt, est, error))
+        // One map: the single fit (the joint fit of one map gives the same).
+        bool ok = joint
+            ? merlfit::estimate_brdf_joint(views, *model, opt, est, error)
+            : merlfit::estimate_brdf(*fit->images[0], fit->maps[0], *model, opt, est, error);
+        if (!ok)
             throw ToolError(cmd, error.kind,
-                format("\"{}\" under \"{}\": {}", st.image.name, st.probe_spec, error.message));
+                joint ? error.message
+                      : format("\"{}\" under \"{}\": {}", inputs[0].name, inputs[0].probe_spec,
+                          error.message));
     }
+    const std::string input = joint ? format("{} maps", inputs.size()) : inputs[0].name;
     for (const auto& w : est.warnings)
-        st.shared->warn(st.settings, cmd, format("\"{}\": {}", st.image.name, w));
+        st.shared->warn(st.settings, cmd, format("\"{}\": {}", input, w));
+    fit->model = model;
+    fit->options = opt;
 
+    const FitInput& last = inputs.back();
     merlfit::EstimateRecord rec;
     rec.weights = est.weights;
     rec.basis_names = basis->names();
@@ -224,27 +255,61 @@ void cmd_estimate(State& st, const Invocation& inv)
     rec.rmse = float(est.rmse);
     for (const auto& c : est.candidates)
         rec.candidate_errors.push_back(float(c.error));
-    rec.probe = st.probe_spec;
-    rec.probe_rotate = float(probe.rotate_deg);
+    for (double p : est.class_probabilities)
+        rec.class_probabilities.push_back(float(p));
+    rec.maps = int(inputs.size());
+    for (const FitInput& f : inputs) {
+        rec.probes.push_back(f.probe_spec);
+        rec.map_names.push_back(f.name);
+    }
+    std::vector<double> alpha, per_map;
+    if (joint) {
+        merlfit::view_weights(views, alpha, error);
+        per_map = merlfit::view_rmse(views, est.weights);
+        rec.map_weights.assign(alpha.begin(), alpha.end());
+        rec.map_rmse.assign(per_map.begin(), per_map.end());
+    }
+    rec.probe = last.probe_spec;
+    rec.probe_rotate = float(last.probe->rotate_deg);
     rec.working_space = st.shared->colors().working_space();
     rec.version = merlfit::version();
     st.estimate.valid = true;
     st.estimate.record = rec;
     st.estimate.basis = basis;
+    st.estimate.fit = fit;
+    st.pending.clear();
+    st.probe_unused = false;
 
-    std::string input = st.image.name;
-    std::vector<float> rgb = merlfit::rerender(*images, est.weights);
-    set_rendered_image(st, "estimate of " + input, map, std::move(rgb), true);
-    relit_metadata(st, st.probe_spec);
+    // The current image: the re-rendering of the last map under its probe.
+    std::vector<float> rgb = merlfit::rerender(*fit->images.back(), est.weights);
+    set_rendered_image(st, "estimate of " + last.name, last.map, std::move(rgb), true);
+    st.image.sigma.kind = SigmaSource::Fit;
+    st.image.sigma.view = int(inputs.size()) - 1;
+    relit_metadata(st, last.probe_spec);
 
     nlohmann::json cands = nlohmann::json::array();
-    for (const auto& c : est.candidates)
-        cands.push_back(candidate_json(c, c.class_index == est.class_index));
+    for (std::size_t j = 0; j < est.candidates.size(); ++j) {
+        const auto& c = est.candidates[j];
+        nlohmann::json cj = candidate_json(c, c.class_index == est.class_index);
+        if (j < est.class_probabilities.size())
+            cj["probability"] = est.class_probabilities[j];
+        cands.push_back(cj);
+    }
+    nlohmann::json maps = nlohmann::json::array();
+    for (std::size_t v = 0; v < inputs.size(); ++v) {
+        nlohmann::json m = {{"input", inputs[v].name}, {"probe", inputs[v].probe_spec}};
+        if (joint) {
+            m["weight"] = alpha.at(v);
+            m["rmse"] = per_map.at(v);
+        }
+        maps.push_back(m);
+    }
     st.shared->report_append("estimates",
-        {{"input", input}, {"probe", st.probe_spec}, {"method", rec.method},
+        {{"input", input}, {"probe", last.probe_spec}, {"method", rec.method},
             {"class", rec.class_name}, {"class_index", rec.class_index}, {"lambda", est.lambda},
             {"lambda_rule", opt.lambda_auto ? "auto" : (lambda.empty() ? "default" : "given")},
-            {"rmse", est.rmse}, {"quality", quality}, {"seconds", est.seconds},
+            {"rmse", est.rmse}, {"quality", quality}, {"seconds", est.seconds}, {"joint", joint},
+            {"maps", maps}, {"class_probabilities", est.class_probabilities},
             {"basis",
                 {{"source", basis->source()}, {"materials", basis->materials()},
                     {"brdfs", basis->brdfs()}, {"digest", basis->digest()}}},
@@ -254,10 +319,14 @@ void cmd_estimate(State& st, const Invocation& inv)
                     "relative rmse %.4g\n",
             input.c_str(), rec.method.c_str(), rec.class_name.c_str(), rec.class_index, est.lambda,
             est.rmse);
-        for (const auto& c : est.candidates)
-            std::printf("merltool:   candidate %d %-16s error %.6g (residual %.6g, prior %.6g)%s\n",
+        for (std::size_t j = 0; j < est.candidates.size(); ++j) {
+            const auto& c = est.candidates[j];
+            std::printf("merltool:   candidate %d %-16s error %.6g (residual %.6g, prior %.6g), "
+                        "p %.3g%s\n",
                 c.class_index, c.class_name.c_str(), c.error, c.residual_term, c.prior_term,
+                j < est.class_probabilities.size() ? est.class_probabilities[j] : 0.0,
                 c.class_index == est.class_index ? "  <- chosen" : "");
+        }
     }
 }
 
@@ -286,6 +355,9 @@ void cmd_relight(State& st, const Invocation& inv)
     }
     std::string from = st.image.name;
     set_rendered_image(st, "relight of " + from + " under " + key, geometry, std::move(rgb), true);
+    st.image.sigma.kind = SigmaSource::Relight;
+    st.image.sigma.probe = probe;
+    st.image.sigma.quality = quality;
     relit_metadata(st, key);
     st.shared->report_append("relights",
         {{"image", from}, {"probe", key}, {"resolution", geometry.width}, {"pixels", stats.pixels},
@@ -313,6 +385,9 @@ void cmd_directional(State& st, const Invocation& inv)
     }
     std::string light = format("directional {},{},{} intensity {}", d.x, d.y, d.z, intensity);
     set_rendered_image(st, light, geometry, std::move(rgb), true);
+    st.image.sigma.kind = SigmaSource::Directional;
+    st.image.sigma.light = d;
+    st.image.sigma.intensity = intensity;
     relit_metadata(st, light);
     if (st.settings.verbose)
         std::printf(
@@ -407,6 +482,7 @@ void cmd_material(State& st, const Invocation& inv)
     st.estimate.valid = true;
     st.estimate.record = std::move(rec);
     st.estimate.basis = basis;
+    st.estimate.fit.reset();
 }
 
 void check_arguments(const Invocation& inv)
@@ -421,13 +497,20 @@ void check_arguments(const Invocation& inv)
     if (n == "--estimate") {
         std::string lambda;
         estimate_options(inv, lambda);
+        int joint = inv.mods.get_int("joint", 0, n);
+        if (joint != 0 && joint != 1)
+            throw ToolError(ExitCode::Usage, n, format(":joint={} is not 0 or 1", joint));
     }
     if (n == "--directional") {
         double intensity = 0;
         directional_light(inv, intensity);
     }
-    if (n == "-o")
+    if (n == "-o") {
         output_type(inv.mods.get("type"), n);
+        int u = inv.mods.get_int("uncertainty", 0, n);
+        if (u != 0 && u != 1)
+            throw ToolError(ExitCode::Usage, n, format(":uncertainty={} is not 0 or 1", u));
+    }
     if (n == "--synth-basis" && inv.mods.get_int("count", 100, n) < 1)
         throw ToolError(ExitCode::Usage, n, ":count= must be at least 1");
 }

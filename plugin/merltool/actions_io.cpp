@@ -231,11 +231,13 @@ void cmd_input(State& st, const Invocation& inv)
         st.estimate.valid = true;
         st.estimate.record = std::move(record);
         st.estimate.basis.reset();
+        st.estimate.fit.reset();
     }
     st.image = CurrentImage();
     st.image.valid = true;
     st.image.name = path;
     st.image.buf = std::move(buf);
+    remember_input(st);
     if (st.settings.verbose)
         std::printf("merltool: -i \"%s\": %dx%d, %d channels%s\n", path.c_str(),
             st.image.buf.spec().width, st.image.buf.spec().height, st.image.buf.nchannels(),
@@ -322,6 +324,16 @@ void cmd_output(State& st, const Invocation& inv)
             throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
     } else {
         out.specmod().attribute("oiio:ColorSpace", colors.working_space());
+    }
+    if (inv.mods.get_int("uncertainty", 0, cmd) != 0) {
+        // σ is in the units of the working-space pixels; a display look or
+        // another colour space would need its own propagation.
+        if (eight_bit || (!cs.empty() && cs != colors.working_space()))
+            throw ToolError(ExitCode::Usage, cmd + ":uncertainty=1",
+                format("\"{}\": the sigma channels are in the working space \"{}\"; write "
+                       "linear EXR or TIFF without :colorspace=",
+                    path, colors.working_space()));
+        out = with_sigma_channels(st, out, cmd);
     }
     out.specmod().attribute("merlfit:working_space", colors.working_space());
     // OpenEXR files do not keep oiio:ColorSpace: say the pixels' space in a key

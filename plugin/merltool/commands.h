@@ -73,6 +73,23 @@ merlfit::ProbeOptions probe_options(const Invocation& inv);
 std::string probe_key(const std::string& spec, const merlfit::ProbeOptions& options);
 /// RenderOptions of the settings at a quality level, progress wired to the terminal.
 merlfit::RenderOptions render_options(State& st, int quality);
+/// One map of a fit: its values and the probe it is fitted under.
+struct FitInput {
+    std::string name;
+    merlfit::ReflectanceMap map;
+    std::shared_ptr<const merlfit::Probe> probe;
+    std::string probe_spec;
+};
+/// -i keeps the map for --estimate:joint=1 (actions_joint.cpp).
+void remember_input(State& st);
+/// --probe lights the kept maps read before any probe.
+void remember_probe(State& st);
+/// The maps of --estimate:joint=1; throws ToolError(Usage) on a probe that
+/// lights none of them or a map without a probe.
+std::vector<FitInput> joint_inputs(State& st, const std::string& command);
+/// `image` with the sigma.R/G/B channels of the current image (-o :uncertainty=1).
+OIIO::ImageBuf with_sigma_channels(
+    State& st, const OIIO::ImageBuf& image, const std::string& command);
 /// Makes the current image from per-pixel rgb on `geometry`, with colour metadata.
 void set_rendered_image(State& st, const std::string& name, const merlfit::ReflectanceMap& geometry,
     std::vector<float> rgb, bool carries_estimate);

@@ -96,6 +96,9 @@ void check_order(const std::vector<Invocation>& program)
         } else if (n == "--probe") {
             probe = true;
         } else if (n == "--estimate") {
+            if (batch && inv.mods.get_int("joint", 0, n) != 0)
+                throw ToolError(ExitCode::Usage, n + ":joint=1",
+                    "not inside --batch (each batch item is one map; list the maps with -i)");
             need(image, "no current image (read a map with -i, or use --batch, first)");
             need(probe, "no current probe (set one with --probe FILE or --probe builtin:NAME)");
             estimate = true;

@@ -140,11 +140,12 @@ const std::vector<CommandDef>& command_table()
 
         {"--estimate", "", 0,
             "[:lambda=L|auto][:method=classes|lsq|tikhonov|nnls][:quality=Q]"
-            "[:noise=SIGMA]",
+            "[:noise=SIGMA][:joint=1]",
             E,
-            "Fit the current map under the current probe; the current image becomes the "
+            "Fit the current map under the current probe (joint=1: every map read with -i since "
+            "the last --estimate, each under its probe); the current image becomes the "
             "re-rendering, carrying the estimate",
-            {"lambda", "method", "quality", "noise"}, false, false, cmd_estimate},
+            {"lambda", "method", "quality", "noise", "joint"}, false, false, cmd_estimate},
 
         {"--relight", "", 1,
             "FILE|builtin:NAME[:layout=][:colorspace=][:rotate=][:exposure=]"
@@ -161,10 +162,10 @@ const std::vector<CommandDef>& command_table()
             "Render a MERL file (or a material of --basis) under the current probe", {"quality"},
             false, true, cmd_render},
 
-        {"-o", "", 1, "FILE[:colorspace=CS][:type=half|float|uint8|uint16]", O,
+        {"-o", "", 1, "FILE[:colorspace=CS][:type=half|float|uint8|uint16][:uncertainty=1]", O,
             "Write the current image atomically (EXR keeps all metadata; PNG/JPEG via the sRGB "
             "display)",
-            {"colorspace", "type"}, false, true, cmd_output},
+            {"colorspace", "type", "uncertainty"}, false, true, cmd_output},
         {"--write-merl", "", 1, "FILE.binary", O, "Write the current estimate as a MERL file", {},
             false, false, cmd_write_merl},
 

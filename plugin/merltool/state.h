@@ -43,6 +43,18 @@ struct BatchItem {
     std::string path; ///< the map as listed
 };
 
+/// What the uncertainty of an estimate fitted in this run needs: its maps,
+/// their basis images, the class model and the options of the fit.
+struct FitContext {
+    std::vector<std::shared_ptr<const merlfit::BasisImages>> images;
+    std::vector<merlfit::ReflectanceMap> maps;
+    std::vector<std::string> names;
+    std::shared_ptr<const merlfit::ClassModel> model;
+    merlfit::EstimateOptions options;
+    merlfit::Estimate estimate;
+    std::shared_ptr<const merlfit::WeightPosterior> posterior; ///< on first use
+};
+
 /// The current estimate: weights and their provenance.
 struct CurrentEstimate {
     bool valid = false;
@@ -50,6 +62,18 @@ struct CurrentEstimate {
     /// The basis it was fitted with in this process; null when read from a file
     /// (then the current --basis must match record's names and digest).
     std::shared_ptr<const merlfit::Basis> basis;
+    /// The fit of this run (null when read from a file or made by --material).
+    std::shared_ptr<FitContext> fit;
+};
+
+/// How the predicted σ of the current image is computed (-o :uncertainty=1).
+struct SigmaSource {
+    enum Kind { None, Fit, Relight, Directional } kind = None;
+    int view = 0; ///< Fit: the map of the fit this image re-renders
+    std::shared_ptr<const merlfit::Probe> probe; ///< Relight
+    int quality = 0; ///< Relight
+    merlfit::Vec3 light{0, 0, 1}; ///< Directional
+    double intensity = 0; ///< Directional
 };
 
 /// The current image, as oiiotool's top of stack.
@@ -60,6 +84,15 @@ struct CurrentImage {
     /// Map view of `buf` (built on demand for -i, set directly for renders).
     bool has_map = false;
     merlfit::ReflectanceMap map;
+    SigmaSource sigma;
+};
+
+/// A map read with -i, kept for --estimate:joint=1 with the probe current
+/// when it was read (null: read before any --probe; the next one lights it).
+struct PendingMap {
+    CurrentImage image;
+    std::shared_ptr<const merlfit::Probe> probe;
+    std::string probe_spec;
 };
 
 class Shared;
@@ -73,6 +106,8 @@ struct State {
     std::shared_ptr<const merlfit::Probe> probe;
     std::string probe_spec; ///< as given (builtin:NAME or path)
     CurrentEstimate estimate;
+    std::vector<PendingMap> pending; ///< maps read since the last --estimate
+    bool probe_unused = false; ///< the current probe lights no pending map
 };
 
 /// Process-wide, thread-safe: colour config, caches, timings, report.
