@@ -1,0 +1,516 @@
+// Uncertainty of an estimate (uncertainty.h): class posterior, Laplace
+// posterior of the weights on the active set, predicted per-pixel σ.
+
+#include <merlfit/cache.h>
+#include <merlfit/uncertainty.h>
+
+#include "solver.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <sstream>
+
+namespace merlfit {
+
+namespace {
+
+// Hessian eigenvalues below this fraction of the largest carry no
+// information (a pseudo-inverse drops them, as the min-norm solve does).
+constexpr double kEigenFloor = 1e-12;
+// Gibbs sweeps of the non-negative posterior sample: burn-in, then one
+// sample every kThinSweeps (neighbouring sweeps are strongly correlated).
+constexpr int kBurnInSweeps = 100;
+constexpr int kThinSweeps = 10;
+
+/// The materials `index` of `parent`, in that order (for rendering only the
+/// basis images a posterior touches).
+class SubsetBasis : public Basis {
+public:
+    SubsetBasis(const Basis& parent, std::vector<std::size_t> index)
+        : m_parent(parent)
+        , m_index(std::move(index))
+    {
+        Digest d;
+        d.update(std::string("merlfit-subset-basis"));
+        d.update(parent.digest());
+        for (std::size_t m : m_index) {
+            m_names.push_back(parent.names()[m]);
+            d.update_int(int64_t(m));
+        }
+        m_digest = d.hex();
+        m_source = parent.source() + " (subset)";
+    }
+
+    bool gather(std::size_t m, const uint32_t* bins, std::size_t nbins, float* out,
+        std::string& error) const override
+    {
+        return check_material(m, error) && m_parent.gather(m_index[m], bins, nbins, out, error);
+    }
+
+private:
+    const Basis& m_parent;
+    std::vector<std::size_t> m_index;
+};
+
+/// Every channel of every material with a channel in `members` (sorted).
+std::vector<int> material_closure(const std::vector<int>& members, std::size_t k3)
+{
+    std::vector<char> in(k3, 0);
+    for (int k : members)
+        for (int c = 0; c < 3; ++c)
+            if (std::size_t(k / 3 * 3 + c) < k3)
+                in[std::size_t(k / 3 * 3 + c)] = 1;
+    std::vector<int> out;
+    for (std::size_t k = 0; k < k3; ++k)
+        if (in[k])
+            out.push_back(int(k));
+    return out;
+}
+
+/// The weighted normal equations of one channel over a member set (members
+/// with a black basis image in every view dropped), and the estimate there.
+struct ChannelSystem {
+    std::vector<int> index; ///< basis BRDF of each unknown
+    std::vector<double> gram, rhs, w;
+    double rss = 0; ///< weighted ||Y ŵ − y||²
+};
+
+bool channel_system(const std::vector<JointView>& views, const std::vector<double>& alpha, int c,
+    const std::vector<int>& members, const std::vector<float>& weights, ChannelSystem& out,
+    std::string& error)
+{
+    const std::size_t m = members.size();
+    std::vector<double> gram(m * m, 0.0), rhs(m, 0.0);
+    double rss = 0;
+    for (std::size_t v = 0; v < views.size(); ++v) {
+        const BasisImages& img = *views[v].images;
+        const std::size_t P = img.pixels;
+        std::vector<float> cols(m * P);
+        for (std::size_t i = 0; i < m; ++i)
+            std::copy_n(img.column(c, std::size_t(members[i])), P, cols.data() + i * P);
+        std::vector<double> y(P), fit(P, 0.0), g, b;
+        for (std::size_t p = 0; p < P; ++p)
+            y[p] = views[v].map->rgb[3 * p + std::size_t(c)];
+        solver::gram_from_columns(cols.data(), P, int(m), g);
+        solver::rhs_from_columns(cols.data(), P, int(m), y.data(), b);
+        for (std::size_t i = 0; i < m; ++i) {
+            const double wi = weights[std::size_t(members[i])];
+            if (wi != 0)
+                for (std::size_t p = 0; p < P; ++p)
+                    fit[p] += wi * cols[i * P + p];
+        }
+        double r = 0;
+        for (std::size_t p = 0; p < P; ++p)
+            r += (fit[p] - y[p]) * (fit[p] - y[p]);
+        rss += alpha[v] * r;
+        for (std::size_t i = 0; i < m * m; ++i)
+            gram[i] += alpha[v] * g[i];
+        for (std::size_t i = 0; i < m; ++i)
+            rhs[i] += alpha[v] * b[i];
+    }
+    for (double x : gram)
+        if (!std::isfinite(x)) {
+            error = "weight_posterior: non-finite basis images of channel "
+                + std::string(1, "RGB"[c]);
+            return false;
+        }
+    std::vector<std::size_t> keep;
+    for (std::size_t i = 0; i < m; ++i)
+        if (gram[i * m + i] > 0)
+            keep.push_back(i);
+    out = ChannelSystem();
+    out.rss = rss;
+    const std::size_t k = keep.size();
+    out.gram.resize(k * k);
+    for (std::size_t i = 0; i < k; ++i) {
+        out.index.push_back(members[keep[i]]);
+        out.rhs.push_back(rhs[keep[i]]);
+        out.w.push_back(weights[std::size_t(members[keep[i]])]);
+        for (std::size_t j = 0; j < k; ++j)
+            out.gram[i * k + j] = gram[keep[i] * m + keep[j]];
+    }
+    return true;
+}
+
+double quadratic(const std::vector<double>& a, const std::vector<double>& x)
+{
+    const std::size_t k = x.size();
+    double s = 0;
+    for (std::size_t i = 0; i < k; ++i) {
+        double r = 0;
+        for (std::size_t j = 0; j < k; ++j)
+            r += a[i * k + j] * x[j];
+        s += x[i] * r;
+    }
+    return s;
+}
+
+/// Deterministic random numbers (SplitMix64), so σ images are reproducible.
+struct Random {
+    uint64_t s;
+    double uniform()
+    {
+        uint64_t z = (s += 0x9e3779b97f4a7c15ull);
+        z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+        z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+        z ^= z >> 31;
+        return (double(z >> 11) + 0.5) / double(1ull << 53);
+    }
+    double normal() { return std::sqrt(-2 * std::log(uniform())) * std::cos(2 * kPi * uniform()); }
+    /// Standard normal conditioned on z ≥ a: rejection from the normal for
+    /// a ≤ 0.5, else from an exponential (Robert 1995).
+    double normal_above(double a)
+    {
+        if (a <= 0.5) {
+            for (;;) {
+                double z = normal();
+                if (z >= a)
+                    return z;
+            }
+        }
+        const double lam = 0.5 * (a + std::sqrt(a * a + 4));
+        for (;;) {
+            double z = a - std::log(uniform()) / lam;
+            if (uniform() <= std::exp(-0.5 * (z - lam) * (z - lam)))
+                return z;
+        }
+    }
+};
+
+/// Posterior sample of w ≥ 0 under exp(−(wᵀHw − 2bᵀw)/(2σ²)) by Gibbs
+/// sweeps (each weight from its truncated-normal conditional), started at the
+/// estimate ŵ. Returns (w_s − ŵ)/√S for S samples: factors whose outer
+/// products sum to the second moment about ŵ (the spread and the offset of
+/// the estimate from the posterior bulk, both of which a relit image shows).
+std::vector<std::vector<double>> truncated_sample(const std::vector<double>& h,
+    const std::vector<double>& b, const std::vector<double>& w0, double s2, uint64_t seed)
+{
+    const std::size_t k = w0.size();
+    std::vector<double> w = w0, hw(k, 0.0);
+    for (std::size_t i = 0; i < k; ++i)
+        for (std::size_t j = 0; j < k; ++j)
+            hw[i] += h[i * k + j] * w[j];
+    Random rng{seed};
+    std::vector<std::vector<double>> out;
+    const double norm = 1.0 / std::sqrt(double(kPosteriorSamples));
+    const int sweeps = kBurnInSweeps + kPosteriorSamples * kThinSweeps;
+    for (int t = 1; t <= sweeps; ++t) {
+        for (std::size_t i = 0; i < k; ++i) {
+            const double hii = h[i * k + i];
+            const double mean = (b[i] - (hw[i] - hii * w[i])) / hii;
+            const double sd = std::sqrt(s2 / hii);
+            const double wn = mean + sd * rng.normal_above(-mean / sd);
+            const double d = wn - w[i];
+            if (d != 0 && std::isfinite(d)) {
+                for (std::size_t j = 0; j < k; ++j)
+                    hw[j] += d * h[j * k + i];
+                w[i] = wn;
+            }
+        }
+        if (t > kBurnInSweeps && (t - kBurnInSweeps) % kThinSweeps == 0) {
+            std::vector<double> f(k);
+            for (std::size_t i = 0; i < k; ++i)
+                f[i] = (w[i] - w0[i]) * norm;
+            out.push_back(std::move(f));
+        }
+    }
+    return out;
+}
+
+/// Laplace factors of an unconstrained solve: √(σ²/λ_i) v_i for the
+/// eigenpairs of H, least constrained first (they matter most under a light
+/// the fit did not see), at most kMaxSigmaFactors.
+bool laplace_factors(const std::vector<double>& h, double s2, std::vector<std::vector<double>>& out,
+    std::string& error)
+{
+    const int k = int(std::lround(std::sqrt(double(h.size()))));
+    solver::Spectrum spec;
+    if (!solver::spectrum(h, k, spec, error))
+        return false;
+    const double top = spec.values.empty() ? 0.0 : spec.values.back();
+    for (int i = 0; i < k && int(out.size()) < kMaxSigmaFactors; ++i) {
+        const double lam = spec.values[std::size_t(i)];
+        if (!(lam > kEigenFloor * top))
+            continue;
+        const double scale = std::sqrt(s2 / lam);
+        std::vector<double> f(static_cast<std::size_t>(k), 0.0);
+        for (int j = 0; j < k; ++j)
+            f[std::size_t(j)] = scale * spec.vectors[std::size_t(i) * k + j];
+        out.push_back(std::move(f));
+    }
+    return true;
+}
+
+} // namespace
+
+std::vector<double> class_probabilities(
+    const std::vector<Candidate>& candidates, double observations)
+{
+    std::vector<double> p(candidates.size(), 0.0);
+    if (candidates.empty())
+        return p;
+    std::size_t best = 0;
+    for (std::size_t j = 1; j < candidates.size(); ++j)
+        if (candidates[j].error < candidates[best].error)
+            best = j;
+    int nonzero = 0;
+    for (const auto& w : candidates[best].weights)
+        for (float v : w)
+            nonzero += v != 0.0f ? 1 : 0;
+    const double dof = std::max(1.0, observations - nonzero);
+    const double t = std::max(1.0, 2.0 * candidates[best].residual_term / dof);
+    double sum = 0;
+    for (std::size_t j = 0; j < candidates.size(); ++j) {
+        double d = (candidates[j].error - candidates[best].error) / t;
+        p[j] = std::isfinite(d) ? std::exp(-d) : 0.0;
+        sum += p[j];
+    }
+    for (double& v : p)
+        v /= sum; // sum ≥ 1: the best term is exp(0)
+    return p;
+}
+
+std::string close_classes_warning(const Estimate& estimate)
+{
+    const std::vector<double>& p = estimate.class_probabilities;
+    if (p.size() < 2 || p.size() != estimate.candidates.size())
+        return std::string();
+    std::vector<std::size_t> order(p.size());
+    std::iota(order.begin(), order.end(), std::size_t(0));
+    std::sort(
+        order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return p[a] > p[b]; });
+    const std::size_t a = order[0], b = order[1];
+    if (!(p[b] >= kCloseClassRatio * p[a]))
+        return std::string();
+    std::ostringstream s;
+    s.precision(2);
+    s << "classes " << estimate.candidates[a].class_name << " (p " << p[a] << ") and "
+      << estimate.candidates[b].class_name << " (p " << p[b]
+      << ") are close: the class choice is uncertain";
+    return s.str();
+}
+
+std::size_t WeightPosterior::rank() const
+{
+    return std::max({factors[0].size(), factors[1].size(), factors[2].size()});
+}
+
+bool weight_posterior(const BasisImages& images, const ReflectanceMap& map,
+    const Estimate& estimate, const ClassModel& model, const EstimateOptions& options,
+    WeightPosterior& posterior, std::string& error)
+{
+    return weight_posterior({{&images, &map, "map"}}, estimate, model, options, posterior, error);
+}
+
+bool weight_posterior(const std::vector<JointView>& views, const Estimate& estimate,
+    const ClassModel& model, const EstimateOptions& options, WeightPosterior& posterior,
+    std::string& error)
+{
+    posterior = WeightPosterior();
+    std::vector<double> alpha;
+    if (!view_weights(views, alpha, error)) {
+        error = "weight_posterior: " + error;
+        return false;
+    }
+    const std::size_t k3 = views[0].images->brdfs;
+    for (int c = 0; c < 3; ++c)
+        if (estimate.weights[c].size() != k3) {
+            error = "weight_posterior: " + std::to_string(estimate.weights[c].size())
+                + " weights for " + std::to_string(k3) + " basis BRDFs";
+            return false;
+        }
+    const bool classes = estimate.method == EstimateMethod::Classes;
+    if (classes
+        && (estimate.class_index < 0
+            || std::size_t(estimate.class_index) >= model.classes.size())) {
+        error = "weight_posterior: class " + std::to_string(estimate.class_index)
+            + " is not in the class model (" + std::to_string(model.classes.size()) + " classes)";
+        return false;
+    }
+    std::vector<int> members;
+    if (classes) {
+        const auto& own = model.classes[std::size_t(estimate.class_index)].members;
+        members = options.whole_materials ? material_closure(own, k3) : own;
+    } else {
+        for (std::size_t k = 0; k < k3; ++k)
+            members.push_back(int(k));
+    }
+    const bool nonneg = classes ? options.nonnegative : estimate.method == EstimateMethod::Nnls;
+    // Weighted totals, as the joint fit sees them (one view: α = 1).
+    double yy_all = 0, pixels = 0;
+    for (std::size_t v = 0; v < views.size(); ++v) {
+        for (float x : views[v].map->rgb)
+            yy_all += alpha[v] * double(x) * x;
+        pixels += double(views[v].images->pixels);
+    }
+    const double noise = std::max(options.noise_sigma, 1e-6);
+    const double sigma0 = noise * noise * yy_all / (3.0 * pixels);
+    double var_total = 0;
+    for (int c = 0; c < 3; ++c) {
+        posterior.noise_sigma[c] = std::sqrt(sigma0);
+        ChannelSystem sys;
+        if (!channel_system(views, alpha, c, members, estimate.weights[c], sys, error))
+            return false;
+        const int k = int(sys.index.size());
+        posterior.active[c] = k;
+        if (k == 0)
+            continue;
+        int p = 0;
+        for (double x : sys.w)
+            p += x != 0 ? 1 : 0;
+        double s2 = sigma0;
+        if (pixels > p && sys.rss / (pixels - p) > s2)
+            s2 = sys.rss / (pixels - p);
+        posterior.noise_sigma[c] = std::sqrt(s2);
+        std::vector<double> h = sys.gram;
+        const double ridge = estimate.channel[c].ridge;
+        for (int i = 0; i < k; ++i)
+            h[std::size_t(i) * k + i] += ridge;
+        std::vector<std::vector<double>> f;
+        if (nonneg)
+            f = truncated_sample(h, sys.rhs, sys.w, s2, 0x6a09e667f3bcc908ull + uint64_t(c));
+        else if (!laplace_factors(h, s2, f, error)) {
+            error = "weight_posterior: channel " + std::string(1, "RGB"[c]) + ": " + error;
+            return false;
+        }
+        for (const std::vector<double>& x : f) {
+            std::vector<float> full(k3, 0.0f);
+            for (int i = 0; i < k; ++i)
+                full[std::size_t(sys.index[std::size_t(i)])] = float(x[std::size_t(i)]);
+            posterior.factors[c].push_back(std::move(full));
+            var_total += quadratic(sys.gram, x); // its variance in the re-rendering
+        }
+    }
+    posterior.relative_sigma = yy_all > 0 ? std::sqrt(var_total / yy_all) : 0.0;
+    return true;
+}
+
+std::vector<float> pixel_sigma(const BasisImages& images, const WeightPosterior& posterior)
+{
+    const std::size_t P = images.pixels;
+    std::vector<double> var(3 * P, 0.0), acc(P);
+    for (int c = 0; c < 3; ++c)
+        for (const std::vector<float>& f : posterior.factors[c]) {
+            std::fill(acc.begin(), acc.end(), 0.0);
+            for (std::size_t k = 0; k < images.brdfs && k < f.size(); ++k) {
+                if (f[k] == 0.0f)
+                    continue;
+                const double fk = f[k];
+                const float* col = images.column(c, k);
+                for (std::size_t p = 0; p < P; ++p)
+                    acc[p] += fk * col[p];
+            }
+            for (std::size_t p = 0; p < P; ++p)
+                var[3 * p + c] += acc[p] * acc[p];
+        }
+    std::vector<float> out(3 * P);
+    for (std::size_t i = 0; i < out.size(); ++i)
+        out[i] = float(std::sqrt(var[i]));
+    return out;
+}
+
+bool relit_sigma(const Basis& basis, const WeightPosterior& posterior, const Probe& probe,
+    const ReflectanceMap& geometry, const RenderOptions& options, std::vector<float>& sigma,
+    std::string& error)
+{
+    // Materials any factor touches, and the factors over just those.
+    std::vector<std::size_t> mats;
+    for (std::size_t m = 0; m < basis.materials(); ++m) {
+        bool used = false;
+        for (int c = 0; c < 3 && !used; ++c)
+            for (const auto& f : posterior.factors[c])
+                if (f.size() == basis.brdfs()
+                    && (f[3 * m] != 0.0f || f[3 * m + 1] != 0.0f || f[3 * m + 2] != 0.0f)) {
+                    used = true;
+                    break;
+                }
+        if (used)
+            mats.push_back(m);
+    }
+    if (mats.empty()) {
+        sigma.assign(3 * geometry.size(), 0.0f);
+        return true;
+    }
+    WeightPosterior sub;
+    for (int c = 0; c < 3; ++c)
+        for (const auto& f : posterior.factors[c]) {
+            std::vector<float> g(3 * mats.size());
+            for (std::size_t i = 0; i < mats.size(); ++i)
+                for (int ch = 0; ch < 3; ++ch)
+                    g[3 * i + ch] = f[3 * mats[i] + ch];
+            sub.factors[c].push_back(std::move(g));
+        }
+    SubsetBasis subset(basis, mats);
+    BasisImages img;
+    if (!render_basis_images(subset, probe, geometry, options, img, error)) {
+        error = "relit_sigma: " + error;
+        return false;
+    }
+    sigma = pixel_sigma(img, sub);
+    return true;
+}
+
+bool directional_sigma(const Basis& basis, const WeightPosterior& posterior, const Vec3& to_light,
+    double intensity, const ReflectanceMap& geometry, std::vector<float>& sigma, std::string& error,
+    int nthreads)
+{
+    std::vector<double> var(3 * geometry.size(), 0.0);
+    for (std::size_t i = 0; i < posterior.rank(); ++i) {
+        MixtureWeights w;
+        for (int c = 0; c < 3; ++c)
+            w[c] = i < posterior.factors[c].size() ? posterior.factors[c][i]
+                                                   : std::vector<float>(basis.brdfs(), 0.0f);
+        std::vector<float> rgb;
+        if (!render_mixture_directional(
+                basis, w, to_light, intensity, geometry, rgb, error, nthreads))
+            return false;
+        for (std::size_t k = 0; k < var.size() && k < rgb.size(); ++k)
+            var[k] += double(rgb[k]) * rgb[k];
+    }
+    sigma.resize(var.size());
+    for (std::size_t k = 0; k < var.size(); ++k)
+        sigma[k] = float(std::sqrt(var[k]));
+    return true;
+}
+
+bool append_sigma_channels(const OIIO::ImageBuf& image, const ReflectanceMap& geometry,
+    const std::vector<float>& sigma, OIIO::ImageBuf& out, std::string& error)
+{
+    const OIIO::ImageSpec& in = image.spec();
+    const int w = geometry.width;
+    if (in.width != w || in.height != w || in.nchannels < 1
+        || sigma.size() != 3 * geometry.size()) {
+        error = "append_sigma_channels: image " + std::to_string(in.width) + "x"
+            + std::to_string(in.height) + " with " + std::to_string(in.nchannels)
+            + " channels, map " + std::to_string(w) + "x" + std::to_string(w) + " with "
+            + std::to_string(geometry.size()) + " used pixels, " + std::to_string(sigma.size())
+            + " sigma values";
+        return false;
+    }
+    const int nc = in.nchannels;
+    std::vector<float> px(std::size_t(w) * w * std::size_t(nc));
+    image.get_pixels(OIIO::ROI(0, w, 0, w, 0, 1, 0, nc), OIIO::TypeDesc::FLOAT, px.data());
+    OIIO::ImageSpec spec = in;
+    spec.set_format(OIIO::TypeDesc::FLOAT);
+    spec.channelformats.clear();
+    spec.nchannels = nc + 3;
+    for (const char* name : kSigmaChannels)
+        spec.channelnames.push_back(name);
+    std::vector<float> all(std::size_t(w) * w * std::size_t(nc + 3), 0.0f);
+    for (std::size_t i = 0; i < std::size_t(w) * w; ++i)
+        std::copy_n(&px[i * std::size_t(nc)], nc, &all[i * std::size_t(nc + 3)]);
+    for (std::size_t p = 0; p < geometry.size(); ++p)
+        for (int c = 0; c < 3; ++c)
+            all[std::size_t(geometry.pixels[p]) * std::size_t(nc + 3) + std::size_t(nc + c)]
+                = sigma[3 * p + std::size_t(c)];
+    out.reset(spec);
+    if (!out.set_pixels(
+            OIIO::ROI(0, w, 0, w, 0, 1, 0, nc + 3), OIIO::TypeDesc::FLOAT, all.data())) {
+        error = "append_sigma_channels: " + out.geterror();
+        return false;
+    }
+    return true;
+}
+
+} // namespace merlfit
