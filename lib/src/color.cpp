@@ -10,7 +10,10 @@
 #include <OpenImageIO/imagebufalgo.h>
 #include <OpenImageIO/strutil.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdlib>
+#include <vector>
 
 namespace OCIO = OCIO_NAMESPACE;
 
@@ -150,33 +153,123 @@ bool ColorContext::from_working(
     return m_impl->convert(img, m_impl->working, to, "from_working", error);
 }
 
-bool ColorContext::to_display(OIIO::ImageBuf& img, std::string& error) const
+bool ColorContext::resolve_display(const std::string& display, const std::string& view,
+    std::string& display_out, std::string& view_out, std::string& error) const
 {
     const Impl& d = *m_impl;
     if (!d.ok) {
-        error = "to_display: colour config not usable: " + d.error;
+        error = "colour config not usable: " + d.error;
         return false;
     }
-    // The config's sRGB texture space, else the colour space of the default
-    // display's default view.
-    std::string target = d.resolve("sRGB - Texture");
-    if (target.empty())
-        target = d.resolve("sRGB");
-    if (target.empty()) {
-        if (const char* display = d.oiio->getDefaultDisplayName()) {
-            const char* view = d.oiio->getDefaultViewName(display);
-            if (view)
-                if (const char* cs = d.oiio->getDisplayViewColorSpaceName(display, view))
-                    target = d.resolve(cs);
+    try {
+        std::vector<std::string> displays;
+        for (int k = 0; k < d.ocio->getNumDisplays(); ++k)
+            displays.push_back(d.ocio->getDisplay(k));
+        display_out = display.empty() ? std::string(d.ocio->getDefaultDisplay()) : display;
+        if (std::find(displays.begin(), displays.end(), display_out) == displays.end()) {
+            error = OIIO::Strutil::fmt::format(
+                "OCIO config \"{}\" has no display \"{}\" (displays: {})", d.path, display_out,
+                OIIO::Strutil::join(displays, ", "));
+            return false;
+        }
+        std::vector<std::string> views;
+        for (int k = 0; k < d.ocio->getNumViews(display_out.c_str()); ++k)
+            views.push_back(d.ocio->getView(display_out.c_str(), k));
+        view_out = view.empty() ? std::string(d.ocio->getDefaultView(display_out.c_str())) : view;
+        if (std::find(views.begin(), views.end(), view_out) == views.end()) {
+            error = OIIO::Strutil::fmt::format(
+                "OCIO config \"{}\": display \"{}\" has no view \"{}\" (views: {})", d.path,
+                display_out, view_out, OIIO::Strutil::join(views, ", "));
+            return false;
+        }
+    } catch (const OCIO::Exception& e) {
+        error = OIIO::Strutil::fmt::format("OCIO config \"{}\": {}", d.path, e.what());
+        return false;
+    }
+    return true;
+}
+
+bool ColorContext::to_display(OIIO::ImageBuf& img, std::string& error, const std::string& display,
+    const std::string& view, double exposure_ev) const
+{
+    const Impl& d = *m_impl;
+    std::string disp, vw;
+    if (!resolve_display(display, view, disp, vw, error)) {
+        error = "to_display: " + error;
+        return false;
+    }
+    if (img.nchannels() < 3) {
+        error = OIIO::Strutil::fmt::format(
+            "to_display: image has {} channels, a display transform needs RGB", img.nchannels());
+        return false;
+    }
+    if (exposure_ev != 0.0) {
+        const float gain = float(std::exp2(exposure_ev));
+        if (!std::isfinite(gain) || gain <= 0) {
+            error = OIIO::Strutil::fmt::format(
+                "to_display: exposure {} EV gives gain {}", exposure_ev, gain);
+            return false;
+        }
+        std::vector<float> g(img.nchannels(), 1.0f);
+        for (int c = 0; c < 3; ++c)
+            g[c] = gain;
+        if (!OIIO::ImageBufAlgo::mul(img, img, g)) {
+            error = "to_display: exposure: " + img.geterror();
+            return false;
         }
     }
-    if (target.empty()) {
+    // Alpha is a validity mask, not coverage: no unpremultiply.
+    if (!OIIO::ImageBufAlgo::ociodisplay(
+            img, img, disp, vw, d.working, "", false, "", "", d.oiio.get())) {
         error = OIIO::Strutil::fmt::format(
-            "to_display: OCIO config \"{}\" has no display view and no \"sRGB - Texture\" space",
-            d.path);
+            "to_display: display \"{}\" view \"{}\": {}", disp, vw, img.geterror());
         return false;
     }
-    return d.convert(img, d.working, target, "to_display", error);
+    std::string cs;
+    if (const char* name = d.oiio->getDisplayViewColorSpaceName(disp.c_str(), vw.c_str()))
+        cs = name;
+    img.specmod().attribute("oiio:ColorSpace", cs.empty() ? disp : cs);
+    img.specmod().attribute("merlfit:display", disp);
+    img.specmod().attribute("merlfit:view", vw);
+    return true;
+}
+
+ColorContext::Info ColorContext::info() const
+{
+    const Impl& d = *m_impl;
+    Info info;
+    info.path = d.path;
+    info.working_space = d.working;
+    if (!d.ok || !d.ocio)
+        return info;
+    try {
+        info.description = d.ocio->getDescription();
+        for (int k = 0; k < d.ocio->getNumColorSpaces(); ++k)
+            info.spaces.push_back(d.ocio->getColorSpaceNameByIndex(k));
+        for (int k = 0; k < d.ocio->getNumRoles(); ++k) {
+            const char* role = d.ocio->getRoleName(k);
+            auto cs = d.ocio->getColorSpace(role);
+            info.roles.emplace_back(role, cs ? cs->getName() : "");
+        }
+        const std::string def = d.ocio->getDefaultDisplay();
+        for (int k = 0; k < d.ocio->getNumDisplays(); ++k) {
+            const std::string disp = d.ocio->getDisplay(k);
+            std::vector<std::string> views;
+            const std::string defview = d.ocio->getDefaultView(disp.c_str());
+            views.push_back(defview);
+            for (int v = 0; v < d.ocio->getNumViews(disp.c_str()); ++v)
+                if (d.ocio->getView(disp.c_str(), v) != defview)
+                    views.push_back(d.ocio->getView(disp.c_str(), v));
+            if (disp == def)
+                info.displays.insert(info.displays.begin(), {disp, views});
+            else
+                info.displays.emplace_back(disp, views);
+        }
+        for (int k = 0; k < d.ocio->getNumLooks(); ++k)
+            info.looks.push_back(d.ocio->getLookNameByIndex(k));
+    } catch (const OCIO::Exception&) {
+    }
+    return info;
 }
 
 const OIIO::ColorConfig& ColorContext::oiio_config() const { return *m_impl->oiio; }

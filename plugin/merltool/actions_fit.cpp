@@ -426,8 +426,21 @@ void check_arguments(const Invocation& inv)
         double intensity = 0;
         directional_light(inv, intensity);
     }
-    if (n == "-o")
+    if (n == "-o" || n == "--write-probe")
         output_type(inv.mods.get("type"), n);
+    if (n == "-o") {
+        const auto& m = inv.mods;
+        if (m.has("colorspace") && (m.has("display") || m.has("view") || m.has("exposure")))
+            throw ToolError(ExitCode::Usage, n,
+                ":colorspace= writes scene-referred pixels; it cannot go with :display=, :view= "
+                "or :exposure= (a display transform)");
+        bool quick = m.has("display") || m.has("view") || is_display_format(inv.args.at(0));
+        if (m.has("exposure") && !quick)
+            throw ToolError(ExitCode::Usage, n,
+                ":exposure= sets the exposure of a display transform; \"" + inv.args.at(0)
+                    + "\" gets none (give :display= or :view=, or write .png/.jpg)");
+        m.get_double("exposure", 0.0, n);
+    }
     if (n == "--synth-basis" && inv.mods.get_int("count", 100, n) < 1)
         throw ToolError(ExitCode::Usage, n, ":count= must be at least 1");
 }

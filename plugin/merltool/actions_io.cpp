@@ -80,6 +80,11 @@ merlfit::ReflectanceMap geometry_of(
 
 } // namespace
 
+bool is_display_format(const std::string& path)
+{
+    return is_eight_bit_format(lower_extension(path));
+}
+
 bool has_pattern_token(const std::string& pattern)
 {
     for (const char* t : {"{stem}", "{name}", "{dir}", "{index}"})
@@ -242,6 +247,21 @@ void cmd_input(State& st, const Invocation& inv)
             merlfit::has_estimate_metadata(st.image.buf.spec()) ? ", carries an estimate" : "");
 }
 
+void make_output_dir(const std::string& path, const std::string& command)
+{
+    fs::path dir = fs::path(path).parent_path();
+    if (dir.empty())
+        return;
+    std::error_code ec;
+    if (fs::is_directory(dir, ec))
+        return;
+    fs::create_directories(dir, ec);
+    if (ec || !fs::is_directory(dir))
+        throw ToolError(ExitCode::Output, command,
+            format("cannot write \"{}\": cannot create directory \"{}\": {}", path, dir.string(),
+                ec ? ec.message() : std::string("not a directory")));
+}
+
 namespace {
 
 std::atomic<int> g_temp_counter{0};
@@ -259,6 +279,7 @@ void write_atomic(const OIIO::ImageBuf& buf, const std::string& path, OIIO::Type
     if (ext.empty())
         throw ToolError(ExitCode::Output, command,
             format("cannot write \"{}\": no file extension to choose a format", path));
+    make_output_dir(path, command);
     std::string tmp = (dir
         / format(".{}.merltool-{}-{}.tmp", target.filename().string(), getpid(), g_temp_counter++))
                           .string();
@@ -294,22 +315,20 @@ OIIO::TypeDesc output_type(const std::string& s, const std::string& command)
         ExitCode::Usage, command, ":type=" + s + " is not one of half, float, uint8, uint16");
 }
 
-void cmd_output(State& st, const Invocation& inv)
+namespace {
+
+// The pixels -o writes: scene-referred in the working space or in
+// :colorspace=, or display-referred through the config's display/view (8-bit
+// formats by default, any format with :display= or :view=).
+void output_pixels(State& st, const Invocation& inv, const std::string& path, OIIO::ImageBuf& out,
+    bool& display_referred)
 {
     const std::string cmd = inv.name();
-    if (!st.image.valid)
-        throw ToolError(ExitCode::Usage, cmd, "no current image to write");
-    const std::string path = expand_pattern(inv.args.at(0), st.item);
     const std::string cs = inv.mods.get("colorspace");
-    OIIO::TypeDesc dtype = output_type(inv.mods.get("type"), cmd);
     const merlfit::ColorContext& colors = st.shared->colors();
-    StageTimer timer(*st.shared, "write image");
-
-    OIIO::ImageBuf out;
-    out.copy(st.image.buf);
+    const bool eight_bit = is_eight_bit_format(lower_extension(path));
     std::string error;
-    const std::string ext = lower_extension(path);
-    const bool eight_bit = is_eight_bit_format(ext);
+    display_referred = cs.empty() && (eight_bit || inv.mods.has("display") || inv.mods.has("view"));
     if (!cs.empty()) {
         if (!colors.has_space(cs))
             throw ToolError(ExitCode::Input, cmd,
@@ -317,24 +336,82 @@ void cmd_output(State& st, const Invocation& inv)
         if (!colors.from_working(out, cs, error))
             throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
         out.specmod().attribute("oiio:ColorSpace", cs);
-    } else if (eight_bit) {
-        if (!colors.to_display(out, error))
-            throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
+    } else if (display_referred) {
+        const double ev = inv.mods.get_double("exposure", 0.0, cmd);
+        if (!colors.to_display(out, error, inv.mods.get("display"), inv.mods.get("view"), ev))
+            throw ToolError(ExitCode::Usage, cmd, format("\"{}\": {}", path, error));
     } else {
         out.specmod().attribute("oiio:ColorSpace", colors.working_space());
     }
+}
+
+} // namespace
+
+void cmd_output(State& st, const Invocation& inv)
+{
+    const std::string cmd = inv.name();
+    if (!st.image.valid)
+        throw ToolError(ExitCode::Usage, cmd, "no current image to write");
+    const std::string path = expand_pattern(inv.args.at(0), st.item);
+    OIIO::TypeDesc dtype = output_type(inv.mods.get("type"), cmd);
+    const merlfit::ColorContext& colors = st.shared->colors();
+    StageTimer timer(*st.shared, "write image");
+
+    OIIO::ImageBuf out;
+    out.copy(st.image.buf);
+    bool display_referred = false;
+    output_pixels(st, inv, path, out, display_referred);
     out.specmod().attribute("merlfit:working_space", colors.working_space());
     // OpenEXR files do not keep oiio:ColorSpace: say the pixels' space in a key
     // that survives, which -i reads back.
     out.specmod().attribute("merlfit:colorspace",
         out.spec().get_string_attribute("oiio:ColorSpace", colors.working_space()));
-    if (dtype == OIIO::TypeUnknown && eight_bit)
+    if (dtype == OIIO::TypeUnknown && is_eight_bit_format(lower_extension(path)))
         dtype = OIIO::TypeUInt8;
     write_atomic(out, path, dtype, cmd);
     st.shared->report_append("outputs", {{"file", path}, {"image", st.image.name}});
     if (st.settings.verbose)
         std::printf("merltool: -o \"%s\" (%s)\n", path.c_str(),
-            cs.empty() ? (eight_bit ? "display" : colors.working_space().c_str()) : cs.c_str());
+            out.spec().get_string_attribute("oiio:ColorSpace").c_str());
+    (void)display_referred;
+}
+
+void cmd_write_probe(State& st, const Invocation& inv)
+{
+    const std::string cmd = inv.name();
+    if (!st.probe)
+        throw ToolError(ExitCode::Usage, cmd,
+            "no current probe (set one with --probe FILE or --probe builtin:NAME)");
+    const std::string path = expand_pattern(inv.args.at(0), st.item);
+    OIIO::TypeDesc dtype = output_type(inv.mods.get("type"), cmd);
+    const merlfit::ColorContext& colors = st.shared->colors();
+    StageTimer timer(*st.shared, "write probe");
+    OIIO::ImageBuf out;
+    std::string error;
+    if (!merlfit::probe_to_image(*st.probe, out, error))
+        throw ToolError(ExitCode::Usage, cmd, error);
+    std::string cs = inv.mods.get("colorspace");
+    if (cs.empty()) {
+        out.specmod().attribute("oiio:ColorSpace", colors.working_space());
+    } else {
+        if (!colors.has_space(cs))
+            throw ToolError(ExitCode::Input, cmd,
+                format("unknown colour space \"{}\" (config \"{}\")", cs, colors.config_path()));
+        if (!colors.from_working(out, cs, error))
+            throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
+        out.specmod().attribute("oiio:ColorSpace", cs);
+    }
+    out.specmod().attribute(
+        "merlfit:colorspace", out.spec().get_string_attribute("oiio:ColorSpace"));
+    out.specmod().attribute("merlfit:working_space", colors.working_space());
+    out.specmod().attribute("merlfit:probe", st.probe_spec);
+    out.specmod().attribute("merlfit:probe_digest", merlfit::probe_digest(*st.probe));
+    out.specmod().attribute("Software", std::string("merltool ") + merlfit::version());
+    write_atomic(out, path, dtype, cmd);
+    st.shared->report_append("outputs", {{"file", path}, {"probe", st.probe_spec}});
+    if (st.settings.verbose)
+        std::printf("merltool: --write-probe \"%s\": %s %dx%d\n", path.c_str(),
+            st.probe_spec.c_str(), st.probe->width, st.probe->height);
 }
 
 namespace {
@@ -434,6 +511,7 @@ void cmd_write_merl(State& st, const Invocation& inv)
             format("\"{}\": {} negative mixture values (of {}) stored as 0", path, clamped,
                 3 * merlfit::kMerlBins));
     std::string error;
+    make_output_dir(path, cmd);
     if (!merlfit::write_merl(path, table, error))
         throw ToolError(ExitCode::Output, cmd, error);
     st.shared->report_append("outputs",

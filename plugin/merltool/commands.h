@@ -42,6 +42,7 @@ const std::vector<CommandDef>& command_table();
 void cmd_input(State&, const Invocation&);
 void cmd_output(State&, const Invocation&);
 void cmd_write_merl(State&, const Invocation&);
+void cmd_write_probe(State&, const Invocation&);
 void cmd_synth_basis(State&, const Invocation&);
 void cmd_probe(State&, const Invocation&);
 void cmd_estimate(State&, const Invocation&);
@@ -57,6 +58,12 @@ void check_arguments(const Invocation& inv);
 // Helpers shared by actions.
 /// Pixel type of -o :type= (TypeUnknown when empty); throws ToolError(Usage).
 OIIO::TypeDesc output_type(const std::string& s, const std::string& command);
+/// True for formats whose pixels are display-referred 8-bit (PNG, JPEG, …):
+/// -o writes them through the display transform.
+bool is_display_format(const std::string& path);
+/// Creates the missing directories of an output path; throws ToolError(Output)
+/// naming the directory when it cannot.
+void make_output_dir(const std::string& path, const std::string& command);
 /// Expands {stem}, {name}, {dir}, {index} of a batch item in an output path.
 std::string expand_pattern(const std::string& pattern, const BatchItem& item);
 /// True when a pattern holds a batch token.

@@ -107,6 +107,8 @@ void check_order(const std::vector<Invocation>& program)
             image = true;
         } else if (n == "-o") {
             need(image, "no current image to write");
+        } else if (n == "--write-probe") {
+            need(probe, "no current probe (set one with --probe FILE or --probe builtin:NAME)");
         } else if (n == "--write-merl") {
             need(estimate, "no current estimate (run --estimate, or -i an image carrying one)");
         }

@@ -161,10 +161,18 @@ const std::vector<CommandDef>& command_table()
             "Render a MERL file (or a material of --basis) under the current probe", {"quality"},
             false, true, cmd_render},
 
-        {"-o", "", 1, "FILE[:colorspace=CS][:type=half|float|uint8|uint16]", O,
-            "Write the current image atomically (EXR keeps all metadata; PNG/JPEG via the sRGB "
-            "display)",
-            {"colorspace", "type"}, false, true, cmd_output},
+        {"-o", "", 1,
+            "FILE[:colorspace=CS][:display=D][:view=V][:exposure=EV]"
+            "[:type=half|float|uint8|uint16]",
+            O,
+            "Write the current image atomically (EXR keeps all metadata; PNG/JPEG quick looks "
+            "through the config's default display and view, or :display=/:view=, after "
+            ":exposure=EV)",
+            {"colorspace", "display", "view", "exposure", "type"}, false, true, cmd_output},
+        {"--write-probe", "", 1, "FILE[:colorspace=CS][:type=half|float]", O,
+            "Write the current probe (built-in or read, rotation and exposure applied) as an "
+            "image",
+            {"colorspace", "type"}, false, true, cmd_write_probe},
         {"--write-merl", "", 1, "FILE.binary", O, "Write the current estimate as a MERL file", {},
             false, false, cmd_write_merl},
 

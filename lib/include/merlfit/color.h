@@ -8,6 +8,8 @@
 
 #include <memory>
 #include <string>
+#include <utility>
+#include <vector>
 
 namespace merlfit {
 
@@ -33,8 +35,29 @@ public:
     bool to_working(OIIO::ImageBuf& img, const std::string& from, std::string& error) const;
     /// Converts RGB of `img` in place from the working space to `to`.
     bool from_working(OIIO::ImageBuf& img, const std::string& to, std::string& error) const;
-    /// Display-referred 8-bit-ready copy for PNG/JPEG quick looks (sRGB display).
-    bool to_display(OIIO::ImageBuf& img, std::string& error) const;
+    /// Display-referred copy for PNG/JPEG quick looks, in place: RGB in the
+    /// working space times 2^exposure_ev, through the OCIO display transform of
+    /// `display` and `view` (as oiiotool --ociodisplay). Empty display: the
+    /// config's default display; empty view: that display's default view.
+    /// Alpha untouched; oiio:ColorSpace becomes the view's colour space.
+    bool to_display(OIIO::ImageBuf& img, std::string& error, const std::string& display = "",
+        const std::string& view = "", double exposure_ev = 0.0) const;
+    /// The display and view `to_display` would use for these arguments (defaults
+    /// resolved); false with error set when the config has no such display or
+    /// view (the message lists the ones it has).
+    bool resolve_display(const std::string& display, const std::string& view,
+        std::string& display_out, std::string& view_out, std::string& error) const;
+
+    /// What the active config defines, for --colorconfiginfo.
+    struct Info {
+        std::string path, working_space, description;
+        std::vector<std::string> spaces; ///< colour space names, config order
+        std::vector<std::pair<std::string, std::string>> roles; ///< role, colour space
+        /// display, its views (the default display first, default view first)
+        std::vector<std::pair<std::string, std::vector<std::string>>> displays;
+        std::vector<std::string> looks;
+    };
+    Info info() const;
 
     /// The OIIO ColorConfig, for callers that need OIIO's colour functions.
     const OIIO::ColorConfig& oiio_config() const;

@@ -68,6 +68,17 @@ std::vector<std::string> builtin_probe_names();
 bool load_probe(const std::string& spec, const ProbeOptions& options, const ColorContext& colors,
     Probe& probe, Error& error);
 
+/// The probe as an RGB float image in the working space, exposure applied and,
+/// for a lat-long probe, rotation baked in (columns resampled with linear
+/// interpolation, exact when rotate_deg is a multiple of 360/width), so reading
+/// the image back without options gives the same light. An angular map with a
+/// rotation is refused (error set, false returned).
+bool probe_to_image(const Probe& probe, OIIO::ImageBuf& image, std::string& error);
+
+/// Digest (32 hex digits) of a probe's pixels, size, layout, rotation and
+/// exposure: what a fit under it depends on.
+std::string probe_digest(const Probe& probe);
+
 /// Exact box-filtered lat-long copy at `width`×`width/2` (solid-angle weighted
 /// average radiance); angular maps are resampled to lat-long first.
 Probe downsample_probe(const Probe& probe, int width);
