@@ -7,17 +7,20 @@ expect_exit 0 mt "${common[@]}" --probe builtin:sky --resolution 32 \
   --render synth-diffuse-red -o map.exr
 no_temp_files() { ! ls -A | grep -q 'merltool-' || { ls -A >&2; fail "temporary files left behind"; }; }
 
-# Unwritable destinations: exit 4 naming the file.
-expect_exit 4 mt -i map.exr -o no_such_dir/out.exr
-expect_err '^merltool ERROR: -o : cannot write "no_such_dir/out.exr"'
+# Missing directories of an output are created; unwritable destinations exit 4
+# naming the file.
+expect_exit 0 mt -i map.exr -o new_dir/sub/out.exr
+[ -s new_dir/sub/out.exr ] || fail "new_dir/sub/out.exr not written"
+touch plain_file
+expect_exit 4 mt -i map.exr -o plain_file/out.exr
+expect_err '^merltool ERROR: -o : cannot write "plain_file/out.exr": cannot create directory "plain_file"'
 mkdir -p taken.exr
 expect_exit 4 mt -i map.exr -o taken.exr
 expect_err '^merltool ERROR: -o : cannot write "taken.exr"'
 expect_exit 4 mt -i map.exr -o out.unknownformat
 expect_err '^merltool ERROR: -o : cannot write "out.unknownformat"'
-expect_exit 4 mt "${common[@]}" -i map.exr --probe builtin:sky --estimate --write-merl no_such_dir/x.binary
-expect_err '^merltool ERROR: --write-merl : .*no_such_dir/x.binary'
-touch plain_file
+expect_exit 4 mt "${common[@]}" -i map.exr --probe builtin:sky --estimate --write-merl plain_file/x.binary
+expect_err '^merltool ERROR: --write-merl : .*plain_file/x.binary'
 expect_exit 4 mt --synth-basis plain_file/db:count=1
 expect_err '^merltool ERROR: --synth-basis : .*plain_file/db'
 expect_exit 4 mt --json no_such_dir/report.json -i map.exr
