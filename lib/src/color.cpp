@@ -147,6 +147,17 @@ bool ColorContext::to_working(
     return m_impl->convert(img, src, m_impl->working, "to_working", error);
 }
 
+bool ColorContext::convert(OIIO::ImageBuf& img, const std::string& from, const std::string& to,
+    std::string& error) const
+{
+    return m_impl->convert(img, from, to, "convert", error);
+}
+
+std::string ColorContext::canonical_space(const std::string& name) const
+{
+    return m_impl->resolve(name);
+}
+
 bool ColorContext::from_working(
     OIIO::ImageBuf& img, const std::string& to, std::string& error) const
 {

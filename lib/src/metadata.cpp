@@ -85,6 +85,8 @@ void write_estimate_metadata(OIIO::ImageSpec& spec, const EstimateRecord& record
     put_floats(spec, "merlfit:candidate_errors", record.candidate_errors);
     spec.attribute("merlfit:probe", record.probe);
     spec.attribute("merlfit:probe_rotate", record.probe_rotate);
+    if (!record.probe_digest.empty())
+        spec.attribute("merlfit:probe_digest", record.probe_digest);
     spec.attribute("merlfit:working_space", record.working_space);
     spec.attribute("merlfit:version", record.version.empty() ? version() : record.version);
 }
@@ -146,6 +148,8 @@ bool read_estimate_metadata(const OIIO::ImageSpec& spec, EstimateRecord& record,
         return false;
     if (const OIIO::ParamValue* m = spec.find_attribute("merlfit:method", OIIO::TypeString))
         r.method = m->get_string();
+    if (const OIIO::ParamValue* d = spec.find_attribute("merlfit:probe_digest", OIIO::TypeString))
+        r.probe_digest = d->get_string();
     record = std::move(r);
     return true;
 }

@@ -99,10 +99,17 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     RenderStats& st = stats ? *stats : local;
     st = RenderStats();
     OIIO::Timer timer;
+    // Coarse progress by stage (pairs, table, product: their usual shares).
+    auto progress = [&](double f) {
+        if (options.progress)
+            options.progress("render", f);
+    };
+    progress(0.0);
     detail::PairSet pairs;
     if (!detail::build_pairs(probe, geometry, options, pairs, error))
         return false;
     st.seconds_pairs = timer.lap();
+    progress(0.4);
     st.pixels = geometry.size();
     st.texels = pairs.cells;
     st.pairs = pairs.pairs;
@@ -112,6 +119,7 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     if (!detail::mixture_table(basis, weights, pairs.bins, options.nthreads, table, error))
         return false;
     st.seconds_gather = timer.lap();
+    progress(0.8);
     rgb.assign(3 * geometry.size(), 0.0f);
     detail::run_parallel(
         pairs.tiles.size(), thread_count(options.nthreads), [&](std::size_t tile, int) {
@@ -131,6 +139,7 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
             }
         });
     st.seconds_product = timer.lap();
+    progress(1.0);
     return true;
 }
 

@@ -58,6 +58,41 @@ nlohmann::json candidate_json(const merlfit::Candidate& c, bool chosen)
         {"channels", channels}};
 }
 
+// The colour space of the current estimate's weights when it is not this
+// config's working space (empty when it is): relighting then runs in it and
+// converts the pixels. Refused when the config does not define that space.
+std::string estimate_space(const State& st, const std::string& command)
+{
+    const merlfit::ColorContext& colors = st.shared->colors();
+    const std::string& fitted = st.estimate.record.working_space;
+    if (fitted.empty() || colors.canonical_space(fitted) == colors.working_space())
+        return {};
+    std::string cs = colors.canonical_space(fitted);
+    if (cs.empty())
+        throw ToolError(ExitCode::Input, command,
+            format("the estimate of \"{}\" was fitted in working space \"{}\", which config "
+                   "\"{}\" (working space \"{}\") does not define; relight it under a config "
+                   "that does",
+                st.image.name, fitted, colors.config_path(), colors.working_space()));
+    return cs;
+}
+
+// RGB triples converted between two colour spaces of the config.
+void convert_triples(const State& st, std::vector<float>& rgb, const std::string& from,
+    const std::string& to, const std::string& command)
+{
+    const std::size_t n = rgb.size() / 3;
+    if (n == 0)
+        return;
+    OIIO::ImageBuf buf(OIIO::ImageSpec(int(n), 1, 3, OIIO::TypeDesc::FLOAT), rgb.data());
+    OIIO::ImageBuf tmp;
+    tmp.copy(buf);
+    std::string error;
+    if (!st.shared->colors().convert(tmp, from, to, error))
+        throw ToolError(ExitCode::Input, command, error);
+    tmp.get_pixels(OIIO::ROI(0, int(n), 0, 1, 0, 1, 0, 3), OIIO::TypeDesc::FLOAT, rgb.data());
+}
+
 void relit_metadata(State& st, const std::string& lighting)
 {
     st.image.buf.specmod().attribute("merlfit:lighting", lighting);
@@ -84,7 +119,14 @@ merlfit::ProbeOptions probe_options(const Invocation& inv)
 
 std::string probe_key(const std::string& spec, const merlfit::ProbeOptions& o)
 {
+    // A file by its absolute path, so the record names it from anywhere.
     std::string key = spec;
+    if (!OIIO::Strutil::starts_with(spec, "builtin:")) {
+        std::error_code ec;
+        fs::path abs = fs::absolute(spec, ec);
+        if (!ec)
+            key = abs.lexically_normal().string();
+    }
     if (o.layout == merlfit::ProbeLayout::LatLong)
         key += ":layout=latlong";
     else if (o.layout == merlfit::ProbeLayout::Angular)
@@ -226,6 +268,7 @@ void cmd_estimate(State& st, const Invocation& inv)
         rec.candidate_errors.push_back(float(c.error));
     rec.probe = st.probe_spec;
     rec.probe_rotate = float(probe.rotate_deg);
+    rec.probe_digest = merlfit::probe_digest(probe);
     rec.working_space = st.shared->colors().working_space();
     rec.version = merlfit::version();
     st.estimate.valid = true;
@@ -272,6 +315,20 @@ void cmd_relight(State& st, const Invocation& inv)
     const std::string key = probe_key(spec, o);
     merlfit::ReflectanceMap geometry = render_geometry(st, cmd);
     const int quality = quality_of(st, inv);
+    const std::string space = estimate_space(st, cmd);
+    const std::string& working = st.shared->colors().working_space();
+    if (!space.empty()) {
+        // The weights describe channels of `space`: light them in it.
+        auto converted = std::make_shared<merlfit::Probe>(*probe);
+        convert_triples(st, converted->rgb, working, space, cmd);
+        for (float& v : converted->rgb)
+            v = std::max(v, 0.0f);
+        probe = converted;
+        st.shared->warn(st.settings, cmd,
+            format("the estimate of \"{}\" was fitted in \"{}\": relit in it, pixels converted "
+                   "to the working space \"{}\"",
+                st.image.name, space, working));
+    }
     std::vector<float> rgb;
     std::string error;
     merlfit::RenderStats stats;
@@ -284,6 +341,8 @@ void cmd_relight(State& st, const Invocation& inv)
         }
         st.shared->end_progress();
     }
+    if (!space.empty())
+        convert_triples(st, rgb, space, working, cmd);
     std::string from = st.image.name;
     set_rendered_image(st, "relight of " + from + " under " + key, geometry, std::move(rgb), true);
     relit_metadata(st, key);
@@ -311,6 +370,10 @@ void cmd_directional(State& st, const Invocation& inv)
                 geometry, rgb, error, st.settings.threads))
             throw ToolError(ExitCode::Input, cmd, error);
     }
+    // A white light in the estimate's space, pixels converted to the working space.
+    const std::string space = estimate_space(st, cmd);
+    if (!space.empty())
+        convert_triples(st, rgb, space, st.shared->colors().working_space(), cmd);
     std::string light = format("directional {},{},{} intensity {}", d.x, d.y, d.z, intensity);
     set_rendered_image(st, light, geometry, std::move(rgb), true);
     relit_metadata(st, light);
@@ -374,6 +437,7 @@ void cmd_render(State& st, const Invocation& inv)
     spec.attribute("merlfit:material", material);
     spec.attribute("merlfit:probe", st.probe_spec);
     spec.attribute("merlfit:probe_rotate", float(probe.rotate_deg));
+    spec.attribute("merlfit:probe_digest", merlfit::probe_digest(probe));
     relit_metadata(st, st.probe_spec);
     st.shared->report_append("renders",
         {{"material", material}, {"probe", st.probe_spec}, {"resolution", geometry.width},

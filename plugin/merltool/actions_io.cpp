@@ -151,7 +151,12 @@ void set_rendered_image(State& st, const std::string& name, const merlfit::Refle
     const std::string& ws = st.shared->colors().working_space();
     spec.attribute("oiio:ColorSpace", ws);
     spec.attribute("merlfit:working_space", ws);
-    spec.attribute("Software", std::string("merltool ") + merlfit::version());
+    // The history of what the image was made from goes on.
+    if (st.image.valid) {
+        std::string history = st.image.buf.spec().get_string_attribute("Exif:ImageHistory");
+        if (!history.empty())
+            spec.attribute("Exif:ImageHistory", history);
+    }
     if (carries_estimate && st.estimate.valid)
         merlfit::write_estimate_metadata(spec, st.estimate.record);
     img.has_map = true;
@@ -219,13 +224,18 @@ void cmd_input(State& st, const Invocation& inv)
         buf = std::move(rgba);
     }
     std::string error;
-    // Without :colorspace=, a space recorded by merltool -o wins over the
-    // file format's default (OpenEXR always reads as "Linear").
+    // Without :colorspace=, what the file carries (merltool's tag, EXR
+    // chromaticities, oiio:ColorSpace), refused when those disagree.
     std::string from = cs;
     if (from.empty()) {
-        std::string recorded = buf.spec().get_string_attribute("merlfit:colorspace");
-        if (!recorded.empty() && colors.has_space(recorded))
-            from = recorded;
+        std::string source, warning;
+        if (!merlfit::file_color_space(buf.spec(), colors, from, source, warning, error))
+            throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
+        if (!warning.empty())
+            st.shared->warn(st.settings, cmd, format("\"{}\": {}", path, warning));
+        if (st.settings.verbose && !source.empty())
+            std::printf("merltool: -i \"%s\": pixels in \"%s\" (from %s)\n", path.c_str(),
+                from.c_str(), source.c_str());
     }
     if (!colors.to_working(buf, from, error))
         throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
@@ -245,6 +255,17 @@ void cmd_input(State& st, const Invocation& inv)
         std::printf("merltool: -i \"%s\": %dx%d, %d channels%s\n", path.c_str(),
             st.image.buf.spec().width, st.image.buf.spec().height, st.image.buf.nchannels(),
             merlfit::has_estimate_metadata(st.image.buf.spec()) ? ", carries an estimate" : "");
+}
+
+void stamp_history(OIIO::ImageSpec& spec, const Shared& shared)
+{
+    const std::string line = shared.command_line();
+    spec.attribute("Software", format("merltool {} : {}", merlfit::version(), line));
+    std::string history = spec.get_string_attribute("Exif:ImageHistory");
+    std::vector<std::string> lines = OIIO::Strutil::splits(history, "\n");
+    if (lines.empty() || lines.back() != line)
+        history += (history.empty() ? "" : "\n") + line;
+    spec.attribute("Exif:ImageHistory", history);
 }
 
 void make_output_dir(const std::string& path, const std::string& command)
@@ -361,11 +382,20 @@ void cmd_output(State& st, const Invocation& inv)
     out.copy(st.image.buf);
     bool display_referred = false;
     output_pixels(st, inv, path, out, display_referred);
-    out.specmod().attribute("merlfit:working_space", colors.working_space());
+    OIIO::ImageSpec& spec = out.specmod();
+    // An estimate keeps the working space of its solve (its weights' space).
+    if (!merlfit::has_estimate_metadata(spec))
+        spec.attribute("merlfit:working_space", colors.working_space());
     // OpenEXR files do not keep oiio:ColorSpace: say the pixels' space in a key
-    // that survives, which -i reads back.
-    out.specmod().attribute("merlfit:colorspace",
-        out.spec().get_string_attribute("oiio:ColorSpace", colors.working_space()));
+    // that survives, which -i reads back, and in the standard chromaticities.
+    const std::string pixels = spec.get_string_attribute("oiio:ColorSpace", colors.working_space());
+    spec.attribute("merlfit:colorspace", pixels);
+    float xy[8];
+    if (colors.chromaticities(pixels, xy))
+        spec.attribute("chromaticities", OIIO::TypeDesc(OIIO::TypeDesc::FLOAT, 8), xy);
+    else
+        spec.erase_attribute("chromaticities");
+    stamp_history(spec, *st.shared);
     if (dtype == OIIO::TypeUnknown && is_eight_bit_format(lower_extension(path)))
         dtype = OIIO::TypeUInt8;
     write_atomic(out, path, dtype, cmd);
@@ -406,7 +436,10 @@ void cmd_write_probe(State& st, const Invocation& inv)
     out.specmod().attribute("merlfit:working_space", colors.working_space());
     out.specmod().attribute("merlfit:probe", st.probe_spec);
     out.specmod().attribute("merlfit:probe_digest", merlfit::probe_digest(*st.probe));
-    out.specmod().attribute("Software", std::string("merltool ") + merlfit::version());
+    float xy[8];
+    if (colors.chromaticities(out.spec().get_string_attribute("oiio:ColorSpace"), xy))
+        out.specmod().attribute("chromaticities", OIIO::TypeDesc(OIIO::TypeDesc::FLOAT, 8), xy);
+    stamp_history(out.specmod(), *st.shared);
     write_atomic(out, path, dtype, cmd);
     st.shared->report_append("outputs", {{"file", path}, {"probe", st.probe_spec}});
     if (st.settings.verbose)

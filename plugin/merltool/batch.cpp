@@ -134,6 +134,7 @@ ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::siz
     input.token = "-i";
     input.mods = binv.mods;
 
+    const double start = now_seconds();
     std::atomic<std::size_t> next{0}, done{0};
     std::atomic<int> worst{0};
     std::atomic<int> failed{0}, skipped{0};
@@ -193,10 +194,14 @@ ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::siz
                 entry["error"] = message;
             shared.report_append("batch", std::move(entry));
             std::size_t d = ++done;
-            if (nworkers > 1) {
-                Settings s = settings;
-                shared.progress(s, "batch", double(d) / double(mine.size()));
-            }
+            const double f = double(d) / double(mine.size());
+            if (nworkers > 1)
+                shared.progress(settings, "batch", f);
+            // Farm logs (stderr not a terminal): one line per map.
+            shared.log_line(settings,
+                format("merltool: batch map {} \"{}\" {} ({}/{} done, {})", k, items[k],
+                    code ? format("failed, exit {}", code) : std::string("done"), d,
+                    mine.size(), eta_text(now_seconds() - start, f)));
         }
     };
     std::vector<std::thread> threads;

@@ -50,6 +50,8 @@ void cmd_relight(State&, const Invocation&);
 void cmd_directional(State&, const Invocation&);
 void cmd_render(State&, const Invocation&);
 void cmd_material(State&, const Invocation&);
+void cmd_colorconfiginfo(State&, const Invocation&);
+void cmd_basisinfo(State&, const Invocation&);
 
 /// Validates the arguments and modifiers of a command without running it
 /// (usage errors before any work); throws ToolError(Usage).
@@ -61,6 +63,9 @@ OIIO::TypeDesc output_type(const std::string& s, const std::string& command);
 /// True for formats whose pixels are display-referred 8-bit (PNG, JPEG, …):
 /// -o writes them through the display transform.
 bool is_display_format(const std::string& path);
+/// Software and Exif:ImageHistory (the run's command line appended), as
+/// oiiotool records its command lines.
+void stamp_history(OIIO::ImageSpec& spec, const Shared& shared);
 /// Creates the missing directories of an output path; throws ToolError(Output)
 /// naming the directory when it cannot.
 void make_output_dir(const std::string& path, const std::string& command);

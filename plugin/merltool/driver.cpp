@@ -189,6 +189,7 @@ int run_program(const std::vector<Invocation>& program, const std::string& comma
         OIIO::attribute("threads", pre.settings.threads);
 
     Shared shared(pre.settings);
+    shared.set_command_line(command_line);
     State st;
     st.shared = &shared;
     st.settings = pre.settings;

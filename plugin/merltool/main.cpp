@@ -188,6 +188,12 @@ const std::vector<CommandDef>& command_table()
             "(a map no report lists counts as 2). Stands alone on the command line",
             {}, false, false, summary_alone},
 
+        {"--colorconfiginfo", "", 0, "", D,
+            "Print the colour spaces, roles, displays and views of the active OCIO config", {},
+            false, false, cmd_colorconfiginfo},
+        {"--basisinfo", "", 0, "", D,
+            "Print the materials of --basis (after --exclude) and their classes", {}, false,
+            false, cmd_basisinfo},
         {"--synth-basis", "", 1, "DIR[:count=N][:only=NAME,...]", D,
             "Write the synthetic MERL-format database (default 100 materials)", {"count", "only"},
             false, true, cmd_synth_basis},

@@ -215,20 +215,44 @@ std::vector<std::string> Shared::warnings() const
     return m_warnings;
 }
 
+std::string eta_text(double elapsed, double fraction)
+{
+    if (fraction <= 0.02 || fraction >= 1.0)
+        return format("{:.1f} s", elapsed);
+    return format("{:.1f} s, ETA {:.1f} s", elapsed, elapsed * (1.0 - fraction) / fraction);
+}
+
 void Shared::progress(const Settings& settings, const char* stage, double fraction)
 {
     if (settings.quiet || !m_progress_enabled || !isatty(2))
         return;
     std::lock_guard<std::mutex> lock(m_mutex);
-    // At most one update per percent and stage.
-    int pct = int(std::floor(100.0 * std::min(1.0, std::max(0.0, fraction))));
-    if (m_progress_shown && stage == m_progress_stage && pct == int(m_progress_last))
+    const double now = now_seconds();
+    fraction = std::min(1.0, std::max(0.0, fraction));
+    if (stage != m_progress_stage || fraction < m_progress_last / 100.0) {
+        m_progress_stage = stage;
+        m_progress_start = now;
+        m_progress_last = -1;
+    }
+    // Short stages show nothing; then at most one update per percent.
+    const double elapsed = now - m_progress_start;
+    int pct = int(std::floor(100.0 * fraction));
+    if (elapsed < 1.0 || pct == int(m_progress_last))
         return;
-    m_progress_stage = stage;
     m_progress_last = pct;
-    std::fprintf(stderr, "\r\033[Kmerltool: %s %3d%%", stage, pct);
+    std::fprintf(stderr, "\r\033[Kmerltool: %s %3d%%  %s", stage, pct,
+        eta_text(elapsed, fraction).c_str());
     std::fflush(stderr);
     m_progress_shown = true;
+}
+
+void Shared::log_line(const Settings& settings, const std::string& line)
+{
+    if (settings.quiet || isatty(2))
+        return;
+    std::lock_guard<std::mutex> lock(m_mutex);
+    std::fprintf(stderr, "%s\n", line.c_str());
+    std::fflush(stderr);
 }
 
 void Shared::end_progress()

@@ -111,10 +111,17 @@ public:
     void warn(const Settings& settings, const std::string& command, const std::string& message);
     std::vector<std::string> warnings() const;
 
-    /// Progress line on a terminal (stderr a tty, not -q, not in parallel batch).
+    /// Progress line on a terminal (stderr a tty, not -q, not in parallel batch):
+    /// stage, percent, elapsed time and ETA, once the stage has run 1 s.
     void progress(const Settings& settings, const char* stage, double fraction);
+    /// One line on stderr when it is not a terminal (farm logs), unless -q.
+    void log_line(const Settings& settings, const std::string& line);
     void end_progress();
     void set_progress_enabled(bool on) { m_progress_enabled = on; }
+
+    /// The command line of the run (Software and Exif:ImageHistory of outputs).
+    void set_command_line(const std::string& line) { m_command_line = line; }
+    const std::string& command_line() const { return m_command_line; }
 
     /// Appends to the run's report under `key` (an array).
     void report_append(const std::string& key, nlohmann::json value);
@@ -142,9 +149,11 @@ private:
     std::vector<Stage> m_stages;
     std::vector<std::string> m_warnings;
     nlohmann::json m_report = nlohmann::json::object();
+    std::string m_command_line;
     bool m_progress_enabled = true;
     bool m_progress_shown = false;
     double m_progress_last = -1;
+    double m_progress_start = 0;
     std::string m_progress_stage;
 };
 
@@ -162,5 +171,7 @@ private:
 };
 
 double now_seconds();
+/// "3.2 s, ETA 4.1 s" for a stage `fraction` done after `elapsed` seconds.
+std::string eta_text(double elapsed, double fraction);
 
 } // namespace merltool

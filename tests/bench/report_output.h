@@ -104,9 +104,98 @@ inline std::vector<Row> collect_rows(const Json& settings)
     return rows;
 }
 
+/// What the plots say about the run beyond the rows.
+struct PlotContext {
+    bool quick = false;
+    std::string fit_probe, relight_probe;
+};
+
+/// Label placement on a log-log plot: each label takes the first of a few
+/// positions around its point that overlaps no label or point placed before
+/// (else the least overlapping), in the pixels of the PNG terminal.
+struct LabelPlacer {
+    double x0, x1, y0, y1; ///< data range (log axes)
+    // Plot area of a 1100x760 terminal and the label font, in pixels.
+    static constexpr double kLeft = 90, kRight = 1070, kTop = 60, kBottom = 690;
+    static constexpr double kCharW = 5.5, kCharH = 11, kOffW = 7, kOffH = 14;
+    struct Box {
+        double l, r, t, b;
+    };
+    std::vector<Box> taken;
+
+    double px(double x) const
+    {
+        return kLeft + (kRight - kLeft) * std::log(x / x0) / std::log(x1 / x0);
+    }
+    double py(double y) const
+    {
+        return kBottom - (kBottom - kTop) * std::log(y / y0) / std::log(y1 / y0);
+    }
+    void add_point(double x, double y)
+    {
+        taken.push_back({px(x) - 5, px(x) + 5, py(y) - 5, py(y) + 5});
+    }
+    static double overlap(const Box& a, const Box& b)
+    {
+        double w = std::min(a.r, b.r) - std::max(a.l, b.l);
+        double h = std::min(a.b, b.b) - std::max(a.t, b.t);
+        return w > 0 && h > 0 ? w * h : 0.0;
+    }
+    /// gnuplot "set label" placement (alignment and char offset) for a label.
+    std::string place(double x, double y, const std::string& text)
+    {
+        struct Cand {
+            const char* align;
+            double dx, dy;
+        };
+        static const Cand cands[] = {{"center", 0, 0.9}, {"left", 1, 0}, {"center", 0, -0.9},
+            {"right", -1, 0}, {"left", 0.7, 0.8}, {"left", 0.7, -0.8}, {"right", -0.7, 0.8},
+            {"right", -0.7, -0.8}, {"center", 0, 1.8}, {"center", 0, -1.8}};
+        const double w = kCharW * double(text.size()), h = kCharH;
+        double best = 1e300;
+        Box best_box{};
+        const Cand* chosen = &cands[0];
+        for (const Cand& c : cands) {
+            double ax = px(x) + c.dx * kOffW, ay = py(y) - c.dy * kOffH;
+            Box bx{ax, ax + w, ay - h / 2, ay + h / 2};
+            if (std::string(c.align) == "center")
+                bx = {ax - w / 2, ax + w / 2, bx.t, bx.b};
+            else if (std::string(c.align) == "right")
+                bx = {ax - w, ax, bx.t, bx.b};
+            double score = 0;
+            for (const Box& t : taken)
+                score += overlap(bx, t);
+            // Outside the plot area counts as overlap.
+            Box area{kLeft, kRight, kTop, kBottom};
+            score += w * h - overlap(bx, area);
+            if (score < best) {
+                best = score;
+                best_box = bx;
+                chosen = &c;
+            }
+            if (score == 0)
+                break;
+        }
+        taken.push_back(best_box);
+        return std::string(chosen->align) + " offset char " + fnum("%g", chosen->dx) + ","
+            + fnum("%g", chosen->dy);
+    }
+};
+
+inline std::string gp_quote(const std::string& s)
+{
+    std::string o = "\"";
+    for (char c : s)
+        o += c == '"' || c == '\\' ? std::string("\\") + c : std::string(1, c);
+    return o + "\"";
+}
+
 /// Writes the gnuplot data and script and runs gnuplot; returns a note for
 /// report.md (empty when both plots were drawn, else which or why not).
-inline std::string write_plots(const std::string& dir, const std::vector<Row>& rows)
+/// Axes are fitted to the points, the legend lists only knobs with points,
+/// labels are placed so they do not overlap, and quick mode says so.
+inline std::string write_plots(
+    const std::string& dir, const std::vector<Row>& rows, const PlotContext& ctx)
 {
     const std::vector<std::pair<std::string, std::string>> knobs
         = {{"default", "#d02020"}, {"quality", "#3060c0"}, {"map", "#20a0a0"}, {"count", "#a050c0"},
@@ -117,15 +206,15 @@ inline std::string write_plots(const std::string& dir, const std::vector<Row>& r
                 return int(i);
         return int(knobs.size());
     };
-    // Columns: render_s basis_error total_s loo_error knob label label_side
+    auto usable = [](double v) { return std::isfinite(v) && v > 0; };
+    // Columns: render_s basis_error total_s loo_error knob
     std::string dat;
     for (const Row& r : rows) {
         char line[512];
-        bool basis_point = r.basis_error > 0 && std::isfinite(r.basis_error) && !r.shared;
-        // Solver rows share the default's time: their labels go to the right.
-        std::snprintf(line, sizeof line, "%.6g %.6g %.6g %.6g %d \"%s\" %d\n", r.render_cold,
-            basis_point ? r.basis_error : NAN, r.total_cold, r.loo, knob_index(r.knob),
-            r.name.c_str(), r.shared ? 1 : 0);
+        bool basis_point = usable(r.basis_error) && !r.shared;
+        std::snprintf(line, sizeof line, "%.6g %.6g %.6g %.6g %d\n", r.render_cold,
+            basis_point ? r.basis_error : NAN, r.total_cold, usable(r.loo) ? r.loo : NAN,
+            knob_index(r.knob));
         dat += line;
     }
     auto front = [&](bool basis) {
@@ -137,12 +226,14 @@ inline std::string write_plots(const std::string& dir, const std::vector<Row>& r
         std::sort(p.begin(), p.end());
         std::string s;
         for (auto& xy : p)
-            s += fnum("%.6g", xy.first) + " " + fnum("%.6g", xy.second) + "\n";
+            if (usable(xy.first) && usable(xy.second))
+                s += fnum("%.6g", xy.first) + " " + fnum("%.6g", xy.second) + "\n";
         return s;
     };
+    const std::string front_basis = front(true), front_loo = front(false);
     write_text(dir + "/plot_settings.dat", dat);
-    write_text(dir + "/plot_front_basis.dat", front(true));
-    write_text(dir + "/plot_front_loo.dat", front(false));
+    write_text(dir + "/plot_front_basis.dat", front_basis);
+    write_text(dir + "/plot_front_loo.dat", front_loo);
 
     std::string term = gnuplot_png_terminal();
     std::string script;
@@ -153,42 +244,81 @@ inline std::string write_plots(const std::string& dir, const std::vector<Row>& r
               "set grid xtics ytics mxtics mytics lc rgb '#dddddd'\n"
               "set key top right box opaque\n"
               "set format y '%g%%'\n";
-    auto plot = [&](const char* file, const char* title, const char* xlabel, const char* ylabel,
-                    int xcol, int ycol, const char* front_file) {
-        std::string s = std::string("set output '") + file + "'\nset title '" + title
-            + "'\nset xlabel '" + xlabel + "'\nset ylabel '" + ylabel + "'\nplot ";
-        std::string x = std::to_string(xcol), y = std::to_string(ycol);
-        bool first = true;
-        for (std::size_t k = 0; k < knobs.size(); ++k) {
-            bool present = false;
-            for (const Row& r : rows)
-                present = present || knob_index(r.knob) == int(k);
-            if (!present)
+    const std::string mode = ctx.quick
+        ? "\\n(quick mode: tiny settings for ctest, not figures to quote)"
+        : std::string();
+    auto plot = [&](const char* file, const std::string& title, const std::string& xlabel,
+                    const std::string& ylabel, bool basis, const std::string& front_data,
+                    const char* front_file) {
+        auto xof = [&](const Row& r) { return basis ? r.render_cold : r.total_cold; };
+        auto yof = [&](const Row& r) {
+            return basis ? (r.shared ? NAN : r.basis_error) : r.loo;
+        };
+        double x0 = INFINITY, x1 = 0, y0 = INFINITY, y1 = 0;
+        std::vector<bool> present(knobs.size(), false);
+        for (const Row& r : rows) {
+            double x = xof(r), y = yof(r);
+            if (!usable(x) || !usable(y))
                 continue;
-            s += std::string(first ? "" : ", \\\n     ") + "'plot_settings.dat' using " + x
-                + ":($5==" + std::to_string(k) + "?$" + y + "*100:1/0) with points pt "
+            x0 = std::min(x0, x), x1 = std::max(x1, x);
+            y0 = std::min(y0, y), y1 = std::max(y1, y);
+            int k = knob_index(r.knob);
+            if (k < int(knobs.size()))
+                present[k] = true;
+        }
+        std::string s = std::string("set output '") + file + "'\nset title " + gp_quote(title)
+            + " . \"" + mode + "\"\nset xlabel " + gp_quote(xlabel) + "\nset ylabel "
+            + gp_quote(ylabel) + "\nunset label\n";
+        if (!(x1 > 0)) {
+            s += "set xrange [0.1:10]\nset yrange [0.1:10]\nset label 1 'no points' at graph "
+                 "0.5,0.5 center\nplot 1/0 notitle\n";
+            return s;
+        }
+        // Axes fitted to the points (a margin of a quarter decade in time,
+        // half a decade in error, for the labels).
+        x0 /= 1.4, x1 *= 1.4, y0 /= 2.0, y1 *= 2.0;
+        s += "set xrange [" + fnum("%.6g", x0) + ":" + fnum("%.6g", x1) + "]\nset yrange ["
+            + fnum("%.6g", 100 * y0) + ":" + fnum("%.6g", 100 * y1) + "]\n";
+        LabelPlacer placer{x0, x1, 100 * y0, 100 * y1, {}};
+        for (const Row& r : rows)
+            if (usable(xof(r)) && usable(yof(r)))
+                placer.add_point(xof(r), 100 * yof(r));
+        int n = 0;
+        for (const Row& r : rows) {
+            double x = xof(r), y = yof(r);
+            if (!usable(x) || !usable(y))
+                continue;
+            s += "set label " + std::to_string(++n) + " " + gp_quote(r.name) + " at "
+                + fnum("%.6g", x) + "," + fnum("%.6g", 100 * y) + " "
+                + placer.place(x, 100 * y, r.name) + " font ',8'\n";
+        }
+        s += "plot ";
+        bool first = true;
+        const std::string xc = basis ? "1" : "3", yc = basis ? "2" : "4";
+        for (std::size_t k = 0; k < knobs.size(); ++k) {
+            if (!present[k])
+                continue;
+            s += std::string(first ? "" : ", \\\n     ") + "'plot_settings.dat' using " + xc
+                + ":($5==" + std::to_string(k) + "?$" + yc + "*100:1/0) with points pt "
                 + (k == 0 ? "7 ps 2" : "7 ps 1.3") + " lc rgb '" + knobs[k].second + "' title '"
                 + knobs[k].first + "'";
             first = false;
         }
-        s += ", \\\n     '" + std::string(front_file)
-            + "' using 1:($2*100) with steps lw 2 "
-              "lc rgb '#20a040' dt 2 title 'Pareto front', \\\n     'plot_settings.dat' using "
-            + x + ":($7==0?$" + y
-            + "*100:1/0):6 with labels offset char 0,0.9 font ',8' "
-              "notitle, \\\n     'plot_settings.dat' using "
-            + x + ":($7==1?$" + y
-            + "*100:1/0):6 with labels left offset char 1,0 font ',8' notitle\n";
-        return s;
+        if (!front_data.empty())
+            s += ", \\\n     '" + std::string(front_file)
+                + "' using 1:($2*100) with steps lw 2 lc rgb '#20a040' dt 2 title 'Pareto front'";
+        return s + "\n";
     };
     script += plot("basis_error_vs_time.png",
         "Basis-image error against the converged reference vs rendering time",
-        "basis-image rendering, cold cache (s)", "relative RMS error of all basis images", 1, 2,
+        "basis-image rendering under " + ctx.fit_probe + ", cold cache (s)",
+        "relative RMS error of all basis images under " + ctx.fit_probe, true, front_basis,
         "plot_front_basis.dat");
     script += plot("loo_error_vs_time.png",
         "Leave-one-out relit error (median over held-out materials) vs total time",
-        "render (cold) + class model + estimate (s)", "median relative RMSE relit under probe 2", 3,
-        4, "plot_front_loo.dat");
+        "fit under " + ctx.fit_probe + ": render (cold) + class model + estimate (s)",
+        "median relative RMSE relit under " + ctx.relight_probe, false, front_loo,
+        "plot_front_loo.dat");
     write_text(dir + "/report_plot.gnuplot", script);
     if (term.empty())
         return "gnuplot with a PNG terminal is not installed (Debian package gnuplot-nox): no "

@@ -739,7 +739,11 @@ int main(int argc, char** argv)
     }
     int rc = failures.empty() ? 0 : 1;
     try {
-        std::string note = write_plots(cfg.out_dir, rows);
+        PlotContext plot_ctx;
+        plot_ctx.quick = cfg.quick;
+        plot_ctx.fit_probe = cfg.probe1;
+        plot_ctx.relight_probe = cfg.probe2;
+        std::string note = write_plots(cfg.out_dir, rows, plot_ctx);
         report["plots"] = note.empty()
             ? Json::array({"basis_error_vs_time.png", "loo_error_vs_time.png"})
             : Json::array();

@@ -33,6 +33,21 @@ public:
     /// Converts RGB of `img` in place from `from` (empty: the image's
     /// oiio:ColorSpace, else scene_linear) to the working space; alpha untouched.
     bool to_working(OIIO::ImageBuf& img, const std::string& from, std::string& error) const;
+    /// Converts RGB of `img` in place between two colour spaces of the config.
+    bool convert(OIIO::ImageBuf& img, const std::string& from, const std::string& to,
+        std::string& error) const;
+    /// Name of the colour space a name, role or alias stands for in the config
+    /// (OIIO's file tags "linear" and "sRGB" mapped to the config's spaces);
+    /// empty when unknown.
+    std::string canonical_space(const std::string& name) const;
+    /// CIE xy chromaticities (R, G, B, white) of a colour space of the config,
+    /// for the spaces merlfit knows the primaries of (Rec.709/sRGB, ACEScg,
+    /// ACES2065-1, P3-D65, Rec.2020, CIE XYZ D65); false for others.
+    bool chromaticities(const std::string& space, float xy[8]) const;
+    /// The colour space of the config whose known chromaticities match `xy`
+    /// within 0.002 (a linear one when several share them); empty when none.
+    std::string space_of_chromaticities(const float xy[8]) const;
+
     /// Converts RGB of `img` in place from the working space to `to`.
     bool from_working(OIIO::ImageBuf& img, const std::string& to, std::string& error) const;
     /// Display-referred copy for PNG/JPEG quick looks, in place: RGB in the
@@ -66,6 +81,16 @@ private:
     struct Impl;
     std::unique_ptr<Impl> m_impl;
 };
+
+/// The colour space of the pixels of an image file, from what the file carries:
+/// merltool's own tag "merlfit:colorspace", the EXR "chromaticities" and
+/// "oiio:ColorSpace", checked against one another. `space` is empty when the
+/// file says nothing (the caller's default applies). Returns false with `error`
+/// set when they disagree (e.g. another program converted the pixels after
+/// merltool tagged them, which its Exif:ImageHistory shows). `source` names the
+/// tag the space came from; `warning` is set when a tag was not understood.
+bool file_color_space(const OIIO::ImageSpec& spec, const ColorContext& colors,
+    std::string& space, std::string& source, std::string& warning, std::string& error);
 
 /// Path of the bundled config, used when $OCIO is unset:
 /// share/merlfit/ocio_configs/merlfit.ocio beside the library's own lib/

@@ -170,6 +170,9 @@ struct EstimateRecord {
     std::vector<float> candidate_errors; ///< merlfit:candidate_errors, one per class candidate
     std::string probe; ///< merlfit:probe, the probe of the fit
     float probe_rotate = 0; ///< merlfit:probe_rotate, degrees about +Y
+    /// merlfit:probe_digest, digest of the fit probe's pixels (probe_digest());
+    /// optional (empty: not written; older files have none)
+    std::string probe_digest;
     std::string working_space; ///< merlfit:working_space, OCIO space of the solve
     std::string version; ///< merlfit:version of the writer
 
