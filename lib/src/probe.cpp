@@ -179,8 +179,17 @@ bool read_probe(const std::string& path, const ProbeOptions& options, const Colo
         return false;
     }
     rgb.set_pixels(OIIO::ROI(0, w, 0, h, 0, 1, 0, 3), OIIO::TypeDesc::FLOAT, px.data());
-    std::string why;
-    if (!colors.to_working(rgb, options.colorspace, why)) {
+    // Without :colorspace=, the space the file carries (merltool's tag of a
+    // --write-probe file, EXR chromaticities, oiio:ColorSpace).
+    std::string from = options.colorspace, why;
+    if (from.empty()) {
+        std::string source, warning;
+        if (!file_color_space(spec, colors, from, source, warning, why)) {
+            error = {ErrorKind::InvalidInput, format("read_probe \"{}\": {}", path, why)};
+            return false;
+        }
+    }
+    if (!colors.to_working(rgb, from, why)) {
         error = {ErrorKind::InvalidInput, format("read_probe \"{}\": {}", path, why)};
         return false;
     }

@@ -27,7 +27,7 @@ expect_same noted2.exr est.exr 0
 
 # Chromaticities: a file without merltool's tag is read in the space they name;
 # a tag that contradicts them is refused.
-oiiotool map.exr --eraseattrib 'merlfit:colorspace|chromaticities' --colorconvert "$lin" ACEScg \
+oiiotool map.exr --eraseattrib merlfit:colorspace --eraseattrib chromaticities --colorconvert "$lin" ACEScg \
   --attrib:type=float[8] chromaticities "$ap1" -o acescg_chroma.exr
 expect_exit 0 mt -v -i acescg_chroma.exr -o from_chroma.exr
 expect_out 'pixels in "ACEScg" \(from chromaticities\)'
@@ -41,11 +41,14 @@ expect_exit 0 "$MERLTOOL" -i odd.exr -o odd2.exr
 expect_err 'WARNING: -i : "odd.exr": chromaticities .* match no colour space'
 
 # A stored estimate relit under a config whose working space is ACEScg: the
-# same light as under the fit's config, in ACEScg pixels.
+# same light (a probe file tagged Rec.709) as under the fit's config, in
+# ACEScg pixels. (Built-in probes are numbers in the working space of each
+# config, so they are not the same light.)
 sed -e 's/^  scene_linear: .*/  scene_linear: ACEScg/' "$MERLFIT_SOURCE_DIR/ocio_configs/merlfit.ocio" >acescg.ocio
-expect_exit 0 mt "${common[@]}" -i est.exr --relight builtin:indoor -o relit.exr \
+expect_exit 0 mt --probe builtin:indoor --write-probe indoor.exr
+expect_exit 0 mt "${common[@]}" -i est.exr --relight indoor.exr -o relit.exr \
   --directional 0,1,1 -o dir.exr
-expect_exit 0 mt "${common[@]}" --colorconfig acescg.ocio -i est.exr --relight builtin:indoor \
+expect_exit 0 mt "${common[@]}" --colorconfig acescg.ocio -i est.exr --relight indoor.exr \
   -o relit_ap1.exr:colorspace=ACEScg --directional 0,1,1 -o dir_ap1.exr:colorspace=ACEScg
 oiiotool relit.exr --colorconvert "$lin" ACEScg -o relit_ref.exr
 oiiotool dir.exr --colorconvert "$lin" ACEScg -o dir_ref.exr
