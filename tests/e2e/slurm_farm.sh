@@ -88,7 +88,9 @@ scontrol show job "$merge" | grep -q "ExitCode=2:0" || { scontrol show job "$mer
 [ "$(jq -c '.shard.maps' farm/reports/shard-0.json)" = "[0,2,4,6]" ] || fail "shard 0 is not maps 0,2,4,6"
 [ "$(jq -c '.shard.maps' farm/reports/shard-2.json)" = "[5,7,9,11]" ] || fail "shard 2 is not maps 5,7,9,11"
 # Each probe's basis images were rendered once, by one task (the others read the cache).
-rendered=$(jq -r '.estimates[]? | select(.counts.cache_hit == false) | .probe' farm/reports/*.json | sort)
+# (merlfit:probe and the report name a probe file by its absolute path.)
+rendered=$(jq -r '.estimates[]? | select(.counts.cache_hit == false) | .probe' farm/reports/*.json |
+  sed "s|^$PWD/||" | sort)
 [ "$(echo $rendered)" = "a/probe.exr b/probe.exr" ] || fail "basis images rendered for: $rendered (expected once per probe)"
 
 # --- 2. a new array; one task is cancelled while it runs; the resubmission
