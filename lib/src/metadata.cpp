@@ -101,6 +101,8 @@ void write_estimate_metadata(OIIO::ImageSpec& spec, const EstimateRecord& record
         spec.erase_attribute("merlfit:uncertainty");
     spec.attribute("merlfit:probe", record.probe);
     spec.attribute("merlfit:probe_rotate", record.probe_rotate);
+    if (!record.probe_digest.empty())
+        spec.attribute("merlfit:probe_digest", record.probe_digest);
     spec.attribute("merlfit:working_space", record.working_space);
     spec.attribute("merlfit:version", record.version.empty() ? version() : record.version);
 }
@@ -183,6 +185,8 @@ bool read_estimate_metadata(const OIIO::ImageSpec& spec, EstimateRecord& record,
     if (spec.find_attribute("merlfit:uncertainty")
         && !get_float(spec, "merlfit:uncertainty", r.uncertainty, error))
         return false;
+    if (const OIIO::ParamValue* d = spec.find_attribute("merlfit:probe_digest", OIIO::TypeString))
+        r.probe_digest = d->get_string();
     record = std::move(r);
     return true;
 }

@@ -81,6 +81,11 @@ merlfit::ReflectanceMap geometry_of(
 
 } // namespace
 
+bool is_display_format(const std::string& path)
+{
+    return is_eight_bit_format(lower_extension(path));
+}
+
 bool has_pattern_token(const std::string& pattern)
 {
     for (const char* t : {"{stem}", "{name}", "{dir}", "{index}"})
@@ -147,7 +152,12 @@ void set_rendered_image(State& st, const std::string& name, const merlfit::Refle
     const std::string& ws = st.shared->colors().working_space();
     spec.attribute("oiio:ColorSpace", ws);
     spec.attribute("merlfit:working_space", ws);
-    spec.attribute("Software", std::string("merltool ") + merlfit::version());
+    // The history of what the image was made from goes on.
+    if (st.image.valid) {
+        std::string history = st.image.buf.spec().get_string_attribute("Exif:ImageHistory");
+        if (!history.empty())
+            spec.attribute("Exif:ImageHistory", history);
+    }
     if (carries_estimate && st.estimate.valid)
         merlfit::write_estimate_metadata(spec, st.estimate.record);
     img.has_map = true;
@@ -216,13 +226,18 @@ void cmd_input(State& st, const Invocation& inv)
         buf = std::move(rgba);
     }
     std::string error;
-    // Without :colorspace=, a space recorded by merltool -o wins over the
-    // file format's default (OpenEXR always reads as "Linear").
+    // Without :colorspace=, what the file carries (merltool's tag, EXR
+    // chromaticities, oiio:ColorSpace), refused when those disagree.
     std::string from = cs;
     if (from.empty()) {
-        std::string recorded = buf.spec().get_string_attribute("merlfit:colorspace");
-        if (!recorded.empty() && colors.has_space(recorded))
-            from = recorded;
+        std::string source, warning;
+        if (!merlfit::file_color_space(buf.spec(), colors, from, source, warning, error))
+            throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
+        if (!warning.empty())
+            st.shared->warn(st.settings, cmd, format("\"{}\": {}", path, warning));
+        if (st.settings.verbose && !source.empty())
+            std::printf("merltool: -i \"%s\": pixels in \"%s\" (from %s)\n", path.c_str(),
+                from.c_str(), source.c_str());
     }
     if (!colors.to_working(buf, from, error))
         throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
@@ -246,6 +261,32 @@ void cmd_input(State& st, const Invocation& inv)
             merlfit::has_estimate_metadata(st.image.buf.spec()) ? ", carries an estimate" : "");
 }
 
+void stamp_history(OIIO::ImageSpec& spec, const Shared& shared)
+{
+    const std::string line = shared.command_line();
+    spec.attribute("Software", format("merltool {} : {}", merlfit::version(), line));
+    std::string history = spec.get_string_attribute("Exif:ImageHistory");
+    std::vector<std::string> lines = OIIO::Strutil::splits(history, "\n");
+    if (lines.empty() || lines.back() != line)
+        history += (history.empty() ? "" : "\n") + line;
+    spec.attribute("Exif:ImageHistory", history);
+}
+
+void make_output_dir(const std::string& path, const std::string& command)
+{
+    fs::path dir = fs::path(path).parent_path();
+    if (dir.empty())
+        return;
+    std::error_code ec;
+    if (fs::is_directory(dir, ec))
+        return;
+    fs::create_directories(dir, ec);
+    if (ec || !fs::is_directory(dir))
+        throw ToolError(ExitCode::Output, command,
+            format("cannot write \"{}\": cannot create directory \"{}\": {}", path, dir.string(),
+                ec ? ec.message() : std::string("not a directory")));
+}
+
 namespace {
 
 // Writes `buf` to `path` whole or not at all: a temporary file in the same
@@ -257,6 +298,7 @@ void write_atomic(const OIIO::ImageBuf& buf, const std::string& path, OIIO::Type
     if (ext.empty())
         throw ToolError(ExitCode::Output, command,
             format("cannot write \"{}\": no file extension to choose a format", path));
+    make_output_dir(path, command);
     if (!OIIO::ImageOutput::create(ext))
         throw ToolError(ExitCode::Output, command,
             format("cannot write \"{}\": no image format writes the extension \".{}\"", path,
@@ -295,13 +337,44 @@ OIIO::TypeDesc output_type(const std::string& s, const std::string& command)
         ExitCode::Usage, command, ":type=" + s + " is not one of half, float, uint8, uint16");
 }
 
+namespace {
+
+// The pixels -o writes: scene-referred in the working space or in
+// :colorspace=, or display-referred through the config's display/view (8-bit
+// formats by default, any format with :display= or :view=).
+void output_pixels(State& st, const Invocation& inv, const std::string& path, OIIO::ImageBuf& out,
+    bool& display_referred)
+{
+    const std::string cmd = inv.name();
+    const std::string cs = inv.mods.get("colorspace");
+    const merlfit::ColorContext& colors = st.shared->colors();
+    const bool eight_bit = is_eight_bit_format(lower_extension(path));
+    std::string error;
+    display_referred = cs.empty() && (eight_bit || inv.mods.has("display") || inv.mods.has("view"));
+    if (!cs.empty()) {
+        if (!colors.has_space(cs))
+            throw ToolError(ExitCode::Input, cmd,
+                format("unknown colour space \"{}\" (config \"{}\")", cs, colors.config_path()));
+        if (!colors.from_working(out, cs, error))
+            throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
+        out.specmod().attribute("oiio:ColorSpace", cs);
+    } else if (display_referred) {
+        const double ev = inv.mods.get_double("exposure", 0.0, cmd);
+        if (!colors.to_display(out, error, inv.mods.get("display"), inv.mods.get("view"), ev))
+            throw ToolError(ExitCode::Usage, cmd, format("\"{}\": {}", path, error));
+    } else {
+        out.specmod().attribute("oiio:ColorSpace", colors.working_space());
+    }
+}
+
+} // namespace
+
 void cmd_output(State& st, const Invocation& inv)
 {
     const std::string cmd = inv.name();
     if (!st.image.valid)
         throw ToolError(ExitCode::Usage, cmd, "no current image to write");
     const std::string path = expand_pattern(inv.args.at(0), st.item);
-    const std::string cs = inv.mods.get("colorspace");
     OIIO::TypeDesc dtype = output_type(inv.mods.get("type"), cmd);
     const merlfit::ColorContext& colors = st.shared->colors();
     StageTimer timer(*st.shared, "write image");
@@ -310,44 +383,82 @@ void cmd_output(State& st, const Invocation& inv)
     if (!out.copy(st.image.buf)) // e.g. out of memory for a huge image
         throw ToolError(ExitCode::Output, cmd,
             format("cannot write \"{}\": copying the image failed: {}", path, out.geterror()));
+    bool display_referred = false;
+    output_pixels(st, inv, path, out, display_referred);
+    if (inv.mods.get_int("uncertainty", 0, cmd) != 0) {
+        // σ is in the units of the working-space pixels; a display look or
+        // another colour space would need its own propagation.
+        const std::string cs = inv.mods.get("colorspace");
+        if (display_referred || (!cs.empty() && cs != colors.working_space()))
+            throw ToolError(ExitCode::Usage, cmd + ":uncertainty=1",
+                format("\"{}\": the sigma channels are in the working space \"{}\"; write "
+                       "linear EXR or TIFF without :colorspace= or a display transform",
+                    path, colors.working_space()));
+        out = with_sigma_channels(st, out, cmd);
+    }
+    OIIO::ImageSpec& spec = out.specmod();
+    // An estimate keeps the working space of its solve (its weights' space).
+    if (!merlfit::has_estimate_metadata(spec))
+        spec.attribute("merlfit:working_space", colors.working_space());
+    // OpenEXR files do not keep oiio:ColorSpace: say the pixels' space in a key
+    // that survives, which -i reads back, and in the standard chromaticities.
+    const std::string pixels = spec.get_string_attribute("oiio:ColorSpace", colors.working_space());
+    spec.attribute("merlfit:colorspace", pixels);
+    float xy[8];
+    if (colors.chromaticities(pixels, xy))
+        spec.attribute("chromaticities", OIIO::TypeDesc(OIIO::TypeDesc::FLOAT, 8), xy);
+    else
+        spec.erase_attribute("chromaticities");
+    stamp_history(spec, *st.shared);
+    if (dtype == OIIO::TypeUnknown && is_eight_bit_format(lower_extension(path)))
+        dtype = OIIO::TypeUInt8;
+    write_atomic(out, path, dtype, cmd);
+    st.shared->report_append("outputs", {{"file", path}, {"image", st.image.name}});
+    if (st.settings.verbose)
+        std::printf("merltool: -o \"%s\" (%s)\n", path.c_str(),
+            out.spec().get_string_attribute("oiio:ColorSpace").c_str());
+    (void)display_referred;
+}
+
+void cmd_write_probe(State& st, const Invocation& inv)
+{
+    const std::string cmd = inv.name();
+    if (!st.probe)
+        throw ToolError(ExitCode::Usage, cmd,
+            "no current probe (set one with --probe FILE or --probe builtin:NAME)");
+    const std::string path = expand_pattern(inv.args.at(0), st.item);
+    OIIO::TypeDesc dtype = output_type(inv.mods.get("type"), cmd);
+    const merlfit::ColorContext& colors = st.shared->colors();
+    StageTimer timer(*st.shared, "write probe");
+    OIIO::ImageBuf out;
     std::string error;
-    const std::string ext = lower_extension(path);
-    const bool eight_bit = is_eight_bit_format(ext);
-    if (!cs.empty()) {
+    if (!merlfit::probe_to_image(*st.probe, out, error))
+        throw ToolError(ExitCode::Usage, cmd, error);
+    std::string cs = inv.mods.get("colorspace");
+    if (cs.empty()) {
+        out.specmod().attribute("oiio:ColorSpace", colors.working_space());
+    } else {
         if (!colors.has_space(cs))
             throw ToolError(ExitCode::Input, cmd,
                 format("unknown colour space \"{}\" (config \"{}\")", cs, colors.config_path()));
         if (!colors.from_working(out, cs, error))
             throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
         out.specmod().attribute("oiio:ColorSpace", cs);
-    } else if (eight_bit) {
-        if (!colors.to_display(out, error))
-            throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
-    } else {
-        out.specmod().attribute("oiio:ColorSpace", colors.working_space());
     }
-    if (inv.mods.get_int("uncertainty", 0, cmd) != 0) {
-        // σ is in the units of the working-space pixels; a display look or
-        // another colour space would need its own propagation.
-        if (eight_bit || (!cs.empty() && cs != colors.working_space()))
-            throw ToolError(ExitCode::Usage, cmd + ":uncertainty=1",
-                format("\"{}\": the sigma channels are in the working space \"{}\"; write "
-                       "linear EXR or TIFF without :colorspace=",
-                    path, colors.working_space()));
-        out = with_sigma_channels(st, out, cmd);
-    }
+    out.specmod().attribute(
+        "merlfit:colorspace", out.spec().get_string_attribute("oiio:ColorSpace"));
     out.specmod().attribute("merlfit:working_space", colors.working_space());
-    // OpenEXR files do not keep oiio:ColorSpace: say the pixels' space in a key
-    // that survives, which -i reads back.
-    out.specmod().attribute("merlfit:colorspace",
-        out.spec().get_string_attribute("oiio:ColorSpace", colors.working_space()));
-    if (dtype == OIIO::TypeUnknown && eight_bit)
-        dtype = OIIO::TypeUInt8;
+    out.specmod().attribute("merlfit:probe", st.probe_spec);
+    out.specmod().attribute("merlfit:probe_digest", merlfit::probe_digest(*st.probe));
+    float xy[8];
+    if (colors.chromaticities(out.spec().get_string_attribute("oiio:ColorSpace"), xy))
+        out.specmod().attribute("chromaticities", OIIO::TypeDesc(OIIO::TypeDesc::FLOAT, 8), xy);
+    stamp_history(out.specmod(), *st.shared);
     write_atomic(out, path, dtype, cmd);
-    st.shared->report_append("outputs", {{"file", path}, {"image", st.image.name}});
+    st.shared->report_append("outputs", {{"file", path}, {"probe", st.probe_spec}});
     if (st.settings.verbose)
-        std::printf("merltool: -o \"%s\" (%s)\n", path.c_str(),
-            cs.empty() ? (eight_bit ? "display" : colors.working_space().c_str()) : cs.c_str());
+        std::printf("merltool: --write-probe \"%s\": %s %dx%d\n", path.c_str(),
+            st.probe_spec.c_str(), st.probe->width, st.probe->height);
 }
 
 namespace {
@@ -447,6 +558,7 @@ void cmd_write_merl(State& st, const Invocation& inv)
             format("\"{}\": {} negative mixture values (of {}) stored as 0", path, clamped,
                 3 * merlfit::kMerlBins));
     std::string error;
+    make_output_dir(path, cmd);
     if (!merlfit::write_merl(path, table, error))
         throw ToolError(ExitCode::Output, cmd, error);
     st.shared->report_append("outputs",

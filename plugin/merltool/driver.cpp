@@ -111,6 +111,8 @@ void check_order(const std::vector<Invocation>& program)
             image = true;
         } else if (n == "-o") {
             need(image, "no current image to write");
+        } else if (n == "--write-probe") {
+            need(probe, "no current probe (set one with --probe FILE or --probe builtin:NAME)");
         } else if (n == "--write-merl") {
             need(estimate, "no current estimate (run --estimate, or -i an image carrying one)");
         }
@@ -176,6 +178,7 @@ int run_program(const std::vector<Invocation>& program, const std::string& comma
         OIIO::attribute("threads", pre.settings.threads);
 
     Shared shared(pre.settings);
+    shared.set_command_line(command_line);
     State st;
     st.shared = &shared;
     st.settings = pre.settings;

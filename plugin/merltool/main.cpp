@@ -166,10 +166,19 @@ const std::vector<CommandDef>& command_table()
             "Render a MERL file (or a material of --basis) under the current probe", {"quality"},
             false, true, cmd_render},
 
-        {"-o", "", 1, "FILE[:colorspace=CS][:type=half|float|uint8|uint16][:uncertainty=1]", O,
-            "Write the current image atomically (EXR keeps all metadata; PNG/JPEG via the sRGB "
-            "display)",
-            {"colorspace", "type", "uncertainty"}, false, true, cmd_output},
+        {"-o", "", 1,
+            "FILE[:colorspace=CS][:display=D][:view=V][:exposure=EV]"
+            "[:type=half|float|uint8|uint16][:uncertainty=1]",
+            O,
+            "Write the current image atomically (EXR keeps all metadata; PNG/JPEG quick looks "
+            "through the config's default display and view, or :display=/:view=, after "
+            ":exposure=EV; :uncertainty=1 adds sigma.R/G/B channels)",
+            {"colorspace", "display", "view", "exposure", "type", "uncertainty"}, false, true,
+            cmd_output},
+        {"--write-probe", "", 1, "FILE[:colorspace=CS][:type=half|float]", O,
+            "Write the current probe (built-in or read, rotation and exposure applied) as an "
+            "image",
+            {"colorspace", "type"}, false, true, cmd_write_probe},
         {"--write-merl", "", 1, "FILE.binary", O, "Write the current estimate as a MERL file", {},
             false, false, cmd_write_merl},
 
@@ -185,6 +194,12 @@ const std::vector<CommandDef>& command_table()
             "(a map no report lists counts as 2). Stands alone on the command line",
             {}, false, false, summary_alone},
 
+        {"--colorconfiginfo", "", 0, "", D,
+            "Print the colour spaces, roles, displays and views of the active OCIO config", {},
+            false, false, cmd_colorconfiginfo},
+        {"--basisinfo", "", 0, "", D,
+            "Print the materials of --basis (after --exclude) and their classes", {}, false,
+            false, cmd_basisinfo},
         {"--synth-basis", "", 1, "DIR[:count=N][:only=NAME,...]", D,
             "Write the synthetic MERL-format database (default 100 materials)", {"count", "only"},
             false, true, cmd_synth_basis},
