@@ -1,14 +1,24 @@
-// Transport benchmark: basis images of the synthetic basis under a probe.
+// Transport benchmark: basis images of a basis under a probe.
 //
 //   bench_transport [--quick] [--probe FILE|builtin:NAME[:width=W]] [--count N]
-//                   [--map W] [--reps R] [--threads T] [--levels] [--no-naive]
+//                   [--basis synth|files|SPEC] [--map W] [--reps R] [--threads T]
+//                   [--no-levels] [--no-naive] [--scaling]
 //
-// Prints wall time per stage at the default quality (median of R runs), the
-// cache write and hit, peak RSS, the error of every quality level against the
-// converged reference (the probe's own grid, no adaptivity, on a subset of
-// pixels), and the speed ratio against a naive renderer (per material, per
-// pixel, per texel: the reference bin lookup of a full table), measured on a
-// subset and extrapolated.
+// --basis synth (default) is the procedural builtin:synth; files is the
+// measured-like file basis (the neural BRDFs of ../shared/data/nbrdf-rgl51
+// written as MERL files, padded with synthetic files to --count; built once
+// under $TMPDIR); any other value is opened as a basis.
+//
+// Prints the floor (one streaming read of every touched bin of every
+// material in the source's layout: mapped doubles of a file, or float rows),
+// wall and CPU time per stage at the default quality (median of R runs) with
+// each stage's ratio to the floor, the cache write and hit, peak RSS, the
+// error of every quality level against the converged reference (the probe's
+// own grid, no adaptivity, on a subset of pixels), and the speed ratio against
+// a naive renderer (per material, per pixel, per texel: the reference bin
+// lookup of a full table), measured on a subset and extrapolated. --scaling
+// adds time and peak RSS against map size, probe width and material count,
+// each run in its own process, with the fitted exponent of each.
 
 #include <merlfit/basis.h>
 #include <merlfit/color.h>
@@ -16,8 +26,13 @@
 #include <merlfit/render.h>
 #include <merlfit/scene.h>
 
+#include "../../lib/src/render_pairs.h"
+#include "bench_nbrdf.h"
+
 #include <OpenImageIO/timer.h>
 
+#include <fcntl.h>
+#include <sys/mman.h>
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -38,6 +53,15 @@ double peak_rss_mb()
     struct rusage ru;
     getrusage(RUSAGE_SELF, &ru);
     return ru.ru_maxrss / 1024.0;
+}
+
+// User + system CPU seconds of the process so far.
+double cpu_seconds()
+{
+    struct rusage ru;
+    getrusage(RUSAGE_SELF, &ru);
+    return ru.ru_utime.tv_sec + ru.ru_stime.tv_sec
+        + 1e-6 * (ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
 }
 
 double median(std::vector<double> v)
@@ -89,12 +113,184 @@ void fail(const std::string& what, const std::string& err)
     std::exit(1);
 }
 
+// Directory of the neural-BRDF data set: ../shared/data beside the checkout
+// (or beside the directory holding it).
+std::string nbrdf_dir()
+{
+    for (const char* rel : {"/../shared/data/nbrdf-rgl51", "/../../shared/data/nbrdf-rgl51"}) {
+        std::string d = std::string(MERLFIT_SOURCE_DIR) + rel;
+        if (std::filesystem::is_directory(d))
+            return d;
+    }
+    return std::string(MERLFIT_SOURCE_DIR) + "/../shared/data/nbrdf-rgl51";
+}
+
+// Opens the basis of a --basis value (see the file comment).
+std::shared_ptr<Basis> open_bench_basis(const std::string& which, int count, std::string& err)
+{
+    if (which == "synth")
+        return Basis::open("builtin:synth:count=" + std::to_string(count), {}, err);
+    if (which == "files") {
+        const char* tmp = std::getenv("TMPDIR");
+        std::string dir = std::string(tmp && *tmp ? tmp : "/tmp") + "/merlfit_bench_files_"
+            + std::to_string(count);
+        int measured = bench::measured_like_dir(nbrdf_dir(), dir, count, err);
+        if (measured < 0)
+            return nullptr;
+        return Basis::open(dir, {}, err);
+    }
+    return Basis::open(which, {}, err);
+}
+
+// Floor: one streaming read of the touched bins of every material, in
+// parallel over materials. File bases read the mapped doubles of their files
+// (from the page cache after a first pass); other bases a float table of the
+// same size in memory, one block of rows at a time as the product does.
+double floor_seconds(
+    const Basis& basis, const std::vector<uint32_t>& bins, int threads, double& checksum)
+{
+    const std::string& src = basis.source();
+    std::vector<std::string> files;
+    if (std::filesystem::is_directory(src))
+        for (const auto& e : std::filesystem::directory_iterator(src))
+            if (e.path().extension() == ".binary")
+                files.push_back(e.path().string());
+    std::sort(files.begin(), files.end());
+    const int nt = threads > 0 ? threads : int(std::thread::hardware_concurrency());
+    std::vector<double> sums(nt, 0.0);
+    OIIO::Timer t;
+    if (files.size() == basis.materials()) {
+        detail::run_parallel(files.size(), nt, [&](std::size_t m, int w) {
+            int fd = ::open(files[m].c_str(), O_RDONLY);
+            if (fd < 0)
+                return;
+            std::size_t bytes = 12 + 3 * kMerlBins * sizeof(double);
+            void* map = mmap(nullptr, bytes, PROT_READ, MAP_PRIVATE, fd, 0);
+            ::close(fd);
+            if (map == MAP_FAILED)
+                return;
+            const char* base = static_cast<const char*>(map) + 12;
+            double s = 0;
+            for (int c = 0; c < 3; ++c) {
+                const char* plane = base + std::size_t(c) * kMerlBins * sizeof(double);
+                for (uint32_t b : bins) {
+                    double v;
+                    std::memcpy(&v, plane + std::size_t(b) * sizeof(double), sizeof v);
+                    s += v;
+                }
+            }
+            munmap(map, bytes);
+            sums[w] += s;
+        });
+    } else {
+        const std::size_t row = 24, blocks = (basis.materials() + 7) / 8;
+        std::vector<float> table(bins.size() * row, 1.0f);
+        t.reset();
+        t.start();
+        for (std::size_t b = 0; b < blocks; ++b)
+            detail::run_parallel(std::size_t(nt), nt, [&](std::size_t part, int w) {
+                std::size_t r0 = bins.size() * part / nt, r1 = bins.size() * (part + 1) / nt;
+                float s = 0;
+                for (std::size_t k = r0 * row; k < r1 * row; ++k)
+                    s += table[k];
+                sums[w] += s;
+            });
+    }
+    double secs = t();
+    checksum = 0;
+    for (double v : sums)
+        checksum += v;
+    return secs;
+}
+
+// Least-squares slope of log(y) against log(x): the exponent of y ∝ x^e.
+double fitted_exponent(const std::vector<double>& x, const std::vector<double>& y)
+{
+    double n = double(x.size()), sx = 0, sy = 0, sxx = 0, sxy = 0;
+    for (std::size_t k = 0; k < x.size(); ++k) {
+        double a = std::log(x[k]), b = std::log(std::max(y[k], 1e-9));
+        sx += a;
+        sy += b;
+        sxx += a * a;
+        sxy += a * b;
+    }
+    double d = n * sxx - sx * sx;
+    return d > 0 ? (n * sxy - sx * sy) / d : 0.0;
+}
+
+// One configuration of the scaling table, in a child process (its own peak
+// RSS): returns wall seconds, CPU seconds and peak RSS (MB) of one render.
+bool run_one(const std::string& self, const std::string& args, double out[3])
+{
+    std::string cmd = "\"" + self + "\" --one " + args + " 2>/dev/null";
+    FILE* f = popen(cmd.c_str(), "r");
+    if (!f)
+        return false;
+    char line[512];
+    bool ok = false;
+    while (std::fgets(line, sizeof line, f))
+        if (std::sscanf(line, "ONE %lf %lf %lf", &out[0], &out[1], &out[2]) == 3)
+            ok = true;
+    return pclose(f) == 0 && ok;
+}
+
+void scaling_table(const std::string& self, const std::string& which, int count, int map_width,
+    int threads, bool quick)
+{
+    struct Axis {
+        const char* name;
+        std::vector<int> values;
+    };
+    std::vector<int> counts
+        = quick ? std::vector<int>{12, 25, 50} : std::vector<int>{12, 25, 50, 100};
+    if (which == "files" && !quick)
+        counts.push_back(300);
+    const Axis axes[] = {
+        {"map", quick ? std::vector<int>{32, 64, 128} : std::vector<int>{32, 64, 128, 256, 512}},
+        {"probe",
+            quick ? std::vector<int>{256, 512, 1024}
+                  : std::vector<int>{256, 512, 1024, 2048, 4096}},
+        {"count", counts},
+    };
+    const int probe_width = quick ? 512 : 1024;
+    std::printf("scaling (basis %s, quality %d, %d threads; one process per row; defaults "
+                "map %d, probe builtin:sky %d wide, %d materials):\n",
+        which.c_str(), kDefaultQuality, threads, map_width, probe_width, count);
+    for (const Axis& ax : axes) {
+        std::vector<double> xs, wall, cpu, rss;
+        std::printf("  %-6s   wall(s)    cpu(s)   RSS(MB)\n", ax.name);
+        for (int v : ax.values) {
+            int m = map_width, p = probe_width, n = count;
+            (std::string(ax.name) == "map" ? m : std::string(ax.name) == "probe" ? p : n) = v;
+            std::string args = "--basis " + which + " --map " + std::to_string(m)
+                + " --probe builtin:sky:width=" + std::to_string(p) + " --count "
+                + std::to_string(n) + " --threads " + std::to_string(threads);
+            double r[3];
+            if (!run_one(self, args, r)) {
+                std::printf("  %-6d   (failed: %s)\n", v, args.c_str());
+                continue;
+            }
+            // Pixels grow as the square of the map width.
+            xs.push_back(std::string(ax.name) == "map" ? double(v) * v : double(v));
+            wall.push_back(r[0]);
+            cpu.push_back(r[1]);
+            rss.push_back(r[2]);
+            std::printf("  %-6d %9.3f %9.3f %9.1f\n", v, r[0], r[1], r[2]);
+        }
+        if (xs.size() >= 2)
+            std::printf("  exponent against %s: wall %.2f, cpu %.2f, RSS %.2f\n",
+                std::string(ax.name) == "map" ? "pixels" : ax.name, fitted_exponent(xs, wall),
+                fitted_exponent(xs, cpu), fitted_exponent(xs, rss));
+    }
+    std::printf("\n");
+}
+
 } // namespace
 
 int main(int argc, char** argv)
 {
-    bool quick = false, levels = true, naive = true;
-    std::string probe_spec = "builtin:sky:width=1024";
+    bool quick = false, levels = true, naive = true, scaling = false, one = false;
+    std::string probe_spec = "builtin:sky:width=1024", which = "synth";
     int count = 100, map_width = 128, reps = 3, threads = 0, worst = 0, only_level = -1;
     for (int a = 1; a < argc; ++a) {
         std::string s = argv[a];
@@ -123,9 +319,16 @@ int main(int argc, char** argv)
             worst = std::stoi(next());
         else if (s == "--no-naive")
             naive = false;
+        else if (s == "--basis")
+            which = next();
+        else if (s == "--scaling")
+            scaling = true;
+        else if (s == "--one")
+            one = true;
         else {
             std::printf("usage: bench_transport [--quick] [--probe P] [--count N] [--map W] "
-                        "[--reps R] [--threads T] [--no-levels] [--no-naive]\n");
+                        "[--basis synth|files|SPEC] [--reps R] [--threads T] [--no-levels] "
+                        "[--no-naive] [--scaling]\n");
             return s == "--help" ? 0 : 1;
         }
     }
@@ -144,11 +347,24 @@ int main(int argc, char** argv)
     if (!load_probe(probe_spec, {}, colors, probe, perr))
         fail("probe", perr.message);
     OIIO::Timer t_open;
-    auto basis = Basis::open("builtin:synth:count=" + std::to_string(count), {}, err);
+    auto basis = open_bench_basis(which, count, err);
     if (!basis)
         fail("basis", err);
     double open_s = t_open();
     ReflectanceMap map = sphere_geometry(map_width);
+    const int nthreads = threads > 0 ? threads : int(std::thread::hardware_concurrency());
+    if (one) {
+        // One render for the scaling table: wall, CPU, peak RSS.
+        RenderOptions opt;
+        opt.nthreads = threads;
+        BasisImages images;
+        double c0 = cpu_seconds();
+        OIIO::Timer t;
+        if (!render_basis_images(*basis, probe, map, opt, images, err))
+            fail("render_basis_images", err);
+        std::printf("ONE %.4f %.4f %.1f\n", t(), cpu_seconds() - c0, peak_rss_mb());
+        return 0;
+    }
     std::printf("merlfit transport benchmark\n");
     std::printf("  basis %s (%zu BRDFs), probe %s %dx%d, map %dx%d (%zu pixels), %d threads\n",
         basis->source().c_str(), basis->brdfs(), probe.name.c_str(), probe.width, probe.height,
@@ -156,29 +372,63 @@ int main(int argc, char** argv)
         threads > 0 ? threads : int(std::thread::hardware_concurrency()));
     std::printf("  basis open: %.3f s\n\n", open_s);
 
+    // Floor: the touched bins of the default quality, read once per material.
+    double floor_s = 0, floor_cpu = 0;
+    {
+        detail::PairSet pairs;
+        RenderOptions o;
+        o.nthreads = threads;
+        if (!detail::build_pairs(probe, map, o, pairs, err))
+            fail("pairs", err);
+        double sum = 0;
+        floor_seconds(*basis, pairs.bins, threads, sum); // warms the page cache
+        std::vector<double> f, fc;
+        for (int r = 0; r < std::max(3, reps); ++r) {
+            double c0 = cpu_seconds();
+            f.push_back(floor_seconds(*basis, pairs.bins, threads, sum));
+            fc.push_back(cpu_seconds() - c0);
+        }
+        floor_s = median(f);
+        floor_cpu = median(fc);
+        std::printf("floor: streaming read of %zu touched bins × 3 channels × %zu materials "
+                    "(%.0f MB): %.3f s wall, %.3f s CPU (checksum %.3g)\n\n",
+            pairs.bins.size(), basis->materials(),
+            pairs.bins.size() * 3.0 * basis->materials()
+                * (basis->source().rfind("builtin:", 0) == 0 ? 4 : 8) / 1e6,
+            floor_s, floor_cpu, sum);
+    }
+
     // Stage timings at the default quality.
     RenderOptions opt;
     opt.nthreads = threads;
-    std::vector<double> tp, tg, tx, tt;
+    std::vector<double> tp, tg, tx, tt, tc;
     RenderStats st;
     BasisImages images;
     for (int r = 0; r < reps; ++r) {
+        double c0 = cpu_seconds();
         OIIO::Timer t;
         if (!render_basis_images(*basis, probe, map, opt, images, err, &st))
             fail("render_basis_images", err);
         tt.push_back(t());
+        tc.push_back(cpu_seconds() - c0);
         tp.push_back(st.seconds_pairs);
         tg.push_back(st.seconds_gather);
         tx.push_back(st.seconds_product);
     }
-    std::printf("default quality %d (median of %d):\n", opt.quality, reps);
-    std::printf("  pairs/bins      %8.3f s   %zu pairs (%.0f per pixel), %zu bins, env %d wide\n",
-        median(tp), st.pairs, double(st.pairs) / st.pixels, st.bins, st.env_width);
-    std::printf("  basis gather    %8.3f s   %zu materials × %zu bins\n", median(tg),
-        basis->materials(), st.bins);
-    std::printf("  basis product   %8.3f s   %zu images\n", median(tx), 3 * basis->brdfs());
-    std::printf("  total           %8.3f s   (without gather %.3f s)\n", median(tt),
-        median(tt) - median(tg));
+    auto ratio = [&](double v) { return floor_s > 0 ? v / floor_s : 0.0; };
+    std::printf(
+        "default quality %d (median of %d; wall, ratio to the floor):\n", opt.quality, reps);
+    std::printf("  pairs/bins      %8.3f s %6.1f×  %zu pairs (%.0f per pixel), %zu bins, env %d "
+                "wide\n",
+        median(tp), ratio(median(tp)), st.pairs, double(st.pairs) / st.pixels, st.bins,
+        st.env_width);
+    std::printf("  basis gather    %8.3f s %6.1f×  %zu materials × %zu bins\n", median(tg),
+        ratio(median(tg)), basis->materials(), st.bins);
+    std::printf("  basis product   %8.3f s %6.1f×  %zu images\n", median(tx), ratio(median(tx)),
+        3 * basis->brdfs());
+    std::printf("  total           %8.3f s %6.1f×  (without gather %.3f s; CPU %.3f s, floor CPU "
+                "%.3f s)\n",
+        median(tt), ratio(median(tt)), median(tt) - median(tg), median(tc), floor_cpu);
 
     // Cache: write, then hit.
     auto cache_dir = std::filesystem::temp_directory_path()
@@ -199,6 +449,8 @@ int main(int argc, char** argv)
         std::filesystem::remove_all(cache_dir);
     }
     std::printf("  peak RSS        %8.1f MB\n\n", peak_rss_mb());
+    if (scaling)
+        scaling_table(argv[0], which, count, map_width, nthreads, quick);
 
     // Error of every quality level against the converged reference.
     const std::size_t step = std::max<std::size_t>(1, map.size() / (quick ? 150 : 400));
@@ -296,7 +548,6 @@ int main(int argc, char** argv)
         }
         double secs = t();
         double per = secs / evals; // one material, one pixel, one texel (single thread)
-        int nthreads = threads > 0 ? threads : int(std::thread::hardware_concurrency());
         double full
             = per * double(basis->materials()) * map.size() * probe.width * probe.height / nthreads;
         double ours = median(tt) - median(tg);
