@@ -1,6 +1,7 @@
 // Relighting a weighted mixture of basis BRDFs: the weighted materials are
 // combined into one 3-channel table over the used bins, which is rendered
-// once; no basis image is built.
+// once; no basis image and no pair list is built. Only materials with a
+// non-zero weight are read, and only at the bins the pixels reach.
 
 #include "render_pairs.h"
 
@@ -8,6 +9,7 @@
 #include <OpenImageIO/strutil.h>
 #include <OpenImageIO/timer.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 
@@ -91,6 +93,16 @@ bool mixture_table(const Basis& basis, const MixtureWeights& weights,
 
 } // namespace detail
 
+namespace {
+
+// Pixels per chunk: leaves of one chunk are held at once (≈ 900 per pixel
+// at the default quality, 16 bytes each), so memory stays bounded at every
+// quality; the chunk shrinks when its pixels hold more.
+constexpr std::size_t kChunkPixels = 1024;
+constexpr std::size_t kChunkLeaves = std::size_t(1) << 22;
+
+} // namespace
+
 bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Probe& probe,
     const ReflectanceMap& geometry, const RenderOptions& options, std::vector<float>& rgb,
     std::string& error, RenderStats* stats)
@@ -99,38 +111,76 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     RenderStats& st = stats ? *stats : local;
     st = RenderStats();
     OIIO::Timer timer;
-    detail::PairSet pairs;
-    if (!detail::build_pairs(probe, geometry, options, pairs, error))
+    detail::PixelLights lights;
+    if (!detail::check_geometry(geometry, error) || !lights.init(probe, options, error))
         return false;
+    // The weights are checked before any work (an empty bin list gathers nothing).
+    std::vector<float> values;
+    if (!detail::mixture_table(basis, weights, {}, options.nthreads, values, error))
+        return false;
+    const std::size_t n = geometry.size();
+    st.pixels = n;
+    st.texels = lights.lit_cells();
+    st.env_width = lights.env_width();
     st.seconds_pairs = timer.lap();
-    st.pixels = geometry.size();
-    st.texels = pairs.cells;
-    st.pairs = pairs.pairs;
-    st.bins = pairs.bins.size();
-    st.env_width = pairs.env_width;
-    std::vector<float> table;
-    if (!detail::mixture_table(basis, weights, pairs.bins, options.nthreads, table, error))
-        return false;
-    st.seconds_gather = timer.lap();
-    rgb.assign(3 * geometry.size(), 0.0f);
-    detail::run_parallel(
-        pairs.tiles.size(), thread_count(options.nthreads), [&](std::size_t tile, int) {
-            std::vector<std::array<double, 3>> acc(pairs.tile_size, {0.0, 0.0, 0.0});
-            for (const detail::PairSet::Entry& e : pairs.tiles[tile]) {
-                const float* row = &table[std::size_t(e.bin()) * 3];
-                double* a = acc[e.slot()].data();
-                for (int c = 0; c < 3; ++c)
-                    a[c] += double(e.w[c]) * row[c];
-            }
-            const std::size_t p0 = std::min(geometry.size(), tile * pairs.tile_size);
-            const std::size_t p1 = std::min(geometry.size(), p0 + pairs.tile_size);
-            for (std::size_t pos = p0; pos < p1; ++pos) {
-                const uint32_t p = pairs.order[pos];
-                for (int c = 0; c < 3; ++c)
-                    rgb[std::size_t(p) * 3 + c] = float(acc[pos - p0][c]);
-            }
+
+    // Pixel chunks end to end: leaves of the chunk, the mixture at the bins
+    // not seen before (one 3-channel table over all MERL bins, filled as the
+    // chunks reach new bins), then each pixel's sum.
+    std::vector<float> table(3 * kMerlBins, 0.0f);
+    std::vector<uint8_t> filled(kMerlBins, 0);
+    const std::vector<uint32_t> order = detail::tile_order(geometry);
+    const int threads = thread_count(options.nthreads);
+    std::vector<std::vector<detail::Leaf>> leaves(std::min(n, kChunkPixels));
+    std::vector<std::vector<uint32_t>> stacks(threads);
+    std::vector<uint32_t> fresh;
+    rgb.assign(3 * n, 0.0f);
+    std::size_t chunk = std::min(n, kChunkPixels);
+    for (std::size_t p0 = 0; p0 < n; p0 += chunk) {
+        const std::size_t count = std::min(chunk, n - p0);
+        detail::run_parallel(count, threads, [&](std::size_t k, int worker) {
+            leaves[k].clear();
+            lights.leaves(geometry.normals[order[p0 + k]], leaves[k], stacks[worker]);
         });
-    st.seconds_product = timer.lap();
+        fresh.clear();
+        std::size_t held = 0;
+        for (std::size_t k = 0; k < count; ++k) {
+            held += leaves[k].size();
+            for (const detail::Leaf& l : leaves[k])
+                if (!filled[l.bin]) {
+                    filled[l.bin] = 1;
+                    fresh.push_back(l.bin);
+                }
+        }
+        st.pairs += held;
+        st.seconds_pairs += timer.lap();
+        if (!fresh.empty()) {
+            std::sort(fresh.begin(), fresh.end());
+            if (!detail::mixture_table(basis, weights, fresh, options.nthreads, values, error))
+                return false;
+            for (std::size_t k = 0; k < fresh.size(); ++k)
+                for (int c = 0; c < 3; ++c)
+                    table[std::size_t(fresh[k]) * 3 + c] = values[k * 3 + c];
+            st.bins += fresh.size();
+        }
+        st.seconds_gather += timer.lap();
+        detail::run_parallel(count, threads, [&](std::size_t k, int) {
+            double acc[3] = {0, 0, 0};
+            for (const detail::Leaf& l : leaves[k]) {
+                const float* row = &table[std::size_t(l.bin) * 3];
+                for (int c = 0; c < 3; ++c)
+                    acc[c] += double(l.w[c]) * row[c];
+            }
+            const std::size_t p = order[p0 + k];
+            for (int c = 0; c < 3; ++c)
+                rgb[p * 3 + c] = float(acc[c]);
+        });
+        st.seconds_product += timer.lap();
+        // Next chunk: about kChunkLeaves leaves at this chunk's density.
+        const std::size_t per_pixel
+            = std::max<std::size_t>(1, held / std::max<std::size_t>(1, count));
+        chunk = std::clamp<std::size_t>(kChunkLeaves / per_pixel, 16, leaves.size());
+    }
     return true;
 }
 

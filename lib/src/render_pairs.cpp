@@ -372,123 +372,149 @@ uint32_t fast_bin(const Vec3& wi, const Vec3& wo)
     return merl_bin_index(kh, kd, phi_d_bin(x, y));
 }
 
-namespace {
+// Σ P_c·max(0, n·m) and Σ lum·m over the parts of cell (level, idx) above
+// the horizon of n, descending until cells are small or wholly above.
+void PixelLights::clip(int level, uint32_t idx, const Vec3& n, double w[3], Vec3& centroid) const
+{
+    const EnvTree& tree = m_tree;
+    const double sin_horizon = m_sin_horizon;
+    const auto& L = tree.levels[level];
+    const EnvCell& c = L.cells[idx];
+    if (!(c.lum > 0))
+        return;
+    Vec3 centre = load(c.centre);
+    double cd = dot(n, centre);
+    if (cd < -double(c.sin_radius))
+        return;
+    if (level == 0 || cd >= double(c.sin_radius) || double(c.sin_radius) <= sin_horizon) {
+        Vec3 m = level == 0 ? centre : load(c.mean);
+        double cosv = dot(n, m);
+        if (!(cosv > 0))
+            return;
+        for (int ch = 0; ch < 3; ++ch)
+            w[ch] += c.power[ch] * cosv;
+        centroid = centroid + double(c.lum) * m;
+        return;
+    }
+    const auto& F = tree.levels[level - 1];
+    int a = int(idx % L.width), b = int(idx / L.width);
+    for (int dy = 0; dy < 2; ++dy)
+        for (int dx = 0; dx < 2; ++dx) {
+            int i = 2 * a + dx, j = 2 * b + dy;
+            if (i < F.width && j < F.height)
+                clip(level - 1, uint32_t(j * F.width + i), n, w, centroid);
+        }
+}
 
-struct Leaf {
-    uint32_t bin;
-    float w[3];
-};
-
-struct Traversal {
-    const EnvTree& tree;
-    double sin_horizon; // straddling cells with sin(radius) above this are refined
-
-    // Σ P_c·max(0, n·m) and Σ lum·m over the parts of cell (level, idx) above
-    // the horizon of n, descending until cells are small or wholly above.
-    void clip(int level, uint32_t idx, const Vec3& n, double w[3], Vec3& centroid) const
-    {
+void PixelLights::leaves(const Vec3& n, std::vector<Leaf>& out, std::vector<uint32_t>& stack) const
+{
+    const EnvTree& tree = m_tree;
+    const double sin_horizon = m_sin_horizon;
+    Vec3 t, b;
+    local_frame(n, t, b);
+    const Vec3 wo_local = {dot(kViewDirection, t), dot(kViewDirection, b), dot(kViewDirection, n)};
+    const Vec3 mirror = (2.0 * dot(n, kViewDirection)) * n - kViewDirection;
+    const auto& base = tree.levels[tree.base];
+    stack.clear();
+    // Stack entries: level in the top 5 bits, cell index below.
+    for (uint32_t k = 0; k < base.cells.size(); ++k)
+        stack.push_back((uint32_t(tree.base) << 27) | k);
+    while (!stack.empty()) {
+        uint32_t e = stack.back();
+        stack.pop_back();
+        int level = int(e >> 27);
+        uint32_t idx = e & ((1u << 27) - 1);
         const auto& L = tree.levels[level];
         const EnvCell& c = L.cells[idx];
-        if (!(c.lum > 0))
-            return;
+        if (!(c.lum > 0) && !(c.power[0] > 0 || c.power[1] > 0 || c.power[2] > 0))
+            continue;
         Vec3 centre = load(c.centre);
         double cd = dot(n, centre);
         if (cd < -double(c.sin_radius))
-            return;
-        if (level == 0 || cd >= double(c.sin_radius) || double(c.sin_radius) <= sin_horizon) {
-            Vec3 m = level == 0 ? centre : load(c.mean);
-            double cosv = dot(n, m);
-            if (!(cosv > 0))
-                return;
-            for (int ch = 0; ch < 3; ++ch)
-                w[ch] += c.power[ch] * cosv;
-            centroid = centroid + double(c.lum) * m;
-            return;
+            continue; // wholly below the horizon
+        bool straddles = cd < double(c.sin_radius);
+        bool refine = level > 0 && dot(mirror, centre) > double(c.focus_cos);
+        if (refine) {
+            const auto& F = tree.levels[level - 1];
+            int a = int(idx % L.width), bb = int(idx / L.width);
+            for (int dy = 0; dy < 2; ++dy)
+                for (int dx = 0; dx < 2; ++dx) {
+                    int i = 2 * a + dx, j = 2 * bb + dy;
+                    if (i < F.width && j < F.height)
+                        stack.push_back((uint32_t(level - 1) << 27) | uint32_t(j * F.width + i));
+                }
+            continue;
         }
-        const auto& F = tree.levels[level - 1];
-        int a = int(idx % L.width), b = int(idx / L.width);
-        for (int dy = 0; dy < 2; ++dy)
-            for (int dx = 0; dx < 2; ++dx) {
-                int i = 2 * a + dx, j = 2 * b + dy;
-                if (i < F.width && j < F.height)
-                    clip(level - 1, uint32_t(j * F.width + i), n, w, centroid);
-            }
-    }
-
-    // Appends the leaves of pixel normal n (with frame t, b) to `out`.
-    void pixel(const Vec3& n, const Vec3& t, const Vec3& b, std::vector<Leaf>& out,
-        std::vector<uint32_t>& stack) const
-    {
-        const Vec3 wo_local
-            = {dot(kViewDirection, t), dot(kViewDirection, b), dot(kViewDirection, n)};
-        const Vec3 mirror = (2.0 * dot(n, kViewDirection)) * n - kViewDirection;
-        const auto& base = tree.levels[tree.base];
-        stack.clear();
-        // Stack entries: level in the top 5 bits, cell index below.
-        for (uint32_t k = 0; k < base.cells.size(); ++k)
-            stack.push_back((uint32_t(tree.base) << 27) | k);
-        while (!stack.empty()) {
-            uint32_t e = stack.back();
-            stack.pop_back();
-            int level = int(e >> 27);
-            uint32_t idx = e & ((1u << 27) - 1);
-            const auto& L = tree.levels[level];
-            const EnvCell& c = L.cells[idx];
-            if (!(c.lum > 0) && !(c.power[0] > 0 || c.power[1] > 0 || c.power[2] > 0))
+        if (level > 0 && straddles && double(c.sin_radius) > sin_horizon) {
+            // A large cell cut by the horizon stays one light: its weight
+            // and direction come from the sub-cells above the horizon.
+            double w[3] = {0, 0, 0};
+            Vec3 centroid;
+            clip(level, idx, n, w, centroid);
+            double lc = length(centroid);
+            if (!(lc > 0))
                 continue;
-            Vec3 centre = load(c.centre);
-            double cd = dot(n, centre);
-            if (cd < -double(c.sin_radius))
-                continue; // wholly below the horizon
-            bool straddles = cd < double(c.sin_radius);
-            bool refine = level > 0 && dot(mirror, centre) > double(c.focus_cos);
-            if (refine) {
-                const auto& F = tree.levels[level - 1];
-                int a = int(idx % L.width), bb = int(idx / L.width);
-                for (int dy = 0; dy < 2; ++dy)
-                    for (int dx = 0; dx < 2; ++dx) {
-                        int i = 2 * a + dx, j = 2 * bb + dy;
-                        if (i < F.width && j < F.height)
-                            stack.push_back(
-                                (uint32_t(level - 1) << 27) | uint32_t(j * F.width + i));
-                    }
-                continue;
-            }
-            if (level > 0 && straddles && double(c.sin_radius) > sin_horizon) {
-                // A large cell cut by the horizon stays one light: its weight
-                // and direction come from the sub-cells above the horizon.
-                double w[3] = {0, 0, 0};
-                Vec3 centroid;
-                clip(level, idx, n, w, centroid);
-                double lc = length(centroid);
-                if (!(lc > 0))
-                    continue;
-                Vec3 m = (1.0 / lc) * centroid;
-                Vec3 wi = {dot(m, t), dot(m, b), dot(m, n)};
-                if (!(wi.z > 0))
-                    continue;
-                Leaf leaf;
-                leaf.bin = fast_bin(wi, wo_local);
-                for (int ch = 0; ch < 3; ++ch)
-                    leaf.w[ch] = float(w[ch]);
-                out.push_back(leaf);
-                continue;
-            }
-            const CellLight& li = L.lights[idx];
-            double nd = n.x * li.d[0] + n.y * li.d[1] + n.z * li.d[2];
-            if (!(nd > 0) || !(li.len > 0))
+            Vec3 m = (1.0 / lc) * centroid;
+            Vec3 wi = {dot(m, t), dot(m, b), dot(m, n)};
+            if (!(wi.z > 0))
                 continue;
             Leaf leaf;
-            leaf.bin = light_bin(li, n, t, b, wo_local);
-            const double cosv = nd * li.len;
+            leaf.bin = fast_bin(wi, wo_local);
             for (int ch = 0; ch < 3; ++ch)
-                leaf.w[ch] = float(c.power[ch] * cosv);
+                leaf.w[ch] = float(w[ch]);
             out.push_back(leaf);
+            continue;
         }
+        const CellLight& li = L.lights[idx];
+        double nd = n.x * li.d[0] + n.y * li.d[1] + n.z * li.d[2];
+        if (!(nd > 0) || !(li.len > 0))
+            continue;
+        Leaf leaf;
+        leaf.bin = light_bin(li, n, t, b, wo_local);
+        const double cosv = nd * li.len;
+        for (int ch = 0; ch < 3; ++ch)
+            leaf.w[ch] = float(c.power[ch] * cosv);
+        out.push_back(leaf);
     }
-};
+}
 
-// Visiting order of the used pixels: 8×8 tiles, row-major inside each.
+bool PixelLights::init(const Probe& probe, const RenderOptions& options, std::string& error)
+{
+    if (probe.width <= 0 || probe.height <= 0
+        || probe.rgb.size() != std::size_t(probe.width) * probe.height * 3) {
+        error = OIIO::Strutil::fmt::format(
+            "render: probe \"{}\" {}x{} holds {} values, expected {}", probe.name, probe.width,
+            probe.height, probe.rgb.size(), std::size_t(probe.width) * probe.height * 3);
+        return false;
+    }
+    if (options.env_width < 0 || options.env_width == 1 || options.env_width > 65536) {
+        error = OIIO::Strutil::fmt::format(
+            "render: env_width {} outside 2..65536", options.env_width);
+        return false;
+    }
+    build_env_tree(probe, options, m_tree);
+    const QualityParams q = quality_params(options.quality);
+    m_sin_horizon = m_tree.uniform ? 2.0 : std::sin(q.horizon_deg * kPi / 180.0);
+    return true;
+}
+
+std::size_t PixelLights::lit_cells() const
+{
+    std::size_t n = 0;
+    for (const EnvCell& c : m_tree.levels[0].cells)
+        n += (c.power[0] > 0 || c.power[1] > 0 || c.power[2] > 0);
+    return n;
+}
+
+bool check_geometry(const ReflectanceMap& geometry, std::string& error)
+{
+    if (geometry.normals.size() == geometry.pixels.size())
+        return true;
+    error = OIIO::Strutil::fmt::format("render: map of width {} has {} pixels but {} normals",
+        geometry.width, geometry.pixels.size(), geometry.normals.size());
+    return false;
+}
+
 std::vector<uint32_t> tile_order(const ReflectanceMap& geometry)
 {
     const int w = geometry.width;
@@ -507,43 +533,65 @@ std::vector<uint32_t> tile_order(const ReflectanceMap& geometry)
     return order;
 }
 
+namespace {
+
+using Entry = PairSet::Entry;
+constexpr int kBits = PairSet::kTileBits;
+
+// Fine grids give a pixel many leaves per bin: merging them at once keeps a
+// tile's buffer at pairs rather than leaves.
+constexpr std::size_t kMergeLeaves = 4096;
+
+// Sorts leaves by bin and sums those of one bin; returns how many remain.
+std::size_t merge_leaves(std::vector<Leaf>& leaves)
+{
+    std::sort(
+        leaves.begin(), leaves.end(), [](const Leaf& x, const Leaf& y) { return x.bin < y.bin; });
+    std::size_t m = 0;
+    for (std::size_t k = 0; k < leaves.size(); ++k) {
+        if (m > 0 && leaves[m - 1].bin == leaves[k].bin) {
+            for (int ch = 0; ch < 3; ++ch)
+                leaves[m - 1].w[ch] += leaves[k].w[ch];
+        } else {
+            leaves[m++] = leaves[k];
+        }
+    }
+    leaves.resize(m);
+    return m;
+}
+
+// Stable LSD radix sort of a tile's entries by bin (the slots are already in
+// order), in two passes of 11 bits over the 21-bit MERL bin; tmp is scratch.
+void sort_by_bin(std::vector<Entry>& raw, std::vector<Entry>& tmp)
+{
+    tmp.resize(raw.size());
+    for (int pass = 0; pass < 2; ++pass) {
+        const int shift = kBits + 11 * pass;
+        uint32_t count[2049] = {};
+        for (const Entry& e : raw)
+            ++count[((e.key >> shift) & 2047) + 1];
+        for (int k = 0; k < 2048; ++k)
+            count[k + 1] += count[k];
+        for (const Entry& e : raw)
+            tmp[count[(e.key >> shift) & 2047]++] = e;
+        raw.swap(tmp);
+    }
+}
+
 } // namespace
 
 bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const RenderOptions& options,
     PairSet& pairs, std::string& error)
 {
-    if (probe.width <= 0 || probe.height <= 0
-        || probe.rgb.size() != std::size_t(probe.width) * probe.height * 3) {
-        error = OIIO::Strutil::fmt::format(
-            "render: probe \"{}\" {}x{} holds {} values, expected {}", probe.name, probe.width,
-            probe.height, probe.rgb.size(), std::size_t(probe.width) * probe.height * 3);
+    PixelLights lights;
+    if (!check_geometry(geometry, error) || !lights.init(probe, options, error))
         return false;
-    }
-    if (geometry.normals.size() != geometry.pixels.size()) {
-        error = OIIO::Strutil::fmt::format("render: map of width {} has {} pixels but {} normals",
-            geometry.width, geometry.pixels.size(), geometry.normals.size());
-        return false;
-    }
-    if (options.env_width < 0 || options.env_width == 1 || options.env_width > 65536) {
-        error = OIIO::Strutil::fmt::format(
-            "render: env_width {} outside 2..65536", options.env_width);
-        return false;
-    }
-    EnvTree tree;
-    build_env_tree(probe, options, tree);
-    const QualityParams q = quality_params(options.quality);
-    Traversal trav{tree, tree.uniform ? 2.0 : std::sin(q.horizon_deg * kPi / 180.0)};
-
     pairs = PairSet();
     pairs.pixels = geometry.size();
-    pairs.env_width = tree.finest_width;
-    for (const EnvCell& c : tree.levels[0].cells)
-        pairs.cells += (c.power[0] > 0 || c.power[1] > 0 || c.power[2] > 0);
+    pairs.env_width = lights.env_width();
+    pairs.cells = lights.lit_cells();
     pairs.order = tile_order(geometry);
 
-    using Entry = PairSet::Entry;
-    constexpr std::size_t kMergeLeaves = 4096;
-    constexpr int kBits = PairSet::kTileBits;
     const std::size_t n = geometry.size();
     // Tiles as large as the slot bits allow (neighbouring pixels share few
     // bins: the more positions per tile, the fewer reads of each table row),
@@ -569,47 +617,18 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
         const std::size_t p0 = std::min(n, tile * tile_size), p1 = std::min(n, p0 + tile_size);
         for (std::size_t pos = p0; pos < p1; ++pos) {
             const Vec3& nrm = geometry.normals[pairs.order[pos]];
-            Vec3 t, b;
-            local_frame(nrm, t, b);
             leaves.clear();
-            trav.pixel(nrm, t, b, leaves, stack);
+            lights.leaves(nrm, leaves, stack);
             const uint32_t slot = uint32_t(pos - p0);
             if (leaves.size() > kMergeLeaves) {
-                // Fine grids give a pixel many leaves per bin: merge them
-                // now, so the tile holds pairs rather than leaves.
                 tile_leaves[tile] += leaves.size();
-                std::sort(leaves.begin(), leaves.end(),
-                    [](const Leaf& x, const Leaf& y) { return x.bin < y.bin; });
-                std::size_t m = 0;
-                for (std::size_t k = 0; k < leaves.size(); ++k) {
-                    if (m > 0 && leaves[m - 1].bin == leaves[k].bin) {
-                        for (int ch = 0; ch < 3; ++ch)
-                            leaves[m - 1].w[ch] += leaves[k].w[ch];
-                    } else {
-                        leaves[m++] = leaves[k];
-                    }
-                }
-                tile_leaves[tile] -= m; // counted again below
-                leaves.resize(m);
+                tile_leaves[tile] -= merge_leaves(leaves); // counted again below
             }
             for (const Leaf& l : leaves)
                 raw.push_back({(l.bin << kBits) | slot, {l.w[0], l.w[1], l.w[2]}});
         }
         tile_leaves[tile] += raw.size();
-        // Stable LSD radix sort by bin (the slots are already in order), in
-        // two passes of 11 bits over the 21-bit MERL bin.
-        tmp.resize(raw.size());
-        for (int pass = 0; pass < 2; ++pass) {
-            const int shift = kBits + 11 * pass;
-            uint32_t count[2049] = {};
-            for (const Entry& e : raw)
-                ++count[((e.key >> shift) & 2047) + 1];
-            for (int k = 0; k < 2048; ++k)
-                count[k + 1] += count[k];
-            for (const Entry& e : raw)
-                tmp[count[(e.key >> shift) & 2047]++] = e;
-            raw.swap(tmp);
-        }
+        sort_by_bin(raw, tmp);
         // Merge the leaves of one pixel in one bin, and mark the bins used.
         std::size_t m = 0;
         for (std::size_t k = 0; k < raw.size(); ++k) {

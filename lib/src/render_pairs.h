@@ -68,6 +68,41 @@ struct EnvTree {
 /// Builds the hierarchy for `options` (quality level or forced env_width).
 void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& tree);
 
+/// One light of one pixel: a kept cell's MERL bin and Σ L_c Δω max(0, n·d).
+struct Leaf {
+    uint32_t bin;
+    float w[3];
+};
+
+/// The lights of any pixel under one probe: the environment hierarchy and
+/// the per-pixel walk that keeps a cell as one light when it is small against
+/// its distance to the mirror direction, refining bright and horizon cells.
+class PixelLights {
+public:
+    /// Checks the probe and options, then builds the hierarchy. False (with
+    /// `error`) on a probe whose pixels do not match its size or a bad env_width.
+    bool init(const Probe& probe, const RenderOptions& options, std::string& error);
+    /// Appends the leaves of the pixel of unit normal n to `out` (several may
+    /// share a bin); `stack` is the caller's scratch.
+    void leaves(const Vec3& n, std::vector<Leaf>& out, std::vector<uint32_t>& stack) const;
+    /// Width of the finest grid.
+    int env_width() const { return m_tree.finest_width; }
+    /// Cells of the finest grid holding light.
+    std::size_t lit_cells() const;
+
+private:
+    void clip(int level, uint32_t idx, const Vec3& n, double w[3], Vec3& centroid) const;
+    EnvTree m_tree;
+    double m_sin_horizon = 2; ///< straddling cells with sin(radius) above this are refined
+};
+
+/// False (with `error`) when the map's pixels and normals disagree.
+bool check_geometry(const ReflectanceMap& geometry, std::string& error);
+
+/// Visiting order of the used pixels: 8×8 tiles of the map, row-major inside
+/// each, so that neighbouring positions share bins.
+std::vector<uint32_t> tile_order(const ReflectanceMap& geometry);
+
 /// Pairs of every used pixel, merged per (pixel, bin), in tiles of up to
 /// kMaxTile consecutive positions (as many per worker, balanced); positions visit the map in 8×8
 /// tiles so that neighbouring pixels share bins. Inside a tile the pairs are sorted by bin, so a
