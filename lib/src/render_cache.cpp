@@ -37,13 +37,18 @@ std::string basis_images_key(const Basis& basis, const Probe& probe, const Refle
     // Basis and quality (the resolved settings, so retuning a level misses).
     d.update(basis.digest());
     d.update_int(int64_t(basis.brdfs()));
+    // A forced grid refines every cell: the quality settings change nothing.
     d.update_int(options.env_width);
-    detail::QualityParams q = detail::quality_params(options.quality);
-    d.update_int(q.finest_width);
-    d.update_int(q.base_width);
-    d.update_double(q.kappa);
-    d.update_double(q.energy_eps);
-    d.update_double(q.horizon_deg);
+    if (options.env_width == 0) {
+        detail::QualityParams q = detail::quality_params(options.quality);
+        d.update_int(q.finest_width);
+        d.update_int(q.base_width);
+        d.update_double(q.kappa);
+        d.update_double(q.energy_eps);
+        d.update_double(q.horizon_deg);
+        d.update_double(q.dim_radiance);
+        d.update_double(q.dim_kappa);
+    }
     return d.hex();
 }
 

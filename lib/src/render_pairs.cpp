@@ -12,6 +12,14 @@
 // exact for a Lambertian lobe over a cell above the horizon. Leaves at the
 // finest grid are plain texels, so with every cell refined the sum is the
 // SPEC §2 integral over the (box-filtered) probe.
+//
+// The error a kept cell adds to a pixel is at most its power times the
+// variation of the BRDF over it, so the size bound depends on the cell's
+// radiance: cells darker than a fraction of the probe's mean radiance take a
+// looser bound (dim_kappa). Against the relative error of every basis image
+// the default spends its slack this way (worst image 0.49% → 0.50% under
+// the stiff sky, 0.69% → 0.90% indoors) for 39% and 56% fewer pairs; the
+// converged levels 3 and 4 keep the plain bound.
 
 #include "render_pairs.h"
 
@@ -32,15 +40,14 @@ namespace detail {
 QualityParams quality_params(int quality)
 {
     static const QualityParams kLevels[kMaxQuality + 1] = {
-        //  finest  base  kappa  energy  horizon°
-        {256, 16, 0.60, 3e-2, 12.0},
-        {512, 16, 0.35, 1e-2, 8.0},
-        {1024, 16, 0.25, 1e-2, 8.0},
-        {2048, 32, 0.15, 3e-3, 4.0},
-        {4096, 32, 0.08, 1e-3, 2.0},
+        //  finest  base  kappa  energy  horizon°  dim radiance, kappa
+        {256, 16, 0.60, 3e-2, 12.0, 0.0, 0.60},
+        {512, 16, 0.35, 1e-2, 8.0, 0.0, 0.35},
+        {1024, 16, 0.25, 1e-2, 8.0, 0.3, 0.70},
+        {2048, 32, 0.15, 3e-3, 4.0, 0.0, 0.15},
+        {4096, 32, 0.08, 1e-3, 2.0, 0.0, 0.08},
     };
-    QualityParams q = kLevels[std::clamp(quality, 0, kMaxQuality)];
-    return q;
+    return kLevels[std::clamp(quality, 0, kMaxQuality)];
 }
 
 void local_frame(const Vec3& n, Vec3& t, Vec3& b)
@@ -126,6 +133,7 @@ void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& t
     // Coarser levels until the base grid is reached.
     const int base_width = tree.uniform ? std::min(32, w0) : std::min(q.base_width, w0);
     const double kappa = q.kappa;
+    const double mean_radiance = tree.total_lum / (4 * kPi);
     for (int level = 1; tree.levels.back().width > base_width; ++level) {
         const auto& F = tree.levels.back();
         EnvTree::Level L;
@@ -170,7 +178,12 @@ void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& t
                 c.sin_radius = radius >= kPi / 2 ? 1.0f : float(std::sin(radius));
                 // Mirror focus: refine while the cell is large compared with its
                 // distance to the mirror direction (see Traversal).
-                double focus = std::min(kPi, radius * (1.0 + 1.0 / kappa));
+                // Dim cells (radiance below dim_radiance × the probe's mean)
+                // carry little of any pixel: they take the looser dim_kappa.
+                double omega = 2 * kPi * (u1 - u0) * (std::cos(kPi * v0) - std::cos(kPi * v1));
+                bool dim = lum < q.dim_radiance * mean_radiance * omega;
+                double k = dim ? q.dim_kappa : kappa;
+                double focus = std::min(kPi, radius * (1.0 + 1.0 / k));
                 c.focus_cos = tree.uniform ? -2.0f : float(std::cos(focus));
             }
         tree.levels.push_back(std::move(L));

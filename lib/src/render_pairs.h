@@ -24,6 +24,8 @@ struct QualityParams {
     double kappa; ///< a cell is kept when radius ≤ κ · distance to the mirror direction
     double energy_eps; ///< cells holding > ε of the probe's power are refined to the finest grid
     double horizon_deg; ///< cells straddling the horizon are refined down to this radius
+    double dim_radiance; ///< cells below this × the probe's mean radiance are dim…
+    double dim_kappa; ///< …and are kept when radius ≤ dim_kappa · distance
 };
 QualityParams quality_params(int quality);
 

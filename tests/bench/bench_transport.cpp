@@ -289,7 +289,7 @@ void scaling_table(const std::string& self, const std::string& which, int count,
 
 int main(int argc, char** argv)
 {
-    bool quick = false, levels = true, naive = true, scaling = false, one = false;
+    bool quick = false, levels = true, naive = true, scaling = false, one = false, stages = true;
     std::string probe_spec = "builtin:sky:width=1024", which = "synth";
     int count = 100, map_width = 128, reps = 3, threads = 0, worst = 0, only_level = -1;
     for (int a = 1; a < argc; ++a) {
@@ -321,6 +321,8 @@ int main(int argc, char** argv)
             naive = false;
         else if (s == "--basis")
             which = next();
+        else if (s == "--no-stages")
+            stages = false;
         else if (s == "--scaling")
             scaling = true;
         else if (s == "--one")
@@ -374,7 +376,7 @@ int main(int argc, char** argv)
 
     // Floor: the touched bins of the default quality, read once per material.
     double floor_s = 0, floor_cpu = 0;
-    {
+    if (stages) {
         detail::PairSet pairs;
         RenderOptions o;
         o.nthreads = threads;
@@ -404,7 +406,7 @@ int main(int argc, char** argv)
     std::vector<double> tp, tg, tx, tt, tc;
     RenderStats st;
     BasisImages images;
-    for (int r = 0; r < reps; ++r) {
+    for (int r = 0; r < (stages ? reps : 0); ++r) {
         double c0 = cpu_seconds();
         OIIO::Timer t;
         if (!render_basis_images(*basis, probe, map, opt, images, err, &st))
@@ -416,37 +418,42 @@ int main(int argc, char** argv)
         tx.push_back(st.seconds_product);
     }
     auto ratio = [&](double v) { return floor_s > 0 ? v / floor_s : 0.0; };
-    std::printf(
-        "default quality %d (median of %d; wall, ratio to the floor):\n", opt.quality, reps);
-    std::printf("  pairs/bins      %8.3f s %6.1f×  %zu pairs (%.0f per pixel), %zu bins, env %d "
-                "wide\n",
-        median(tp), ratio(median(tp)), st.pairs, double(st.pairs) / st.pixels, st.bins,
-        st.env_width);
-    std::printf("  basis gather    %8.3f s %6.1f×  %zu materials × %zu bins\n", median(tg),
-        ratio(median(tg)), basis->materials(), st.bins);
-    std::printf("  basis product   %8.3f s %6.1f×  %zu images\n", median(tx), ratio(median(tx)),
-        3 * basis->brdfs());
-    std::printf("  total           %8.3f s %6.1f×  (without gather %.3f s; CPU %.3f s, floor CPU "
-                "%.3f s)\n",
-        median(tt), ratio(median(tt)), median(tt) - median(tg), median(tc), floor_cpu);
+    if (stages) {
+        std::printf(
+            "default quality %d (median of %d; wall, ratio to the floor):\n", opt.quality, reps);
+        std::printf(
+            "  pairs/bins      %8.3f s %6.1f×  %zu pairs (%.0f per pixel), %zu bins, env %d "
+            "wide\n",
+            median(tp), ratio(median(tp)), st.pairs, double(st.pairs) / st.pixels, st.bins,
+            st.env_width);
+        std::printf("  basis gather    %8.3f s %6.1f×  %zu materials × %zu bins\n", median(tg),
+            ratio(median(tg)), basis->materials(), st.bins);
+        std::printf("  basis product   %8.3f s %6.1f×  %zu images\n", median(tx), ratio(median(tx)),
+            3 * basis->brdfs());
+        std::printf(
+            "  total           %8.3f s %6.1f×  (without gather %.3f s; CPU %.3f s, floor CPU "
+            "%.3f s)\n",
+            median(tt), ratio(median(tt)), median(tt) - median(tg), median(tc), floor_cpu);
 
-    // Cache: write, then hit.
-    auto cache_dir = std::filesystem::temp_directory_path()
-        / ("merlfit_bench_cache_" + std::to_string(::getpid()));
-    {
-        RenderOptions c = opt;
-        c.cache_dir = cache_dir.string();
-        BasisImages tmp;
-        OIIO::Timer t;
-        if (!render_basis_images(*basis, probe, map, c, tmp, err, &st))
-            fail("cache write", err);
-        double write = st.seconds_cache;
-        OIIO::Timer t2;
-        if (!render_basis_images(*basis, probe, map, c, tmp, err, &st))
-            fail("cache hit", err);
-        std::printf("  cache           %8.3f s key+write, %.3f s hit (%s), entry %.1f MB\n", write,
-            t2(), st.cache_hit ? "hit" : "MISS", tmp.values.size() * 4.0 / (1024 * 1024));
-        std::filesystem::remove_all(cache_dir);
+        // Cache: write, then hit.
+        auto cache_dir = std::filesystem::temp_directory_path()
+            / ("merlfit_bench_cache_" + std::to_string(::getpid()));
+        {
+            RenderOptions c = opt;
+            c.cache_dir = cache_dir.string();
+            BasisImages tmp;
+            OIIO::Timer t;
+            if (!render_basis_images(*basis, probe, map, c, tmp, err, &st))
+                fail("cache write", err);
+            double write = st.seconds_cache;
+            OIIO::Timer t2;
+            if (!render_basis_images(*basis, probe, map, c, tmp, err, &st))
+                fail("cache hit", err);
+            std::printf("  cache           %8.3f s key+write, %.3f s hit (%s), entry %.1f MB\n",
+                write, t2(), st.cache_hit ? "hit" : "MISS",
+                tmp.values.size() * 4.0 / (1024 * 1024));
+            std::filesystem::remove_all(cache_dir);
+        }
     }
     std::printf("  peak RSS        %8.1f MB\n\n", peak_rss_mb());
     if (scaling)
@@ -461,6 +468,9 @@ int main(int argc, char** argv)
         ref_opt.env_width = probe.layout == ProbeLayout::LatLong ? probe.width : 0;
         if (ref_opt.env_width == 0)
             ref_opt.quality = kMaxQuality;
+        // MERLFIT_BENCH_REF_CACHE keeps the converged reference between runs.
+        if (const char* dir = std::getenv("MERLFIT_BENCH_REF_CACHE"))
+            ref_opt.cache_dir = dir;
         BasisImages ref;
         OIIO::Timer t;
         if (!render_basis_images(*basis, probe, sub, ref_opt, ref, err, &st))

@@ -17,23 +17,26 @@ namespace merlfit {
 /// Quality levels trade error for time through the environment grid used for
 /// the integral (render_pairs.cpp): the probe is box-filtered to a finest grid,
 /// then per pixel a lat-long mip hierarchy is refined near the mirror
-/// direction (cell radius ≤ κ × its distance to it), in cells holding much of
-/// the probe's power (a sun keeps its texels) and at the horizon.
+/// direction (cell radius ≤ κ × its distance to it; a looser κ_dim for cells
+/// darker than 0.3 × the probe's mean radiance), in cells holding much of the
+/// probe's power (a sun keeps its texels) and at the horizon.
 ///
-///   level  finest  base  κ     pairs/px  max err  median err  time (s)
-///   0      256     16    0.60    245     7.8%     0.50%        1.3
-///   1      512     16    0.35    495    20.2%     0.28%        1.9
-///   2*    1024     16    0.25    883     0.49%    0.06%        2.4
-///   3     2048     32    0.15   1821     0.25%    0.02%        3.7
-///   4     4096     32    0.08   4455     0.04%    0.009%       7.8
+///   level  finest  base  κ     κ_dim  pairs/px  max err  median err
+///   0      256     16    0.60  —        245     7.8%     0.50%
+///   1      512     16    0.35  —        495    20.2%     0.28%
+///   2*    1024     16    0.25  0.70     543     0.50%    0.07%
+///   3     2048     32    0.15  —       1821     0.25%    0.02%
+///   4     4096     32    0.08  —       4455     0.04%    0.009%
 ///
-/// Measured by tests/bench/bench_transport (100-material builtin:synth, 128²
-/// map, builtin:sky 1024×512, sun 3e4 × sky): error = relative RMS of each of
-/// the 900 basis images against the full-resolution sum over every texel;
-/// time = pairs + gather + product on 2 cores (load ≈ 1), of which the
-/// procedural gather of builtin:synth is about 40%. Levels whose finest grid
-/// is coarser than the probe blur a sun: near-mirror metals pay for it
-/// (level 1: 20% worst image), diffuse materials do not.
+/// Measured by `bench_transport --no-stages --no-naive` (100-material
+/// builtin:synth, 128² map, builtin:sky 1024×512, sun 3e4 × sky): error =
+/// relative RMS of each of the 900 basis images against the full-resolution
+/// sum over every texel. The pairs and product stages cost in proportion to
+/// pairs/px; the dim-cell bound took level 2 from 883 pairs/px (0.49% worst)
+/// to 543 (under builtin:indoor from 949 pairs/px, 0.69% worst, to 418 at
+/// 0.90%). Levels 0, 1, 3 and 4 are as measured before the bound. Levels whose finest grid is coarser
+/// than the probe blur a sun: near-mirror metals pay for it (level 1: 20%
+/// worst image), diffuse materials do not.
 constexpr int kDefaultQuality = 2;
 constexpr int kMaxQuality = 4;
 
