@@ -142,20 +142,27 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
             leaves[k].clear();
             lights.leaves(geometry.normals[order[p0 + k]], leaves[k], stacks[worker]);
         });
+        // New bins are marked 2, then collected in increasing order by one
+        // sweep of the marks (cheaper than sorting them).
         fresh.clear();
-        std::size_t held = 0;
+        std::size_t held = 0, marked = 0;
         for (std::size_t k = 0; k < count; ++k) {
             held += leaves[k].size();
             for (const detail::Leaf& l : leaves[k])
                 if (!filled[l.bin]) {
-                    filled[l.bin] = 1;
-                    fresh.push_back(l.bin);
+                    filled[l.bin] = 2;
+                    ++marked;
                 }
         }
+        fresh.reserve(marked);
+        for (uint32_t bin = 0; bin < kMerlBins && fresh.size() < marked; ++bin)
+            if (filled[bin] == 2) {
+                filled[bin] = 1;
+                fresh.push_back(bin);
+            }
         st.pairs += held;
         st.seconds_pairs += timer.lap();
         if (!fresh.empty()) {
-            std::sort(fresh.begin(), fresh.end());
             if (!detail::mixture_table(basis, weights, fresh, options.nthreads, values, error))
                 return false;
             for (std::size_t k = 0; k < fresh.size(); ++k)

@@ -83,6 +83,23 @@ double angle_between(const Vec3& a, const Vec3& b)
     return std::atan2(length(cross(a, b)), dot(a, b));
 }
 
+// Radius of a cone about the midpoint of the lat-long rectangle [0, du] ×
+// [v0, v1] (in u, v) that holds it: the largest angle to 16 boundary samples,
+// widened slightly (the samples bound the rectangle closely).
+double cone_radius(double du, double v0, double v1)
+{
+    Vec3 centre = latlong_dir(0.5 * du, 0.5 * (v0 + v1));
+    double radius = 0;
+    for (int sy = 0; sy <= 4; ++sy)
+        for (int sx = 0; sx <= 4; ++sx) {
+            if (sy != 0 && sy != 4 && sx != 0 && sx != 4)
+                continue;
+            Vec3 e = latlong_dir(du * sx / 4, v0 + (v1 - v0) * sy / 4);
+            radius = std::max(radius, angle_between(centre, e));
+        }
+    return radius * 1.02 + 1e-6;
+}
+
 } // namespace
 
 void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& tree)
@@ -141,7 +158,8 @@ void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& t
         L.height = (F.height + 1) / 2;
         L.cells.resize(std::size_t(L.width) * L.height);
         const int span = 1 << level;
-        for (int b = 0; b < L.height; ++b)
+        for (int b = 0; b < L.height; ++b) {
+            double row_radius = -1, row_radius_last = -1;
             for (int a = 0; a < L.width; ++a) {
                 EnvCell& c = L.cells[std::size_t(b) * L.width + a];
                 double power[3] = {0, 0, 0}, lum = 0;
@@ -165,15 +183,12 @@ void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& t
                 double u0 = double(a * span) / w0, u1 = double(std::min((a + 1) * span, w0)) / w0;
                 double v0 = double(b * span) / h0, v1 = double(std::min((b + 1) * span, h0)) / h0;
                 Vec3 centre = latlong_dir(0.5 * (u0 + u1), 0.5 * (v0 + v1));
-                double radius = 0;
-                for (int sy = 0; sy <= 4; ++sy)
-                    for (int sx = 0; sx <= 4; ++sx) {
-                        if (sy != 0 && sy != 4 && sx != 0 && sx != 4)
-                            continue;
-                        Vec3 e = latlong_dir(u0 + (u1 - u0) * sx / 4, v0 + (v1 - v0) * sy / 4);
-                        radius = std::max(radius, angle_between(centre, e));
-                    }
-                radius = radius * 1.02 + 1e-6; // boundary samples bound the cone closely
+                // Cells of a row differ by a turn about the pole: one cone
+                // radius per row (and one for a narrower last column).
+                const bool last = (a + 1) * span > w0;
+                double& radius = last ? row_radius_last : row_radius;
+                if (radius < 0)
+                    radius = cone_radius(u1 - u0, v0, v1);
                 store(c.centre, world(centre));
                 c.sin_radius = radius >= kPi / 2 ? 1.0f : float(std::sin(radius));
                 // Mirror focus: refine while the cell is large compared with its
@@ -186,6 +201,7 @@ void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& t
                 double focus = std::min(kPi, radius * (1.0 + 1.0 / k));
                 c.focus_cos = tree.uniform ? -2.0f : float(std::cos(focus));
             }
+        }
         tree.levels.push_back(std::move(L));
     }
     // Energy: cells above ε of the total power are always refined.
