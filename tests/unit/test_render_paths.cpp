@@ -11,6 +11,7 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <filesystem>
 #include <random>
 
@@ -72,6 +73,31 @@ std::string scratch_dir(const std::string& name)
     std::filesystem::remove_all(dir);
     return dir.string();
 }
+
+// A basis that records how many bins of each material were gathered.
+class CountingBasis final : public Basis {
+public:
+    explicit CountingBasis(std::shared_ptr<Basis> inner)
+        : m_inner(std::move(inner))
+        , m_bins(m_inner->materials())
+    {
+        m_names = m_inner->names();
+        m_digest = m_inner->digest();
+        m_source = m_inner->source();
+    }
+    bool gather(std::size_t m, const uint32_t* bins, std::size_t nbins, float* out,
+        std::string& error) const override
+    {
+        if (m < m_bins.size())
+            m_bins[m] += nbins;
+        return m_inner->gather(m, bins, nbins, out, error);
+    }
+    std::size_t gathered(std::size_t m) const { return m_bins[m].load(); }
+
+private:
+    std::shared_ptr<Basis> m_inner;
+    mutable std::vector<std::atomic<std::size_t>> m_bins;
+};
 
 } // namespace
 
@@ -220,6 +246,35 @@ TEST(RenderPaths, MixtureMatchesBasisImages)
         for (int c = 0; c < 3; ++c)
             ASSERT_NEAR(m1[p * 3 + c], images.column(c, 3 + c)[p],
                 1e-5 * (1 + std::abs(images.column(c, 3 + c)[p])));
+}
+
+// A single render reads only its material, each touched bin once, and
+// reaches the bins the basis images use.
+TEST(RenderPaths, MixtureReadsOnlyItsMaterial)
+{
+    std::string err;
+    auto synth = Basis::open("builtin:synth:count=6", {}, err);
+    ASSERT_TRUE(synth) << err;
+    CountingBasis basis(synth);
+    ReflectanceMap map = sphere_geometry(24);
+    ProbeOptions po;
+    Probe probe;
+    ASSERT_TRUE(builtin_probe("sky:width=256", po, probe, err)) << err;
+    RenderOptions opt;
+    std::vector<float> rgb;
+    RenderStats st;
+    ASSERT_TRUE(render_mixture(basis, material_weights(basis, 4), probe, map, opt, rgb, err, &st))
+        << err;
+    for (std::size_t m = 0; m < basis.materials(); ++m)
+        EXPECT_EQ(basis.gathered(m), m == 4 ? st.bins : 0u) << "material " << m;
+    BasisImages images;
+    RenderStats bs;
+    ASSERT_TRUE(render_basis_images(*synth, probe, map, opt, images, err, &bs)) << err;
+    EXPECT_EQ(st.bins, bs.bins);
+    for (std::size_t p = 0; p < map.size(); ++p)
+        for (int c = 0; c < 3; ++c)
+            ASSERT_NEAR(rgb[p * 3 + c], images.column(c, 12 + c)[p],
+                1e-5 * (1 + std::abs(images.column(c, 12 + c)[p])));
 }
 
 // One lit texel of radiance L and solid angle Δω is a directional light of
