@@ -20,12 +20,11 @@ std::string view_label(const std::vector<JointView>& views, std::size_t v)
 
 } // namespace
 
-bool view_weights(
-    const std::vector<JointView>& views, std::vector<double>& weights, std::string& error)
+bool view_weights(const std::vector<JointView>& views, std::vector<double>& weights, Error& error)
 {
     weights.clear();
     if (views.empty()) {
-        error = "estimate_brdf_joint: no map to fit";
+        error = {ErrorKind::InvalidInput, "estimate_brdf_joint: no map to fit"};
         return false;
     }
     const std::size_t k3 = views[0].images ? views[0].images->brdfs : 0;
@@ -34,29 +33,32 @@ bool view_weights(
     for (std::size_t v = 0; v < views.size(); ++v) {
         const JointView& jv = views[v];
         if (!jv.images || !jv.map) {
-            error
-                = "estimate_brdf_joint: " + view_label(views, v) + " has no basis images or values";
+            error = {ErrorKind::InvalidInput,
+                "estimate_brdf_joint: " + view_label(views, v) + " has no basis images or values"};
             return false;
         }
         const std::size_t P = jv.images->pixels;
         if (P == 0 || jv.images->brdfs != k3 || jv.map->rgb.size() != 3 * P
             || jv.images->values.size() != 3 * k3 * P) {
-            error = "estimate_brdf_joint: " + view_label(views, v) + ": "
-                + std::to_string(jv.map->rgb.size() / 3) + " used pixels, basis images of "
-                + std::to_string(P) + " pixels × " + std::to_string(jv.images->brdfs)
-                + " BRDFs (map 1: " + std::to_string(k3) + ")";
+            error = {ErrorKind::InvalidInput,
+                "estimate_brdf_joint: " + view_label(views, v) + ": "
+                    + std::to_string(jv.map->rgb.size() / 3) + " used pixels, basis images of "
+                    + std::to_string(P) + " pixels × " + std::to_string(jv.images->brdfs)
+                    + " BRDFs (map 1: " + std::to_string(k3) + ")"};
             return false;
         }
         double yy = 0;
         for (float x : jv.map->rgb)
             yy += double(x) * x;
         if (!std::isfinite(yy)) {
-            error = "estimate_brdf_joint: " + view_label(views, v) + " has non-finite values";
+            error = {ErrorKind::InvalidInput,
+                "estimate_brdf_joint: " + view_label(views, v) + " has non-finite values"};
             return false;
         }
         if (!(yy > 0)) {
-            error = "estimate_brdf_joint: no signal: " + view_label(views, v) + " is black at all "
-                + std::to_string(P) + " used pixels";
+            error = {ErrorKind::NoSignal,
+                "estimate_brdf_joint: no signal: " + view_label(views, v) + " is black at all "
+                    + std::to_string(P) + " used pixels"};
             return false;
         }
         ms[v] = yy / (3.0 * double(P));
@@ -86,7 +88,7 @@ std::vector<double> view_rmse(const std::vector<JointView>& views, const Mixture
 }
 
 bool estimate_brdf_joint(const std::vector<JointView>& views, const ClassModel& model,
-    const EstimateOptions& options, Estimate& estimate, std::string& error)
+    const EstimateOptions& options, Estimate& estimate, Error& error)
 {
     auto t0 = std::chrono::steady_clock::now();
     estimate = Estimate();
@@ -102,7 +104,7 @@ bool estimate_brdf_joint(const std::vector<JointView>& views, const ClassModel& 
             || !detail::build_fit_problem(
                 *views[v].images, *views[v].map, options, one, seconds, error)) {
             if (views.size() > 1)
-                error = view_label(views, v) + ": " + error;
+                error.message = view_label(views, v) + ": " + error.message;
             return false;
         }
         estimate.seconds_gram += seconds;

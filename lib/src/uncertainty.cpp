@@ -1,9 +1,9 @@
 // Uncertainty of an estimate (uncertainty.h): class posterior, Laplace
 // posterior of the weights on the active set, predicted per-pixel σ.
 
-#include <merlfit/cache.h>
 #include <merlfit/uncertainty.h>
 
+#include "cache.h"
 #include "solver.h"
 
 #include <algorithm>
@@ -309,8 +309,9 @@ bool weight_posterior(const std::vector<JointView>& views, const Estimate& estim
 {
     posterior = WeightPosterior();
     std::vector<double> alpha;
-    if (!view_weights(views, alpha, error)) {
-        error = "weight_posterior: " + error;
+    Error why;
+    if (!view_weights(views, alpha, why)) {
+        error = "weight_posterior: " + why.message;
         return false;
     }
     const std::size_t k3 = views[0].images->brdfs;

@@ -268,8 +268,8 @@ void cmd_estimate(State& st, const Invocation& inv)
     nlohmann::json counts = nlohmann::json::object();
     std::vector<merlfit::JointView> views;
     for (const FitInput& f : inputs) {
-        fit->images.push_back(st.shared->basis_images(
-            cmd, *basis, *f.probe, f.map, quality, st.settings, &counts));
+        fit->images.push_back(
+            st.shared->basis_images(cmd, *basis, *f.probe, f.map, quality, st.settings, &counts));
         fit->maps.push_back(f.map);
         fit->names.push_back(f.name);
     }

@@ -77,7 +77,7 @@ const merlfit::WeightPosterior& posterior(State& st, const std::string& command)
         std::string error;
         StageTimer timer(*st.shared, "uncertainty");
         if (!merlfit::weight_posterior(views, fit.estimate, *fit.model, fit.options, *post, error))
-            throw ToolError(ExitCode::NoSignal, command, error);
+            throw ToolError(ExitCode::Input, command, error);
         fit.posterior = post;
     }
     return *fit.posterior;

@@ -18,7 +18,7 @@
 
 #include "accuracy_util.h"
 
-#include <merlfit/probe.h>
+#include <merlfit/scene.h>
 
 #include <chrono>
 #include <cstdio>

@@ -13,7 +13,6 @@
 //   bench_joint [--basis SPEC] [--count N] [--map W] [--quality Q] [--stride S]
 //               [--fit P1,P2,P3] [--relight P] [--relight-rotate DEG] [--quick]
 
-#include <merlfit/classes.h>
 #include <merlfit/estimate.h>
 #include <merlfit/joint.h>
 #include <merlfit/render.h>
@@ -200,15 +199,16 @@ int main(int argc, char** argv)
         fail(err);
     ColorContext colors;
     std::vector<Probe> probes(kViews);
+    Error why;
     for (int v = 0; v < kViews; ++v)
         if (!load_probe(
-                fit_probes[std::size_t(v)], ProbeOptions(), colors, probes[std::size_t(v)], err))
-            fail(err);
+                fit_probes[std::size_t(v)], ProbeOptions(), colors, probes[std::size_t(v)], why))
+            fail(why.message);
     ProbeOptions ro_opts;
     ro_opts.rotate_deg = relight_rotate;
     Probe unused;
-    if (!load_probe(relight, ro_opts, colors, unused, err))
-        fail(err);
+    if (!load_probe(relight, ro_opts, colors, unused, why))
+        fail(why.message);
     const ReflectanceMap geo = sphere_geometry(width);
     RenderOptions ro;
     ro.quality = quality;
@@ -266,8 +266,8 @@ int main(int argc, char** argv)
                 Estimate e;
                 EstimateOptions eo;
                 auto f0 = std::chrono::steady_clock::now();
-                if (!estimate_brdf_joint(used, model, eo, e, err))
-                    fail(name + ": " + err);
+                if (!estimate_brdf_joint(used, model, eo, e, why))
+                    fail(name + ": " + why.message);
                 auto f1 = std::chrono::steady_clock::now();
                 relit[ni][v].add(cls, rel_rmse(rerender(runused, e.weights), truth_unused));
                 if (v != 0)
@@ -297,8 +297,9 @@ int main(int argc, char** argv)
                 std::vector<JointView> full_view = {{&img[0], &maps[0], fit_probes[0]}};
                 Estimate fe;
                 WeightPosterior fp;
-                if (!estimate_brdf_joint(full_view, full_model, eo, fe, err)
-                    || !weight_posterior(full_view, fe, full_model, eo, fp, err))
+                if (!estimate_brdf_joint(full_view, full_model, eo, fe, why))
+                    fail(name + " (in basis): " + why.message);
+                if (!weight_posterior(full_view, fe, full_model, eo, fp, err))
                     fail(name + " (in basis): " + err);
                 std::vector<float> fs = pixel_sigma(img_unused, fp);
                 std::vector<float> fest = rerender(img_unused, fe.weights);

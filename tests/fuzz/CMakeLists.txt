@@ -7,6 +7,7 @@ foreach(target merl cache image)
   add_executable(fuzz_${target} fuzz_${target}.cpp)
   target_link_libraries(fuzz_${target} PRIVATE merlfit::merlfit)
   target_link_options(fuzz_${target} PRIVATE -fsanitize=fuzzer)
+  target_include_directories(fuzz_${target} PRIVATE ${PROJECT_SOURCE_DIR}/lib/src) # private units
   set(work ${CMAKE_BINARY_DIR}/fuzz_corpus/${target})
   add_test(NAME fuzz.${target}
     COMMAND ${CMAKE_COMMAND} -E env ${MERLFIT_TEST_ENV} "TMPDIR=${CMAKE_CURRENT_BINARY_DIR}"

@@ -5,8 +5,8 @@
 // reader either refuses the entry or returns one whose indices and sizes are
 // safe to use.
 
-#include <merlfit/cache.h>
-#include <merlfit/classes.h>
+#include "cache.h"
+#include <merlfit/estimate.h>
 #include <merlfit/render.h>
 
 #include "../../lib/src/blob.h"

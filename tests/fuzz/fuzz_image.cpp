@@ -5,8 +5,8 @@
 // never crash, and never hand back a non-finite value.
 
 #include <merlfit/color.h>
-#include <merlfit/probe.h>
-#include <merlfit/reflectance_map.h>
+#include <merlfit/scene.h>
+#include <merlfit/scene.h>
 
 #include <cmath>
 #include <cstdint>

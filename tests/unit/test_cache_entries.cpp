@@ -2,11 +2,11 @@
 // entry is rebuilt, replaced, and the result is the one of a cold run.
 
 #include <merlfit/basis.h>
-#include <merlfit/cache.h>
-#include <merlfit/classes.h>
+#include "cache.h"
+#include <merlfit/estimate.h>
 #include <merlfit/color.h>
-#include <merlfit/probe.h>
-#include <merlfit/reflectance_map.h>
+#include <merlfit/scene.h>
+#include <merlfit/scene.h>
 #include <merlfit/render.h>
 
 #include <gtest/gtest.h>

@@ -83,7 +83,7 @@ BasisImages scaled(const BasisImages& img, float s)
 Estimate joint(const std::vector<JointView>& views, const EstimateOptions& o = EstimateOptions())
 {
     Estimate e;
-    std::string err;
+    Error err;
     EXPECT_TRUE(estimate_brdf_joint(views, world().model, o, e, err)) << err;
     return e;
 }
@@ -107,7 +107,7 @@ TEST(Joint, OneMapIsTheSingleFit)
     const World& w = world();
     ReflectanceMap map = noisy(w.truth_sky, 0.01, 1);
     Estimate single;
-    std::string err;
+    Error err;
     ASSERT_TRUE(estimate_brdf(w.sky, map, w.model, EstimateOptions(), single, err)) << err;
     Estimate j = joint({{&w.sky, &map, "sky"}});
     for (int c = 0; c < 3; ++c)
@@ -147,7 +147,7 @@ TEST(Joint, ExposureOfOneViewDoesNotChangeTheFit)
     EXPECT_EQ(d.class_index, ref.class_index);
     EXPECT_LT(weight_diff(d.weights, ref.weights), 1e-3);
     std::vector<double> alpha;
-    std::string err;
+    Error err;
     ASSERT_TRUE(view_weights({{&w.sky, &a, "a"}, {&indoor_dim, &dim, "b dim"}}, alpha, err)) << err;
     ASSERT_EQ(alpha.size(), 2u);
     // The dim view is weighted up, by about the square of its exposure.
@@ -170,18 +170,19 @@ TEST(Joint, BadViewsFailWithTheirName)
     ReflectanceMap black = a;
     std::fill(black.rgb.begin(), black.rgb.end(), 0.0f);
     std::vector<double> alpha;
-    std::string err;
+    Error err;
     EXPECT_FALSE(view_weights({}, alpha, err));
     Estimate e;
     EXPECT_FALSE(estimate_brdf_joint({{&w.sky, &a, "a.exr"}, {&w.indoor, &black, "black.exr"}},
         w.model, EstimateOptions(), e, err));
-    EXPECT_NE(err.find("black.exr"), std::string::npos) << err;
-    EXPECT_NE(err.find("no signal"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("black.exr"), std::string::npos) << err;
+    EXPECT_EQ(err.kind, ErrorKind::NoSignal) << err;
     ReflectanceMap small = sphere_geometry(16);
     small.rgb.assign(3 * small.size(), 0.5f);
     EXPECT_FALSE(
         view_weights({{&w.sky, &a, "a.exr"}, {&w.indoor, &small, "small.exr"}}, alpha, err));
-    EXPECT_NE(err.find("small.exr"), std::string::npos) << err;
+    EXPECT_NE(err.message.find("small.exr"), std::string::npos) << err;
+    EXPECT_EQ(err.kind, ErrorKind::InvalidInput) << err;
 }
 
 TEST(Uncertainty, ClassProbabilitiesAreADistribution)
@@ -233,8 +234,9 @@ TEST(Uncertainty, SigmaShrinksWithLessNoise)
         ReflectanceMap map = noisy(rerender(img, material_weights(*w.full, m)), level, 8);
         ClassModel model = model_of(*w.full);
         Estimate e;
+        Error fit_err;
+        ASSERT_TRUE(estimate_brdf(img, map, model, EstimateOptions(), e, fit_err)) << fit_err;
         std::string err;
-        ASSERT_TRUE(estimate_brdf(img, map, model, EstimateOptions(), e, err)) << err;
         WeightPosterior post;
         ASSERT_TRUE(weight_posterior(img, map, e, model, EstimateOptions(), post, err)) << err;
         EXPECT_GT(post.relative_sigma, 0.0) << level;
@@ -284,8 +286,9 @@ TEST(Uncertainty, JointPosteriorUsesEveryView)
     ReflectanceMap a = noisy(w.truth_sky, 0.02, 10), b = noisy(w.truth_indoor, 0.02, 11);
     std::vector<JointView> views = {{&w.sky, &a, "sky"}, {&w.indoor, &b, "indoor"}};
     Estimate e;
+    Error fit_err;
+    ASSERT_TRUE(estimate_brdf_joint(views, w.model, EstimateOptions(), e, fit_err)) << fit_err;
     std::string err;
-    ASSERT_TRUE(estimate_brdf_joint(views, w.model, EstimateOptions(), e, err)) << err;
     WeightPosterior post, one;
     ASSERT_TRUE(weight_posterior(views, e, w.model, EstimateOptions(), post, err)) << err;
     EXPECT_GT(post.relative_sigma, 0.0);

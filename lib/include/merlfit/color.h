@@ -97,4 +97,4 @@ bool file_color_space(const OIIO::ImageSpec& spec, const ColorContext& colors,
 /// folder, in the build tree and in an installed (or moved) prefix alike.
 std::string bundled_ocio_config();
 
-}  // namespace merlfit
+} // namespace merlfit

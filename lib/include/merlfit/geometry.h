@@ -90,4 +90,4 @@ inline Vec3 rotate_about_y(const Vec3& d, double degrees)
     return {c * d.x + s * d.z, d.y, -s * d.x + c * d.z};
 }
 
-}  // namespace merlfit
+} // namespace merlfit

@@ -15,9 +15,10 @@
 /// same say per pixel as a bright one, and every pixel counts once: a map
 /// with more used pixels carries proportionally more weight.
 
+#include <merlfit/error.h>
 #include <merlfit/estimate.h>
-#include <merlfit/reflectance_map.h>
 #include <merlfit/render.h>
+#include <merlfit/scene.h>
 
 #include <string>
 #include <vector>
@@ -32,10 +33,9 @@ struct JointView {
 };
 
 /// The weight α_v of every view (the rule above; 1 for a single view).
-/// Fails, naming the view, when sizes do not match, a value is not finite or
-/// a map is black (no signal).
-bool view_weights(
-    const std::vector<JointView>& views, std::vector<double>& weights, std::string& error);
+/// Fails, naming the view, when sizes do not match or a value is not finite
+/// (InvalidInput) or a map is black (NoSignal).
+bool view_weights(const std::vector<JointView>& views, std::vector<double>& weights, Error& error);
 
 /// Relative RMSE of the estimate's re-rendering of each view (unweighted).
 std::vector<double> view_rmse(const std::vector<JointView>& views, const MixtureWeights& weights);
@@ -45,6 +45,6 @@ std::vector<double> view_rmse(const std::vector<JointView>& views, const Mixture
 /// class solve and selection once. estimate.rmse is over all views, each
 /// weighted by α_v. One view gives exactly estimate_brdf's result.
 bool estimate_brdf_joint(const std::vector<JointView>& views, const ClassModel& model,
-    const EstimateOptions& options, Estimate& estimate, std::string& error);
+    const EstimateOptions& options, Estimate& estimate, Error& error);
 
 } // namespace merlfit

@@ -15,9 +15,11 @@
 #include <merlfit/error.h>
 #include <merlfit/estimate.h>
 #include <merlfit/geometry.h>
+#include <merlfit/joint.h>
 #include <merlfit/merl.h>
 #include <merlfit/render.h>
 #include <merlfit/scene.h>
+#include <merlfit/uncertainty.h>
 
 #include <string>
 

@@ -41,20 +41,20 @@ constexpr int kDefaultQuality = 2;
 constexpr int kMaxQuality = 4;
 
 struct RenderOptions {
-    int quality = kDefaultQuality;  ///< 0 (preview) … kMaxQuality (converged)
-    int env_width = 0;              ///< > 0 forces this lat-long grid width instead
-    int nthreads = 0;               ///< 0: all cores
-    std::string cache_dir;          ///< per-probe precomputation cache; empty = none
+    int quality = kDefaultQuality; ///< 0 (preview) … kMaxQuality (converged)
+    int env_width = 0; ///< > 0 forces this lat-long grid width instead
+    int nthreads = 0; ///< 0: all cores
+    std::string cache_dir; ///< per-probe precomputation cache; empty = none
     /// Progress of long stages: (stage name, fraction 0..1). May be empty.
     std::function<void(const char*, double)> progress;
 };
 
 /// Timings (seconds) and counts of one basis rendering.
 struct RenderStats {
-    double seconds_pairs = 0;    ///< (pixel, texel) → bin and weights
-    double seconds_gather = 0;   ///< basis values at the used bins
-    double seconds_product = 0;  ///< weights × values
-    double seconds_cache = 0;    ///< cache lookup / store
+    double seconds_pairs = 0; ///< (pixel, texel) → bin and weights
+    double seconds_gather = 0; ///< basis values at the used bins
+    double seconds_product = 0; ///< weights × values
+    double seconds_cache = 0; ///< cache lookup / store
     bool cache_hit = false;
     std::size_t pixels = 0, texels = 0, pairs = 0, bins = 0;
     int env_width = 0;
@@ -63,12 +63,15 @@ struct RenderStats {
 /// Basis images: Y_c[p, k] = Σ_t L_c(t) ρ_k(bin(p, t)) max(0, n_p·d_t) Δω_t for
 /// light channel c, basis BRDF k (0..3n-1) and used pixel p.
 struct BasisImages {
-    std::size_t pixels = 0;  ///< used pixels of the map (its order)
-    std::size_t brdfs = 0;   ///< 3n
-    std::vector<float> values;  ///< [(c·brdfs + k)·pixels + p]
-    std::string digest;         ///< key of everything the values depend on (cache key)
+    std::size_t pixels = 0; ///< used pixels of the map (its order)
+    std::size_t brdfs = 0; ///< 3n
+    std::vector<float> values; ///< [(c·brdfs + k)·pixels + p]
+    std::string digest; ///< key of everything the values depend on (cache key)
 
-    const float* column(int c, std::size_t k) const { return values.data() + (c * brdfs + k) * pixels; }
+    const float* column(int c, std::size_t k) const
+    {
+        return values.data() + (c * brdfs + k) * pixels;
+    }
     float* column(int c, std::size_t k) { return values.data() + (c * brdfs + k) * pixels; }
 };
 
@@ -83,21 +86,20 @@ std::string basis_images_key(const Basis& basis, const Probe& probe, const Refle
 
 /// Renders all 3n basis images (uses and fills the cache of options.cache_dir).
 bool render_basis_images(const Basis& basis, const Probe& probe, const ReflectanceMap& geometry,
-                         const RenderOptions& options, BasisImages& images, std::string& error,
-                         RenderStats* stats = nullptr);
+    const RenderOptions& options, BasisImages& images, std::string& error,
+    RenderStats* stats = nullptr);
 
 /// Renders the mixture Σ_k weights[c][k] ρ_k under the probe: rgb gets 3 values
 /// per used pixel of `geometry`. Builds no basis images (one combined table).
 bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Probe& probe,
-                    const ReflectanceMap& geometry, const RenderOptions& options,
-                    std::vector<float>& rgb, std::string& error, RenderStats* stats = nullptr);
+    const ReflectanceMap& geometry, const RenderOptions& options, std::vector<float>& rgb,
+    std::string& error, RenderStats* stats = nullptr);
 
 /// The mixture under one directional light toward unit `to_light` (world) of
 /// `intensity` (π makes a white Lambertian sphere 1 where it faces the light).
 bool render_mixture_directional(const Basis& basis, const MixtureWeights& weights,
-                                const Vec3& to_light, double intensity,
-                                const ReflectanceMap& geometry, std::vector<float>& rgb,
-                                std::string& error, int nthreads = 0);
+    const Vec3& to_light, double intensity, const ReflectanceMap& geometry, std::vector<float>& rgb,
+    std::string& error, int nthreads = 0);
 
 /// Weights that select material m of the basis as a whole (R←m.R, G←m.G, B←m.B).
 MixtureWeights material_weights(const Basis& basis, std::size_t m);

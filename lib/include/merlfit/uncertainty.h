@@ -18,7 +18,6 @@
 /// sampled (Gibbs sweeps of truncated normals, kPosteriorSamples samples) and
 /// its second moment about the estimate is used.
 
-#include <merlfit/classes.h>
 #include <merlfit/estimate.h>
 #include <merlfit/joint.h>
 #include <merlfit/render.h>
