@@ -18,7 +18,7 @@
 
 #include "accuracy_util.h"
 
-#include <merlfit/probe.h>
+#include <merlfit/scene.h>
 
 #include <chrono>
 #include <cstdio>
@@ -109,9 +109,9 @@ inline int run_measured(const MeasuredArgs& args)
     {
         std::ofstream out(list);
         out << "nbrdf:" << fs::absolute(args.nbrdf_dir).string() << "\n";
-        for (const std::string& n : synth_material_names(100))
-            if (is_conductor(n))
-                out << "builtin:synth:" << n << "\n";
+        for (const char* metal : {"gold", "silver", "copper", "aluminium", "chrome"})
+            for (const char* finish : {"mirror", "polished", "glossy", "rough", "matte"})
+                out << "builtin:synth:synth-" << metal << "-" << finish << "\n";
     }
     auto basis = Basis::open(list, {}, err);
     if (!basis)
@@ -125,12 +125,13 @@ inline int run_measured(const MeasuredArgs& args)
     // 2. Probes and basis images.
     ColorContext colors;
     Probe p1, p2, sharp, soft;
-    if (!load_probe(args.probe1, ProbeOptions(), colors, p1, err)
-        || !load_probe(args.probe2, ProbeOptions(), colors, p2, err))
-        return fail(err);
+    Error perr;
+    if (!load_probe(args.probe1, ProbeOptions(), colors, p1, perr)
+        || !load_probe(args.probe2, ProbeOptions(), colors, p2, perr))
+        return fail(perr.message);
     if (args.robust) {
-        if (!load_probe(args.sharp, ProbeOptions(), colors, sharp, err))
-            return fail(err);
+        if (!load_probe(args.sharp, ProbeOptions(), colors, sharp, perr))
+            return fail(perr.message);
         soft = downsample_probe(sharp, 256);
     }
     const ReflectanceMap geo = sphere_geometry(args.width);
@@ -256,8 +257,9 @@ inline int run_measured(const MeasuredArgs& args)
         }
         for (const Variant& v : variants) {
             Estimate e;
-            if (!estimate_brdf(fit, map, model, v.options, e, err))
-                return fail(names[m] + " " + v.name + ": " + err);
+            Error eerr;
+            if (!estimate_brdf(fit, map, model, v.options, e, eerr))
+                return fail(names[m] + " " + v.name + ": " + eerr.message);
             MeasuredScore s;
             s.fit = e.rmse;
             s.cls = e.class_name;
@@ -266,9 +268,9 @@ inline int run_measured(const MeasuredArgs& args)
                 // The map lit by the sharp probe, the soft copy given; and the reverse.
                 Estimate ea, eb;
                 MeasuredScore sa, sb;
-                if (!estimate_brdf(fs_soft, map_a, model, v.options, ea, err)
-                    || !estimate_brdf(fs_sharp, map_b, model, v.options, eb, err))
-                    return fail(names[m] + " " + v.name + " (robustness): " + err);
+                if (!estimate_brdf(fs_soft, map_a, model, v.options, ea, eerr)
+                    || !estimate_brdf(fs_sharp, map_b, model, v.options, eb, eerr))
+                    return fail(names[m] + " " + v.name + " (robustness): " + eerr.message);
                 score(expand(ea.weights), sa);
                 score(expand(eb.weights), sb);
                 s.sharp_soft = sa.relit;

@@ -1,7 +1,6 @@
 #pragma once
 // Helpers shared by the synthetic and the measured modes of bench_accuracy.
 
-#include <merlfit/classes.h>
 #include <merlfit/estimate.h>
 #include <merlfit/render.h>
 
