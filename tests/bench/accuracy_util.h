@@ -2,7 +2,6 @@
 // Helpers shared by the synthetic and the measured modes of bench_accuracy.
 
 #include <merlfit/estimate.h>
-#include <merlfit/estimate.h>
 #include <merlfit/render.h>
 
 #include <algorithm>
