@@ -119,9 +119,9 @@ bool read_probe(const std::string& path, const ProbeOptions& options, const Colo
     Probe& probe, Error& error)
 {
     // Checked before OIIO opens it: a FIFO would block the read.
-    std::string why;
-    if (!check_input_file(path, "read_probe", why)) {
-        error = {ErrorKind::InvalidInput, why};
+    std::string not_file;
+    if (!check_input_file(path, "read_probe", not_file)) {
+        error = {ErrorKind::InvalidInput, not_file};
         return false;
     }
     OIIO::ImageBuf file(path);

@@ -446,7 +446,7 @@ void check_arguments(const Invocation& inv)
         output_type(inv.mods.get("type"), n);
     if (n == "--synth-basis") {
         const int count = inv.mods.get_int("count", 100, n);
-        const int most = int(merlfit::synth_material_names().size());
+        const int most = synth_database_size();
         if (count < 1 || count > most)
             throw ToolError(ExitCode::Usage, n, format(":count={} must be in 1..{}", count, most));
     }

@@ -454,12 +454,19 @@ void synth_progress(int done, int total, void* user)
 
 } // namespace
 
+int synth_database_size()
+{
+    std::string error;
+    auto basis = merlfit::Basis::open("builtin:synth", {}, error);
+    return basis ? int(basis->materials()) : 0;
+}
+
 void cmd_synth_basis(State& st, const Invocation& inv)
 {
     const std::string cmd = inv.name();
     const std::string dir = expand_pattern(inv.args.at(0), st.item);
     const int count = inv.mods.get_int("count", 100, cmd);
-    const int most = int(merlfit::synth_material_names().size());
+    const int most = synth_database_size();
     if (count < 1 || count > most)
         throw ToolError(ExitCode::Usage, cmd, format(":count={} must be in 1..{}", count, most));
     StageTimer timer(*st.shared, "synth basis");

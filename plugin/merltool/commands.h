@@ -57,6 +57,8 @@ void check_arguments(const Invocation& inv);
 // Helpers shared by actions.
 /// Pixel type of -o :type= (TypeUnknown when empty); throws ToolError(Usage).
 OIIO::TypeDesc output_type(const std::string& s, const std::string& command);
+/// Materials of the full builtin:synth database (the largest :count=).
+int synth_database_size();
 /// Expands {stem}, {name}, {dir}, {index} of a batch item in an output path.
 std::string expand_pattern(const std::string& pattern, const BatchItem& item);
 /// True when a pattern holds a batch token.

@@ -5,9 +5,9 @@
 // reader either refuses the entry or returns one whose indices and sizes are
 // safe to use.
 
-#include <merlfit/cache.h>
-#include <merlfit/classes.h>
-#include <merlfit/render.h>
+#include <merlfit/merlfit.h>
+
+#include "../../lib/src/cache.h"
 
 #include "../../lib/src/blob.h"
 

@@ -4,9 +4,7 @@
 // file (grey or RGB). The readers must accept it or refuse it with a message,
 // never crash, and never hand back a non-finite value.
 
-#include <merlfit/color.h>
-#include <merlfit/probe.h>
-#include <merlfit/reflectance_map.h>
+#include <merlfit/merlfit.h>
 
 #include <cmath>
 #include <cstdint>
@@ -56,7 +54,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size)
     std::fwrite(px.data(), sizeof(float), px.size(), f);
     std::fclose(f);
 
-    std::string error;
+    Error error;
     if (kind < 3) {
         ProbeOptions options;
         options.layout = kind == 0 ? ProbeLayout::Auto
@@ -67,7 +65,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size)
             for (float v : probe.rgb)
                 if (!(std::isfinite(v) && v >= 0))
                     __builtin_trap();
-        } else if (error.empty()) {
+        } else if (error.message.empty()) {
             __builtin_trap();
         }
     } else {
@@ -76,7 +74,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size)
             for (float v : map.rgb)
                 if (!std::isfinite(v))
                     __builtin_trap();
-        } else if (error.empty()) {
+        } else if (error.message.empty()) {
             __builtin_trap();
         }
     }

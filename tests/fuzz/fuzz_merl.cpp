@@ -7,8 +7,7 @@
 // merl_check_value as they are; the input is also read as a whole file by
 // read_merl and the plugin (short files exercise every size and header path).
 
-#include <merlfit/imageio.h>
-#include <merlfit/merl.h>
+#include <merlfit/merlfit.h>
 
 #include "../../lib/src/merl_file.h"
 

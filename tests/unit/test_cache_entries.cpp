@@ -1,13 +1,8 @@
 // Cache entries with a valid checksum but forged content are misses: the
 // entry is rebuilt, replaced, and the result is the one of a cold run.
 
-#include <merlfit/basis.h>
-#include <merlfit/cache.h>
-#include <merlfit/classes.h>
-#include <merlfit/color.h>
-#include <merlfit/probe.h>
-#include <merlfit/reflectance_map.h>
-#include <merlfit/render.h>
+#include "cache.h"
+#include <merlfit/merlfit.h>
 
 #include <gtest/gtest.h>
 
@@ -109,7 +104,8 @@ TEST(CacheEntries, NonFiniteBasisImagesAreRebuilt)
     ColorContext colors("");
     ASSERT_TRUE(colors.ok()) << colors.error();
     Probe probe;
-    ASSERT_TRUE(load_probe("builtin:sky", ProbeOptions(), colors, probe, err)) << err;
+    Error perr;
+    ASSERT_TRUE(load_probe("builtin:sky", ProbeOptions(), colors, probe, perr)) << perr;
     ReflectanceMap geometry = sphere_geometry(16);
     RenderOptions options;
     options.quality = 0;
