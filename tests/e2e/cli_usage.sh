@@ -70,4 +70,4 @@ expect_err 'merltool ERROR: -o : :type=int128 is not one of half, float, uint8, 
 expect_exit 1 "$MERLTOOL" --probe builtin:sky -i x.exr --estimate:lambda=-1
 expect_err 'merltool ERROR: --estimate : :lambda=-1 must be >= 0 and at most 3.4e38, or auto'
 expect_exit 1 "$MERLTOOL" --synth-basis db:count=0
-expect_err 'merltool ERROR: --synth-basis : :count= must be at least 1'
+expect_err 'merltool ERROR: --synth-basis : :count=0 must be in 1..100'
