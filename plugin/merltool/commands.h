@@ -69,6 +69,8 @@ void stamp_history(OIIO::ImageSpec& spec, const Shared& shared);
 /// Creates the missing directories of an output path; throws ToolError(Output)
 /// naming the directory when it cannot.
 void make_output_dir(const std::string& path, const std::string& command);
+/// Materials of the full builtin:synth database (the largest :count=).
+int synth_database_size();
 /// Expands {stem}, {name}, {dir}, {index} of a batch item in an output path.
 std::string expand_pattern(const std::string& pattern, const BatchItem& item);
 /// True when a pattern holds a batch token.

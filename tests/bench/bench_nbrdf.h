@@ -7,6 +7,7 @@
 
 #include <merlfit/basis.h>
 #include <merlfit/merl.h>
+#include "synth.h" // private unit: names of the synthetic materials
 
 #include <algorithm>
 #include <cmath>
