@@ -168,7 +168,7 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
         // interleave them into the bin-major table (in parallel over bins).
         std::string gather_error;
         std::atomic<bool> failed{false};
-        detail::run_parallel(mcount, gather_threads, [&](std::size_t mi, int) {
+        detail::parallel_for_each(mcount, gather_threads, [&](std::size_t mi, int) {
             std::vector<float>& vals = scratch[mi];
             vals.resize(3 * nbins);
             std::string err;
@@ -197,7 +197,7 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
         st.seconds_gather += timer.lap();
 
         // Product: tiles in parallel, each walking its pairs in bin order.
-        detail::run_parallel(pairs.tiles.size(), threads, [&](std::size_t tile, int worker) {
+        detail::parallel_for_each(pairs.tiles.size(), threads, [&](std::size_t tile, int worker) {
             double* total = acc_d[worker].data();
             const std::size_t p0 = std::min(npix, tile * pairs.tile_size);
             const std::size_t p1 = std::min(npix, p0 + pairs.tile_size);

@@ -50,7 +50,7 @@ bool mixture_table(const Basis& basis, const MixtureWeights& weights,
     std::vector<std::vector<float>> vals(threads);
     std::vector<std::string> errs(threads);
     std::atomic<bool> failed{false};
-    run_parallel(used.size(), threads, [&](std::size_t u, int worker) {
+    parallel_for_each(used.size(), threads, [&](std::size_t u, int worker) {
         if (failed)
             return;
         const std::size_t m = used[u];
@@ -138,7 +138,7 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     std::size_t chunk = std::min(n, kChunkPixels);
     for (std::size_t p0 = 0; p0 < n; p0 += chunk) {
         const std::size_t count = std::min(chunk, n - p0);
-        detail::run_parallel(count, threads, [&](std::size_t k, int worker) {
+        detail::parallel_for_each(count, threads, [&](std::size_t k, int worker) {
             leaves[k].clear();
             lights.leaves(geometry.normals[order[p0 + k]], leaves[k], stacks[worker]);
         });
@@ -171,7 +171,7 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
             st.bins += fresh.size();
         }
         st.seconds_gather += timer.lap();
-        detail::run_parallel(count, threads, [&](std::size_t k, int) {
+        detail::parallel_for_each(count, threads, [&](std::size_t k, int) {
             double acc[3] = {0, 0, 0};
             for (const detail::Leaf& l : leaves[k]) {
                 const float* row = &table[std::size_t(l.bin) * 3];

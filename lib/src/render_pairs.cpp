@@ -640,7 +640,7 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
         std::vector<Entry> raw, tmp;
     };
     std::vector<Scratch> scratch(threads);
-    run_parallel(ntiles, threads, [&](std::size_t tile, int worker) {
+    parallel_for_each(ntiles, threads, [&](std::size_t tile, int worker) {
         auto& [leaves, stack, raw, tmp] = scratch[worker];
         raw.clear();
         const std::size_t p0 = std::min(n, tile * tile_size), p1 = std::min(n, p0 + tile_size);
@@ -680,7 +680,7 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
         }
     used.reset();
     std::vector<Scratch>().swap(scratch);
-    run_parallel(ntiles, threads, [&](std::size_t tile, int) {
+    parallel_for_each(ntiles, threads, [&](std::size_t tile, int) {
         for (Entry& e : pairs.tiles[tile])
             e.key = (compact[e.key >> kBits] << kBits) | (e.key & (PairSet::kMaxTile - 1));
     });

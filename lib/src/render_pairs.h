@@ -11,7 +11,6 @@
 #include <atomic>
 #include <cstdint>
 #include <string>
-#include <thread>
 #include <vector>
 
 namespace merlfit {
@@ -155,24 +154,6 @@ void local_frame(const Vec3& n, Vec3& t, Vec3& b);
 /// table (bin-major, 3 per compact bin) of the mixture. Missing bins are 0.
 bool mixture_table(const Basis& basis, const MixtureWeights& weights,
     const std::vector<uint32_t>& bins, int nthreads, std::vector<float>& table, std::string& error);
-
-/// Runs task(i, worker) for i in [0, n) on up to `threads` workers pulling
-/// indices; worker ∈ [0, threads) names the caller's scratch space.
-template <class F> void run_parallel(std::size_t n, int threads, F&& task)
-{
-    std::atomic<std::size_t> next{0};
-    auto worker = [&](int id) {
-        for (std::size_t i; (i = next.fetch_add(1)) < n;)
-            task(i, id);
-    };
-    int t = int(std::min<std::size_t>(n, std::size_t(std::max(1, threads))));
-    std::vector<std::thread> pool;
-    for (int k = 1; k < t; ++k)
-        pool.emplace_back(worker, k);
-    worker(0);
-    for (auto& th : pool)
-        th.join();
-}
 
 } // namespace detail
 } // namespace merlfit

@@ -25,6 +25,7 @@
 
 #include "cache.h"
 #include "merl_file.h"
+#include "parallel.h"
 #include "synth.h"
 
 #include <algorithm>
@@ -668,59 +669,56 @@ bool write_synth_basis(const std::string& dir, int count, std::string& error,
     }
 
     // Each worker holds one double table (35 MB) and one float block.
-    unsigned nthreads = std::max(1u, std::min(std::thread::hardware_concurrency(), 4u));
-    nthreads = std::min<unsigned>(nthreads, unsigned(count));
-    std::atomic<int> next{0};
     std::atomic<bool> failed{false};
     std::mutex mutex;
     int done = 0;
     std::string first_error;
-    auto worker = [&] {
+    struct Scratch {
         MerlTable table;
-        table.rgb.resize(3 * kMerlBins);
-        constexpr std::size_t kBlock = 4096;
-        std::vector<uint32_t> bins(kBlock);
-        std::vector<float> vals(3 * kBlock);
+        std::vector<uint32_t> bins;
+        std::vector<float> vals;
         MaterialTables tabs;
-        for (int m; !failed && (m = next++) < count;) {
-            const SynthMaterial& mat = catalogue()[std::size_t(m)];
-            build_tables(mat, tabs);
-            std::size_t missing = 0;
-            for (std::size_t b0 = 0; b0 < kMerlBins; b0 += kBlock) {
-                std::size_t n = std::min(kBlock, kMerlBins - b0);
-                for (std::size_t q = 0; q < n; ++q)
-                    bins[q] = uint32_t(b0 + q);
-                gather_bins(mat, tabs, bins.data(), n, vals.data());
-                // The file holds the float values the procedural basis
-                // gathers, so both agree bin for bin.
-                for (int c = 0; c < 3; ++c)
-                    for (std::size_t q = 0; q < n; ++q) {
-                        double v = vals[std::size_t(c) * n + q];
-                        table.rgb[std::size_t(c) * kMerlBins + b0 + q] = v < 0 ? -1.0 : v;
-                        missing += v < 0;
-                    }
-            }
-            table.name = mat.name;
-            table.missing = missing;
-            std::string err;
-            bool ok = write_merl(dir + "/" + mat.name + ".binary", table, err);
-            std::lock_guard<std::mutex> lock(mutex);
-            if (!ok) {
-                if (!failed.exchange(true))
-                    first_error = "write_synth_basis: " + err;
-                return;
-            }
-            ++done;
-            if (progress)
-                progress(done, count, user);
-        }
     };
-    std::vector<std::thread> pool;
-    for (unsigned t = 1; t < nthreads; ++t)
-        pool.emplace_back(worker);
-    worker();
-    for (auto& t : pool)
-        t.join();
+    constexpr std::size_t kBlock = 4096;
+    std::vector<Scratch> scratch(std::size_t(detail::worker_count(std::size_t(count), 0)));
+    detail::parallel_for_each(std::size_t(count), 0, [&](std::size_t m, int worker) {
+        if (failed)
+            return;
+        auto& [table, bins, vals, tabs] = scratch[std::size_t(worker)];
+        table.rgb.resize(3 * kMerlBins);
+        bins.resize(kBlock);
+        vals.resize(3 * kBlock);
+        const SynthMaterial& mat = catalogue()[m];
+        build_tables(mat, tabs);
+        std::size_t missing = 0;
+        for (std::size_t b0 = 0; b0 < kMerlBins; b0 += kBlock) {
+            std::size_t n = std::min(kBlock, kMerlBins - b0);
+            for (std::size_t q = 0; q < n; ++q)
+                bins[q] = uint32_t(b0 + q);
+            gather_bins(mat, tabs, bins.data(), n, vals.data());
+            // The file holds the float values the procedural basis
+            // gathers, so both agree bin for bin.
+            for (int c = 0; c < 3; ++c)
+                for (std::size_t q = 0; q < n; ++q) {
+                    double v = vals[std::size_t(c) * n + q];
+                    table.rgb[std::size_t(c) * kMerlBins + b0 + q] = v < 0 ? -1.0 : v;
+                    missing += v < 0;
+                }
+        }
+        table.name = mat.name;
+        table.missing = missing;
+        std::string err;
+        bool ok = write_merl(dir + "/" + mat.name + ".binary", table, err);
+        std::lock_guard<std::mutex> lock(mutex);
+        if (!ok) {
+            if (!failed.exchange(true))
+                first_error = "write_synth_basis: " + err;
+            return;
+        }
+        ++done;
+        if (progress)
+            progress(done, count, user);
+    });
     if (failed) {
         error = first_error;
         return false;

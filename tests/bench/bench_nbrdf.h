@@ -8,6 +8,8 @@
 #include <merlfit/basis.h>
 #include <merlfit/merl.h>
 
+#include "../../lib/src/synth.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>

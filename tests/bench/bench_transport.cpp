@@ -160,7 +160,7 @@ double floor_seconds(
     std::vector<double> sums(nt, 0.0);
     OIIO::Timer t;
     if (files.size() == basis.materials()) {
-        detail::run_parallel(files.size(), nt, [&](std::size_t m, int w) {
+        detail::parallel_for_each(files.size(), nt, [&](std::size_t m, int w) {
             int fd = ::open(files[m].c_str(), O_RDONLY);
             if (fd < 0)
                 return;
@@ -188,7 +188,7 @@ double floor_seconds(
         t.reset();
         t.start();
         for (std::size_t b = 0; b < blocks; ++b)
-            detail::run_parallel(std::size_t(nt), nt, [&](std::size_t part, int w) {
+            detail::parallel_for_each(std::size_t(nt), nt, [&](std::size_t part, int w) {
                 std::size_t r0 = bins.size() * part / nt, r1 = bins.size() * (part + 1) / nt;
                 float s = 0;
                 for (std::size_t k = r0 * row; k < r1 * row; ++k)

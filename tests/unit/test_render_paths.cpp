@@ -259,7 +259,10 @@ TEST(RenderPaths, MixtureReadsOnlyItsMaterial)
     ReflectanceMap map = sphere_geometry(24);
     ProbeOptions po;
     Probe probe;
-    ASSERT_TRUE(builtin_probe("sky:width=256", po, probe, err)) << err;
+    {
+        Error pe;
+        ASSERT_TRUE(builtin_probe("sky:width=256", po, probe, pe)) << pe;
+    }
     RenderOptions opt;
     std::vector<float> rgb;
     RenderStats st;
