@@ -9,6 +9,8 @@
 #include <merlfit/merl.h>
 #include "synth.h" // private unit: names of the synthetic materials
 
+#include "../../lib/src/synth.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
