@@ -23,6 +23,7 @@
 // 6. Names from member statistics (see name_class below).
 
 #include <merlfit/estimate.h>
+#include <merlfit/merlfit.h>
 
 #include "cache.h"
 #include "solver.h"
@@ -566,9 +567,7 @@ bool build_class_model(
         std::atomic<std::size_t> next{0};
         std::mutex mu;
         std::string first_error;
-        unsigned hw = std::max(1u, std::thread::hardware_concurrency());
-        int nt = options.nthreads > 0 ? options.nthreads : int(hw);
-        nt = int(std::min<std::size_t>(std::size_t(nt), nm));
+        int nt = int(std::min<std::size_t>(std::size_t(thread_count(options.nthreads)), nm));
         auto work = [&]() {
             for (;;) {
                 std::size_t m = next++;

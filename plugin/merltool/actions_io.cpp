@@ -16,7 +16,6 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
-#include <thread>
 #include <unistd.h>
 
 namespace merltool {
@@ -44,12 +43,6 @@ bool is_eight_bit_format(const std::string& ext)
         if (ext == e)
             return true;
     return false;
-}
-
-int worker_count(const Settings& settings)
-{
-    int hw = int(std::thread::hardware_concurrency());
-    return std::max(1, settings.threads > 0 ? settings.threads : hw);
 }
 
 // Disk ∩ alpha of a square image, without judging its values.
@@ -337,84 +330,6 @@ void cmd_output(State& st, const Invocation& inv)
             cs.empty() ? (eight_bit ? "display" : colors.working_space().c_str()) : cs.c_str());
 }
 
-namespace {
-
-// Σ_k w_ck basis_k per channel over the full MERL table; a bin is missing
-// where a member with non-zero weight is missing.
-void mixture_table(const merlfit::Basis& basis, const merlfit::MixtureWeights& w, int nthreads,
-    merlfit::MerlTable& table, std::size_t& clamped, const std::string& command)
-{
-    const std::size_t nb = merlfit::kMerlBins;
-    table.rgb.assign(3 * nb, 0.0);
-    std::vector<uint8_t> missing(3 * nb, 0);
-    std::vector<uint32_t> bins(nb);
-    for (std::size_t b = 0; b < nb; ++b)
-        bins[b] = uint32_t(b);
-    const int nt = std::max(1, nthreads);
-    std::vector<std::string> errors(nt);
-    for (std::size_t m = 0; m < basis.materials(); ++m) {
-        double wm[3][3];
-        bool any = false;
-        for (int c = 0; c < 3; ++c)
-            for (int cc = 0; cc < 3; ++cc) {
-                wm[c][cc] = w[c][3 * m + cc];
-                any = any || wm[c][cc] != 0.0;
-            }
-        if (!any)
-            continue; // class solves leave non-members at zero: skip them
-        auto work = [&](int t) {
-            std::size_t begin = nb * t / nt, end = nb * (t + 1) / nt;
-            const std::size_t chunk = 65536;
-            std::vector<float> vals(3 * chunk);
-            for (std::size_t b0 = begin; b0 < end; b0 += chunk) {
-                std::size_t n = std::min(chunk, end - b0);
-                if (!basis.gather(m, bins.data() + b0, n, vals.data(), errors[t]))
-                    return;
-                for (int cc = 0; cc < 3; ++cc) {
-                    const float* v = vals.data() + cc * n;
-                    for (int c = 0; c < 3; ++c) {
-                        double wc = wm[c][cc];
-                        if (wc == 0.0)
-                            continue;
-                        double* acc = table.rgb.data() + c * nb + b0;
-                        uint8_t* miss = missing.data() + c * nb + b0;
-                        for (std::size_t i = 0; i < n; ++i) {
-                            if (v[i] < 0)
-                                miss[i] = 1;
-                            else
-                                acc[i] += wc * v[i];
-                        }
-                    }
-                }
-            }
-        };
-        std::vector<std::thread> threads;
-        for (int t = 1; t < nt; ++t)
-            threads.emplace_back(work, t);
-        work(0);
-        for (auto& th : threads)
-            th.join();
-        for (const auto& e : errors)
-            if (!e.empty())
-                throw ToolError(ExitCode::Input, command,
-                    format("basis material \"{}\": {}", basis.names()[m], e));
-    }
-    clamped = 0;
-    table.missing = 0;
-    for (std::size_t i = 0; i < 3 * nb; ++i) {
-        if (missing[i]) {
-            table.rgb[i] = -1.0;
-            table.missing++;
-        } else if (table.rgb[i] < 0) {
-            // A negative mixture value would read as "missing": store no light.
-            table.rgb[i] = 0.0;
-            clamped++;
-        }
-    }
-}
-
-} // namespace
-
 void cmd_write_merl(State& st, const Invocation& inv)
 {
     const std::string cmd = inv.name();
@@ -427,13 +342,14 @@ void cmd_write_merl(State& st, const Invocation& inv)
     merlfit::MerlTable table;
     table.name = fs::path(path).stem().string();
     std::size_t clamped = 0;
-    mixture_table(
-        *basis, st.estimate.record.weights, worker_count(st.settings), table, clamped, cmd);
+    std::string error;
+    if (!merlfit::mixture_merl_table(
+            *basis, st.estimate.record.weights, table, clamped, error, st.settings.threads))
+        throw ToolError(ExitCode::Input, cmd, error);
     if (clamped)
         st.shared->warn(st.settings, cmd,
             format("\"{}\": {} negative mixture values (of {}) stored as 0", path, clamped,
                 3 * merlfit::kMerlBins));
-    std::string error;
     if (!merlfit::write_merl(path, table, error))
         throw ToolError(ExitCode::Output, cmd, error);
     st.shared->report_append("outputs",
@@ -498,7 +414,8 @@ void cmd_synth_basis(State& st, const Invocation& inv)
         merlfit::MerlTable table;
         table.name = name;
         std::size_t clamped = 0;
-        mixture_table(*basis, w, worker_count(st.settings), table, clamped, cmd);
+        if (!merlfit::mixture_merl_table(*basis, w, table, clamped, error, st.settings.threads))
+            throw ToolError(ExitCode::Input, cmd, error);
         std::string path = (fs::path(dir) / (name + ".binary")).string();
         if (!merlfit::write_merl(path, table, error))
             throw ToolError(ExitCode::Output, cmd, error);

@@ -121,9 +121,8 @@ ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::siz
         {{"index", shard.index}, {"count", shard.count}, {"list", binv.args.at(0)},
             {"list_size", items.size()}, {"maps", mine}, {"inputs", items}});
 
-    const int hw = std::max(1u, std::thread::hardware_concurrency());
-    const int nworkers = std::max(1,
-        std::min<int>(int(mine.size()), base.settings.threads > 0 ? base.settings.threads : hw));
+    const int nworkers = std::max(
+        1, std::min<int>(int(mine.size()), merlfit::thread_count(base.settings.threads)));
     Shared& shared = *base.shared;
     Settings settings = base.settings;
     if (nworkers > 1)

@@ -183,8 +183,8 @@ int run_program(const std::vector<Invocation>& program, const std::string& comma
         std::fprintf(stderr, "  command line: %s\n", command_line.c_str());
         return int(e.code);
     }
-    if (pre.settings.threads > 0)
-        OIIO::attribute("threads", pre.settings.threads);
+    if (pre.settings.threads > 0) // OIIO's pool runs the library's stages too
+        OIIO::attribute("threads", merlfit::thread_count(pre.settings.threads));
 
     Shared shared(pre.settings);
     State st;

@@ -96,6 +96,12 @@ bool render_mixture_directional(const Basis& basis, const MixtureWeights& weight
                                 const ReflectanceMap& geometry, std::vector<float>& rgb,
                                 std::string& error, int nthreads = 0);
 
+/// The mixture Σ_k weights[c][k] ρ_k as a whole MERL table (every bin): a bin
+/// is missing where a member with non-zero weight is missing; negative sums
+/// are stored as 0 and counted in `clamped`.
+bool mixture_merl_table(const Basis& basis, const MixtureWeights& weights, MerlTable& table,
+    std::size_t& clamped, std::string& error, int nthreads = 0);
+
 /// Weights that select material m of the basis as a whole (R←m.R, G←m.G, B←m.B).
 MixtureWeights material_weights(const Basis& basis, std::size_t m);
 
