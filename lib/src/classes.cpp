@@ -23,6 +23,7 @@
 // 6. Names from member statistics (see name_class below).
 
 #include <merlfit/estimate.h>
+#include <merlfit/merlfit.h>
 
 #include "blob.h"
 #include "cache.h"
@@ -483,9 +484,7 @@ bool gather_lattice(const Basis& basis, const BinSet& lat, int nthreads, std::ve
     std::atomic<std::size_t> next{0};
     std::mutex mu;
     std::string first_error;
-    unsigned hw = std::max(1u, std::thread::hardware_concurrency());
-    int nt = nthreads > 0 ? nthreads : int(hw);
-    nt = int(std::min<std::size_t>(std::size_t(nt), nm));
+    int nt = int(std::min<std::size_t>(std::size_t(thread_count(nthreads)), nm));
     auto work = [&]() {
         for (;;) {
             std::size_t m = next++;

@@ -335,7 +335,7 @@ py::dict write_merl(
     {
         py::gil_scoped_release release;
         ok = merlfit::mixture_merl_table(
-            *basis, e.record.weights, settings().threads, table, clamped, error);
+            *basis, e.record.weights, table, clamped, error, settings().threads);
     }
     check(ok, error);
     {
