@@ -191,7 +191,7 @@ bool read_probe(const std::string& path, const ProbeOptions& options, const Colo
     rgb.set_pixels(OIIO::ROI(0, w, 0, h, 0, 1, 0, 3), OIIO::TypeDesc::FLOAT, px.data());
     // Without :colorspace=, the space the file carries (merltool's tag of a
     // --write-probe file, EXR chromaticities, oiio:ColorSpace).
-    std::string from = options.colorspace;
+    std::string from = options.colorspace, why;
     if (from.empty()) {
         std::string source, warning;
         if (!file_color_space(spec, colors, from, source, warning, why)) {
