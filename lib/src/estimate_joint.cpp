@@ -123,6 +123,7 @@ bool estimate_brdf_joint(const std::vector<JointView>& views, const ClassModel& 
             }
         }
         sum.pixels += one.pixels;
+        sum.sigma2 += a * one.sigma2 * double(one.pixels); // Σ_v α_v σ_v² m_v, averaged below
         for (int c = 0; c < 3; ++c) {
             solver::NormalSystem& s = sum.sys[c];
             for (std::size_t i = 0; i < s.gram.size(); ++i)
@@ -136,9 +137,15 @@ bool estimate_brdf_joint(const std::vector<JointView>& views, const ClassModel& 
             sum.warnings.push_back(view_label(views, v) + ": " + w);
     }
     if (views.size() > 1) {
-        // σ² as in the single fit, over the weighted values of all views.
-        const double sigma = std::max(options.noise_sigma, 1e-6);
-        sum.sigma2 = sigma * sigma * sum.yy_all / (3.0 * double(sum.pixels));
+        // Noise per data point of the weighted views: the given relative noise
+        // over all views, else each view's own (estimated) noise, averaged.
+        if (!std::isnan(options.noise_sigma)) {
+            const double sigma = std::max(options.noise_sigma, 1e-6);
+            sum.sigma2 = sigma * sigma * sum.yy_all / (3.0 * double(sum.pixels));
+        } else {
+            sum.sigma2 /= double(sum.pixels);
+        }
+        sum.noise = std::sqrt(sum.sigma2 * 3.0 * double(sum.pixels) / sum.yy_all);
     }
     if (!detail::solve_fit_problem(sum, model, options, estimate, error))
         return false;

@@ -109,7 +109,8 @@ case_ 1 'overflowing float' oiiotool huge.binary -o keep.exr
 
 # --- outputs: whole or not at all, with a reason ---------------------------------
 case_ 4 'cannot write "x.qqq": no image format writes the extension ".qqq"' "${M[@]}" -i keep.exr -o x.qqq
-case_ 4 'cannot write "no/such/dir/x.exr": cannot create a temporary file in "no/such/dir"' "${M[@]}" -i keep.exr -o no/such/dir/x.exr
+# (a missing directory is created: output_atomic.sh; one under a plain file cannot be)
+case_ 4 'cannot write "keep.exr/sub/x.exr": cannot create directory "keep.exr/sub"' "${M[@]}" -i keep.exr -o keep.exr/sub/x.exr
 case_ 4 'cannot write "fifo.exr": is a FIFO' "${M[@]}" -i keep.exr -o fifo.exr
 case_ 4 'cannot write "dir.exr": is a directory' "${M[@]}" -i keep.exr -o dir.exr
 case_ 4 'cannot write "loop.exr": a symbolic link loop' "${M[@]}" -i keep.exr -o loop.exr
