@@ -345,7 +345,9 @@ bool weight_posterior(const std::vector<JointView>& views, const Estimate& estim
             yy_all += alpha[v] * double(x) * x;
         pixels += double(views[v].images->pixels);
     }
-    const double noise = std::max(options.noise_sigma, 1e-6);
+    // The relative noise the fit used: given, else the one estimated from the maps.
+    const double rel = std::isnan(options.noise_sigma) ? estimate.noise : options.noise_sigma;
+    const double noise = std::isfinite(rel) ? std::max(rel, 1e-6) : 0.01;
     const double sigma0 = noise * noise * yy_all / (3.0 * pixels);
     double var_total = 0;
     for (int c = 0; c < 3; ++c) {

@@ -114,7 +114,7 @@ case_ 4 'cannot write "keep.exr/sub/x.exr": cannot create directory "keep.exr/su
 case_ 4 'cannot write "fifo.exr": is a FIFO' "${M[@]}" -i keep.exr -o fifo.exr
 case_ 4 'cannot write "dir.exr": is a directory' "${M[@]}" -i keep.exr -o dir.exr
 case_ 4 'cannot write "loop.exr": a symbolic link loop' "${M[@]}" -i keep.exr -o loop.exr
-case_ 4 '--json : cannot write "fifo.txt": is a FIFO' "${M[@]}" --json fifo.txt -i keep.exr -o keep.exr
+case_ 4 '--json : cannot write "fifo.txt": is a FIFO' "${M[@]}" --json fifo.txt -i keep.exr -o json_case.exr # the report is written last; the image may be written before
 case_ 4 'write_merl "fifo.binary": is a FIFO' "${M[@]}" "${common[@]}" "${P[@]}" -i keep.exr --estimate --write-merl fifo.binary
 
 # Legal long names (255 bytes) work: the temporary has a short name.
