@@ -296,6 +296,22 @@ std::size_t WeightPosterior::rank() const
     return std::max({factors[0].size(), factors[1].size(), factors[2].size()});
 }
 
+namespace {
+
+/// Σ_v α_v Σ_p y_vc(p)²: the weighted energy of channel c over the views.
+double channel_energy(const std::vector<JointView>& views, const std::vector<double>& alpha, int c)
+{
+    double yy = 0;
+    for (std::size_t v = 0; v < views.size(); ++v) {
+        const std::vector<float>& rgb = views[v].map->rgb;
+        for (std::size_t i = std::size_t(c); i < rgb.size(); i += 3)
+            yy += alpha[v] * double(rgb[i]) * rgb[i];
+    }
+    return yy;
+}
+
+} // namespace
+
 bool weight_posterior(const BasisImages& images, const ReflectanceMap& map,
     const Estimate& estimate, const ClassModel& model, const EstimateOptions& options,
     WeightPosterior& posterior, std::string& error)
@@ -351,6 +367,7 @@ bool weight_posterior(const std::vector<JointView>& views, const Estimate& estim
     const double sigma0 = noise * noise * yy_all / (3.0 * pixels);
     double var_total = 0;
     for (int c = 0; c < 3; ++c) {
+        posterior.mean[c] = estimate.weights[c];
         posterior.noise_sigma[c] = std::sqrt(sigma0);
         ChannelSystem sys;
         if (!channel_system(views, alpha, c, members, estimate.weights[c], sys, error))
@@ -366,6 +383,11 @@ bool weight_posterior(const std::vector<JointView>& views, const Estimate& estim
         if (pixels > p && sys.rss / (pixels - p) > s2)
             s2 = sys.rss / (pixels - p);
         posterior.noise_sigma[c] = std::sqrt(s2);
+        const double yy_c = channel_energy(views, alpha, c);
+        if (yy_c > 0 && s2 > sigma0) {
+            posterior.misfit[c] = std::sqrt((s2 - sigma0) * pixels / yy_c);
+            var_total += kMisfitScale * kMisfitScale * (s2 - sigma0) * pixels;
+        }
         std::vector<double> h = sys.gram;
         const double ridge = estimate.channel[c].ridge;
         for (int i = 0; i < k; ++i)
@@ -389,24 +411,36 @@ bool weight_posterior(const std::vector<JointView>& views, const Estimate& estim
     return true;
 }
 
-std::vector<float> pixel_sigma(const BasisImages& images, const WeightPosterior& posterior)
+std::vector<float> pixel_sigma(
+    const BasisImages& images, const WeightPosterior& posterior, double misfit_scale)
 {
     const std::size_t P = images.pixels;
     std::vector<double> var(3 * P, 0.0), acc(P);
-    for (int c = 0; c < 3; ++c)
+    // acc = the image of weights f in channel c
+    auto image_of = [&](int c, const std::vector<float>& f) {
+        std::fill(acc.begin(), acc.end(), 0.0);
+        for (std::size_t k = 0; k < images.brdfs && k < f.size(); ++k) {
+            if (f[k] == 0.0f)
+                continue;
+            const double fk = f[k];
+            const float* col = images.column(c, k);
+            for (std::size_t p = 0; p < P; ++p)
+                acc[p] += fk * col[p];
+        }
+    };
+    for (int c = 0; c < 3; ++c) {
         for (const std::vector<float>& f : posterior.factors[c]) {
-            std::fill(acc.begin(), acc.end(), 0.0);
-            for (std::size_t k = 0; k < images.brdfs && k < f.size(); ++k) {
-                if (f[k] == 0.0f)
-                    continue;
-                const double fk = f[k];
-                const float* col = images.column(c, k);
-                for (std::size_t p = 0; p < P; ++p)
-                    acc[p] += fk * col[p];
-            }
+            image_of(c, f);
             for (std::size_t p = 0; p < P; ++p)
                 var[3 * p + c] += acc[p] * acc[p];
         }
+        const double e = misfit_scale * posterior.misfit[c];
+        if (e > 0) {
+            image_of(c, posterior.mean[c]);
+            for (std::size_t p = 0; p < P; ++p)
+                var[3 * p + c] += e * e * acc[p] * acc[p];
+        }
+    }
     std::vector<float> out(3 * P);
     for (std::size_t i = 0; i < out.size(); ++i)
         out[i] = float(std::sqrt(var[i]));
@@ -420,14 +454,16 @@ bool relit_sigma(const Basis& basis, const WeightPosterior& posterior, const Pro
     // Materials any factor touches, and the factors over just those.
     std::vector<std::size_t> mats;
     for (std::size_t m = 0; m < basis.materials(); ++m) {
+        auto touches = [&](const std::vector<float>& f) {
+            return f.size() == basis.brdfs()
+                && (f[3 * m] != 0.0f || f[3 * m + 1] != 0.0f || f[3 * m + 2] != 0.0f);
+        };
         bool used = false;
-        for (int c = 0; c < 3 && !used; ++c)
+        for (int c = 0; c < 3 && !used; ++c) {
+            used = posterior.misfit[c] > 0 && touches(posterior.mean[c]);
             for (const auto& f : posterior.factors[c])
-                if (f.size() == basis.brdfs()
-                    && (f[3 * m] != 0.0f || f[3 * m + 1] != 0.0f || f[3 * m + 2] != 0.0f)) {
-                    used = true;
-                    break;
-                }
+                used = used || touches(f);
+        }
         if (used)
             mats.push_back(m);
     }
@@ -435,15 +471,21 @@ bool relit_sigma(const Basis& basis, const WeightPosterior& posterior, const Pro
         sigma.assign(3 * geometry.size(), 0.0f);
         return true;
     }
-    WeightPosterior sub;
-    for (int c = 0; c < 3; ++c)
-        for (const auto& f : posterior.factors[c]) {
-            std::vector<float> g(3 * mats.size());
+    auto restrict = [&](const std::vector<float>& f) {
+        std::vector<float> g(3 * mats.size(), 0.0f);
+        if (f.size() == basis.brdfs())
             for (std::size_t i = 0; i < mats.size(); ++i)
                 for (int ch = 0; ch < 3; ++ch)
                     g[3 * i + ch] = f[3 * mats[i] + ch];
-            sub.factors[c].push_back(std::move(g));
-        }
+        return g;
+    };
+    WeightPosterior sub;
+    for (int c = 0; c < 3; ++c) {
+        for (const auto& f : posterior.factors[c])
+            sub.factors[c].push_back(restrict(f));
+        sub.mean[c] = restrict(posterior.mean[c]);
+        sub.misfit[c] = posterior.misfit[c];
+    }
     SubsetBasis subset(basis, mats);
     BasisImages img;
     if (!render_basis_images(subset, probe, geometry, options, img, error)) {
@@ -459,18 +501,33 @@ bool directional_sigma(const Basis& basis, const WeightPosterior& posterior, con
     int nthreads)
 {
     std::vector<double> var(3 * geometry.size(), 0.0);
-    for (std::size_t i = 0; i < posterior.rank(); ++i) {
-        MixtureWeights w;
-        for (int c = 0; c < 3; ++c)
-            w[c] = i < posterior.factors[c].size() ? posterior.factors[c][i]
-                                                   : std::vector<float>(basis.brdfs(), 0.0f);
+    const std::vector<float> none(basis.brdfs(), 0.0f);
+    // Adds the squared render of w[c] × scale[c] to var.
+    auto add_render = [&](const MixtureWeights& w, const double scale[3]) {
         std::vector<float> rgb;
         if (!render_mixture_directional(
                 basis, w, to_light, intensity, geometry, rgb, error, nthreads))
             return false;
         for (std::size_t k = 0; k < var.size() && k < rgb.size(); ++k)
-            var[k] += double(rgb[k]) * rgb[k];
+            var[k] += scale[k % 3] * scale[k % 3] * double(rgb[k]) * rgb[k];
+        return true;
+    };
+    const double ones[3] = {1, 1, 1};
+    for (std::size_t i = 0; i < posterior.rank(); ++i) {
+        MixtureWeights w;
+        for (int c = 0; c < 3; ++c)
+            w[c] = i < posterior.factors[c].size() ? posterior.factors[c][i] : none;
+        if (!add_render(w, ones))
+            return false;
     }
+    double scale[3];
+    MixtureWeights mean;
+    for (int c = 0; c < 3; ++c) {
+        scale[c] = kMisfitScale * posterior.misfit[c];
+        mean[c] = posterior.mean[c].size() == basis.brdfs() ? posterior.mean[c] : none;
+    }
+    if ((scale[0] > 0 || scale[1] > 0 || scale[2] > 0) && !add_render(mean, scale))
+        return false;
     sigma.resize(var.size());
     for (std::size_t k = 0; k < var.size(); ++k)
         sigma[k] = float(std::sqrt(var[k]));

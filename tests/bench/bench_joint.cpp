@@ -11,7 +11,9 @@
 // are rendered once for the full basis and m's columns dropped.
 //
 //   bench_joint [--basis SPEC] [--count N] [--map W] [--quality Q] [--stride S]
-//               [--fit P1,P2,P3] [--relight P] [--relight-rotate DEG] [--quick]
+//               [--offset O] [--fit P1,P2,P3] [--relight P] [--relight-rotate DEG] [--quick]
+//
+// Materials held out: O, O + S, O + 2S, … (--offset O, default 0; --stride S).
 
 #include <merlfit/estimate.h>
 #include <merlfit/joint.h>
@@ -36,6 +38,9 @@ namespace {
 
 constexpr int kViews = 3;
 const double kNoises[2] = {0.01, 0.05};
+// Scales of the basis-misfit term tried (uncertainty.h kMisfitScale).
+constexpr int kScales = 5;
+const double kScaleSweep[kScales] = {0, 1, 2, 3, 4};
 
 double median(std::vector<double> v)
 {
@@ -146,7 +151,7 @@ struct Table {
 int main(int argc, char** argv)
 {
     std::string basis_spec;
-    int count = 100, width = 64, quality = 1, stride = 1;
+    int count = 100, width = 64, quality = 1, stride = 1, offset = 0;
     double relight_rotate = 0;
     std::vector<std::string> fit_probes = {"builtin:sky", "builtin:indoor", "builtin:studio"};
     std::string relight = "builtin:sky";
@@ -168,6 +173,8 @@ int main(int argc, char** argv)
             quality = std::atoi(next().c_str());
         else if (a == "--stride")
             stride = std::max(1, std::atoi(next().c_str()));
+        else if (a == "--offset")
+            offset = std::max(0, std::atoi(next().c_str()));
         else if (a == "--fit")
             fit_probes = split(next());
         else if (a == "--relight")
@@ -182,7 +189,7 @@ int main(int argc, char** argv)
         } else {
             std::fprintf(stderr,
                 "usage: bench_joint [--basis SPEC] [--count N] [--map W] [--quality Q] "
-                "[--stride S] [--fit P1,P2,P3] [--relight P] [--relight-rotate DEG] [--quick]\n");
+                "[--stride S] [--offset O] [--fit P1,P2,P3] [--relight P] [--relight-rotate DEG] [--quick]\n");
             return 1;
         }
     }
@@ -234,9 +241,10 @@ int main(int argc, char** argv)
     // relit[noise][views-1], within1/2[noise], ms of the fit and of σ.
     Table relit[2][kViews], within1[2], within2[2], rel_sigma[2];
     Table in_within1[2], in_within2[2]; // the material kept in the basis: noise only
+    Table sweep1[2][kScales], sweep2[2][kScales]; // held out, misfit scale kScaleSweep[s]
     std::vector<double> ms_fit, ms_post, ms_sigma;
     int held = 0;
-    for (std::size_t m = 0; m < n; m += std::size_t(stride)) {
+    for (std::size_t m = std::size_t(offset); m < n; m += std::size_t(stride)) {
         const std::string& name = basis->names()[m];
         auto reduced = Basis::open(basis->source(), {name}, err);
         if (!reduced)
@@ -291,6 +299,17 @@ int main(int argc, char** argv)
                 }
                 within1[ni].add(cls, in1 / double(est.size()));
                 within2[ni].add(cls, in2 / double(est.size()));
+                for (int s = 0; s < kScales; ++s) {
+                    std::vector<float> sk = pixel_sigma(runused, post, kScaleSweep[s]);
+                    double k1 = 0, k2 = 0;
+                    for (std::size_t i = 0; i < est.size(); ++i) {
+                        double d = std::fabs(double(est[i]) - truth_unused[i]);
+                        k1 += d <= sk[i] ? 1 : 0;
+                        k2 += d <= 2 * sk[i] ? 1 : 0;
+                    }
+                    sweep1[ni][s].add(cls, k1 / double(est.size()));
+                    sweep2[ni][s].add(cls, k2 / double(est.size()));
+                }
                 rel_sigma[ni].add(cls, post.relative_sigma);
                 // The same map fitted with m in the basis: the spread of
                 // the noise alone, which the Laplace posterior models.
@@ -346,6 +365,23 @@ int main(int argc, char** argv)
                 100 * kNoises[ni], 100 * within1[ni].mean(c), 100 * within2[ni].mean(c),
                 100 * in_within1[ni].mean(c), 100 * in_within2[ni].mean(c),
                 100 * rel_sigma[ni].med(c));
+    std::printf("\n## held out: share within 1σ / 2σ against the misfit scale (kMisfitScale = %g)\n\n",
+        kMisfitScale);
+    std::printf("| class | noise |");
+    for (double k : kScaleSweep)
+        std::printf(" scale %g |", k);
+    std::printf("\n|---|---|");
+    for (int k = 0; k < kScales; ++k)
+        std::printf("---|");
+    std::printf("\n");
+    for (const std::string& c : classes)
+        for (int ni = 0; ni < 2; ++ni) {
+            std::printf("| %s | %g%% |", c.c_str(), 100 * kNoises[ni]);
+            for (int k = 0; k < kScales; ++k)
+                std::printf(" %.0f%% / %.0f%% |", 100 * sweep1[ni][k].mean(c),
+                    100 * sweep2[ni][k].mean(c));
+            std::printf("\n");
+        }
     std::printf("\n# cost per map (median ms): fit %.1f, weight posterior %.2f, sigma image %.2f\n",
         median(ms_fit), median(ms_post), median(ms_sigma));
     return 0;

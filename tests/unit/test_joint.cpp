@@ -280,6 +280,47 @@ TEST(Uncertainty, RelitSigmaMatchesTheFullBasisImages)
         EXPECT_EQ(v, 0.0f);
 }
 
+TEST(Uncertainty, MisfitTermCarriesTheResidualBeyondTheNoise)
+{
+    const World& w = world();
+    // Held out (kHeld is not in w.rest): a residual the noise does not explain.
+    ReflectanceMap map = noisy(w.truth_sky, 0.001, 12);
+    Estimate e = joint({{&w.sky, &map, "sky"}});
+    WeightPosterior post;
+    std::string err;
+    ASSERT_TRUE(weight_posterior(w.sky, map, e, w.model, EstimateOptions(), post, err)) << err;
+    const double eps = post.misfit[0];
+    EXPECT_GT(eps, 0.0);
+    // ε is the excess residual relative to the channel's RMS: about the fit's rmse.
+    EXPECT_LT(eps, 3 * e.rmse + 0.01);
+    // σ² = σ_weights² + (κ ε value)²: the two code paths agree.
+    std::vector<float> with = pixel_sigma(w.indoor, post), without = pixel_sigma(w.indoor, post, 0);
+    std::vector<float> image = rerender(w.indoor, e.weights);
+    ASSERT_EQ(with.size(), image.size());
+    for (std::size_t i = 0; i < with.size(); ++i) {
+        const double extra = kMisfitScale * post.misfit[i % 3] * image[i];
+        const double expect = std::sqrt(double(without[i]) * without[i] + extra * extra);
+        EXPECT_NEAR(with[i], expect, 1e-5 * (expect + 1e-6)) << i;
+    }
+    // relit_sigma renders the mean's materials too: same σ as the full images.
+    RenderOptions ro;
+    ro.quality = 1;
+    std::vector<float> relit;
+    ASSERT_TRUE(relit_sigma(*w.rest, post, builtin("indoor"), w.geo, ro, relit, err)) << err;
+    EXPECT_LT(rel_rmse(relit, with), 1e-4);
+    // The material in the basis, same noise: no misfit beyond the noise.
+    std::size_t m = std::size_t(material_index(*w.full, kHeld));
+    BasisImages img = images_of(*w.full, builtin("sky"), w.geo, 1);
+    ReflectanceMap own = noisy(rerender(img, material_weights(*w.full, m)), 0.001, 12);
+    ClassModel model = model_of(*w.full);
+    Estimate fe;
+    Error fit_err;
+    ASSERT_TRUE(estimate_brdf(img, own, model, EstimateOptions(), fe, fit_err)) << fit_err;
+    WeightPosterior fp;
+    ASSERT_TRUE(weight_posterior(img, own, fe, model, EstimateOptions(), fp, err)) << err;
+    EXPECT_LT(fp.misfit[0], 0.2 * eps);
+}
+
 TEST(Uncertainty, JointPosteriorUsesEveryView)
 {
     const World& w = world();

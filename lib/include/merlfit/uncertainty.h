@@ -17,6 +17,16 @@
 /// cannot see are bounded only by w ≥ 0), so the posterior on w ≥ 0 is
 /// sampled (Gibbs sweeps of truncated normals, kPosteriorSamples samples) and
 /// its second moment about the estimate is used.
+///
+/// Basis misfit: the weights' spread covers the noise of the map, not what no
+/// mixture of the basis can represent. Where the fit leaves more residual than
+/// the noise (a material far from the basis), the excess ε_c (RMS of the
+/// residual beyond the noise, relative to the RMS of channel c) is carried to
+/// every prediction as a relative error of the estimate's own image:
+/// σ² = σ_weights² + (kMisfitScale · ε_c · value)². kMisfitScale is measured,
+/// not assumed (README, "Measured joint fit and calibration of σ"): the error
+/// of a relit image grows beyond the fit's residual because the new light
+/// reaches directions the map did not constrain.
 
 #include <merlfit/estimate.h>
 #include <merlfit/joint.h>
@@ -48,6 +58,8 @@ std::string close_classes_warning(const Estimate& estimate);
 constexpr int kMaxSigmaFactors = 32;
 /// Posterior samples of a non-negative solve (one factor each).
 constexpr int kPosteriorSamples = 32;
+/// Scale of the basis-misfit term (see above), from the held-out benchmark.
+constexpr double kMisfitScale = 3.0;
 
 /// Posterior covariance of the weights of each observed channel c as a
 /// factorisation Cov_c = Σ_i f_ci f_ciᵀ, each f_ci a vector over the 3n basis
@@ -59,6 +71,11 @@ struct WeightPosterior {
     std::array<std::vector<std::vector<float>>, 3> factors;
     double noise_sigma[3] = {0, 0, 0}; ///< σ of each channel's values (map units)
     int active[3] = {0, 0, 0}; ///< unknowns of each channel's posterior
+    /// The estimate's weights (the image the misfit term scales).
+    std::array<std::vector<float>, 3> mean;
+    /// ε_c: residual beyond the noise, relative to the RMS of channel c (0 when
+    /// the fit is within the noise).
+    double misfit[3] = {0, 0, 0};
     /// Scalar summary: RMS predicted σ of the re-rendering over the used
     /// pixels and channels, relative to the RMS of the map (as merlfit:rmse).
     double relative_sigma = 0;
@@ -80,8 +97,10 @@ bool weight_posterior(const std::vector<JointView>& views, const Estimate& estim
     std::string& error);
 
 /// Predicted σ (3 per used pixel) of the mixture's image given basis images at
-/// those pixels (the fit's own, or any other probe's).
-std::vector<float> pixel_sigma(const BasisImages& images, const WeightPosterior& posterior);
+/// those pixels (the fit's own, or any other probe's); `misfit_scale` scales
+/// the basis-misfit term (0: the weights' spread alone).
+std::vector<float> pixel_sigma(const BasisImages& images, const WeightPosterior& posterior,
+    double misfit_scale = kMisfitScale);
 
 /// Predicted σ (3 per used pixel of `geometry`) of the estimate relit under
 /// `probe`: basis images of just the materials the factors touch are rendered
