@@ -84,6 +84,32 @@ bool resolve_write_target(const std::string& path, std::string& target, std::str
     return false;
 }
 
+// The file a write to `path` replaces (links followed), its status and
+// whether it exists; false with `error` when it is not a regular file to
+// replace or cannot be examined.
+bool replace_target(const std::string& path, const std::string& func, std::string& target,
+    struct stat& st, bool& exists, std::string& error)
+{
+    if (path.empty()) {
+        error = func + ": empty file name";
+        return false;
+    }
+    std::string why;
+    if (!resolve_write_target(path, target, why)) {
+        error = quoted(func, path) + why;
+        return false;
+    }
+    exists = stat(target.c_str(), &st) == 0;
+    if (!exists && errno != ENOENT)
+        why = describe_errno(errno, target);
+    else if (exists && !S_ISREG(st.st_mode))
+        why = "is " + describe_file_type(st) + ", not a regular file to replace";
+    if (why.empty())
+        return true;
+    error = quoted(func, path) + why;
+    return false;
+}
+
 // Temporaries are ".mft-<host>-<pid>-<n>.tmp": short, so any legal target
 // name works, and enough to tell whether the run that made one is gone.
 constexpr char kTmpPrefix[] = ".mft-";
@@ -246,23 +272,15 @@ bool write_file_atomic(const std::string& path, const std::string& func,
     const std::function<bool(const std::string& tmp_path, std::string& why)>& write,
     std::string& error)
 {
-    auto fail = [&](const std::string& why) {
-        error = quoted(func, path) + why;
+    std::string target, why;
+    struct stat st;
+    bool exists = false;
+    if (!replace_target(path, func, target, st, exists, error))
+        return false;
+    auto fail = [&](const std::string& reason) {
+        error = quoted(func, path) + reason;
         return false;
     };
-    if (path.empty()) {
-        error = func + ": empty file name";
-        return false;
-    }
-    std::string target, why;
-    if (!resolve_write_target(path, target, why))
-        return fail(why);
-    struct stat st;
-    bool exists = stat(target.c_str(), &st) == 0;
-    if (!exists && errno != ENOENT)
-        return fail(describe_errno(errno, target));
-    if (exists && !S_ISREG(st.st_mode))
-        return fail("is " + describe_file_type(st) + ", not a regular file to replace");
 
     static std::atomic<unsigned long> counter{0};
     const unsigned host = host_tag();
@@ -330,6 +348,44 @@ bool write_file_atomic_stdio(const std::string& path, const std::string& func,
             return ok;
         },
         error);
+}
+
+bool check_output_file(const std::string& path, const std::string& func, std::string& error)
+{
+    std::string target;
+    struct stat st;
+    bool exists = false;
+    if (!replace_target(path, func, target, st, exists, error)) {
+        // Under a plain file: said below as the directory that cannot be made.
+        if (path.empty() || lstat(path.c_str(), &st) == 0 || errno != ENOTDIR)
+            return false;
+        target = path;
+    }
+    auto fail = [&](const std::string& why) {
+        error = quoted(func, path) + why;
+        return false;
+    };
+    // The nearest existing ancestor of the directory must be a writable
+    // directory: the directory itself, or where the missing ones are made.
+    const std::string dir = dir_of(target);
+    std::string existing = dir;
+    while (stat(existing.c_str(), &st) != 0) {
+        if (errno != ENOENT && errno != ENOTDIR)
+            return fail("cannot use directory \"" + dir + "\": " + describe_errno(errno, dir));
+        const std::string up = dir_of(existing);
+        if (up == existing)
+            break;
+        existing = up;
+    }
+    const bool made = existing != dir;
+    if (!S_ISDIR(st.st_mode))
+        return fail(
+            "cannot create directory \"" + dir + "\": \"" + existing + "\" is not a directory");
+    if (access(existing.c_str(), W_OK | X_OK) != 0)
+        return fail((made ? "cannot create directory \"" + dir + "\": "
+                          : "cannot write in \"" + dir + "\": ")
+            + describe_errno(errno, existing));
+    return true;
 }
 
 } // namespace merlfit

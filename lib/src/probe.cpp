@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 
 namespace merlfit {
 
@@ -236,6 +237,29 @@ bool load_probe(const std::string& spec, const ProbeOptions& options, const Colo
     if (spec.compare(0, prefix.size(), prefix) == 0)
         return builtin_probe(spec.substr(prefix.size()), options, probe, error);
     return read_probe(spec, options, colors, probe, error);
+}
+
+std::string probe_key(const std::string& spec, const ProbeOptions& options)
+{
+    // A file by its absolute path, so the record names it from anywhere.
+    std::string key = spec;
+    if (spec.compare(0, 8, "builtin:") != 0) {
+        std::error_code ec;
+        std::filesystem::path abs = std::filesystem::absolute(spec, ec);
+        if (!ec)
+            key = abs.lexically_normal().string();
+    }
+    if (options.layout == ProbeLayout::LatLong)
+        key += ":layout=latlong";
+    else if (options.layout == ProbeLayout::Angular)
+        key += ":layout=angular";
+    if (!options.colorspace.empty())
+        key += ":colorspace=" + options.colorspace;
+    if (options.rotate_deg != 0)
+        key += format(":rotate={}", options.rotate_deg);
+    if (options.exposure_ev != 0)
+        key += format(":exposure={}", options.exposure_ev);
+    return key;
 }
 
 // Used by builtin_probes.cpp: validates and finishes a procedurally filled probe.

@@ -4,6 +4,7 @@
 // the class model.
 
 #include "commands.h"
+#include "order.h"
 
 #include <merlfit/merl.h>
 
@@ -119,29 +120,6 @@ merlfit::ProbeOptions probe_options(const Invocation& inv)
     return o;
 }
 
-std::string probe_key(const std::string& spec, const merlfit::ProbeOptions& o)
-{
-    // A file by its absolute path, so the record names it from anywhere.
-    std::string key = spec;
-    if (!OIIO::Strutil::starts_with(spec, "builtin:")) {
-        std::error_code ec;
-        fs::path abs = fs::absolute(spec, ec);
-        if (!ec)
-            key = abs.lexically_normal().string();
-    }
-    if (o.layout == merlfit::ProbeLayout::LatLong)
-        key += ":layout=latlong";
-    else if (o.layout == merlfit::ProbeLayout::Angular)
-        key += ":layout=angular";
-    if (!o.colorspace.empty())
-        key += ":colorspace=" + o.colorspace;
-    if (o.rotate_deg != 0)
-        key += format(":rotate={}", o.rotate_deg);
-    if (o.exposure_ev != 0)
-        key += format(":exposure={}", o.exposure_ev);
-    return key;
-}
-
 merlfit::RenderOptions render_options(State& st, int quality)
 {
     merlfit::RenderOptions opt;
@@ -222,7 +200,8 @@ merlfit::EstimateOptions estimate_options(const Invocation& inv, std::string& la
     if (inv.mods.has("noise")) { // else estimated from the map
         opt.noise_sigma = inv.mods.get_double("noise", 0, cmd);
         if (!(opt.noise_sigma > 0))
-            throw ToolError(ExitCode::Usage, cmd, ":noise= must be > 0 (relative noise of the map)");
+            throw ToolError(
+                ExitCode::Usage, cmd, ":noise= must be > 0 (relative noise of the map)");
     }
     return opt;
 }
@@ -232,119 +211,37 @@ void cmd_probe(State& st, const Invocation& inv)
     merlfit::ProbeOptions o = probe_options(inv);
     const std::string spec = expand_pattern(inv.args.at(0), st.item); // per map in a batch
     st.probe = st.shared->probe(inv.name(), spec, o, st.settings);
-    st.probe_spec = probe_key(spec, o);
+    st.probe_spec = merlfit::probe_key(spec, o);
     remember_probe(st);
 }
 
-void cmd_estimate(State& st, const Invocation& inv)
+namespace {
+
+// The maps of --estimate: the current map, or those of a joint fit.
+std::vector<FitInput> fit_inputs(State& st, const std::string& cmd, bool joint)
 {
-    const std::string cmd = inv.name();
-    const bool joint = inv.mods.get_int("joint", 0, cmd) != 0;
-    std::vector<FitInput> inputs;
-    if (joint) {
-        inputs = joint_inputs(st, cmd);
-    } else {
-        FitInput f;
-        f.name = st.image.name;
-        f.map = current_map(st, cmd);
-        need_probe(st, cmd);
-        f.probe = st.probe;
-        f.probe_spec = st.probe_spec;
-        inputs.push_back(std::move(f));
-    }
+    if (joint)
+        return joint_inputs(st, cmd);
+    FitInput f;
+    f.name = st.image.name;
+    f.map = current_map(st, cmd);
+    need_probe(st, cmd);
+    f.probe = st.probe;
+    f.probe_spec = st.probe_spec;
+    return {std::move(f)};
+}
 
-    std::string lambda;
-    merlfit::EstimateOptions opt = estimate_options(inv, lambda);
-    opt.nthreads = st.settings.threads;
-    const int quality = quality_of(st, inv);
-
-    auto basis = st.shared->basis(cmd, st.settings.basis_spec, st.settings.exclude, st.settings);
-    std::shared_ptr<const merlfit::ClassModel> model;
-    if (opt.method == merlfit::EstimateMethod::Classes)
-        model = st.shared->class_model(cmd, *basis, st.settings);
-    else
-        model = std::make_shared<merlfit::ClassModel>();
-    auto fit = std::make_shared<FitContext>();
-    nlohmann::json counts = nlohmann::json::object();
-    std::vector<merlfit::JointView> views;
-    for (const FitInput& f : inputs) {
-        fit->images.push_back(
-            st.shared->basis_images(cmd, *basis, *f.probe, f.map, quality, st.settings, &counts));
-        fit->maps.push_back(f.map);
-        fit->names.push_back(f.name);
-    }
-    for (std::size_t v = 0; v < inputs.size(); ++v)
-        views.push_back({fit->images[v].get(), &fit->maps[v], fit->names[v]});
-
-    merlfit::Estimate& est = fit->estimate;
-    merlfit::Error error;
-    {
-        StageTimer timer(*st.shared, "estimate");
-        // One map: the single fit (the joint fit of one map gives the same).
-        bool ok = joint
-            ? merlfit::estimate_brdf_joint(views, *model, opt, est, error)
-            : merlfit::estimate_brdf(*fit->images[0], fit->maps[0], *model, opt, est, error);
-        if (!ok)
-            throw ToolError(cmd, error.kind,
-                joint ? error.message
-                      : format("\"{}\" under \"{}\": {}", inputs[0].name, inputs[0].probe_spec,
-                          error.message));
-    }
-    const std::string input = joint ? format("{} maps", inputs.size()) : inputs[0].name;
-    for (const auto& w : est.warnings)
-        st.shared->warn(st.settings, cmd, format("\"{}\": {}", input, w));
-    fit->model = model;
-    fit->options = opt;
-
-    const FitInput& last = inputs.back();
-    merlfit::EstimateRecord rec;
-    rec.weights = est.weights;
-    rec.basis_names = basis->names();
-    rec.basis_digest = basis->digest();
-    rec.method = merlfit::estimate_method_name(est.method);
-    rec.class_name = est.class_index >= 0 ? est.class_name : std::string("none");
-    rec.class_index = est.class_index;
-    rec.lambda = float(est.lambda);
-    rec.rmse = float(est.rmse);
-    for (const auto& c : est.candidates)
-        rec.candidate_errors.push_back(float(c.error));
-    for (double p : est.class_probabilities)
-        rec.class_probabilities.push_back(float(p));
-    rec.maps = int(inputs.size());
-    for (const FitInput& f : inputs) {
-        rec.probes.push_back(f.probe_spec);
-        rec.map_names.push_back(f.name);
-    }
-    std::vector<double> alpha, per_map;
-    if (joint) {
-        merlfit::view_weights(views, alpha, error);
-        per_map = merlfit::view_rmse(views, est.weights);
-        rec.map_weights.assign(alpha.begin(), alpha.end());
-        rec.map_rmse.assign(per_map.begin(), per_map.end());
-    }
-    rec.probe = last.probe_spec;
-    rec.probe_rotate = float(last.probe->rotate_deg);
-    rec.probe_digest = merlfit::probe_digest(*last.probe);
-    rec.working_space = st.shared->colors().working_space();
-    rec.version = merlfit::version();
-    st.estimate.valid = true;
-    st.estimate.record = rec;
-    st.estimate.basis = basis;
-    st.estimate.fit = fit;
-    st.pending.clear();
-    st.probe_unused = false;
-
-    // The current image: the re-rendering of the last map under its probe.
-    std::vector<float> rgb = merlfit::rerender(*fit->images.back(), est.weights);
-    set_rendered_image(st, "estimate of " + last.name, last.map, std::move(rgb), true);
-    st.image.sigma.kind = SigmaSource::Fit;
-    st.image.sigma.view = int(inputs.size()) - 1;
-    relit_metadata(st, last.probe_spec);
-
+// The --json entry and the -v lines of a fit.
+void report_fit(State& st, const merlfit::FitResult& fit, const std::vector<FitInput>& inputs,
+    const merlfit::Basis& basis, const nlohmann::json& settings, const nlohmann::json& counts)
+{
+    const merlfit::Estimate& est = fit.estimate;
+    const merlfit::EstimateRecord& rec = fit.record;
+    const bool joint = !fit.map_weights.empty();
     nlohmann::json cands = nlohmann::json::array();
     for (std::size_t j = 0; j < est.candidates.size(); ++j) {
-        const auto& c = est.candidates[j];
-        nlohmann::json cj = candidate_json(c, c.class_index == est.class_index);
+        nlohmann::json cj
+            = candidate_json(est.candidates[j], est.candidates[j].class_index == est.class_index);
         if (j < est.class_probabilities.size())
             cj["probability"] = est.class_probabilities[j];
         cands.push_back(cj);
@@ -353,35 +250,91 @@ void cmd_estimate(State& st, const Invocation& inv)
     for (std::size_t v = 0; v < inputs.size(); ++v) {
         nlohmann::json m = {{"input", inputs[v].name}, {"probe", inputs[v].probe_spec}};
         if (joint) {
-            m["weight"] = alpha.at(v);
-            m["rmse"] = per_map.at(v);
+            m["weight"] = fit.map_weights.at(v);
+            m["rmse"] = fit.map_rmse.at(v);
         }
         maps.push_back(m);
     }
-    st.shared->report_append("estimates",
-        {{"input", input}, {"probe", last.probe_spec}, {"method", rec.method},
-            {"class", rec.class_name}, {"class_index", rec.class_index}, {"lambda", est.lambda},
-            {"lambda_rule", opt.lambda_auto ? "auto" : (lambda.empty() ? "default" : "given")},
-            {"rmse", est.rmse}, {"quality", quality}, {"seconds", est.seconds}, {"joint", joint},
-            {"maps", maps}, {"class_probabilities", est.class_probabilities},
-            {"basis",
-                {{"source", basis->source()}, {"materials", basis->materials()},
-                    {"brdfs", basis->brdfs()}, {"digest", basis->digest()}}},
-            {"counts", counts}, {"candidates", cands}, {"warnings", est.warnings}});
-    if (st.settings.verbose) {
-        std::printf("merltool: --estimate \"%s\": method %s, class %s (%d), lambda %g, "
-                    "relative rmse %.4g\n",
-            input.c_str(), rec.method.c_str(), rec.class_name.c_str(), rec.class_index, est.lambda,
-            est.rmse);
-        for (std::size_t j = 0; j < est.candidates.size(); ++j) {
-            const auto& c = est.candidates[j];
-            std::printf("merltool:   candidate %d %-16s error %.6g (residual %.6g, prior %.6g), "
-                        "p %.3g%s\n",
-                c.class_index, c.class_name.c_str(), c.error, c.residual_term, c.prior_term,
-                j < est.class_probabilities.size() ? est.class_probabilities[j] : 0.0,
-                c.class_index == est.class_index ? "  <- chosen" : "");
-        }
+    const std::string input = joint ? format("{} maps", inputs.size()) : inputs[0].name;
+    nlohmann::json entry = {{"input", input}, {"probe", rec.probe}, {"method", rec.method},
+        {"class", rec.class_name}, {"class_index", rec.class_index}, {"lambda", est.lambda},
+        {"rmse", est.rmse}, {"seconds", est.seconds}, {"joint", joint}, {"maps", maps},
+        {"class_probabilities", est.class_probabilities},
+        {"basis",
+            {{"source", basis.source()}, {"materials", basis.materials()}, {"brdfs", basis.brdfs()},
+                {"digest", basis.digest()}}},
+        {"counts", counts}, {"candidates", cands}, {"warnings", est.warnings}};
+    entry.update(settings);
+    st.shared->report_append("estimates", std::move(entry));
+    if (!st.settings.verbose)
+        return;
+    std::printf("merltool: --estimate \"%s\": method %s, class %s (%d), lambda %g, relative rmse "
+                "%.4g\n",
+        input.c_str(), rec.method.c_str(), rec.class_name.c_str(), rec.class_index, est.lambda,
+        est.rmse);
+    for (std::size_t j = 0; j < est.candidates.size(); ++j) {
+        const auto& c = est.candidates[j];
+        std::printf("merltool:   candidate %d %-16s error %.6g (residual %.6g, prior %.6g), p "
+                    "%.3g%s\n",
+            c.class_index, c.class_name.c_str(), c.error, c.residual_term, c.prior_term,
+            j < est.class_probabilities.size() ? est.class_probabilities[j] : 0.0,
+            c.class_index == est.class_index ? "  <- chosen" : "");
     }
+}
+
+} // namespace
+
+void cmd_estimate(State& st, const Invocation& inv)
+{
+    const std::string cmd = inv.name();
+    const bool joint = inv.mods.get_int("joint", 0, cmd) != 0;
+    std::vector<FitInput> inputs = fit_inputs(st, cmd, joint);
+    std::string lambda;
+    merlfit::EstimateOptions opt = estimate_options(inv, lambda);
+    opt.nthreads = st.settings.threads;
+    const int quality = quality_of(st, inv);
+    auto basis = st.shared->basis(cmd, st.settings.basis_spec, st.settings.exclude, st.settings);
+    auto fit = std::make_shared<FitContext>();
+    fit->model = opt.method == merlfit::EstimateMethod::Classes
+        ? st.shared->class_model(cmd, *basis, st.settings)
+        : std::make_shared<merlfit::ClassModel>();
+    fit->options = opt;
+    nlohmann::json counts = nlohmann::json::object();
+    std::vector<merlfit::FitMap> maps;
+    for (const FitInput& f : inputs) {
+        fit->images.push_back(
+            st.shared->basis_images(cmd, *basis, *f.probe, f.map, quality, st.settings, &counts));
+        fit->maps.push_back(f.map);
+        fit->names.push_back(f.name);
+    }
+    for (std::size_t v = 0; v < inputs.size(); ++v)
+        maps.push_back({fit->images[v].get(), &fit->maps[v], fit->names[v], inputs[v].probe.get(),
+            inputs[v].probe_spec});
+    merlfit::FitResult result;
+    merlfit::Error error;
+    {
+        StageTimer timer(*st.shared, "estimate");
+        if (!merlfit::fit_estimate(maps, joint, *basis, *fit->model, opt,
+                st.shared->colors().working_space(), result, error))
+            throw ToolError(cmd, error.kind, error.message);
+    }
+    const std::string input = joint ? format("{} maps", inputs.size()) : inputs[0].name;
+    for (const auto& w : result.estimate.warnings)
+        st.shared->warn(st.settings, cmd, format("\"{}\": {}", input, w));
+    fit->estimate = result.estimate;
+    st.estimate = {true, result.record, basis, fit};
+    st.pending.clear();
+    st.probe_unused = false;
+    // The current image: the re-rendering of the last map under its probe.
+    set_rendered_image(st, "estimate of " + inputs.back().name, inputs.back().map,
+        merlfit::rerender(*fit->images.back(), result.estimate.weights), true);
+    st.image.sigma.kind = SigmaSource::Fit;
+    st.image.sigma.view = int(inputs.size()) - 1;
+    relit_metadata(st, inputs.back().probe_spec);
+    report_fit(st, result, inputs, *basis,
+        {{"lambda_rule", opt.lambda_auto ? "auto" : (lambda.empty() ? "default" : "given")},
+            {"quality", quality}},
+        counts);
 }
 
 void cmd_relight(State& st, const Invocation& inv)
@@ -392,7 +345,7 @@ void cmd_relight(State& st, const Invocation& inv)
     merlfit::ProbeOptions o = probe_options(inv);
     const std::string spec = expand_pattern(inv.args.at(0), st.item); // per map in a batch
     auto probe = st.shared->probe(cmd, spec, o, st.settings);
-    const std::string key = probe_key(spec, o);
+    const std::string key = merlfit::probe_key(spec, o);
     merlfit::ReflectanceMap geometry = render_geometry(st, cmd);
     const int quality = quality_of(st, inv);
     const std::string space = estimate_space(st, cmd);
@@ -468,77 +421,119 @@ void cmd_directional(State& st, const Invocation& inv)
             "merltool: --directional %s: %dx%d\n", light.c_str(), geometry.width, geometry.width);
 }
 
+bool render_reads_file(const std::string& what)
+{
+    std::error_code ec; // a link loop or an over-long name is a file path too
+    return fs::exists(what, ec) || ec
+        || OIIO::Strutil::ends_with(OIIO::Strutil::lower(what), ".binary");
+}
+
+namespace {
+
+// The weights that make `what` (a MERL file, else a material of --basis) and
+// the basis they refer to.
+void render_source(State& st, const std::string& cmd, const std::string& what, PendingRender& r)
+{
+    StageTimer timer(*st.shared, "load material");
+    std::string error;
+    if (render_reads_file(what)) {
+        merlfit::MerlTable table;
+        if (!merlfit::read_merl(what, table, error))
+            throw ToolError(ExitCode::Input, cmd, error);
+        if (table.missing == 3 * merlfit::kMerlBins)
+            throw ToolError(ExitCode::Input, cmd,
+                format(
+                    "\"{}\": every bin is missing (all values negative): nothing to render", what));
+        r.material = table.name.empty() ? fs::path(what).stem().string() : table.name;
+        std::vector<merlfit::MerlTable> tables;
+        tables.push_back(std::move(table));
+        r.basis = merlfit::Basis::from_tables(std::move(tables));
+        r.weights = merlfit::material_weights(*r.basis, 0);
+        return;
+    }
+    // A material of the current --basis by name (exclusions ignored, so a
+    // held-out material can still be rendered).
+    r.basis = st.shared->basis(cmd, st.settings.basis_spec, {}, st.settings);
+    const auto& names = r.basis->names();
+    auto it = std::find(names.begin(), names.end(), what);
+    if (it == names.end()) {
+        std::vector<std::string> some(
+            names.begin(), names.begin() + std::min<std::size_t>(names.size(), 24));
+        throw ToolError(ExitCode::Input, cmd,
+            format("\"{}\" is neither a file nor a material of basis \"{}\" (materials: {}{})",
+                what, r.basis->source(), merlfit::join_names(some),
+                names.size() > some.size() ? ",..." : ""));
+    }
+    r.material = what;
+    r.weights = merlfit::material_weights(*r.basis, std::size_t(it - names.begin()));
+}
+
+} // namespace
+
+// The material is read now (a bad file fails here); the image is rendered
+// when a later command first needs it (realize_image), so that a later
+// --resolution or --quality applies to it (SPEC §7).
 void cmd_render(State& st, const Invocation& inv)
 {
     const std::string cmd = inv.name();
-    const merlfit::Probe& probe = need_probe(st, cmd);
-    const std::string& what = inv.args.at(0);
-    const int quality = quality_of(st, inv);
-    merlfit::ReflectanceMap geometry = render_geometry(st, cmd);
-    std::string error, material;
-    std::shared_ptr<const merlfit::Basis> basis;
-    merlfit::MixtureWeights weights;
-    {
-        StageTimer timer(*st.shared, "load material");
-        std::error_code ec; // a link loop or an over-long name is a file path too
-        if (fs::exists(what, ec) || ec
-            || OIIO::Strutil::ends_with(OIIO::Strutil::lower(what), ".binary")) {
-            merlfit::MerlTable table;
-            if (!merlfit::read_merl(what, table, error))
-                throw ToolError(ExitCode::Input, cmd, error);
-            if (table.missing == 3 * merlfit::kMerlBins)
-                throw ToolError(ExitCode::Input, cmd,
-                    format("\"{}\": every bin is missing (all values negative): nothing to "
-                           "render",
-                        what));
-            material = table.name.empty() ? fs::path(what).stem().string() : table.name;
-            std::vector<merlfit::MerlTable> tables;
-            tables.push_back(std::move(table));
-            basis = merlfit::Basis::from_tables(std::move(tables));
-            weights = merlfit::material_weights(*basis, 0);
-        } else {
-            // A material of the current --basis by name (exclusions ignored, so a
-            // held-out material can still be rendered).
-            basis = st.shared->basis(cmd, st.settings.basis_spec, {}, st.settings);
-            const auto& names = basis->names();
-            auto it = std::find(names.begin(), names.end(), what);
-            if (it == names.end()) {
-                std::vector<std::string> some(
-                    names.begin(), names.begin() + std::min<std::size_t>(names.size(), 24));
-                throw ToolError(ExitCode::Input, cmd,
-                    format("\"{}\" is neither a file nor a material of basis \"{}\" "
-                           "(materials: {}{})",
-                        what, basis->source(), merlfit::join_names(some),
-                        names.size() > some.size() ? ",..." : ""));
-            }
-            material = what;
-            weights = merlfit::material_weights(*basis, std::size_t(it - names.begin()));
-        }
+    need_probe(st, cmd);
+    auto r = std::make_shared<PendingRender>();
+    r->command = cmd;
+    r->probe = st.probe;
+    r->probe_spec = st.probe_spec;
+    r->quality = inv.mods.has("quality") ? quality_of(st, inv) : -1;
+    render_source(st, cmd, inv.args.at(0), *r);
+    if (st.image.pending) {
+        r->base = st.image.pending->base;
+        r->history = st.image.pending->history;
+    } else if (st.image.valid) {
+        r->base = std::make_shared<merlfit::ReflectanceMap>(render_geometry(st, cmd));
+        r->history = st.image.buf.spec().get_string_attribute("Exif:ImageHistory");
     }
+    CurrentImage img;
+    img.valid = true;
+    img.name = r->material;
+    img.pending = std::move(r);
+    st.image = std::move(img);
+}
+
+void realize_image(State& st)
+{
+    if (!st.image.pending)
+        return;
+    const std::shared_ptr<const PendingRender> r = std::move(st.image.pending);
+    const std::string& cmd = r->command;
+    const int quality = r->quality >= 0 ? r->quality : st.settings.quality;
+    const merlfit::ReflectanceMap geometry = st.settings.resolution > 0
+        ? merlfit::sphere_geometry(st.settings.resolution)
+        : (r->base ? *r->base : merlfit::sphere_geometry(128));
     std::vector<float> rgb;
+    std::string error;
     merlfit::RenderStats stats;
     {
         StageTimer timer(*st.shared, "render");
-        bool ok = merlfit::render_mixture(
-            *basis, weights, probe, geometry, render_options(st, quality), rgb, error, &stats);
+        bool ok = merlfit::render_mixture(*r->basis, r->weights, *r->probe, geometry,
+            render_options(st, quality), rgb, error, &stats);
         st.shared->end_progress();
         if (!ok)
             throw ToolError(ExitCode::Input, cmd, error);
     }
-    set_rendered_image(st, material, geometry, std::move(rgb), false);
+    set_rendered_image(st, r->material, geometry, std::move(rgb), false);
     OIIO::ImageSpec& spec = st.image.buf.specmod();
-    spec.attribute("merlfit:material", material);
-    spec.attribute("merlfit:probe", st.probe_spec);
-    spec.attribute("merlfit:probe_rotate", float(probe.rotate_deg));
-    spec.attribute("merlfit:probe_digest", merlfit::probe_digest(probe));
-    relit_metadata(st, st.probe_spec);
+    if (!r->history.empty())
+        spec.attribute("Exif:ImageHistory", r->history);
+    spec.attribute("merlfit:material", r->material);
+    spec.attribute("merlfit:probe", r->probe_spec);
+    spec.attribute("merlfit:probe_rotate", float(r->probe->rotate_deg));
+    spec.attribute("merlfit:probe_digest", merlfit::probe_digest(*r->probe));
+    relit_metadata(st, r->probe_spec);
     st.shared->report_append("renders",
-        {{"material", material}, {"probe", st.probe_spec}, {"resolution", geometry.width},
+        {{"material", r->material}, {"probe", r->probe_spec}, {"resolution", geometry.width},
             {"pixels", stats.pixels}, {"texels", stats.texels}, {"env_width", stats.env_width},
             {"quality", quality}});
     if (st.settings.verbose)
-        std::printf("merltool: --render \"%s\" under \"%s\": %dx%d\n", material.c_str(),
-            st.probe_spec.c_str(), geometry.width, geometry.width);
+        std::printf("merltool: --render \"%s\" under \"%s\": %dx%d\n", r->material.c_str(),
+            r->probe_spec.c_str(), geometry.width, geometry.width);
 }
 
 void cmd_material(State& st, const Invocation& inv)
@@ -567,50 +562,37 @@ void cmd_material(State& st, const Invocation& inv)
     st.estimate.fit.reset();
 }
 
-void check_arguments(const Invocation& inv)
+void check_probe(const Invocation& inv, const OrderCheck& order)
 {
-    const std::string n = inv.def->name;
-    if (n == "--probe" || n == "--relight")
-        probe_options(inv);
-    if (n == "--estimate" || n == "--relight" || n == "--render") {
-        State defaults;
-        quality_of(defaults, inv);
-    }
-    if (n == "--estimate") {
-        std::string lambda;
-        estimate_options(inv, lambda);
-        int joint = inv.mods.get_int("joint", 0, n);
-        if (joint != 0 && joint != 1)
-            throw ToolError(ExitCode::Usage, n, format(":joint={} is not 0 or 1", joint));
-    }
-    if (n == "--directional") {
-        double intensity = 0;
-        directional_light(inv, intensity);
-    }
-    if (n == "-o" || n == "--write-probe")
-        output_type(inv.mods.get("type"), n);
-    if (n == "-o") {
-        const auto& m = inv.mods;
-        int u = m.get_int("uncertainty", 0, n);
-        if (u != 0 && u != 1)
-            throw ToolError(ExitCode::Usage, n, format(":uncertainty={} is not 0 or 1", u));
-        if (m.has("colorspace") && (m.has("display") || m.has("view") || m.has("exposure")))
-            throw ToolError(ExitCode::Usage, n,
-                ":colorspace= writes scene-referred pixels; it cannot go with :display=, :view= "
-                "or :exposure= (a display transform)");
-        bool quick = m.has("display") || m.has("view") || is_display_format(inv.args.at(0));
-        if (m.has("exposure") && !quick)
-            throw ToolError(ExitCode::Usage, n,
-                ":exposure= sets the exposure of a display transform; \"" + inv.args.at(0)
-                    + "\" gets none (give :display= or :view=, or write .png/.jpg)");
-        m.get_double("exposure", 0.0, n);
-    }
-    if (n == "--synth-basis") {
-        const int count = inv.mods.get_int("count", 100, n);
-        const int most = synth_database_size();
-        if (count < 1 || count > most)
-            throw ToolError(ExitCode::Usage, n, format(":count={} must be in 1..{}", count, most));
-    }
+    order.check_space(inv, probe_options(inv).colorspace);
+}
+
+void check_relight(const Invocation& inv, const OrderCheck& order)
+{
+    check_probe(inv, order);
+    quality_of(State(), inv);
+}
+
+void check_render(const Invocation& inv, const OrderCheck&) { quality_of(State(), inv); }
+
+void check_estimate(const Invocation& inv, const OrderCheck& order)
+{
+    const std::string n = inv.name();
+    quality_of(State(), inv);
+    std::string lambda;
+    estimate_options(inv, lambda);
+    const int joint = inv.mods.get_int("joint", 0, n);
+    if (joint != 0 && joint != 1)
+        throw ToolError(ExitCode::Usage, n, format(":joint={} is not 0 or 1", joint));
+    if (joint && order.in_batch())
+        throw ToolError(ExitCode::Usage, n + ":joint=1",
+            "not inside --batch (each batch item is one map; list the maps with -i)");
+}
+
+void check_directional(const Invocation& inv, const OrderCheck&)
+{
+    double intensity = 0;
+    directional_light(inv, intensity);
 }
 
 } // namespace merltool

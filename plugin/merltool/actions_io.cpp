@@ -2,6 +2,8 @@
 // the helpers that turn the current image into a reflectance map.
 
 #include "commands.h"
+#include "order.h"
+#include "shard.h"
 
 #include <merlfit/files.h>
 #include <merlfit/merl.h>
@@ -107,6 +109,7 @@ const merlfit::ReflectanceMap& current_map(State& st, const std::string& command
 {
     if (!st.image.valid)
         throw ToolError(ExitCode::Usage, command, "no current image (read a map with -i first)");
+    realize_image(st);
     if (!st.image.has_map) {
         merlfit::ReflectanceMap map;
         merlfit::Error error;
@@ -124,6 +127,7 @@ merlfit::ReflectanceMap render_geometry(State& st, const std::string& command)
         return merlfit::sphere_geometry(st.settings.resolution);
     if (!st.image.valid)
         return merlfit::sphere_geometry(128);
+    realize_image(st);
     merlfit::ReflectanceMap g;
     if (st.image.has_map) {
         g.width = st.image.map.width;
@@ -282,20 +286,27 @@ void make_output_dir(const std::string& path, const std::string& command)
 
 namespace {
 
-// Writes `buf` to `path` whole or not at all: a temporary file in the same
-// directory, renamed over the target only once complete.
-void write_atomic(const OIIO::ImageBuf& buf, const std::string& path, OIIO::TypeDesc dtype,
-    const std::string& command)
+// The image format of an output path's extension; throws ToolError(Output)
+// when there is none.
+std::string output_format(const std::string& path, const std::string& command)
 {
     std::string ext = lower_extension(path);
     if (ext.empty())
         throw ToolError(ExitCode::Output, command,
             format("cannot write \"{}\": no file extension to choose a format", path));
-    make_output_dir(path, command);
     if (!OIIO::ImageOutput::create(ext))
         throw ToolError(ExitCode::Output, command,
-            format("cannot write \"{}\": no image format writes the extension \".{}\"", path,
-                ext));
+            format("cannot write \"{}\": no image format writes the extension \".{}\"", path, ext));
+    return ext;
+}
+
+// Writes `buf` to `path` whole or not at all: a temporary file in the same
+// directory, renamed over the target only once complete.
+void write_atomic(const OIIO::ImageBuf& buf, const std::string& path, OIIO::TypeDesc dtype,
+    const std::string& command)
+{
+    const std::string ext = output_format(path, command);
+    make_output_dir(path, command);
     std::string error;
     bool ok = merlfit::write_file_atomic(
         path, "cannot write",
@@ -367,6 +378,7 @@ void cmd_output(State& st, const Invocation& inv)
     const std::string cmd = inv.name();
     if (!st.image.valid)
         throw ToolError(ExitCode::Usage, cmd, "no current image to write");
+    realize_image(st);
     const std::string path = expand_pattern(inv.args.at(0), st.item);
     OIIO::TypeDesc dtype = output_type(inv.mods.get("type"), cmd);
     const merlfit::ColorContext& colors = st.shared->colors();
@@ -505,10 +517,7 @@ void cmd_synth_basis(State& st, const Invocation& inv)
 {
     const std::string cmd = inv.name();
     const std::string dir = expand_pattern(inv.args.at(0), st.item);
-    const int count = inv.mods.get_int("count", 100, cmd);
-    const int most = synth_database_size();
-    if (count < 1 || count > most)
-        throw ToolError(ExitCode::Usage, cmd, format(":count={} must be in 1..{}", count, most));
+    const int count = inv.mods.get_int("count", 100, cmd); // in range: check_synth_basis
     StageTimer timer(*st.shared, "synth basis");
     std::string error;
     std::error_code ec;
@@ -555,6 +564,70 @@ void cmd_synth_basis(State& st, const Invocation& inv)
         if (st.settings.verbose)
             std::printf("merltool: --synth-basis wrote \"%s\"\n", path.c_str());
     }
+}
+
+void check_input(const Invocation& inv, const OrderCheck& order)
+{
+    order.check_space(inv, inv.mods.get("colorspace"));
+}
+
+void check_output(const Invocation& inv, const OrderCheck& order)
+{
+    const std::string n = inv.name();
+    const auto& m = inv.mods;
+    const std::string& path = inv.args.at(0);
+    output_type(m.get("type"), n);
+    int u = m.get_int("uncertainty", 0, n);
+    if (u != 0 && u != 1)
+        throw ToolError(ExitCode::Usage, n, format(":uncertainty={} is not 0 or 1", u));
+    if (m.has("colorspace") && (m.has("display") || m.has("view") || m.has("exposure")))
+        throw ToolError(ExitCode::Usage, n,
+            ":colorspace= writes scene-referred pixels; it cannot go with :display=, :view= "
+            "or :exposure= (a display transform)");
+    const bool quick = m.has("display") || m.has("view") || is_display_format(path);
+    if (m.has("exposure") && !quick)
+        throw ToolError(ExitCode::Usage, n,
+            ":exposure= sets the exposure of a display transform; \"" + path
+                + "\" gets none (give :display= or :view=, or write .png/.jpg)");
+    m.get_double("exposure", 0.0, n);
+    order.check_space(inv, m.get("colorspace"));
+    if (quick && !m.has("colorspace"))
+        order.check_display(inv, m.get("display"), m.get("view"));
+    output_format(path, n);
+}
+
+void check_write_probe(const Invocation& inv, const OrderCheck& order)
+{
+    output_type(inv.mods.get("type"), inv.name());
+    order.check_space(inv, inv.mods.get("colorspace"));
+    output_format(inv.args.at(0), inv.name());
+}
+
+void check_write_merl(const Invocation& inv, const OrderCheck&)
+{
+    const std::string& path = inv.args.at(0);
+    std::string error;
+    if (!has_pattern_token(path) && !merlfit::check_output_file(path, "write_merl", error))
+        throw ToolError(ExitCode::Output, inv.name(), error);
+}
+
+void check_synth_basis(const Invocation& inv, const OrderCheck&)
+{
+    const int count = inv.mods.get_int("count", 100, inv.name());
+    const int most = synth_database_size();
+    if (count < 1 || count > most)
+        throw ToolError(
+            ExitCode::Usage, inv.name(), format(":count={} must be in 1..{}", count, most));
+}
+
+void check_batch(const Invocation& inv, const OrderCheck& order)
+{
+    order.check_space(inv, inv.mods.get("colorspace"));
+    if (inv.mods.has("shard"))
+        parse_shard(inv.mods.get("shard"), inv.name());
+    const int skip = inv.mods.get_int("skip-done", 0, inv.name());
+    if (skip != 0 && skip != 1)
+        throw ToolError(ExitCode::Usage, inv.name(), format(":skip-done={} is not 0 or 1", skip));
 }
 
 } // namespace merltool

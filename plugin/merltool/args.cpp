@@ -1,6 +1,7 @@
 #include "args.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
@@ -100,8 +101,37 @@ void split_command(const std::string& token, std::string& name, Modifiers& mods)
     }
 }
 
-std::string peel_modifiers(
-    const std::string& arg, const std::vector<std::string>& allowed, Modifiers& mods)
+void unknown_modifier(
+    const std::string& command, const std::string& key, const std::vector<std::string>& allowed)
+{
+    std::string options = " (it takes none)";
+    if (!allowed.empty()) {
+        options = " (options: ";
+        for (std::size_t k = 0; k < allowed.size(); ++k)
+            options += (k ? ", " : "") + allowed[k];
+        options += ")";
+    }
+    throw ToolError(
+        ExitCode::Usage, command, ":" + key + "= is not an option of " + command + options);
+}
+
+namespace {
+
+// "word" of a ":word=value" suffix: a letter, then letters, digits, '-' or '_'.
+bool modifier_word(const std::string& key)
+{
+    if (key.empty() || !std::isalpha((unsigned char)key[0]))
+        return false;
+    for (char c : key)
+        if (!std::isalnum((unsigned char)c) && c != '-' && c != '_')
+            return false;
+    return true;
+}
+
+} // namespace
+
+std::string peel_modifiers(const std::string& arg, const std::vector<std::string>& allowed,
+    Modifiers& mods, const std::string& command)
 {
     std::string rest = arg;
     for (;;) {
@@ -113,8 +143,10 @@ std::string peel_modifiers(
         if (eq == std::string::npos)
             break;
         std::string key = seg.substr(0, eq);
-        if (std::find(allowed.begin(), allowed.end(), key) == allowed.end())
+        if (!modifier_word(key))
             break;
+        if (std::find(allowed.begin(), allowed.end(), key) == allowed.end())
+            unknown_modifier(command, key, allowed);
         // Modifiers on the command itself win over those trailing the argument.
         if (!mods.has(key))
             mods.set(key, seg.substr(eq + 1));

@@ -62,11 +62,16 @@ private:
 /// A segment without '=' is a usage error.
 void split_command(const std::string& token, std::string& name, Modifiers& mods);
 
-/// Peels trailing ":key=value" segments whose key is in `allowed` off an
-/// argument ("sky.exr:rotate=90" -> "sky.exr"); other colons are kept, so
-/// "builtin:sky" and paths with colons survive.
-std::string peel_modifiers(
-    const std::string& arg, const std::vector<std::string>& allowed, Modifiers& mods);
+/// Peels trailing ":key=value" segments off an argument ("sky.exr:rotate=90"
+/// -> "sky.exr"). Colons that do not start a ":word=" suffix are kept, so
+/// "builtin:sky" and paths with colons survive; a ":word=" suffix whose word is
+/// not in `allowed` is a usage error naming it and `command`.
+std::string peel_modifiers(const std::string& arg, const std::vector<std::string>& allowed,
+    Modifiers& mods, const std::string& command);
+
+/// Throws ToolError(Usage): `:key=` is not an option of `command`.
+[[noreturn]] void unknown_modifier(
+    const std::string& command, const std::string& key, const std::vector<std::string>& allowed);
 
 /// Strict number parsing (whole string, finite); false when malformed.
 bool parse_double(const std::string& s, double& v);

@@ -13,8 +13,8 @@
 
 #include <algorithm>
 #include <atomic>
-#include <ctime>
 #include <cstdio>
+#include <ctime>
 #include <filesystem>
 #include <sstream>
 #include <thread>
@@ -78,8 +78,8 @@ ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::siz
             body.push_back(&program[k]);
     if (items.size() > 1)
         for (const Invocation* inv : body) {
-            std::string n = inv->def->name;
-            if ((n == "-o" || n == "--write-merl") && !has_pattern_token(inv->args.at(0)))
+            const std::string n = inv->def->name;
+            if ((inv->def->uses & kOutputArg) && !has_pattern_token(inv->args.at(0)))
                 throw ToolError(ExitCode::Usage, n,
                     format("\"{}\" would be written by each of the {} maps of the "
                            "batch; use {{stem}}, {{name}}, {{dir}} or {{index}} in "
@@ -96,19 +96,19 @@ ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::siz
     std::vector<std::string> outputs, inputs; // patterns of the body
     const Invocation* probe_inv = nullptr;
     for (const Invocation* inv : body) {
-        std::string n = inv->def->name;
-        if (n == "-o" || n == "--write-merl")
+        const unsigned u = inv->def->uses;
+        if (u & kOutputArg)
             outputs.push_back(inv->args.at(0));
-        else if (n == "--probe" || n == "--relight" || n == "--render")
+        else if (u & kInputArg)
             inputs.push_back(inv->args.at(0));
-        if (n == "--probe" && !probe_inv)
+        if ((inv->def->provides & kProbe) && !probe_inv)
             probe_inv = inv;
     }
     if (skip_done && outputs.empty())
         throw ToolError(ExitCode::Usage, bcmd,
             ":skip-done=1 can affect nothing: no -o or --write-merl follows --batch");
     for (std::size_t k = 0; k < batch; ++k) // the probe given before --batch
-        if (std::string(program[k].def->name) == "--probe")
+        if (program[k].def->provides & kProbe)
             inputs.push_back(program[k].args.at(0));
     auto item_of = [&](std::size_t k) {
         BatchItem it;
@@ -180,7 +180,8 @@ ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::siz
             try {
                 cmd_input(st, in);
                 for (const Invocation* inv : body)
-                    inv->def->action(st, *inv);
+                    run_command(st, *inv);
+                realize_image(st);
             } catch (const std::exception& ex) {
                 // A ToolError, or anything else (one bad map never ends the batch).
                 const ToolError* te = dynamic_cast<const ToolError*>(&ex);
@@ -207,8 +208,8 @@ ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::siz
             // Farm logs (stderr not a terminal): one line per map.
             shared.log_line(settings,
                 format("merltool: batch map {} \"{}\" {} ({}/{} done, {})", k, items[k],
-                    code ? format("failed, exit {}", code) : std::string("done"), d,
-                    mine.size(), eta_text(now_seconds() - start, f)));
+                    code ? format("failed, exit {}", code) : std::string("done"), d, mine.size(),
+                    eta_text(now_seconds() - start, f)));
         }
     };
     std::vector<std::thread> threads;

@@ -11,20 +11,97 @@
 namespace merltool {
 
 struct Invocation;
+class OrderCheck;
 using Action = void (*)(State&, const Invocation&);
+/// Validates a command's arguments and modifiers before any work (usage
+/// errors, unknown colour spaces, unwritable outputs); throws ToolError.
+using Check = void (*)(const Invocation&, const OrderCheck&);
 
-/// One row of the command table.
+/// What a command needs before it and provides after it (the current image,
+/// probe, estimate), so the order of a command line is checked generically.
+enum Resource : unsigned {
+    kImage = 1u << 0,
+    kProbe = 1u << 1,
+    kEstimate = 1u << 2,
+    kFileEstimate = 1u << 3, ///< an estimate that may come from a file (its basis is --basis)
+};
+
+/// The order-dependent settings a command uses (SPEC §7: one that no later
+/// command uses is a usage error).
+enum Use : unsigned {
+    kResolution = 1u << 0, ///< --resolution, size of the image it renders
+    kQuality = 1u << 1, ///< --quality, unless the command's own :quality=
+    kBasis = 1u << 2, ///< --basis
+    kExclude = 1u << 3, ///< --exclude
+    kEstimateBasis = 1u << 4, ///< --basis and --exclude for an estimate read from a file
+    kGeometry = 1u << 5, ///< the current image's geometry when no --resolution is set
+    kLazy = 1u << 6, ///< its image is rendered when a later command first needs it
+    kNamedMaterial = 1u << 7, ///< --basis when its argument is not a MERL file
+    kOutputArg = 1u << 8, ///< writes the file its argument names (batch tokens allowed)
+    kInputArg = 1u << 9, ///< reads the file its argument names (batch tokens allowed)
+    kBatchList = 1u << 10, ///< runs the commands after it once per map (one per line)
+};
+
+/// The setting a command sets (order-dependent options).
+enum class Setting { None, Resolution, Quality, Basis, Exclude };
+
+/// One row of the command table, built as oiiotool's ArgParse rows are:
+/// CommandDef("--estimate").help(group, "...").flow(needs, provides, uses).action(run, check).
 struct CommandDef {
     const char* name; ///< "--estimate"
-    const char* alias; ///< "" or another spelling
     int nargs; ///< positional arguments
     const char* args_help; ///< "FILE[:colorspace=CS]"
-    const char* group; ///< topic of --help
-    const char* help; ///< one line
+    const char* alias = ""; ///< "" or another spelling
+    const char* group = ""; ///< topic of --help
+    const char* help_text = ""; ///< one line
     std::vector<std::string> modifiers; ///< allowed :name=value keys
-    bool global; ///< order-independent: applied before the commands
-    bool peel; ///< modifiers may trail the (first) argument
-    Action action;
+    bool global = false; ///< order-independent: applied before the commands
+    bool peel = false; ///< modifiers may trail the (first) argument
+    Action run = nullptr;
+    Check check = nullptr; ///< null: nothing to check before the run
+    unsigned needs = 0; ///< Resource bits that must be current
+    unsigned provides = 0; ///< Resource bits current afterwards
+    unsigned uses = 0; ///< Use bits
+    Setting sets_setting = Setting::None;
+
+    explicit CommandDef(const char* n, int args = 0, const char* shown = "")
+        : name(n)
+        , nargs(args)
+        , args_help(shown)
+    {
+    }
+    CommandDef& also(const char* a) { return assign(alias, a); }
+    CommandDef& help(const char* topic, const char* text)
+    {
+        group = topic;
+        return assign(help_text, text);
+    }
+    /// Allowed modifiers; `trailing`: they may also trail the argument.
+    CommandDef& mods(std::vector<std::string> m, bool trailing = true)
+    {
+        peel = trailing;
+        return assign(modifiers, std::move(m));
+    }
+    CommandDef& order_free() { return assign(global, true); }
+    CommandDef& sets(Setting s) { return assign(sets_setting, s); }
+    CommandDef& flow(unsigned need, unsigned provide = 0, unsigned use = 0)
+    {
+        needs = need;
+        provides = provide;
+        return assign(uses, use);
+    }
+    CommandDef& action(Action a, Check c = nullptr)
+    {
+        check = c;
+        return assign(run, a);
+    }
+
+private:
+    template <class T, class V> CommandDef& assign(T& field, V&& value)
+    {
+        field = std::forward<V>(value);
+        return *this;
+    }
 };
 
 /// One command as given on the command line, parsed.
@@ -34,6 +111,8 @@ struct Invocation {
     std::vector<std::string> args; ///< positional arguments, trailing modifiers peeled
     Modifiers mods;
     std::string name() const { return def ? def->name : token; }
+    /// "--resolution 32", "-o out.exr": how a message names this command.
+    std::string shown() const;
 };
 
 const std::vector<CommandDef>& command_table();
@@ -53,9 +132,26 @@ void cmd_material(State&, const Invocation&);
 void cmd_colorconfiginfo(State&, const Invocation&);
 void cmd_basisinfo(State&, const Invocation&);
 
-/// Validates the arguments and modifiers of a command without running it
-/// (usage errors before any work); throws ToolError(Usage).
-void check_arguments(const Invocation& inv);
+// Checks of arguments before any work (the rows' Check functions).
+void check_input(const Invocation&, const OrderCheck&);
+void check_output(const Invocation&, const OrderCheck&);
+void check_write_probe(const Invocation&, const OrderCheck&);
+void check_write_merl(const Invocation&, const OrderCheck&);
+void check_synth_basis(const Invocation&, const OrderCheck&);
+void check_probe(const Invocation&, const OrderCheck&);
+void check_estimate(const Invocation&, const OrderCheck&);
+void check_relight(const Invocation&, const OrderCheck&);
+void check_directional(const Invocation&, const OrderCheck&);
+void check_render(const Invocation&, const OrderCheck&);
+void check_batch(const Invocation&, const OrderCheck&);
+/// True when --render's argument names a MERL file (else a material of --basis).
+bool render_reads_file(const std::string& what);
+/// Runs one command: a --render still pending is rendered first when the
+/// command replaces the current image.
+void run_command(State& st, const Invocation& inv);
+/// Renders a pending --render now (its image is needed), with the
+/// --resolution and --quality current at this point.
+void realize_image(State& st);
 
 // Helpers shared by actions.
 /// Pixel type of -o :type= (TypeUnknown when empty); throws ToolError(Usage).
@@ -83,8 +179,6 @@ merlfit::ReflectanceMap render_geometry(State& st, const std::string& command);
 std::shared_ptr<const merlfit::Basis> estimate_basis(State& st, const std::string& command);
 /// Parses probe modifiers (layout, colorspace, rotate, exposure).
 merlfit::ProbeOptions probe_options(const Invocation& inv);
-/// A stable description of a probe and its options (cache keys, metadata).
-std::string probe_key(const std::string& spec, const merlfit::ProbeOptions& options);
 /// RenderOptions of the settings at a quality level, progress wired to the terminal.
 merlfit::RenderOptions render_options(State& st, int quality);
 /// One map of a fit: its values and the probe it is fitted under.

@@ -2,6 +2,7 @@
 // reports of merltool.
 
 #include "driver.h"
+#include "order.h"
 
 #include <merlfit/files.h>
 #include <merlfit/merlfit.h>
@@ -14,6 +15,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -53,15 +55,11 @@ std::vector<Invocation> parse_command_line(int argc, char** argv)
             }
         }
         if (inv.def->peel && !args.empty())
-            args[0] = peel_modifiers(args[0], inv.def->modifiers, inv.mods);
+            args[0] = peel_modifiers(args[0], inv.def->modifiers, inv.mods, inv.def->name);
         for (const auto& kv : inv.mods.values()) {
             const auto& allowed = inv.def->modifiers;
             if (std::find(allowed.begin(), allowed.end(), kv.first) == allowed.end())
-                throw ToolError(ExitCode::Usage, inv.def->name,
-                    format(":{}= is not an option of {}{}", kv.first, inv.def->name,
-                        allowed.empty()
-                            ? std::string(" (it takes none)")
-                            : " (options: " + OIIO::Strutil::join(allowed, ", ") + ")"));
+                unknown_modifier(inv.def->name, kv.first, allowed);
         }
         inv.args = std::move(args);
         program.push_back(std::move(inv));
@@ -70,54 +68,6 @@ std::vector<Invocation> parse_command_line(int argc, char** argv)
 }
 
 namespace {
-
-// Commands in an order that cannot work are usage errors found before any
-// work starts (so no output of a doomed run is written).
-void check_order(const std::vector<Invocation>& program)
-{
-    bool image = false, probe = false, estimate = false, batch = false;
-    for (const auto& inv : program) {
-        const std::string n = inv.def->name;
-        if (inv.def->global)
-            continue;
-        check_arguments(inv);
-        auto need = [&](bool have, const char* what) {
-            if (!have)
-                throw ToolError(ExitCode::Usage, n, what);
-        };
-        if (n == "-i") {
-            image = true;
-            estimate = true; // may carry one; checked when read
-        } else if (n == "--batch") {
-            if (batch)
-                throw ToolError(ExitCode::Usage, n, "only one --batch per command line");
-            batch = image = estimate = true;
-        } else if (n == "--material") {
-            estimate = true;
-        } else if (n == "--probe") {
-            probe = true;
-        } else if (n == "--estimate") {
-            if (batch && inv.mods.get_int("joint", 0, n) != 0)
-                throw ToolError(ExitCode::Usage, n + ":joint=1",
-                    "not inside --batch (each batch item is one map; list the maps with -i)");
-            need(image, "no current image (read a map with -i, or use --batch, first)");
-            need(probe, "no current probe (set one with --probe FILE or --probe builtin:NAME)");
-            estimate = true;
-        } else if (n == "--relight" || n == "--directional") {
-            need(estimate, "no current estimate (run --estimate, or -i an image carrying one)");
-            image = true;
-        } else if (n == "--render") {
-            need(probe, "no current probe (set one with --probe FILE or --probe builtin:NAME)");
-            image = true;
-        } else if (n == "-o") {
-            need(image, "no current image to write");
-        } else if (n == "--write-probe") {
-            need(probe, "no current probe (set one with --probe FILE or --probe builtin:NAME)");
-        } else if (n == "--write-merl") {
-            need(estimate, "no current estimate (run --estimate, or -i an image carrying one)");
-        }
-    }
-}
 
 double peak_rss_mb()
 {
@@ -142,6 +92,12 @@ void print_runstats(const Shared& shared, double total)
 bool write_json(const std::string& path, const nlohmann::json& doc, std::string& error)
 {
     const std::string text = doc.dump(2) + "\n";
+    try {
+        make_output_dir(path, "--json"); // missing directories are made, as for -o
+    } catch (const ToolError& e) {
+        error = e.what();
+        return false;
+    }
     return merlfit::write_file_atomic(
         path, "cannot write",
         [&](const std::string& tmp, std::string& why) {
@@ -155,20 +111,34 @@ bool write_json(const std::string& path, const nlohmann::json& doc, std::string&
         error);
 }
 
+void run_command(State& st, const Invocation& inv)
+{
+    if (inv.def->provides & kImage)
+        realize_image(st);
+    inv.def->run(st, inv);
+}
+
 int run_program(const std::vector<Invocation>& program, const std::string& command_line)
 {
     const double start = now_seconds();
     State pre;
     pre.settings.cache_dir = merlfit::default_cache_dir();
     std::size_t batch = program.size();
+    std::unique_ptr<Shared> owned;
     try {
         for (std::size_t k = 0; k < program.size(); ++k) {
             if (program[k].def->global)
-                program[k].def->action(pre, program[k]);
-            if (std::string(program[k].def->name) == "--batch" && batch == program.size())
+                program[k].def->run(pre, program[k]);
+            if ((program[k].def->uses & kBatchList) && batch == program.size())
                 batch = k;
         }
-        check_order(program);
+        owned = std::make_unique<Shared>(pre.settings);
+        OrderCheck check(owned->colors().ok() ? &owned->colors() : nullptr);
+        check.run(program);
+        std::string error;
+        if (!pre.settings.json_path.empty()
+            && !merlfit::check_output_file(pre.settings.json_path, "cannot write", error))
+            throw ToolError(ExitCode::Output, "--json", error);
     } catch (const ToolError& e) {
         print_error(e);
         std::fprintf(stderr, "  command line: %s\n", command_line.c_str());
@@ -177,7 +147,7 @@ int run_program(const std::vector<Invocation>& program, const std::string& comma
     if (pre.settings.threads > 0) // OIIO's pool runs the library's stages too
         OIIO::attribute("threads", merlfit::thread_count(pre.settings.threads));
 
-    Shared shared(pre.settings);
+    Shared& shared = *owned;
     shared.set_command_line(command_line);
     State st;
     st.shared = &shared;
@@ -196,7 +166,8 @@ int run_program(const std::vector<Invocation>& program, const std::string& comma
         try {
             for (std::size_t k = 0; k < batch; ++k)
                 if (!program[k].def->global)
-                    program[k].def->action(st, program[k]);
+                    run_command(st, program[k]);
+            realize_image(st); // a render still pending at the end (or before --batch)
             if (batch < program.size()) {
                 ExitCode bc = run_batch(st, program, batch);
                 if (int(bc) > int(code))

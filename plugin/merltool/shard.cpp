@@ -134,7 +134,8 @@ int merge_batch_reports(
             count = sh.at("count").get<int>();
             index = sh.at("index").get<int>();
         } catch (const std::exception& e) {
-            throw ToolError(ExitCode::Input, cmd, format("\"{}\": bad \"shard\": {}", path, e.what()));
+            throw ToolError(
+                ExitCode::Input, cmd, format("\"{}\": bad \"shard\": {}", path, e.what()));
         }
         if (!any) {
             list_size = size;
@@ -151,9 +152,8 @@ int merge_batch_reports(
                        "report read has {}",
                     path, size, list_size));
         }
-        read.push_back({{"file", path}, {"shard", index},
-            {"exit_code", doc.value("exit_code", -1)}, {"seconds", doc.value("total_seconds", 0.0)},
-            {"maps", doc["batch"].size()}});
+        read.push_back({{"file", path}, {"shard", index}, {"exit_code", doc.value("exit_code", -1)},
+            {"seconds", doc.value("total_seconds", 0.0)}, {"maps", doc["batch"].size()}});
         for (const json& e : doc["batch"]) {
             if (!e.is_object() || !e.contains("index") || !e["index"].is_number_unsigned())
                 continue;
@@ -205,10 +205,10 @@ int merge_batch_reports(
     double total = 0, slowest = 0;
     for (double s : seconds)
         total += s, slowest = std::max(slowest, s);
-    json doc = {{"tool", "merltool"}, {"list", list}, {"maps", list_size},
-        {"shards", shard_count}, {"done", done.size()}, {"skipped", skipped},
-        {"failed", failed.size()}, {"missing", missing.size()}, {"failures", failed},
-        {"missing_maps", missing}, {"reports", read}, {"missing_reports", missing_reports},
+    json doc = {{"tool", "merltool"}, {"list", list}, {"maps", list_size}, {"shards", shard_count},
+        {"done", done.size()}, {"skipped", skipped}, {"failed", failed.size()},
+        {"missing", missing.size()}, {"failures", failed}, {"missing_maps", missing},
+        {"reports", read}, {"missing_reports", missing_reports},
         {"seconds_per_map",
             {{"median", median(seconds)}, {"mean", seconds.empty() ? 0 : total / seconds.size()},
                 {"max", slowest}, {"total", total}, {"maps_timed", seconds.size()}}},

@@ -240,8 +240,8 @@ void Shared::progress(const Settings& settings, const char* stage, double fracti
     if (elapsed < 1.0 || pct == int(m_progress_last))
         return;
     m_progress_last = pct;
-    std::fprintf(stderr, "\r\033[Kmerltool: %s %3d%%  %s", stage, pct,
-        eta_text(elapsed, fraction).c_str());
+    std::fprintf(
+        stderr, "\r\033[Kmerltool: %s %3d%%  %s", stage, pct, eta_text(elapsed, fraction).c_str());
     std::fflush(stderr);
     m_progress_shown = true;
 }

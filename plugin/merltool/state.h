@@ -76,6 +76,21 @@ struct SigmaSource {
     double intensity = 0; ///< Directional
 };
 
+/// A --render whose image no command has needed yet: rendered by
+/// realize_image() with the --resolution and --quality current then (SPEC §7).
+struct PendingRender {
+    std::string command; ///< "--render"
+    std::string material; ///< name of what is rendered
+    std::shared_ptr<const merlfit::Basis> basis;
+    merlfit::MixtureWeights weights;
+    std::shared_ptr<const merlfit::Probe> probe;
+    std::string probe_spec;
+    int quality = -1; ///< its own :quality=, else -1 (--quality when rendered)
+    /// Geometry of the image current before it (null: none, 128 by default).
+    std::shared_ptr<const merlfit::ReflectanceMap> base;
+    std::string history; ///< Exif:ImageHistory of the image before it
+};
+
 /// The current image, as oiiotool's top of stack.
 struct CurrentImage {
     bool valid = false;
@@ -85,6 +100,8 @@ struct CurrentImage {
     bool has_map = false;
     merlfit::ReflectanceMap map;
     SigmaSource sigma;
+    /// Set while the image is a --render not yet rendered (buf and map empty).
+    std::shared_ptr<const PendingRender> pending;
 };
 
 /// A map read with -i, kept for --estimate:joint=1 with the probe current

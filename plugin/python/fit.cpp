@@ -101,7 +101,7 @@ PyEstimate estimate(const PyMap& map, const PyProbe& probe,
     merlfit::RenderOptions render = render_options(quality);
     const std::string working = colors()->working_space();
     PyEstimate out;
-    merlfit::Estimate est;
+    merlfit::FitResult fit;
     merlfit::Error error;
     bool ok;
     std::string render_error;
@@ -114,35 +114,22 @@ PyEstimate estimate(const PyMap& map, const PyProbe& probe,
         ok = merlfit::render_basis_images(
             *basis, probe.probe, map.map, render, images, render_error);
         if (ok) {
-            ok = merlfit::estimate_brdf(images, map.map, *model, opt, est, error);
+            std::vector<merlfit::FitMap> maps
+                = {{&images, &map.map, map.name, &probe.probe, probe.key}};
+            ok = merlfit::fit_estimate(maps, false, *basis, *model, opt, working, fit, error);
             if (ok)
-                out.rgb = merlfit::rerender(images, est.weights);
+                out.rgb = merlfit::rerender(images, fit.estimate.weights);
         }
     }
     check(render_error.empty(), render_error);
     if (!ok)
-        fail(error ? error.kind : ErrorKind::NoSignal,
-            format("\"{}\" under \"{}\": {}", map.name, probe.key, error.message));
-    merlfit::EstimateRecord& rec = out.record;
-    rec.weights = est.weights;
-    rec.basis_names = basis->names();
-    rec.basis_digest = basis->digest();
-    rec.method = merlfit::estimate_method_name(est.method);
-    rec.class_name = est.class_index >= 0 ? est.class_name : std::string("none");
-    rec.class_index = est.class_index;
-    rec.lambda = float(est.lambda);
-    rec.rmse = float(est.rmse);
-    for (const auto& c : est.candidates)
-        rec.candidate_errors.push_back(float(c.error));
-    rec.probe = probe.key;
-    rec.probe_rotate = float(probe.probe.rotate_deg);
-    rec.working_space = working;
-    rec.version = merlfit::version();
+        fail(error ? error.kind : ErrorKind::NoSignal, error.message);
+    out.record = std::move(fit.record);
     out.basis = basis;
     out.geometry = map.map;
     out.geometry.rgb.clear();
-    out.candidates = est.candidates;
-    out.warnings = est.warnings;
+    out.candidates = std::move(fit.estimate.candidates);
+    out.warnings = std::move(fit.estimate.warnings);
     return out;
 }
 

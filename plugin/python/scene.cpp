@@ -11,23 +11,6 @@ namespace merlfit_python {
 
 using OIIO::Strutil::fmt::format;
 
-std::string probe_key(const std::string& spec, const merlfit::ProbeOptions& o)
-{
-    // The text merltool writes as merlfit:probe: the file and its options.
-    std::string key = spec;
-    if (o.layout == merlfit::ProbeLayout::LatLong)
-        key += ":layout=latlong";
-    else if (o.layout == merlfit::ProbeLayout::Angular)
-        key += ":layout=angular";
-    if (!o.colorspace.empty())
-        key += ":colorspace=" + o.colorspace;
-    if (o.rotate_deg != 0)
-        key += format(":rotate={}", o.rotate_deg);
-    if (o.exposure_ev != 0)
-        key += format(":exposure={}", o.exposure_ev);
-    return key;
-}
-
 FloatArray map_array(const merlfit::ReflectanceMap& geometry, const std::vector<float>& rgb)
 {
     return image_to_array(merlfit::map_to_image(geometry, rgb));
@@ -55,7 +38,7 @@ PyProbe load(const std::string& spec, const std::string& layout, const std::stri
     o.colorspace = colorspace;
     o.rotate_deg = rotate;
     o.exposure_ev = exposure;
-    p.key = probe_key(spec, o);
+    p.key = merlfit::probe_key(spec, o);
     auto c = colors();
     merlfit::Error error;
     bool ok;

@@ -21,9 +21,6 @@ struct PyMap {
     std::string name;
 };
 
-/// merltool's merlfit:probe text of `spec` read with options `o`.
-std::string probe_key(const std::string& spec, const merlfit::ProbeOptions& o);
-
 /// H x W x 4 array of `rgb` (3 per used pixel of `geometry`), alpha 1 on them.
 FloatArray map_array(const merlfit::ReflectanceMap& geometry, const std::vector<float>& rgb);
 

@@ -63,16 +63,17 @@ case_() {
 }
 M=("$MERLTOOL" -q)
 P=(--probe builtin:sky --resolution 16 --quality 0)
+PE=(--probe builtin:sky --quality 0) # for a fit (--resolution sizes renders only)
 
 # --- special files: never opened and waited on, named in the message ---------
 case_ 2 'render : read_merl "fifo.binary": is a FIFO' "${M[@]}" "${P[@]}" --render fifo.binary -o keep.exr
 case_ 2 '-i : .*"fifo.exr": is a FIFO' "${M[@]}" -i fifo.exr -o keep.exr
 case_ 2 'probe : read_probe "fifo.exr": is a FIFO' "${M[@]}" --probe fifo.exr --render good.binary -o keep.exr
 case_ 2 'colorconfig : .*"fifo.ocio": is a FIFO' "${M[@]}" --colorconfig fifo.ocio "${P[@]}" --render good.binary -o keep.exr
-case_ 2 'batch : .*"fifo.txt": is a FIFO' "${M[@]}" "${common[@]}" "${P[@]}" --batch fifo.txt --estimate -o 'keep{index}.exr'
+case_ 2 'batch : .*"fifo.txt": is a FIFO' "${M[@]}" "${common[@]}" "${PE[@]}" --batch fifo.txt --estimate -o 'keep{index}.exr'
 case_ 2 '"fifo.txt": is a FIFO' "${M[@]}" --basis fifo.txt "${P[@]}" --render synth-diffuse-red -o keep.exr
-case_ 2 '"fifo_basis/a.binary": is a FIFO' "${M[@]}" --basis fifo_basis "${P[@]}" -i keep.exr --estimate -o keep.exr
-case_ 2 'batch map 0 "fifo.exr": .*is a FIFO' "${M[@]}" "${common[@]}" "${P[@]}" --batch list_fifo.txt --estimate -o 'keep{index}.exr'
+case_ 2 '"fifo_basis/a.binary": is a FIFO' "${M[@]}" --basis fifo_basis "${PE[@]}" -i keep.exr --estimate -o keep.exr
+case_ 2 'batch map 0 "fifo.exr": .*is a FIFO' "${M[@]}" "${common[@]}" "${PE[@]}" --batch list_fifo.txt --estimate -o 'keep{index}.exr'
 case_ 2 '"/dev/null": is a character device' "${M[@]}" -i /dev/null -o keep.exr
 case_ 2 '"dir.exr": is a directory' "${M[@]}" -i dir.exr -o keep.exr
 case_ 2 '"loop.binary": a symbolic link loop' "${M[@]}" "${P[@]}" --render loop.binary -o keep.exr
@@ -103,7 +104,7 @@ case_ 2 '"nan.binary": 1 NaN/Inf or float-overflowing values, first: NaN/Inf val
   "${M[@]}" "${P[@]}" --render nan.binary -o keep.exr
 case_ 2 '"missing_all.binary": every bin is missing' "${M[@]}" "${P[@]}" --render missing_all.binary -o keep.exr
 case_ 2 'Basis::gather "huge_basis/a.binary": value overflowing float 1e\+300' \
-  "${M[@]}" --basis huge_basis "${P[@]}" -i keep.exr --estimate -o keep.exr
+  "${M[@]}" --basis huge_basis "${PE[@]}" -i keep.exr --estimate -o keep.exr
 case_ 1 'overflowing float' iinfo huge.binary
 case_ 1 'overflowing float' oiiotool huge.binary -o keep.exr
 
@@ -115,7 +116,7 @@ case_ 4 'cannot write "fifo.exr": is a FIFO' "${M[@]}" -i keep.exr -o fifo.exr
 case_ 4 'cannot write "dir.exr": is a directory' "${M[@]}" -i keep.exr -o dir.exr
 case_ 4 'cannot write "loop.exr": a symbolic link loop' "${M[@]}" -i keep.exr -o loop.exr
 case_ 4 '--json : cannot write "fifo.txt": is a FIFO' "${M[@]}" --json fifo.txt -i keep.exr -o json_case.exr # the report is written last; the image may be written before
-case_ 4 'write_merl "fifo.binary": is a FIFO' "${M[@]}" "${common[@]}" "${P[@]}" -i keep.exr --estimate --write-merl fifo.binary
+case_ 4 'write_merl "fifo.binary": is a FIFO' "${M[@]}" "${common[@]}" "${PE[@]}" -i keep.exr --estimate --write-merl fifo.binary
 
 # Legal long names (255 bytes) work: the temporary has a short name.
 name255=$(printf 'w%.0s' $(seq 251)).exr

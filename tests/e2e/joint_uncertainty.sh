@@ -60,7 +60,7 @@ expect_exit 1 mt "${common[@]}" --probe builtin:sky -i sky.exr --probe builtin:i
   --estimate:joint=1 -o x.exr
 expect_err '^merltool ERROR: --estimate:joint=1 : --probe "builtin:indoor" lights no map'
 # uncertainty=1 on an image that is not an estimate's, on a stored estimate, on PNG.
-expect_exit 1 mt "${common[@]}" -i sky.exr -o x.exr:uncertainty=1
+expect_exit 1 mt -i sky.exr -o x.exr:uncertainty=1
 expect_err 'uncertainty=1 : "sky.exr" is not an image of --estimate'
 expect_exit 1 mt "${common[@]}" -i joint.exr --relight builtin:indoor -o x.exr:uncertainty=1
 expect_err 'not fitted in this run'

@@ -23,8 +23,8 @@ expect_exit 4 mt "${common[@]}" -i map.exr --probe builtin:sky --estimate --writ
 expect_err '^merltool ERROR: --write-merl : .*plain_file/x.binary'
 expect_exit 4 mt --synth-basis plain_file/db:count=1
 expect_err '^merltool ERROR: --synth-basis : .*plain_file/db'
-expect_exit 4 mt --json no_such_dir/report.json -i map.exr
-expect_err '^merltool ERROR: --json : cannot write "no_such_dir/report.json"'
+expect_exit 4 mt --json plain_file/report.json -i map.exr
+expect_err '^merltool ERROR: --json : cannot write "plain_file/report.json"'
 no_temp_files
 
 # A write that fails half-way (file size limit) leaves the existing file intact.

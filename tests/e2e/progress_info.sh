@@ -5,12 +5,12 @@
 common=(--basis "$E2E_BASIS" --quality 0 --resolution 32)
 expect_exit 0 mt "${common[@]}" --probe builtin:sky --render synth-paint-red -o a.exr \
   --render synth-gold-glossy -o b.exr --render synth-diffuse-white -o c.exr
-expect_exit 0 "$MERLTOOL" "${common[@]}" --threads 2 --probe builtin:sky --batch a.exr,b.exr,c.exr \
+expect_exit 0 "$MERLTOOL" --basis "$E2E_BASIS" --quality 0 --threads 2 --probe builtin:sky --batch a.exr,b.exr,c.exr \
   --estimate -o 'out/{stem}.exr'
 [ "$(grep -c '^merltool: batch map [0-2] ".*\.exr" done ([1-3]/3 done, [0-9.]* s' err.txt)" = 3 ] ||
   { cat err.txt >&2; fail "expected one progress line per batch map on stderr"; }
 grep -q '(3/3 done' err.txt || fail "no line for the last map"
-expect_exit 0 mt "${common[@]}" --probe builtin:sky --batch a.exr,b.exr --estimate -o 'out/{stem}.exr'
+expect_exit 0 mt --basis "$E2E_BASIS" --quality 0 --probe builtin:sky --batch a.exr,b.exr --estimate -o 'out/{stem}.exr'
 [ ! -s err.txt ] || { cat err.txt >&2; fail "-q printed progress"; }
 
 # The active OCIO config: spaces, roles, displays and views.

@@ -43,7 +43,7 @@ oiiotool est.exr --attrib:type=float[36] merlfit:weights:R "$(onehot 6)" \
   --attrib:type=float[36] merlfit:weights:B "$(onehot 8)" -o white_est.exr
 W=64
 for l in "0,0,1" "0,1,0" "1,1,1"; do
-  expect_exit 0 mt "${common[@]}" --resolution $W -i white_est.exr --directional $l -o lambert.exr
+  expect_exit 0 mt --basis "$E2E_BASIS" --resolution $W -i white_est.exr --directional $l -o lambert.exr
   # Mean of 0.8 max(0, n.l) over the pixel centres of the disk (SPEC §2).
   want=$(awk -v w=$W -v l="$l" 'BEGIN {split(l, d, ","); n = sqrt(d[1]^2 + d[2]^2 + d[3]^2);
     s = 0; c = 0; for (j = 0; j < w; j++) for (i = 0; i < w; i++) {

@@ -198,3 +198,25 @@ TEST_F(FileUtil, TemporariesOfKilledRunsAreCleaned)
 }
 
 } // namespace
+
+TEST_F(FileUtil, OutputChecksFindUnwritableTargetsWithoutWriting)
+{
+    put("plain", "x");
+    ASSERT_EQ(mkfifo(path("fifo").c_str(), 0600), 0);
+    ASSERT_EQ(mkdir(path("sub").c_str(), 0700), 0);
+    std::string error;
+    EXPECT_TRUE(check_output_file(path("new.exr"), "f", error)) << error;
+    EXPECT_TRUE(check_output_file(path("plain"), "f", error)) << error;
+    EXPECT_TRUE(check_output_file(path("a/b/c.exr"), "f", error)) << error; // made when written
+    struct stat st;
+    EXPECT_NE(stat(path("a").c_str(), &st), 0) << "a check created a directory";
+    EXPECT_FALSE(check_output_file(path("fifo"), "f", error));
+    EXPECT_NE(error.find("is a FIFO"), std::string::npos) << error;
+    EXPECT_FALSE(check_output_file(path("sub"), "f", error));
+    EXPECT_NE(error.find("is a directory"), std::string::npos) << error;
+    EXPECT_FALSE(check_output_file(path("plain/x/y.exr"), "f", error));
+    EXPECT_NE(error.find("cannot create directory \"" + path("plain/x") + "\""), std::string::npos)
+        << error;
+    EXPECT_FALSE(check_output_file("", "f", error));
+    EXPECT_EQ(get("plain"), "x");
+}

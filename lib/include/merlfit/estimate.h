@@ -226,4 +226,32 @@ bool read_estimate_metadata(
 /// the same order, same digest); `error` says what differs.
 bool check_record_basis(const EstimateRecord& record, const Basis& basis, std::string& error);
 
+/// One map of a fit: its basis images (rendered at its used pixels under its
+/// probe), its values and the probe that lights it.
+struct FitMap {
+    const BasisImages* images = nullptr;
+    const ReflectanceMap* map = nullptr;
+    std::string name; ///< the map's file (messages, merlfit:map_names)
+    const Probe* probe = nullptr;
+    std::string probe_key; ///< probe_key() of the probe (merlfit:probe, merlfit:probes)
+};
+
+/// An estimate and the record an image carrying it stores.
+struct FitResult {
+    Estimate estimate;
+    EstimateRecord record;
+    std::vector<double> map_weights; ///< α of each map (joint fit; empty otherwise)
+    std::vector<double> map_rmse; ///< relative RMSE of each map (joint fit; empty otherwise)
+};
+
+/// The fit of --estimate: estimate_brdf of one map, or, with `joint`,
+/// estimate_brdf_joint of every map (joint.h), then its complete record
+/// (weights, basis names and digest, class, λ, errors, probabilities, maps
+/// and probes, the last map's probe with its rotation and digest,
+/// `working_space`, version). Errors as those functions, the map and probe
+/// named in the message of a single fit.
+bool fit_estimate(const std::vector<FitMap>& maps, bool joint, const Basis& basis,
+    const ClassModel& model, const EstimateOptions& options, const std::string& working_space,
+    FitResult& result, Error& error);
+
 } // namespace merlfit

@@ -34,4 +34,11 @@ bool write_file_atomic(const std::string& path, const std::string& func,
     const std::function<bool(const std::string& tmp_path, std::string& why)>& write,
     std::string& error);
 
+/// True when write_file_atomic(path, …) can create or replace `path` as far as
+/// can be told before writing: it is not a directory, FIFO, device or link
+/// loop, and its directory exists and is writable or can be created (the
+/// nearest existing ancestor is a writable directory). Otherwise false and
+/// `error` = `<func> "<path>": <reason>`. Creates and opens nothing.
+bool check_output_file(const std::string& path, const std::string& func, std::string& error);
+
 } // namespace merlfit

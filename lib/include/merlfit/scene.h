@@ -68,6 +68,11 @@ std::vector<std::string> builtin_probe_names();
 bool load_probe(const std::string& spec, const ProbeOptions& options, const ColorContext& colors,
     Probe& probe, Error& error);
 
+/// A stable description of a probe and its options, as merlfit:probe records
+/// it: "builtin:NAME" or the file's absolute path, then the options that
+/// differ from the defaults ("/hdr/a.exr:layout=angular:rotate=90").
+std::string probe_key(const std::string& spec, const ProbeOptions& options);
+
 /// The probe as an RGB float image in the working space, exposure applied and,
 /// for a lat-long probe, rotation baked in (columns resampled with linear
 /// interpolation, exact when rotate_deg is a multiple of 360/width), so reading
