@@ -32,7 +32,7 @@ install(FILES ${CMAKE_CURRENT_BINARY_DIR}/merlfit.pc DESTINATION ${CMAKE_INSTALL
 # The samples, buildable against the installed package (samples/CMakeLists.txt
 # is also a project of its own).
 install(FILES ${PROJECT_SOURCE_DIR}/samples/CMakeLists.txt ${PROJECT_SOURCE_DIR}/samples/api_example.cpp
-  ${PROJECT_SOURCE_DIR}/samples/demo.sh
+  ${PROJECT_SOURCE_DIR}/samples/demo.sh ${PROJECT_SOURCE_DIR}/samples/rel_rmse.sh
   DESTINATION ${MERLFIT_INSTALL_DATADIR}/samples)
 
 set(CPACK_PACKAGE_NAME merlfit)

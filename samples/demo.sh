@@ -24,6 +24,8 @@ quality=()
 light=0.5,1,1
 export OPENIMAGEIO_DEBUG=0
 command -v oiiotool >/dev/null || { echo "demo: oiiotool (openimageio-tools) is needed" >&2; exit 1; }
+# shellcheck source=rel_rmse.sh
+source "$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)/rel_rmse.sh"
 mkdir -p "$out"
 cd "$out"
 
@@ -31,17 +33,9 @@ now() { date +%s.%N; }
 t0=$(now)
 step() { printf '\n== %s\n' "$1"; }
 
-# Relative RMS difference of the RGB of $1 against the reference $2.
-rel_rmse() {
-  local err ms
-  # With --fail 0 oiiotool prints the error figures for any difference; PASS means none.
-  err=$( (oiiotool --fail 0 --warn 0 "$1" --ch R,G,B "$2" --ch R,G,B --diff 2>/dev/null || true) |
-        awk '/RMS error/ {print $4} /^PASS/ {print 0}')
-  ms=$(oiiotool "$2" --ch R,G,B --printstats | awk '
-    /Stats Avg:/    {for (i = 3; i <= 5; i++) a[i] = $i}
-    /Stats StdDev:/ {for (i = 3; i <= 5; i++) s[i] = $i}
-    END {t = 0; for (i = 3; i <= 5; i++) t += a[i] * a[i] + s[i] * s[i]; print t / 3}')
-  awk -v e="$err" -v m="$ms" 'BEGIN {printf "%.2f%%", 100 * e / sqrt(m)}'
+# Relative RMS difference of the RGB of $1 against the reference $2, in percent.
+rel_rmse_pct() {
+  image_rel_rmse "$1" "$2" | awk '{printf "%.2f%%", 100 * $1}'
 }
 
 step "1. the held-out material $held as a MERL file (--synth-basis)"
@@ -75,10 +69,10 @@ printf '\n== merlfit demo: %s held out of builtin:synth, %dx%d map under builtin
   "$held" "$res" "$res"
 printf '  %-34s %s\n' "chosen class" "$(attr estimate_sky.exr merlfit:class)"
 printf '  %-34s %s\n' "lambda" "$(attr estimate_sky.exr merlfit:lambda)"
-printf '  %-34s %s\n' "fit under builtin:sky (rel. RMSE)" "$(rel_rmse estimate_sky.exr map_sky.exr)"
-printf '  %-34s %s\n' "relit builtin:indoor vs truth" "$(rel_rmse relit_indoor.exr truth_indoor.exr)"
+printf '  %-34s %s\n' "fit under builtin:sky (rel. RMSE)" "$(rel_rmse_pct estimate_sky.exr map_sky.exr)"
+printf '  %-34s %s\n' "relit builtin:indoor vs truth" "$(rel_rmse_pct relit_indoor.exr truth_indoor.exr)"
 printf '  %-34s %s\n' "relit directional $light vs truth" \
-  "$(rel_rmse relit_directional.exr truth_directional.exr)"
+  "$(rel_rmse_pct relit_directional.exr truth_directional.exr)"
 printf '  %-34s %.1f s (estimate + relights + export)\n' "time of step 3" \
   "$(awk -v a="$t1" -v b="$t2" 'BEGIN {print b - a}')"
 printf '  %-34s %.1f s\n' "total time" "$(awk -v a="$t0" -v b="$t3" 'BEGIN {print b - a}')"

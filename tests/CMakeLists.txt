@@ -4,6 +4,13 @@
 # MERLFIT_TEST_ENV (top-level CMakeLists) points the programs at the bundled
 # config and the built plugin.
 
+# tests/support: what the unit tests and benchmarks share (the reference
+# renderer, the figures they compare by, seeded noise).
+add_library(merlfit_test_support STATIC support/stats.cpp support/reference_render.cpp)
+target_include_directories(merlfit_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support
+                           ${PROJECT_SOURCE_DIR}/lib/src)
+target_link_libraries(merlfit_test_support PUBLIC merlfit::merlfit)
+
 file(GLOB MERLFIT_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/test_*.cpp)
 foreach(src IN LISTS MERLFIT_UNIT_TESTS)
   get_filename_component(name ${src} NAME_WE)
@@ -11,7 +18,7 @@ foreach(src IN LISTS MERLFIT_UNIT_TESTS)
   # Unit tests may test the library's private units (lib/src/*.h) too.
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/unit
                              ${PROJECT_SOURCE_DIR}/lib/src)
-  target_link_libraries(${name} PRIVATE merlfit::merlfit GTest::gtest GTest::gtest_main
+  target_link_libraries(${name} PRIVATE merlfit::merlfit merlfit_test_support GTest::gtest GTest::gtest_main
                         nlohmann_json::nlohmann_json Threads::Threads)
   target_compile_definitions(${name} PRIVATE MERLFIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   add_test(NAME unit.${name} COMMAND ${name})

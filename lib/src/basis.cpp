@@ -317,9 +317,8 @@ public:
     bool gather(std::size_t m, const uint32_t* bins, std::size_t nbins, float* out,
         std::string& error) const override
     {
-        if (!check_material(m, error))
-            return false;
-        return m_entries[m].first->gather(m_entries[m].second, bins, nbins, out, error);
+        return check_material(m, error)
+            && m_entries[m].first->gather(m_entries[m].second, bins, nbins, out, error);
     }
 
 private:

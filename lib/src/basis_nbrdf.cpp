@@ -10,6 +10,7 @@
 /// Digest: every file's name and all its bytes, in basis order.
 
 #include "basis_nbrdf.h"
+#include "bin_trig.h"
 #include "cache.h"
 #include "file_util.h"
 
@@ -67,38 +68,6 @@ inline void forward(const float* w, const float x[kIn], float o[kOut])
     }
 }
 
-/// Sines and cosines of the MERL bin centres.
-struct CentreTrig {
-    float sth[kMerlThetaH], cth[kMerlThetaH];
-    float std_[kMerlThetaD], ctd[kMerlThetaD];
-    float spd[kMerlPhiD], cpd[kMerlPhiD];
-};
-
-const CentreTrig& centre_trig()
-{
-    static const CentreTrig t = [] {
-        CentreTrig r;
-        for (int i = 0; i < kMerlThetaH; ++i) {
-            double th, td, pd;
-            merl_bin_center(merl_bin_index(i, 0, 0), th, td, pd);
-            r.sth[i] = float(std::sin(th));
-            r.cth[i] = float(std::cos(th));
-        }
-        for (int j = 0; j < kMerlThetaD; ++j) {
-            double td = (j + 0.5) / kMerlThetaD * (0.5 * kPi);
-            r.std_[j] = float(std::sin(td));
-            r.ctd[j] = float(std::cos(td));
-        }
-        for (int k = 0; k < kMerlPhiD; ++k) {
-            double pd = (k + 0.5) / kMerlPhiD * kPi;
-            r.spd[k] = float(std::sin(pd));
-            r.cpd[k] = float(std::cos(pd));
-        }
-        return r;
-    }();
-    return t;
-}
-
 class NbrdfBasis final : public Basis {
 public:
     NbrdfBasis(std::vector<NbrdfWeights> materials, const std::string& source)
@@ -121,7 +90,7 @@ public:
         if (!check_material(m, error))
             return false;
         const float* w = m_materials[m].w.data();
-        const CentreTrig& t = centre_trig();
+        const detail::BinTrig<float>& t = detail::bin_trig<float>();
         for (std::size_t q = 0; q < nbins; ++q) {
             const uint32_t b = bins[q];
             if (b >= kMerlBins) {

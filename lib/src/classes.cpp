@@ -27,6 +27,8 @@
 
 #include "blob.h"
 #include "cache.h"
+#include "gram.h"
+#include "parallel.h"
 #include "solver.h"
 
 #include <Eigen/Cholesky>
@@ -34,14 +36,12 @@
 #include <Eigen/Eigenvalues>
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <limits>
 #include <map>
 #include <mutex>
 #include <random>
-#include <thread>
 
 namespace merlfit {
 
@@ -481,29 +481,16 @@ bool gather_lattice(const Basis& basis, const BinSet& lat, int nthreads, std::ve
 {
     const std::size_t nb = lat.bins.size(), nm = basis.materials();
     raw.assign(nm * 3 * nb, 0.0f);
-    std::atomic<std::size_t> next{0};
     std::mutex mu;
     std::string first_error;
-    int nt = int(std::min<std::size_t>(std::size_t(thread_count(nthreads)), nm));
-    auto work = [&]() {
-        for (;;) {
-            std::size_t m = next++;
-            if (m >= nm)
-                return;
-            std::string e;
-            if (!basis.gather(m, lat.bins.data(), nb, raw.data() + m * 3 * nb, e)) {
-                std::lock_guard<std::mutex> lock(mu);
-                if (first_error.empty())
-                    first_error = e;
-            }
+    detail::parallel_for_each(nm, nthreads, [&](std::size_t m, int) {
+        std::string e;
+        if (!basis.gather(m, lat.bins.data(), nb, raw.data() + m * 3 * nb, e)) {
+            std::lock_guard<std::mutex> lock(mu);
+            if (first_error.empty())
+                first_error = e;
         }
-    };
-    std::vector<std::thread> th;
-    for (int t = 1; t < nt; ++t)
-        th.emplace_back(work);
-    work();
-    for (auto& t : th)
-        t.join();
+    });
     if (!first_error.empty()) {
         error = "build_class_model: " + first_error;
         return false;

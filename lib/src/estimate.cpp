@@ -46,68 +46,28 @@
 //   P the negative log density of the mixture (or of component j).
 
 #include <merlfit/estimate.h>
-#include <merlfit/uncertainty.h>
 
-#include "blob.h"
-#include "cache.h"
 #include "estimate_problem.h"
+#include "gram.h"
+#include "gram_cache.h"
 #include "solver.h"
-
-#include <Eigen/Cholesky>
-#include <Eigen/Core>
 
 #include <algorithm>
 #include <cfloat>
 #include <chrono>
 #include <cmath>
 #include <cstring>
-#include <list>
 #include <memory>
-#include <mutex>
 #include <sstream>
-#include <unordered_map>
 
 namespace merlfit {
-
-namespace detail {
-
-/// Gram matrices of one set of basis images, plus eigen-decompositions of
-/// member blocks computed on demand (for GCV).
-struct GramSet {
-    std::size_t pixels = 0, brdfs = 0;
-    std::vector<double> gram[3];
-    std::mutex mu;
-    std::unordered_map<std::string, std::shared_ptr<const solver::Spectrum>> spectra;
-
-    std::shared_ptr<const solver::Spectrum> spectrum(
-        int c, const std::vector<int>& idx, const solver::NormalSystem& sub, std::string& error)
-    {
-        std::string key(1, char('0' + c));
-        key.append(reinterpret_cast<const char*>(idx.data()), idx.size() * sizeof(int));
-        {
-            std::lock_guard<std::mutex> lock(mu);
-            auto it = spectra.find(key);
-            if (it != spectra.end())
-                return it->second;
-        }
-        auto s = std::make_shared<solver::Spectrum>();
-        if (!solver::spectrum(sub.gram, sub.k, *s, error))
-            return nullptr;
-        std::lock_guard<std::mutex> lock(mu);
-        spectra[key] = s;
-        return s;
-    }
-};
-
-} // namespace detail
 
 namespace {
 
 using detail::FitProblem;
+using detail::gram_for;
 using detail::GramSet;
 
-constexpr int kGramFormat = 2; // 2: blob.h fields
-constexpr int kMemoryEntries = 6;
 // Residuals below this fraction of ||y||² are round-off (float maps, Gram
 // form): the BIC early stop treats them as equal, so it does not chase noise
 // in the last digits (which would break the invariance to probe scale).
@@ -123,98 +83,6 @@ std::string fmt(double v)
 }
 
 const char* channel_name(int c) { return c == 0 ? "R" : c == 1 ? "G" : "B"; }
-
-std::mutex g_cache_mutex;
-std::list<std::pair<std::string, std::shared_ptr<GramSet>>> g_cache; // most recent first
-
-std::vector<char> gram_blob(const GramSet& g)
-{
-    BlobWriter w("merlfit-gram", kGramFormat);
-    w.i64(int64_t(g.pixels));
-    w.i64(int64_t(g.brdfs));
-    for (int c = 0; c < 3; ++c)
-        w.vec(g.gram[c]);
-    return std::move(w.bytes());
-}
-
-// Reads a Gram entry and checks it is one: k×k per channel, finite, a
-// non-negative diagonal and |g_ij| <= sqrt(g_ii g_jj) (Cauchy-Schwarz).
-bool gram_from_blob(const std::vector<char>& b, GramSet& g)
-{
-    BlobReader r(b, "merlfit-gram", kGramFormat);
-    if (std::size_t(r.i64()) != g.pixels || std::size_t(r.i64()) != g.brdfs)
-        return false;
-    const std::size_t k = g.brdfs;
-    for (int c = 0; c < 3; ++c) {
-        std::vector<double> m = r.vec<double>();
-        if (!r.ok || m.size() != k * k || !all_finite(m.data(), m.size()))
-            return false;
-        for (std::size_t i = 0; i < k; ++i) {
-            if (!(m[i * k + i] >= 0))
-                return false;
-            for (std::size_t j = 0; j < i; ++j)
-                if (std::fabs(m[i * k + j])
-                    > 1.000001 * std::sqrt(m[i * k + i] * m[j * k + j]) + 1e-300)
-                    return false;
-        }
-        g.gram[c] = std::move(m);
-    }
-    return r.done();
-}
-
-std::shared_ptr<GramSet> gram_for(
-    const BasisImages& images, const std::string& cache_dir, double& seconds)
-{
-    auto t0 = std::chrono::steady_clock::now();
-    // Images without a digest (rendered without a cache) are keyed by their
-    // values: hashing 3·k·P floats costs far less than the k²·P Gram.
-    std::string key = images.digest;
-    if (key.empty()) {
-        Digest d;
-        d.update(std::string("merlfit-basis-images-values"));
-        d.update_int(int64_t(images.pixels));
-        d.update_int(int64_t(images.brdfs));
-        d.update(images.values.data(), images.values.size() * sizeof(float));
-        key = "values-" + d.hex();
-    }
-    {
-        std::lock_guard<std::mutex> lock(g_cache_mutex);
-        for (auto it = g_cache.begin(); it != g_cache.end(); ++it)
-            if (it->first == key && it->second->pixels == images.pixels
-                && it->second->brdfs == images.brdfs) {
-                g_cache.splice(g_cache.begin(), g_cache, it);
-                seconds = 0;
-                return g_cache.front().second;
-            }
-    }
-    auto g = std::make_shared<GramSet>();
-    g->pixels = images.pixels;
-    g->brdfs = images.brdfs;
-    const std::string disk_key = key + "-v" + std::to_string(kGramFormat);
-    std::vector<char> blob;
-    bool loaded = !cache_dir.empty() && cache_read(cache_dir, "gram", disk_key, blob)
-        && gram_from_blob(blob, *g);
-    CacheLock build_lock; // concurrent builders take turns (cache.h)
-    if (!loaded && !cache_dir.empty() && build_lock.acquire(cache_dir, "gram", disk_key))
-        loaded = cache_read(cache_dir, "gram", disk_key, blob) && gram_from_blob(blob, *g);
-    if (!loaded) {
-        for (int c = 0; c < 3; ++c)
-            solver::gram_from_columns(
-                images.column(c, 0), images.pixels, int(images.brdfs), g->gram[c]);
-        if (!cache_dir.empty()) {
-            std::string e;
-            cache_write(cache_dir, "gram", disk_key, gram_blob(*g), e); // best effort
-        }
-    }
-    {
-        std::lock_guard<std::mutex> lock(g_cache_mutex);
-        g_cache.emplace_front(key, g);
-        while (g_cache.size() > std::size_t(kMemoryEntries))
-            g_cache.pop_back();
-    }
-    seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    return g;
-}
 
 std::vector<double> reduced(const ClassModel& model, const std::vector<float>& w)
 {
@@ -495,20 +363,6 @@ bool solve_subset(GramSet* gs, int c, const solver::NormalSystem& full,
     return true;
 }
 
-/// Every channel of every material with a channel in `members` (sorted).
-std::vector<int> material_closure(const std::vector<int>& members, std::size_t k3)
-{
-    std::vector<char> in(k3, 0);
-    for (int k : members)
-        for (int c = 0; c < 3; ++c)
-            in[std::size_t(k / 3 * 3 + c)] = 1;
-    std::vector<int> out;
-    for (std::size_t k = 0; k < k3; ++k)
-        if (in[k])
-            out.push_back(int(k));
-    return out;
-}
-
 std::string fallback_warning(int c, const Solved& s)
 {
     return std::string("channel ") + channel_name(c) + ": condition " + fmt(s.info.condition)
@@ -655,7 +509,7 @@ bool solve_class_candidate(const FitProblem& pb, const ClassModel& model, std::s
     const std::size_t k3 = pb.brdfs;
     const MaterialClass& cl = model.classes[j];
     const std::vector<int> members
-        = options.whole_materials ? material_closure(cl.members, k3) : cl.members;
+        = options.whole_materials ? detail::material_closure(cl.members, k3) : cl.members;
     cand.class_index = int(j);
     cand.class_name = cl.name;
     if (members.empty())
@@ -814,14 +668,15 @@ bool build_fit_problem(const BasisImages& images, const ReflectanceMap& map,
                 + " used pixels"};
         return false;
     }
-    pb.gram = gram_for(images, options.cache_dir, seconds_gram);
+    pb.gram = gram_for(images, options.gram_cache, options.cache_dir, options.nthreads, seconds_gram);
     bool any_light = false;
     for (int c = 0; c < 3; ++c) {
         solver::NormalSystem& s = pb.sys[c];
         s.k = int(k3);
         s.gram = pb.gram->gram[c];
         s.yy = yy[c];
-        solver::rhs_from_columns(images.column(c, 0), P, int(k3), y[c].data(), s.rhs);
+        solver::rhs_from_columns(
+            images.column(c, 0), P, int(k3), y[c].data(), s.rhs, options.nthreads);
         double tr = 0;
         bool finite = true;
         for (std::size_t i = 0; i < k3; ++i) {

@@ -1,8 +1,8 @@
-// Joint fit (joint.h): the normal equations of several (map, probe) views,
+// Joint fit (estimate.h): the normal equations of several (map, probe) views,
 // each weighted by its own noise level, summed into one fit problem solved by
 // the single-map stages of estimate_problem.h.
 
-#include <merlfit/joint.h>
+#include <merlfit/estimate.h>
 
 #include "estimate_problem.h"
 

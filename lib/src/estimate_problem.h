@@ -17,11 +17,12 @@
 #include <cstddef>
 #include <memory>
 #include <string>
+#include <vector>
 
 namespace merlfit {
 namespace detail {
 
-struct GramSet; // Gram matrices of one set of basis images (estimate.cpp)
+struct GramSet; // Gram matrices of one set of basis images (gram_cache.h)
 
 /// The normal equations of a fit over the 3n basis BRDFs, per observed channel.
 struct FitProblem {
@@ -37,6 +38,22 @@ struct FitProblem {
     std::shared_ptr<GramSet> gram; ///< caches spectra for GCV; may be null
     std::vector<std::string> warnings; ///< found while building (e.g. black basis channel)
 };
+
+/// Every channel of every material with a channel in `members` (sorted), of
+/// k3 basis BRDFs: the members of a class candidate with whole_materials.
+inline std::vector<int> material_closure(const std::vector<int>& members, std::size_t k3)
+{
+    std::vector<char> in(k3, 0);
+    for (int k : members)
+        for (int c = 0; c < 3; ++c)
+            if (std::size_t(k / 3 * 3 + c) < k3)
+                in[std::size_t(k / 3 * 3 + c)] = 1;
+    std::vector<int> out;
+    for (std::size_t k = 0; k < k3; ++k)
+        if (in[k])
+            out.push_back(int(k));
+    return out;
+}
 
 /// Checks sizes, the class model (classes method) and λ; the map values are
 /// checked by build_fit_problem.

@@ -1,5 +1,5 @@
-// Regularised least squares on Gram matrices (see solver.h). The only file,
-// with the rest of this directory's .cpp files, that sees Eigen.
+// Regularised least squares on Gram matrices (see solver.h), with Eigen's
+// factorisations.
 
 #include "solver.h"
 
@@ -13,7 +13,6 @@
 #include <cmath>
 #include <limits>
 #include <sstream>
-#include <thread>
 
 namespace merlfit {
 namespace solver {
@@ -171,66 +170,6 @@ bool check_input(
 }
 
 } // namespace
-
-void gram_from_columns(const float* Y, std::size_t m, int k, std::vector<double>& gram)
-{
-    gram.assign(std::size_t(k) * k, 0.0);
-    if (k == 0 || m == 0)
-        return;
-    // Rows split over threads; each converts row blocks to double and adds
-    // its block's YᵀY (exact float products, double sums).
-    unsigned hw = std::max(1u, std::thread::hardware_concurrency());
-    int nt = int(std::min<std::size_t>(hw, std::max<std::size_t>(1, m / 2048)));
-    std::vector<MatrixXd> partial(nt, MatrixXd::Zero(k, k));
-    auto work = [&](int t) {
-        std::size_t r0 = m * t / nt, r1 = m * (t + 1) / nt;
-        const std::size_t block = 1024;
-        MatrixXd Yd;
-        for (std::size_t a = r0; a < r1; a += block) {
-            std::size_t rows = std::min(block, r1 - a);
-            Yd.resize(Eigen::Index(rows), k);
-            for (int j = 0; j < k; ++j) {
-                const float* col = Y + std::size_t(j) * m + a;
-                for (std::size_t i = 0; i < rows; ++i)
-                    Yd(Eigen::Index(i), j) = col[i];
-            }
-            partial[t].selfadjointView<Eigen::Lower>().rankUpdate(Yd.transpose());
-        }
-    };
-    std::vector<std::thread> threads;
-    for (int t = 1; t < nt; ++t)
-        threads.emplace_back(work, t);
-    work(0);
-    for (auto& th : threads)
-        th.join();
-    for (int t = 1; t < nt; ++t)
-        partial[0] += partial[t];
-    for (int i = 0; i < k; ++i)
-        for (int j = 0; j <= i; ++j) {
-            double v = partial[0](i, j);
-            gram[std::size_t(i) * k + j] = v;
-            gram[std::size_t(j) * k + i] = v;
-        }
-}
-
-void rhs_from_columns(const float* Y, std::size_t m, int k, const double* y, std::vector<double>& b)
-{
-    b.assign(std::size_t(k), 0.0);
-    for (int j = 0; j < k; ++j) {
-        const float* col = Y + std::size_t(j) * m;
-        double s0 = 0, s1 = 0, s2 = 0, s3 = 0;
-        std::size_t i = 0;
-        for (; i + 4 <= m; i += 4) {
-            s0 += double(col[i]) * y[i];
-            s1 += double(col[i + 1]) * y[i + 1];
-            s2 += double(col[i + 2]) * y[i + 2];
-            s3 += double(col[i + 3]) * y[i + 3];
-        }
-        for (; i < m; ++i)
-            s0 += double(col[i]) * y[i];
-        b[j] = (s0 + s1) + (s2 + s3);
-    }
-}
 
 NormalSystem restrict_system(const NormalSystem& sys, const std::vector<int>& index)
 {

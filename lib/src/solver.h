@@ -1,7 +1,8 @@
 #pragma once
 /// \file solver.h
 /// Private: regularised least squares on the normal equations of precomputed
-/// Gram matrices. Eigen stays inside solver.cpp; this header is plain C++ so
+/// Gram matrices (built by gram.h). Eigen stays inside the .cpp files that
+/// need it (solver.cpp, gram.cpp, classes.cpp); this header is plain C++ so
 /// the estimation code and the unit tests need no Eigen include path.
 ///
 /// Every problem is  min_w ||Y w − y||² + (w − μ)ᵀ D (w − μ)  given only
@@ -30,7 +31,7 @@ struct Regulariser {
 
 /// How a solve went.
 struct SolveReport {
-    std::string path; ///< "cholesky", "cod", "nnls", "nnls+cod", "eigen", "none"
+    std::string path; ///< "cholesky", "svd" (its fallback), "nnls", "nnls+svd", "cod", "none"
     double condition = 1; ///< condition estimate of the equilibrated solved matrix
     int rank = 0; ///< numerical rank used (k minus excluded/truncated)
     int excluded = 0; ///< unknowns without data nor prior (fixed at 0)
@@ -41,13 +42,6 @@ struct SolveReport {
 /// Condition estimate above which the Cholesky result is not trusted.
 constexpr double kMaxCondition = 1e12;
 
-/// G = YᵀY for Y given as k columns of m floats (column j at Y + j·m),
-/// accumulated in double. Multithreaded through Eigen's GEMM.
-void gram_from_columns(const float* Y, std::size_t m, int k, std::vector<double>& gram);
-/// b = Yᵀy in double.
-void rhs_from_columns(
-    const float* Y, std::size_t m, int k, const double* y, std::vector<double>& b);
-
 /// Restriction of a system to the unknowns `index` (others fixed at 0).
 NormalSystem restrict_system(const NormalSystem& sys, const std::vector<int>& index);
 
@@ -57,15 +51,16 @@ double residual(const NormalSystem& sys, const std::vector<double>& w);
 double objective(const NormalSystem& sys, const Regulariser& reg, const std::vector<double>& w);
 
 /// Regularised solve: equilibrate A = G + D by 1/sqrt(A_ii), Cholesky with a
-/// condition estimate; complete orthogonal decomposition when the factorisation
-/// fails or the estimate exceeds kMaxCondition. Unknowns with A_ii = 0 (zero
+/// condition estimate; when the factorisation fails or the estimate exceeds
+/// kMaxCondition, a truncated eigen-decomposition (the SVD of the symmetric
+/// matrix, eigenvalues below its largest / kMaxCondition dropped). Unknowns with A_ii = 0 (zero
 /// column, no prior) are excluded and set to 0. False (with a message) only on
 /// non-finite input or output.
 bool solve_regularised(const NormalSystem& sys, const Regulariser& reg, std::vector<double>& w,
     SolveReport& report, std::string& error);
 
 /// Same objective subject to w ≥ 0: Lawson–Hanson active set on the Gram form
-/// (equilibrated), each passive-set solve by Cholesky with COD fallback.
+/// (equilibrated), each passive-set solve by Cholesky with the same SVD fallback.
 /// `path`, when given, receives the feasible iterate after every outer
 /// iteration (one variable entered, w ≥ 0, original units): a nested sequence
 /// of supports from the empty one to the optimum, for early stopping.

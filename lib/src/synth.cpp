@@ -23,6 +23,7 @@
 
 #include <merlfit/basis.h>
 
+#include "bin_trig.h"
 #include "cache.h"
 #include "merl_file.h"
 #include "parallel.h"
@@ -454,38 +455,6 @@ const std::vector<SynthMaterial>& catalogue()
 // ---------------------------------------------------------------------------
 // Bulk evaluation at bin centres
 
-/// sin/cos of the bin-centre angles, shared by all materials.
-struct BinTrig {
-    double sth[kMerlThetaH], cth[kMerlThetaH];
-    double std_[kMerlThetaD], ctd[kMerlThetaD];
-    double spd[kMerlPhiD], cpd[kMerlPhiD];
-};
-
-const BinTrig& bin_trig()
-{
-    static const BinTrig t = [] {
-        BinTrig t;
-        double th, td, pd;
-        for (int i = 0; i < kMerlThetaH; ++i) {
-            merl_bin_center(merl_bin_index(i, 0, 0), th, td, pd);
-            t.sth[i] = std::sin(th);
-            t.cth[i] = std::cos(th);
-        }
-        for (int j = 0; j < kMerlThetaD; ++j) {
-            merl_bin_center(merl_bin_index(0, j, 0), th, td, pd);
-            t.std_[j] = std::sin(td);
-            t.ctd[j] = std::cos(td);
-        }
-        for (int k = 0; k < kMerlPhiD; ++k) {
-            merl_bin_center(merl_bin_index(0, 0, k), th, td, pd);
-            t.spd[k] = std::sin(pd);
-            t.cpd[k] = std::cos(pd);
-        }
-        return t;
-    }();
-    return t;
-}
-
 /// Per-material tables at the bin centres: F(θd) and D(θh) of each lobe, and
 /// the sheen + retro-reflection terms, which depend on θd only.
 struct MaterialTables {
@@ -496,7 +465,7 @@ struct MaterialTables {
 
 void build_tables(const SynthMaterial& m, MaterialTables& t)
 {
-    const BinTrig& trig = bin_trig();
+    const detail::BinTrig<double>& trig = detail::bin_trig<double>();
     std::memset(&t, 0, sizeof t);
     for (int l = 0; l < 2; ++l) {
         if (m.lobe[l].kind == LobeKind::None)
@@ -516,7 +485,7 @@ void build_tables(const SynthMaterial& m, MaterialTables& t)
 void gather_bins(const SynthMaterial& m, const MaterialTables& t, const uint32_t* bins,
     std::size_t n, float* out)
 {
-    const BinTrig& trig = bin_trig();
+    const detail::BinTrig<double>& trig = detail::bin_trig<double>();
     for (std::size_t q = 0; q < n; ++q) {
         uint32_t b = bins[q];
         int k = int(b % kMerlPhiD);

@@ -1,9 +1,12 @@
-// Uncertainty of an estimate (uncertainty.h): class posterior, Laplace
+// Uncertainty of an estimate (estimate.h, Uncertainty): class posterior, Laplace
 // posterior of the weights on the active set, predicted per-pixel σ.
 
-#include <merlfit/uncertainty.h>
+#include <merlfit/estimate.h>
 
 #include "cache.h"
+#include "estimate_problem.h"
+#include "gram.h"
+#include "random.h"
 #include "solver.h"
 
 #include <algorithm>
@@ -52,21 +55,6 @@ private:
     const Basis& m_parent;
     std::vector<std::size_t> m_index;
 };
-
-/// Every channel of every material with a channel in `members` (sorted).
-std::vector<int> material_closure(const std::vector<int>& members, std::size_t k3)
-{
-    std::vector<char> in(k3, 0);
-    for (int k : members)
-        for (int c = 0; c < 3; ++c)
-            if (std::size_t(k / 3 * 3 + c) < k3)
-                in[std::size_t(k / 3 * 3 + c)] = 1;
-    std::vector<int> out;
-    for (std::size_t k = 0; k < k3; ++k)
-        if (in[k])
-            out.push_back(int(k));
-    return out;
-}
 
 /// The weighted normal equations of one channel over a member set (members
 /// with a black basis image in every view dropped), and the estimate there.
@@ -146,37 +134,25 @@ double quadratic(const std::vector<double>& a, const std::vector<double>& x)
     return s;
 }
 
-/// Deterministic random numbers (SplitMix64), so σ images are reproducible.
-struct Random {
-    uint64_t s;
-    double uniform()
-    {
-        uint64_t z = (s += 0x9e3779b97f4a7c15ull);
-        z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
-        z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
-        z ^= z >> 31;
-        return (double(z >> 11) + 0.5) / double(1ull << 53);
-    }
-    double normal() { return std::sqrt(-2 * std::log(uniform())) * std::cos(2 * kPi * uniform()); }
-    /// Standard normal conditioned on z ≥ a: rejection from the normal for
-    /// a ≤ 0.5, else from an exponential (Robert 1995).
-    double normal_above(double a)
-    {
-        if (a <= 0.5) {
-            for (;;) {
-                double z = normal();
-                if (z >= a)
-                    return z;
-            }
-        }
-        const double lam = 0.5 * (a + std::sqrt(a * a + 4));
+/// Standard normal conditioned on z ≥ a: rejection from the normal for
+/// a ≤ 0.5, else from an exponential (Robert 1995). Seeded (random.h), so σ
+/// images are reproducible.
+double normal_above(detail::SplitMix64& rng, double a)
+{
+    if (a <= 0.5) {
         for (;;) {
-            double z = a - std::log(uniform()) / lam;
-            if (uniform() <= std::exp(-0.5 * (z - lam) * (z - lam)))
+            double z = rng.normal();
+            if (z >= a)
                 return z;
         }
     }
-};
+    const double lam = 0.5 * (a + std::sqrt(a * a + 4));
+    for (;;) {
+        double z = a - std::log(rng.uniform()) / lam;
+        if (rng.uniform() <= std::exp(-0.5 * (z - lam) * (z - lam)))
+            return z;
+    }
+}
 
 /// Posterior sample of w ≥ 0 under exp(−(wᵀHw − 2bᵀw)/(2σ²)) by Gibbs
 /// sweeps (each weight from its truncated-normal conditional), started at the
@@ -191,7 +167,7 @@ std::vector<std::vector<double>> truncated_sample(const std::vector<double>& h,
     for (std::size_t i = 0; i < k; ++i)
         for (std::size_t j = 0; j < k; ++j)
             hw[i] += h[i * k + j] * w[j];
-    Random rng{seed};
+    detail::SplitMix64 rng(seed);
     std::vector<std::vector<double>> out;
     const double norm = 1.0 / std::sqrt(double(kPosteriorSamples));
     const int sweeps = kBurnInSweeps + kPosteriorSamples * kThinSweeps;
@@ -200,7 +176,7 @@ std::vector<std::vector<double>> truncated_sample(const std::vector<double>& h,
             const double hii = h[i * k + i];
             const double mean = (b[i] - (hw[i] - hii * w[i])) / hii;
             const double sd = std::sqrt(s2 / hii);
-            const double wn = mean + sd * rng.normal_above(-mean / sd);
+            const double wn = mean + sd * normal_above(rng, -mean / sd);
             const double d = wn - w[i];
             if (d != 0 && std::isfinite(d)) {
                 for (std::size_t j = 0; j < k; ++j)
@@ -332,7 +308,7 @@ bool weight_posterior(const std::vector<JointView>& views, const Estimate& estim
     std::vector<int> members;
     if (classes) {
         const auto& own = model.classes[std::size_t(estimate.class_index)].members;
-        members = options.whole_materials ? material_closure(own, k3) : own;
+        members = options.whole_materials ? detail::material_closure(own, k3) : own;
     } else {
         for (std::size_t k = 0; k < k3; ++k)
             members.push_back(int(k));

@@ -4,7 +4,7 @@
 
 #include "commands.h"
 
-#include <merlfit/uncertainty.h>
+#include <merlfit/estimate.h>
 
 #include <OpenImageIO/strutil.h>
 

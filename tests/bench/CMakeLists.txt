@@ -4,7 +4,7 @@ file(GLOB MERLFIT_BENCHES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 foreach(src IN LISTS MERLFIT_BENCHES)
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE merlfit::merlfit nlohmann_json::nlohmann_json Threads::Threads)
+  target_link_libraries(${name} PRIVATE merlfit::merlfit merlfit_test_support nlohmann_json::nlohmann_json Threads::Threads)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/lib/src) # private units
   target_compile_definitions(${name} PRIVATE MERLFIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endforeach()

@@ -4,6 +4,8 @@
 #include <merlfit/estimate.h>
 #include <merlfit/render.h>
 
+#include "stats.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -13,6 +15,9 @@
 namespace merlfit_bench {
 
 using namespace merlfit;
+using merlfit_test::add_noise;
+using merlfit_test::median;
+using merlfit_test::rel_rmse;
 
 struct Variant {
     std::string name;
@@ -23,26 +28,6 @@ struct Score {
     double relit = 0, directional = 0, brdf = 0, negative = 0, fit = 0, ms = 0;
     std::string cls;
 };
-
-inline double median(std::vector<double> v)
-{
-    if (v.empty())
-        return NAN;
-    std::sort(v.begin(), v.end());
-    std::size_t n = v.size();
-    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-inline double rel_rmse(const std::vector<float>& a, const std::vector<float>& b)
-{
-    double num = 0, den = 0;
-    for (std::size_t i = 0; i < a.size() && i < b.size(); ++i) {
-        double d = double(a[i]) - b[i];
-        num += d * d;
-        den += double(b[i]) * b[i];
-    }
-    return std::sqrt(num / std::max(den, 1e-300));
-}
 
 /// Lattice of bins for the BRDF-space error with cosine × measure weights.
 struct BrdfLattice {
@@ -74,27 +59,6 @@ inline BrdfLattice brdf_lattice()
     return L;
 }
 
-/// Gaussian noise of relative level `level` (of the RMS value), fixed seed.
-inline void add_noise(std::vector<float>& v, double level, uint64_t seed)
-{
-    double rms = 0;
-    for (float x : v)
-        rms += double(x) * x;
-    rms = std::sqrt(rms / std::max<std::size_t>(1, v.size()));
-    uint64_t s = seed;
-    auto uni = [&]() {
-        uint64_t z = (s += 0x9e3779b97f4a7c15ull);
-        z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
-        z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
-        z ^= z >> 31;
-        return (double(z >> 11) + 0.5) / double(1ull << 53);
-    };
-    for (float& x : v) {
-        double g = std::sqrt(-2 * std::log(uni())) * std::cos(2 * kPi * uni());
-        x = float(x + level * rms * g);
-    }
-}
-
 /// True when every channel of material m is, on the lattice, a positive
 /// multiple of some basis BRDF of another material (cosine > 1 − 1e-9).
 inline bool has_scaled_copy(
@@ -122,21 +86,6 @@ inline bool has_scaled_copy(
             return false;
     }
     return true;
-}
-
-inline std::vector<std::string> split(const std::string& s)
-{
-    std::vector<std::string> out;
-    std::size_t a = 0;
-    while (a <= s.size()) {
-        std::size_t b = s.find(',', a);
-        if (b == std::string::npos)
-            b = s.size();
-        if (b > a)
-            out.push_back(s.substr(a, b - a));
-        a = b + 1;
-    }
-    return out;
 }
 
 /// Every estimation variant the bench compares; `only` (names) restricts the

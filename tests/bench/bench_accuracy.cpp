@@ -79,11 +79,11 @@ int main(int argc, char** argv)
         else if (a == "--probe2")
             probe2 = next(), probe2_set = true;
         else if (a == "--only")
-            only = split(next());
+            only = split_names(next());
         else if (a == "--stride")
             stride = std::max(1, std::atoi(next().c_str()));
         else if (a == "--variants")
-            only_variants = split(next());
+            only_variants = split_names(next());
         else if (a == "--per-material")
             per_material = true;
         else if (a == "--measured")

@@ -6,7 +6,7 @@
 // (estimate_brdf_joint), relit under a probe no fit used and compared with
 // m's true render there (relative RMSE over the sphere). Calibration: for the
 // fit from one probe, the share of pixel values whose true relit error lies
-// within the predicted 1σ and 2σ (uncertainty.h; a calibrated Gaussian gives
+// within the predicted 1σ and 2σ (estimate.h, Uncertainty; a calibrated Gaussian gives
 // 68% and 95%). Medians per class of m (full-basis class model). Basis images
 // are rendered once for the full basis and m's columns dropped.
 //
@@ -14,9 +14,9 @@
 //               [--fit P1,P2,P3] [--relight P] [--relight-rotate DEG] [--quick]
 
 #include <merlfit/estimate.h>
-#include <merlfit/joint.h>
 #include <merlfit/render.h>
-#include <merlfit/uncertainty.h>
+
+#include "stats.h"
 
 #include <algorithm>
 #include <chrono>
@@ -31,67 +31,14 @@
 #include <vector>
 
 using namespace merlfit;
+using merlfit_test::add_noise;
+using merlfit_test::median;
+using merlfit_test::rel_rmse;
 
 namespace {
 
 constexpr int kViews = 3;
 const double kNoises[2] = {0.01, 0.05};
-
-double median(std::vector<double> v)
-{
-    if (v.empty())
-        return NAN;
-    std::sort(v.begin(), v.end());
-    std::size_t n = v.size();
-    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-double rel_rmse(const std::vector<float>& a, const std::vector<float>& b)
-{
-    double num = 0, den = 0;
-    for (std::size_t i = 0; i < a.size() && i < b.size(); ++i) {
-        double d = double(a[i]) - b[i];
-        num += d * d;
-        den += double(b[i]) * b[i];
-    }
-    return std::sqrt(num / std::max(den, 1e-300));
-}
-
-/// Gaussian noise of relative level `level` (of the RMS value), fixed seed.
-void add_noise(std::vector<float>& v, double level, uint64_t seed)
-{
-    double rms = 0;
-    for (float x : v)
-        rms += double(x) * x;
-    rms = std::sqrt(rms / std::max<std::size_t>(1, v.size()));
-    uint64_t s = seed;
-    auto uni = [&]() {
-        uint64_t z = (s += 0x9e3779b97f4a7c15ull);
-        z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
-        z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
-        z ^= z >> 31;
-        return (double(z >> 11) + 0.5) / double(1ull << 53);
-    };
-    for (float& x : v) {
-        double g = std::sqrt(-2 * std::log(uni())) * std::cos(2 * M_PI * uni());
-        x = float(x + level * rms * g);
-    }
-}
-
-std::vector<std::string> split(const std::string& s)
-{
-    std::vector<std::string> out;
-    std::size_t a = 0;
-    while (a <= s.size()) {
-        std::size_t b = s.find(',', a);
-        if (b == std::string::npos)
-            b = s.size();
-        if (b > a)
-            out.push_back(s.substr(a, b - a));
-        a = b + 1;
-    }
-    return out;
-}
 
 /// Basis images without material m's three columns.
 BasisImages drop_material(const BasisImages& img, std::size_t m, const std::string& tag)
@@ -169,7 +116,7 @@ int main(int argc, char** argv)
         else if (a == "--stride")
             stride = std::max(1, std::atoi(next().c_str()));
         else if (a == "--fit")
-            fit_probes = split(next());
+            fit_probes = split_names(next());
         else if (a == "--relight")
             relight = next();
         else if (a == "--relight-rotate") {

@@ -28,6 +28,8 @@
 
 #include "../../lib/src/render_pairs.h"
 #include "bench_nbrdf.h"
+#include "reference_render.h"
+#include "stats.h"
 
 #include <OpenImageIO/timer.h>
 
@@ -45,6 +47,8 @@
 #include <vector>
 
 using namespace merlfit;
+using merlfit_test::median;
+using merlfit_test::percentile;
 
 namespace {
 
@@ -62,18 +66,6 @@ double cpu_seconds()
     getrusage(RUSAGE_SELF, &ru);
     return ru.ru_utime.tv_sec + ru.ru_stime.tv_sec
         + 1e-6 * (ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
-}
-
-double median(std::vector<double> v)
-{
-    std::sort(v.begin(), v.end());
-    return v.empty() ? 0 : v[v.size() / 2];
-}
-
-double percentile(std::vector<double> v, double q)
-{
-    std::sort(v.begin(), v.end());
-    return v.empty() ? 0 : v[std::min(v.size() - 1, std::size_t(q * (v.size() - 1) + 0.5))];
 }
 
 // Every k-th used pixel of a map, keeping the map's width.
@@ -532,29 +524,16 @@ int main(int argc, char** argv)
         double sink = 0;
         std::size_t evals = 0;
         for (std::size_t p = 0; p < few.size(); ++p) {
-            const Vec3& n = few.normals[p];
-            Vec3 tt = normalize(cross(std::abs(n.x) < 0.9 ? Vec3{1, 0, 0} : Vec3{0, 1, 0}, n));
-            Vec3 bb = cross(n, tt);
-            Vec3 wo = {dot(kViewDirection, tt), dot(kViewDirection, bb), n.z};
-            for (int j = 0; j < probe.height; ++j)
-                for (int i = 0; i < probe.width; ++i) {
-                    Vec3 d;
-                    if (!probe.direction(i, j, d))
-                        continue;
-                    double c = dot(n, d);
-                    ++evals;
-                    if (c <= 0)
-                        continue;
-                    Vec3 wi = {dot(d, tt), dot(d, bb), c};
-                    uint32_t bin = merl_bin(wi, wo);
-                    const float* L = &probe.rgb[(std::size_t(j) * probe.width + i) * 3];
-                    double w = c * probe.solid_angle(i, j);
+            const merlfit_test::ShadingFrame fr = merlfit_test::shading_frame(few.normals[p]);
+            evals += merlfit_test::for_each_texel(
+                probe, fr, [&](const Vec3& wi, const float* L, double w) {
+                    uint32_t bin = merl_bin(wi, fr.wo);
                     for (int ch = 0; ch < 3; ++ch) {
                         double rho = table.value(ch, bin);
                         for (int lc = 0; lc < 3; ++lc)
                             sink += L[lc] * rho * w;
                     }
-                }
+                });
         }
         double secs = t();
         double per = secs / evals; // one material, one pixel, one texel (single thread)

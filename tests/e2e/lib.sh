@@ -41,21 +41,11 @@ expect_same() {
   [ "$rc" -le 1 ] || { cat idiff.txt >&2; fail "idiff $a $b (fail $f, $p%) exited $rc"; }
 }
 
-# rel_rmse A REF : relative RMS difference of the RGB of A against REF
-# (sqrt(mean (A-REF)^2) / sqrt(mean REF^2); pixels outside the sphere are 0 in
-# both, so the ratio is that of the used pixels).
-rel_rmse() {
-  local err ms
-  # With --fail 0 oiiotool prints the error figures for any difference; PASS means none.
-  err=$( (oiiotool --fail 0 --warn 0 "$1" --ch R,G,B "$2" --ch R,G,B --diff 2>/dev/null || true) |
-        awk '/RMS error/ {print $4} /^PASS/ {print 0}')
-  ms=$(oiiotool "$2" --ch R,G,B --printstats | awk '
-    /Stats Avg:/    {for (i = 3; i <= 5; i++) a[i] = $i}
-    /Stats StdDev:/ {for (i = 3; i <= 5; i++) s[i] = $i}
-    END {t = 0; for (i = 3; i <= 5; i++) t += a[i] * a[i] + s[i] * s[i]; print t / 3}')
-  [ -n "$err" ] && [ -n "$ms" ] || fail "rel_rmse $1 $2: could not compare"
-  awk -v e="$err" -v m="$ms" 'BEGIN {if (m <= 0) print "inf"; else printf "%.6g\n", e / sqrt(m)}'
-}
+# rel_rmse A REF : relative RMS difference of the RGB of A against REF (the
+# samples' helper, also used by the demo); failing to compare fails the case.
+# shellcheck source=../../samples/rel_rmse.sh
+source "$MERLFIT_SOURCE_DIR/samples/rel_rmse.sh"
+rel_rmse() { image_rel_rmse "$1" "$2" || fail "rel_rmse $1 $2: could not compare"; }
 
 # expect_lt X LIMIT WHAT : the number X is below LIMIT.
 expect_lt() {

@@ -12,7 +12,8 @@ P=$WORK/moved/prefix
 for f in bin/merltool lib/merlfit/plugins/merl.imageio.so lib/pkgconfig/merlfit.pc \
          lib/cmake/merlfit/merlfitConfig.cmake lib/cmake/merlfit/merlfitConfigVersion.cmake \
          include/merlfit/estimate.h share/merlfit/ocio_configs/merlfit.ocio \
-         share/merlfit/ocio_configs/README.md share/merlfit/samples/api_example.cpp; do
+         share/merlfit/ocio_configs/README.md share/merlfit/samples/api_example.cpp \
+         share/merlfit/samples/demo.sh share/merlfit/samples/rel_rmse.sh; do
   [ -f "$P/$f" ] || fail "installed prefix lacks $f"
 done
 lib=$(readlink -f "$P/lib/libmerlfit.so")

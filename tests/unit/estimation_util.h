@@ -1,9 +1,12 @@
 #pragma once
 // Shared scenes for the estimation tests: a small synthetic basis, its class
-// model, a built-in probe at low resolution and the basis images of a small map.
+// model, a built-in probe at low resolution and the basis images of a small map
+// (the figures and the noise come from tests/support).
 
 #include <merlfit/estimate.h>
 #include <merlfit/render.h>
+
+#include "stats.h"
 
 #include <gtest/gtest.h>
 
@@ -16,28 +19,6 @@
 namespace merlfit_test {
 
 using namespace merlfit;
-
-/// Deterministic standard normal numbers (SplitMix64 + Box–Muller).
-struct Gauss {
-    uint64_t s;
-    explicit Gauss(uint64_t seed)
-        : s(seed)
-    {
-    }
-    double uniform()
-    {
-        uint64_t z = (s += 0x9e3779b97f4a7c15ull);
-        z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
-        z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
-        z ^= z >> 31;
-        return (double(z >> 11) + 0.5) / double(1ull << 53);
-    }
-    double next()
-    {
-        double u = uniform(), v = uniform();
-        return std::sqrt(-2 * std::log(u)) * std::cos(2 * M_PI * v);
-    }
-};
 
 inline Probe builtin(const std::string& name, int width = 128)
 {
@@ -82,18 +63,6 @@ inline int material_index(const Basis& b, const std::string& name)
             return int(i);
     ADD_FAILURE() << "no material " << name;
     return 0;
-}
-
-/// sqrt(Σ(a−b)²/Σb²)
-inline double rel_rmse(const std::vector<float>& a, const std::vector<float>& b)
-{
-    double num = 0, den = 0;
-    for (std::size_t i = 0; i < a.size() && i < b.size(); ++i) {
-        double d = double(a[i]) - b[i];
-        num += d * d;
-        den += double(b[i]) * b[i];
-    }
-    return std::sqrt(num / std::max(den, 1e-300));
 }
 
 inline bool all_finite(const MixtureWeights& w)

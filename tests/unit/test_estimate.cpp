@@ -172,13 +172,7 @@ TEST(Estimate, LambdaAuto)
     const World& w = world();
     std::size_t m = std::size_t(material_index(*w.basis, "synth-plastic-white-glossy"));
     ReflectanceMap map = map_of(*w.basis, w.sky, w.geo, m);
-    Gauss g(7);
-    double rms = 0;
-    for (float v : map.rgb)
-        rms += double(v) * v / map.rgb.size();
-    rms = std::sqrt(rms);
-    for (float& v : map.rgb)
-        v = float(v + 0.01 * rms * g.next());
+    add_noise(map.rgb, 0.01, 7);
     EstimateOptions o;
     o.lambda_auto = true;
     Estimate e = fit(w.sky, map, o);
@@ -318,13 +312,7 @@ TEST(Estimate, EarlyStopKeepsNoiseOut)
     const World& w = world();
     std::size_t m = std::size_t(material_index(*w.basis, "synth-diffuse-red"));
     ReflectanceMap clean = map_of(*w.basis, w.sky, w.geo, m), noisy = clean;
-    Gauss g(11);
-    double rms = 0;
-    for (float v : clean.rgb)
-        rms += double(v) * v / clean.rgb.size();
-    rms = std::sqrt(rms);
-    for (float& v : noisy.rgb)
-        v = float(v + 0.01 * rms * g.next());
+    add_noise(noisy.rgb, 0.01, 11);
     std::vector<float> truth = rerender(w.indoor, material_weights(*w.basis, m));
     auto positives = [](const Estimate& e) {
         int n = 0;

@@ -5,8 +5,7 @@
 
 #include "estimation_util.h"
 
-#include <merlfit/joint.h>
-#include <merlfit/uncertainty.h>
+#include <merlfit/estimate.h>
 
 #include <algorithm>
 
@@ -64,10 +63,10 @@ ReflectanceMap noisy(const std::vector<float>& truth, double level, uint64_t see
     for (float v : truth)
         ms += double(v) * v;
     const double sd = level * std::sqrt(ms / double(truth.size()));
-    Gauss g(seed);
+    Rng g(seed);
     map.rgb.resize(truth.size());
     for (std::size_t i = 0; i < truth.size(); ++i)
-        map.rgb[i] = scale * float(truth[i] + sd * g.next());
+        map.rgb[i] = scale * float(truth[i] + sd * g.normal());
     return map;
 }
 

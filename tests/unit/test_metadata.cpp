@@ -14,6 +14,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <limits>
+#include <tuple>
 #include <unistd.h>
 
 namespace {
@@ -88,18 +89,12 @@ TEST(Metadata, RoundTripThroughExr)
         for (std::size_t k = 0; k < r.weights[c].size(); ++k)
             EXPECT_EQ(q.weights[c][k], r.weights[c][k]) << "channel " << c << " k " << k;
     }
-    EXPECT_EQ(q.basis_names, r.basis_names);
-    EXPECT_EQ(q.basis_digest, r.basis_digest);
-    EXPECT_EQ(q.class_name, r.class_name);
-    EXPECT_EQ(q.class_index, r.class_index);
-    EXPECT_EQ(q.method, r.method);
-    EXPECT_EQ(q.lambda, r.lambda);
-    EXPECT_EQ(q.rmse, r.rmse);
-    EXPECT_EQ(q.candidate_errors, r.candidate_errors);
-    EXPECT_EQ(q.probe, r.probe);
-    EXPECT_EQ(q.probe_rotate, r.probe_rotate);
-    EXPECT_EQ(q.working_space, r.working_space);
-    EXPECT_EQ(q.version, r.version);
+    auto fields = [](const EstimateRecord& e) {
+        return std::tie(e.basis_names, e.basis_digest, e.class_name, e.class_index, e.method,
+            e.lambda, e.rmse, e.candidate_errors, e.probe, e.probe_rotate, e.working_space,
+            e.version);
+    };
+    EXPECT_EQ(fields(q), fields(r));
 }
 
 TEST(Metadata, KeysAndTypesOfSpec)

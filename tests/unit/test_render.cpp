@@ -154,18 +154,10 @@ TEST(Render, LatLongAndAngularAgree)
     t.push_back(ggx_table(0.25, 0.5));
     auto basis = Basis::from_tables(std::move(t));
     ReflectanceMap map = sphere_geometry(20);
-    ProbeOptions po;
-    Probe ll, ang;
+    ProbeOptions angular;
+    angular.layout = ProbeLayout::Angular;
+    Probe ll = builtin_spec("indoor:width=256"), ang = builtin_spec("indoor:width=256", angular);
     std::string err;
-    {
-        Error pe;
-        ASSERT_TRUE(builtin_probe("indoor:width=256", po, ll, pe)) << pe;
-    }
-    po.layout = ProbeLayout::Angular;
-    {
-        Error pe;
-        ASSERT_TRUE(builtin_probe("indoor:width=256", po, ang, pe)) << pe;
-    }
     for (std::size_t m = 0; m < basis->materials(); ++m) {
         std::vector<float> a, b;
         RenderOptions opt;
@@ -183,13 +175,8 @@ TEST(Render, Rotation)
     t.push_back(ggx_table(0.2, 0.8));
     auto basis = Basis::from_tables(std::move(t));
     ReflectanceMap map = sphere_geometry(16);
-    ProbeOptions po;
-    Probe probe;
+    Probe probe = builtin_spec("indoor:width=256");
     std::string err;
-    {
-        Error pe;
-        ASSERT_TRUE(builtin_probe("indoor:width=256", po, probe, pe)) << pe;
-    }
     auto base = render(*basis, probe, map);
     Probe full = probe;
     full.rotate_deg = 360;
@@ -251,13 +238,8 @@ TEST(Render, StiffSunConverges)
     t.push_back(lambert_table(0.5, 0.5, 0.5));
     auto basis = Basis::from_tables(std::move(t));
     ReflectanceMap map = sphere_geometry(12);
-    ProbeOptions po;
-    Probe probe;
+    Probe probe = builtin_spec("sky:width=512");
     std::string err;
-    {
-        Error pe;
-        ASSERT_TRUE(builtin_probe("sky:width=512", po, probe, pe)) << pe;
-    }
     RenderOptions ref;
     ref.env_width = 512;
     for (std::size_t m = 0; m < 2; ++m) {

@@ -7,6 +7,7 @@
 
 #include <merlfit/render.h>
 
+#include "reference_render.h"
 #include "render_pairs.h"
 
 #include <gtest/gtest.h>
@@ -20,40 +21,6 @@ using namespace merlfit_test;
 
 namespace {
 
-// The SPEC §2 sum, written independently: every material, pixel and texel,
-// with the reference lookup of each material's table.
-std::vector<double> naive_basis_images(
-    const std::vector<MerlTable>& tables, const Probe& probe, const ReflectanceMap& map)
-{
-    const std::size_t brdfs = 3 * tables.size(), n = map.size();
-    std::vector<double> out(3 * brdfs * n, 0.0);
-    for (std::size_t m = 0; m < tables.size(); ++m)
-        for (std::size_t p = 0; p < n; ++p) {
-            const Vec3& nn = map.normals[p];
-            Vec3 t = normalize(cross(std::abs(nn.x) < 0.9 ? Vec3{1, 0, 0} : Vec3{0, 1, 0}, nn));
-            Vec3 b = cross(nn, t);
-            Vec3 wo = {dot(kViewDirection, t), dot(kViewDirection, b), nn.z};
-            for (int j = 0; j < probe.height; ++j)
-                for (int i = 0; i < probe.width; ++i) {
-                    Vec3 d;
-                    if (!probe.direction(i, j, d))
-                        continue;
-                    double cosv = dot(nn, d);
-                    if (cosv <= 0)
-                        continue;
-                    Vec3 wi = {dot(d, t), dot(d, b), cosv};
-                    double sa = probe.solid_angle(i, j);
-                    const float* L = &probe.rgb[(std::size_t(j) * probe.width + i) * 3];
-                    for (int ch = 0; ch < 3; ++ch) {
-                        double rho = eval_merl(tables[m], ch, wi, wo);
-                        for (int c = 0; c < 3; ++c)
-                            out[(c * brdfs + 3 * m + ch) * n + p] += L[c] * rho * cosv * sa;
-                    }
-                }
-        }
-    return out;
-}
-
 std::vector<MerlTable> two_tables()
 {
     std::vector<MerlTable> t;
@@ -64,6 +31,18 @@ std::vector<MerlTable> two_tables()
         if (t[1].rgb[kMerlBins + k] > 0)
             t[1].rgb[kMerlBins + k] *= 0.5;
     return t;
+}
+
+/// The two tables, a sphere map `width` pixels wide and a probe.
+struct TwoTableScene {
+    std::shared_ptr<Basis> basis;
+    ReflectanceMap map;
+    Probe probe;
+};
+
+TwoTableScene two_table_scene(int width, Probe probe)
+{
+    return {Basis::from_tables(two_tables()), sphere_geometry(width), std::move(probe)};
 }
 
 std::string scratch_dir(const std::string& name)
@@ -178,13 +157,8 @@ TEST(RenderPaths, FastMatchesNaive)
     auto tables = two_tables();
     auto basis = Basis::from_tables(tables);
     ReflectanceMap map = sphere_geometry(12);
-    ProbeOptions po;
-    Probe probe;
+    Probe probe = builtin_spec("indoor:width=64");
     std::string err;
-    {
-        Error pe;
-        ASSERT_TRUE(builtin_probe("indoor:width=64", po, probe, pe)) << pe;
-    }
     probe.rotate_deg = 30;
     RenderOptions opt;
     opt.env_width = 64;
@@ -193,7 +167,7 @@ TEST(RenderPaths, FastMatchesNaive)
     ASSERT_TRUE(render_basis_images(*basis, probe, map, opt, images, err, &stats)) << err;
     ASSERT_EQ(images.brdfs, 6u);
     ASSERT_EQ(images.pixels, map.size());
-    auto ref = naive_basis_images(tables, probe, map);
+    auto ref = reference_basis_images(tables, probe, map);
     double num = 0, den = 0, worst = 0;
     for (std::size_t k = 0; k < ref.size(); ++k) {
         double d = images.values[k] - ref[k];
@@ -214,13 +188,8 @@ TEST(RenderPaths, MixtureMatchesBasisImages)
 {
     auto basis = Basis::from_tables(two_tables());
     ReflectanceMap map = sphere_geometry(20);
-    ProbeOptions po;
-    Probe probe;
+    Probe probe = builtin_spec("sky:width=256");
     std::string err;
-    {
-        Error pe;
-        ASSERT_TRUE(builtin_probe("sky:width=256", po, probe, pe)) << pe;
-    }
     RenderOptions opt;
     BasisImages images;
     ASSERT_TRUE(render_basis_images(*basis, probe, map, opt, images, err)) << err;
@@ -257,12 +226,7 @@ TEST(RenderPaths, MixtureReadsOnlyItsMaterial)
     ASSERT_TRUE(synth) << err;
     CountingBasis basis(synth);
     ReflectanceMap map = sphere_geometry(24);
-    ProbeOptions po;
-    Probe probe;
-    {
-        Error pe;
-        ASSERT_TRUE(builtin_probe("sky:width=256", po, probe, pe)) << pe;
-    }
+    Probe probe = builtin_spec("sky:width=256");
     RenderOptions opt;
     std::vector<float> rgb;
     RenderStats st;
@@ -312,12 +276,7 @@ TEST(RenderPaths, QualityLevelsConverge)
     auto basis = Basis::open("builtin:synth:count=12", {}, err);
     ASSERT_TRUE(basis) << err;
     ReflectanceMap map = sphere_geometry(12);
-    ProbeOptions po;
-    Probe probe;
-    {
-        Error pe;
-        ASSERT_TRUE(builtin_probe("sky:width=512", po, probe, pe)) << pe;
-    }
+    Probe probe = builtin_spec("sky:width=512");
     RenderOptions ref_opt;
     ref_opt.env_width = 512;
     BasisImages ref;
@@ -349,13 +308,8 @@ TEST(RenderPaths, CacheHitsAndMisses)
 {
     auto basis = Basis::from_tables(two_tables());
     ReflectanceMap map = sphere_geometry(16);
-    ProbeOptions po;
-    Probe probe;
+    Probe probe = builtin_spec("indoor:width=128");
     std::string err;
-    {
-        Error pe;
-        ASSERT_TRUE(builtin_probe("indoor:width=128", po, probe, pe)) << pe;
-    }
     RenderOptions opt;
     opt.cache_dir = scratch_dir("cache");
     BasisImages first, second;
@@ -403,9 +357,7 @@ TEST(RenderPaths, CacheHitsAndMisses)
 // directory, equal to the cached rendering's, different for another probe.
 TEST(RenderPaths, DigestWithoutCache)
 {
-    auto basis = Basis::from_tables(two_tables());
-    ReflectanceMap map = sphere_geometry(12);
-    Probe probe = constant_probe(32, ProbeLayout::LatLong);
+    auto [basis, map, probe] = two_table_scene(12, constant_probe(32, ProbeLayout::LatLong));
     std::string err;
     RenderOptions opt;
     BasisImages a, b, c;
@@ -423,9 +375,7 @@ TEST(RenderPaths, DigestWithoutCache)
 
 TEST(RenderPaths, Rejections)
 {
-    auto basis = Basis::from_tables(two_tables());
-    ReflectanceMap map = sphere_geometry(8);
-    Probe probe = constant_probe(32, ProbeLayout::LatLong);
+    auto [basis, map, probe] = two_table_scene(8, constant_probe(32, ProbeLayout::LatLong));
     std::string err;
     MixtureWeights w = material_weights(*basis, 0);
     w[1].pop_back();

@@ -7,6 +7,8 @@
 #include <merlfit/merl.h>
 #include <merlfit/scene.h>
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <functional>
 #include <string>
@@ -15,6 +17,15 @@
 namespace merlfit_test {
 
 using namespace merlfit;
+
+/// A built-in probe by spec ("indoor:width=64"); a failure fails the test.
+inline Probe builtin_spec(const std::string& spec, const ProbeOptions& options = {})
+{
+    Probe p;
+    Error err;
+    EXPECT_TRUE(builtin_probe(spec, options, p, err)) << err;
+    return p;
+}
 
 /// A lat-long (W×W/2) or angular (W×W) probe holding radiance(d) at texel centres.
 inline Probe analytic_probe(

@@ -3,6 +3,7 @@
 // closed forms of the ridge path (λ → 0, λ → ∞).
 
 #include "solver.h"
+#include "stats.h"
 
 #include <gtest/gtest.h>
 
@@ -12,25 +13,9 @@
 #include <vector>
 
 using namespace merlfit::solver;
+using merlfit_test::Rng;
 
 namespace {
-
-/// Deterministic uniform numbers in [-1, 1) (SplitMix64).
-struct Rng {
-    uint64_t s;
-    explicit Rng(uint64_t seed)
-        : s(seed)
-    {
-    }
-    double next()
-    {
-        uint64_t z = (s += 0x9e3779b97f4a7c15ull);
-        z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
-        z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
-        z ^= z >> 31;
-        return double(z >> 11) / double(1ull << 52) - 1.0;
-    }
-};
 
 /// A least-squares problem kept both as Y (column-major) and as its Gram form.
 struct Problem {
@@ -69,15 +54,15 @@ Problem random_problem(int m, int k, uint64_t seed, double noise = 0.1)
     Rng rng(seed);
     pr.Y.resize(std::size_t(m) * k);
     for (double& v : pr.Y)
-        v = rng.next();
+        v = rng.symmetric();
     std::vector<double> w(k);
     for (double& v : w)
-        v = rng.next();
+        v = rng.symmetric();
     pr.y.assign(m, 0.0);
     for (int p = 0; p < m; ++p) {
         for (int j = 0; j < k; ++j)
             pr.y[p] += pr.Y[std::size_t(j) * m + p] * w[j];
-        pr.y[p] += noise * rng.next();
+        pr.y[p] += noise * rng.symmetric();
     }
     pr.finish();
     return pr;
@@ -98,7 +83,7 @@ Problem hilbert_like(int m, int k, uint64_t seed)
         }
     pr.y.resize(m);
     for (int p = 0; p < m; ++p)
-        pr.y[p] = std::exp(-double(p) / m) + 0.01 * rng.next();
+        pr.y[p] = std::exp(-double(p) / m) + 0.01 * rng.symmetric();
     pr.finish();
     return pr;
 }
@@ -437,7 +422,7 @@ TEST(Solver, GcvMinimisesIndependentScore)
     // Noisier data so that GCV has an interior optimum.
     Rng rng(31);
     for (double& v : pr.y)
-        v += 0.05 * rng.next();
+        v += 0.05 * rng.symmetric();
     pr.finish();
     Spectrum spec;
     std::string err;
@@ -479,31 +464,4 @@ TEST(Solver, RejectsNonFinite)
     EXPECT_NE(err.find("non-finite"), std::string::npos) << err;
     EXPECT_FALSE(solve_nonnegative(pr.sys, Regulariser(), w, rep, err));
     EXPECT_FALSE(solve_min_norm(pr.sys, w, rep, err));
-}
-
-TEST(Solver, GramFromFloatColumns)
-{
-    const std::size_t m = 5000;
-    const int k = 4;
-    std::vector<float> Y(m * k);
-    Rng rng(50);
-    for (float& v : Y)
-        v = float(rng.next());
-    std::vector<double> G, b, y(m);
-    for (double& v : y)
-        v = rng.next();
-    gram_from_columns(Y.data(), m, k, G);
-    rhs_from_columns(Y.data(), m, k, y.data(), b);
-    for (int i = 0; i < k; ++i) {
-        for (int j = 0; j < k; ++j) {
-            long double s = 0;
-            for (std::size_t p = 0; p < m; ++p)
-                s += (long double)Y[i * m + p] * Y[j * m + p];
-            EXPECT_NEAR(G[std::size_t(i) * k + j], double(s), 1e-12 * m);
-        }
-        long double s = 0;
-        for (std::size_t p = 0; p < m; ++p)
-            s += (long double)Y[i * m + p] * y[p];
-        EXPECT_NEAR(b[i], double(s), 1e-12 * m);
-    }
 }

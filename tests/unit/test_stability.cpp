@@ -245,13 +245,7 @@ TEST(Stability, GaussianNoise)
     for (double level : {0.01, 0.1}) {
         ReflectanceMap map = in_basis(c, "synth-plastic-red-rough");
         std::vector<float> clean = map.rgb;
-        double rms = 0;
-        for (float v : map.rgb)
-            rms += double(v) * v / map.rgb.size();
-        rms = std::sqrt(rms);
-        Gauss g(99);
-        for (float& v : map.rgb)
-            v = float(v + level * rms * g.next());
+        add_noise(map.rgb, level, 99);
         for (bool aut : {false, true}) {
             EstimateOptions o;
             o.noise_sigma = level;
@@ -340,12 +334,7 @@ TEST(Stability, WeightsUniqueUnderProbeAndMapScale)
     Case c = make_case(loo, sky, geo);
     BasisImages all = images_of(*full, sky, geo, 1);
     ReflectanceMap map = map_of(*full, all, geo, std::size_t(material_index(*full, held)));
-    Gauss g(7);
-    double rms = 0;
-    for (float v : map.rgb)
-        rms += double(v) * v / map.rgb.size();
-    for (float& v : map.rgb)
-        v = float(v + 0.01 * std::sqrt(rms) * g.next());
+    add_noise(map.rgb, 0.01, 7);
     EstimateOptions o;
     Estimate ref = fit_ok(c, map, o);
     for (double s : {1e-6, 1e6}) {

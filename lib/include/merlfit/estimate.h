@@ -7,16 +7,21 @@
 /// selection, baselines and numerical safeguards, and the estimate an image
 /// carries (SPEC §5: an EstimateRecord written into and read back from an
 /// OIIO::ImageSpec, so that a stored estimate can be relit without solving
-/// again; arrays are float, as OpenEXR drops int and double arrays).
+/// again; arrays are float, as OpenEXR drops int and double arrays), the
+/// joint fit of several maps and how sure an estimate is (class posterior,
+/// weight posterior, predicted σ of any rendering).
 
 #include <merlfit/basis.h>
 #include <merlfit/error.h>
 #include <merlfit/render.h>
 #include <merlfit/scene.h>
 
+#include <OpenImageIO/imagebuf.h>
 #include <OpenImageIO/imageio.h>
 
+#include <array>
 #include <limits>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -81,6 +86,34 @@ enum class SparseStop {
     Bic, ///< c = log m: Bayesian, sparser
 };
 
+namespace detail {
+struct GramStore;
+}
+
+/// The Gram matrices G_c = Y_cᵀY_c of basis images kept between fits: the
+/// one step of a fit whose cost grows with (3n)² × pixels, shared by every
+/// further map fitted against the same images (keyed by BasisImages::digest,
+/// or by the values when it is empty). Holds at most capacity() sets (3 × 9n²
+/// doubles each), the least recently used dropped first; thread-safe; copies
+/// share one store. A caller that fits batches owns one and passes it in
+/// EstimateOptions::gram_cache.
+class GramCache {
+public:
+    explicit GramCache(std::size_t capacity = 6);
+    std::size_t capacity() const;
+    /// Keeps at most `sets` (dropping the least recently used); 0 keeps none.
+    void set_capacity(std::size_t sets);
+    std::size_t size() const; ///< sets held
+    void clear();
+
+    detail::GramStore& store() const { return *m_store; } ///< the library's side
+private:
+    std::shared_ptr<detail::GramStore> m_store;
+};
+
+/// The cache of fits whose options name none (6 sets, for the process).
+GramCache& default_gram_cache();
+
 /// Default relative λ (see README): λ_eff = λ · median diag(G_members) / Σ_j².
 constexpr double kDefaultLambda = 1e-10;
 
@@ -110,6 +143,8 @@ struct EstimateOptions {
     /// Disk cache of the Gram matrices of basis images (keyed by
     /// BasisImages::digest); empty = memory only.
     std::string cache_dir;
+    /// Where the Gram matrices are kept in memory between fits; null: default_gram_cache().
+    GramCache* gram_cache = nullptr;
 };
 
 /// The solve of one observed channel.
@@ -117,7 +152,7 @@ struct ChannelSolve {
     double lambda = 0; ///< λ used (relative)
     double condition = 0; ///< condition estimate of the solved system
     std::string path; ///< "cholesky", "svd" (fallback), "cod" (lsq), "nnls", "nnls+svd", with
-                      ///< "+bic" after a BIC early stop, "none"
+                      ///< "+aic" or "+bic" after an early stop (SparseStop), "none"
     double residual = 0; ///< ||Y w − y||² / ||y||²
     double ridge = 0; ///< diagonal D of the solve's penalty (w − μ)ᵀD(w − μ), Gram units
 };
@@ -143,7 +178,7 @@ struct Estimate {
     double noise = 0; ///< relative noise of the map used (given or estimated)
     std::vector<Candidate> candidates; ///< every class candidate (classes method)
     /// Posterior probability of every candidate, same order, sums to 1
-    /// (uncertainty.h: class_probabilities); empty for baselines.
+    /// (class_probabilities); empty for baselines.
     std::vector<double> class_probabilities;
     std::vector<std::string> warnings;
     double seconds = 0;
@@ -188,10 +223,10 @@ struct EstimateRecord {
     int maps = 0; ///< merlfit:maps, maps fitted together (0: not written)
     std::vector<std::string> probes; ///< merlfit:probes, the probe of each map, map order
     std::vector<std::string> map_names; ///< merlfit:map_names, the file of each map
-    std::vector<float> map_weights; ///< merlfit:map_weights, α of each map (joint.h)
+    std::vector<float> map_weights; ///< merlfit:map_weights, α of each map (view_weights)
     std::vector<float> map_rmse; ///< merlfit:map_rmse, relative RMSE of each map's re-rendering
     /// merlfit:uncertainty, RMS predicted σ of the fit's re-rendering relative
-    /// to the RMS of the map(s) (uncertainty.h); < 0: not computed, not written.
+    /// to the RMS of the map(s) (WeightPosterior::relative_sigma); < 0: not computed, not written.
     float uncertainty = -1;
     std::string probe; ///< merlfit:probe, the probe of the fit
     float probe_rotate = 0; ///< merlfit:probe_rotate, degrees about +Y
@@ -225,5 +260,137 @@ bool read_estimate_metadata(
 /// Checks that `basis` is the basis the record was fitted with (same names in
 /// the same order, same digest); `error` says what differs.
 bool check_record_basis(const EstimateRecord& record, const Basis& basis, std::string& error);
+
+// ---- Joint fit over several maps -------------------------------------------
+// Joint fit of one BRDF to several reflectance maps of the same material,
+// each under its own probe (and its own mask, size and exposure).
+//
+// The views' systems are stacked: the least-squares rows of view v (its used
+// pixels, 3 channels) weighted by α_v, i.e. G = Σ α_v G_v, b = Σ α_v b_v,
+// and the class solve and the MAP selection run once over every pixel of
+// every map. One map is the one-view case: α = 1.
+//
+// Weighting rule: the noise of a map is taken as relative to its own level
+// (σ_v = noise_sigma × RMS_v, as in the single fit), so each row is
+// weighted by 1/σ_v²: α_v = s̄²/s_v², s_v² the mean square of map v's
+// values, s̄² that of all maps together. A map 8× dimmer (−3 EV) gets the
+// same say per pixel as a bright one, and every pixel counts once: a map
+// with more used pixels carries proportionally more weight.
+
+/// One view: the map's values and the basis images at its used pixels.
+struct JointView {
+    const BasisImages* images = nullptr;
+    const ReflectanceMap* map = nullptr;
+    std::string name; ///< for messages (the map's file name)
+};
+
+/// The weight α_v of every view (the rule above; 1 for a single view).
+/// Fails, naming the view, when sizes do not match or a value is not finite
+/// (InvalidInput) or a map is black (NoSignal).
+bool view_weights(const std::vector<JointView>& views, std::vector<double>& weights, Error& error);
+
+/// Relative RMSE of the estimate's re-rendering of each view (unweighted).
+std::vector<double> view_rmse(const std::vector<JointView>& views, const MixtureWeights& weights);
+
+/// Fits one estimate to every view: the normal equations of each view (its
+/// Gram cached as for a single fit) summed with the weights α_v, then the
+/// class solve and selection once. estimate.rmse is over all views, each
+/// weighted by α_v. One view gives exactly estimate_brdf's result.
+bool estimate_brdf_joint(const std::vector<JointView>& views, const ClassModel& model,
+    const EstimateOptions& options, Estimate& estimate, Error& error);
+
+// ---- Uncertainty --------------------------------------------------------------
+// How sure an estimate is: the class posterior from the MAP selection errors,
+// the posterior spread of the weights (Laplace approximation on the active
+// set of the solve) and from it the predicted standard deviation of every
+// pixel of a re-rendering, a relit image or a directional render.
+//
+// Model (the solve's own): map noise Gaussian with variance σ² per value,
+// σ = noise_sigma × RMS of the map, raised to the residual's own level when
+// the fit leaves more than that (RSS/(m − p) > σ²: misfit the basis cannot
+// explain counts as noise); the solve's penalty; the unknowns the solve could
+// use (every channel of the chosen class's materials; all 3n for baselines).
+// The negative log posterior of channel c is F(w)/(2σ²),
+// F = ||Y w − y||² + (w − μ)ᵀD(w − μ). Unconstrained solves: Laplace,
+// Cov(w) = σ² (G + D)⁻¹. Non-negative solves: a Gaussian with the bound is
+// wrong near the boundary (most weights sit at 0, and the directions the fit
+// cannot see are bounded only by w ≥ 0), so the posterior on w ≥ 0 is
+// sampled (Gibbs sweeps of truncated normals, kPosteriorSamples samples) and
+// its second moment about the estimate is used.
+
+/// Posterior probability of every class candidate, from its selection error E
+/// (a negative log posterior): p_j ∝ exp(−(E_j − E_min)/T). T ≥ 1 is the
+/// misfit of the best candidate, T = max(1, RSS/(σ²(m − p))) with m =
+/// `observations` (3 × used pixels) and p its non-zero weights: when the fit
+/// leaves T times the assumed noise, the errors are T times overconfident.
+/// Empty for no candidates; otherwise sums to 1.
+std::vector<double> class_probabilities(
+    const std::vector<Candidate>& candidates, double observations);
+
+/// A warning when the two most probable classes are close (the runner-up has
+/// at least kCloseClassRatio of the winner's probability); empty otherwise.
+constexpr double kCloseClassRatio = 0.2;
+std::string close_classes_warning(const Estimate& estimate);
+
+/// Cap on the factors kept per channel (see WeightPosterior::factors).
+constexpr int kMaxSigmaFactors = 32;
+/// Posterior samples of a non-negative solve (one factor each).
+constexpr int kPosteriorSamples = 32;
+
+/// Posterior covariance of the weights of each observed channel c as a
+/// factorisation Cov_c = Σ_i f_ci f_ciᵀ, each f_ci a vector over the 3n basis
+/// BRDFs (zero off the solve's unknowns), so the variance of any linear image
+/// of the weights (a pixel under any light) is Σ_i (image of f_ci)². Factors
+/// are scaled sample deviations (non-negative solves) or scaled Hessian
+/// eigenvectors, least constrained first, at most kMaxSigmaFactors.
+struct WeightPosterior {
+    std::array<std::vector<std::vector<float>>, 3> factors;
+    double noise_sigma[3] = {0, 0, 0}; ///< σ of each channel's values (map units)
+    int active[3] = {0, 0, 0}; ///< unknowns of each channel's posterior
+    /// Scalar summary: RMS predicted σ of the re-rendering over the used
+    /// pixels and channels, relative to the RMS of the map (as merlfit:rmse).
+    double relative_sigma = 0;
+
+    /// Most factors of any channel (the renders relit_sigma needs).
+    std::size_t rank() const;
+};
+
+/// The posterior of `estimate`, fitted from `images` and `map` with `options`.
+/// Fails on mismatched sizes or a failed decomposition.
+bool weight_posterior(const BasisImages& images, const ReflectanceMap& map,
+    const Estimate& estimate, const ClassModel& model, const EstimateOptions& options,
+    WeightPosterior& posterior, std::string& error);
+
+/// The same for a joint fit of `views`: the Hessian and the residual
+/// sum over the views with their weights α_v.
+bool weight_posterior(const std::vector<JointView>& views, const Estimate& estimate,
+    const ClassModel& model, const EstimateOptions& options, WeightPosterior& posterior,
+    std::string& error);
+
+/// Predicted σ (3 per used pixel) of the mixture's image given basis images at
+/// those pixels (the fit's own, or any other probe's).
+std::vector<float> pixel_sigma(const BasisImages& images, const WeightPosterior& posterior);
+
+/// Predicted σ (3 per used pixel of `geometry`) of the estimate relit under
+/// `probe`: basis images of just the materials the factors touch are rendered
+/// once, then as pixel_sigma.
+bool relit_sigma(const Basis& basis, const WeightPosterior& posterior, const Probe& probe,
+    const ReflectanceMap& geometry, const RenderOptions& options, std::vector<float>& sigma,
+    std::string& error);
+
+/// Predicted σ of the estimate under one directional light (as
+/// render_mixture_directional): one render per factor.
+bool directional_sigma(const Basis& basis, const WeightPosterior& posterior, const Vec3& to_light,
+    double intensity, const ReflectanceMap& geometry, std::vector<float>& sigma, std::string& error,
+    int nthreads = 0);
+
+/// Channel names of the σ of an image (SPEC §7).
+constexpr const char* kSigmaChannels[3] = {"sigma.R", "sigma.G", "sigma.B"};
+
+/// `image` (RGBA of `geometry`, as map_to_image) with three more float
+/// channels sigma.R, sigma.G, sigma.B: `sigma` (3 per used pixel) on used
+/// pixels, 0 elsewhere; metadata kept. Fails when the sizes do not match.
+bool append_sigma_channels(const OIIO::ImageBuf& image, const ReflectanceMap& geometry,
+    const std::vector<float>& sigma, OIIO::ImageBuf& out, std::string& error);
 
 } // namespace merlfit

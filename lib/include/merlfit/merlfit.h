@@ -7,7 +7,8 @@
 ///   color.h     OCIO colour management, the working space
 ///   scene.h     light probes and reflectance maps (frame of geometry.h)
 ///   render.h    basis images and mixture renderings under a probe
-///   estimate.h  material classes, the fit, the metadata an estimate carries
+///   estimate.h  material classes, the fit (one map or several), its uncertainty,
+///               the metadata an estimate carries
 ///   error.h     the error type every failing call reports
 
 #include <merlfit/basis.h>
@@ -15,11 +16,9 @@
 #include <merlfit/error.h>
 #include <merlfit/estimate.h>
 #include <merlfit/geometry.h>
-#include <merlfit/joint.h>
 #include <merlfit/merl.h>
 #include <merlfit/render.h>
 #include <merlfit/scene.h>
-#include <merlfit/uncertainty.h>
 
 #include <string>
 

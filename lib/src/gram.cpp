@@ -1,0 +1,94 @@
+// Normal equations of float columns (gram.h).
+
+#include "gram.h"
+
+#include "parallel.h"
+
+#include <Eigen/Core>
+
+#include <algorithm>
+
+namespace merlfit {
+namespace solver {
+
+namespace {
+
+// Rows of one panel: its double copy (kPanel × k) stays in the L2/L3 cache
+// for k up to a few hundred, and the per-panel sum into G (k² adds) is small
+// beside the panel's k²·kPanel/2 products.
+constexpr std::size_t kPanel = 2048;
+
+// Independent partial sums of a dot product: enough to hide the latency of
+// the vector FMAs they compile to, so that the loop runs at memory speed.
+constexpr std::size_t kLanes = 16;
+
+double dot(const float* a, const double* b, std::size_t m)
+{
+    double s[kLanes] = {};
+    std::size_t i = 0;
+    for (; i + kLanes <= m; i += kLanes)
+        for (std::size_t l = 0; l < kLanes; ++l)
+            s[l] += double(a[i + l]) * b[i + l];
+    for (std::size_t l = 0; i < m; ++i, ++l)
+        s[l] += double(a[i]) * b[i];
+    for (std::size_t w = kLanes / 2; w > 0; w /= 2) // pairwise
+        for (std::size_t l = 0; l < w; ++l)
+            s[l] += s[l + w];
+    return s[0];
+}
+
+} // namespace
+
+void gram_from_columns(
+    const float* Y, std::size_t m, int k, std::vector<double>& gram, int nthreads)
+{
+    gram.assign(std::size_t(k) * k, 0.0);
+    if (k == 0 || m == 0)
+        return;
+    using Eigen::MatrixXd;
+    const std::size_t panels = (m + kPanel - 1) / kPanel;
+    const int workers = detail::worker_count(panels, nthreads);
+    // Groups of `workers` panels run at once, each into its own partial;
+    // the partials are then added in panel order, so the sums (and so the
+    // bits of G) are those of one thread.
+    std::vector<MatrixXd> partial(std::size_t(workers), MatrixXd(k, k));
+    std::vector<MatrixXd> rows(static_cast<std::size_t>(workers));
+    MatrixXd total = MatrixXd::Zero(k, k);
+    for (std::size_t first = 0; first < panels; first += std::size_t(workers)) {
+        const std::size_t group = std::min(panels - first, std::size_t(workers));
+        detail::parallel_for_each(group, nthreads, [&](std::size_t i, int) {
+            const std::size_t r0 = (first + i) * kPanel, n = std::min(kPanel, m - r0);
+            MatrixXd& Yd = rows[i];
+            Yd.resize(Eigen::Index(n), k);
+            for (int j = 0; j < k; ++j)
+                Yd.col(j) = Eigen::Map<const Eigen::VectorXf>(
+                    Y + std::size_t(j) * m + r0, Eigen::Index(n))
+                                .cast<double>();
+            partial[i].setZero();
+            partial[i].selfadjointView<Eigen::Lower>().rankUpdate(Yd.transpose());
+        });
+        for (std::size_t i = 0; i < group; ++i)
+            total.triangularView<Eigen::Lower>() += partial[i];
+    }
+    for (int i = 0; i < k; ++i)
+        for (int j = 0; j <= i; ++j) {
+            double v = total(i, j);
+            gram[std::size_t(i) * k + j] = v;
+            gram[std::size_t(j) * k + i] = v;
+        }
+}
+
+void rhs_from_columns(
+    const float* Y, std::size_t m, int k, const double* y, std::vector<double>& b, int nthreads)
+{
+    b.assign(std::size_t(k), 0.0);
+    // Reading Y (m·k floats, far larger than the caches) is the cost: the
+    // columns are split over the workers so both cores stream.
+    detail::parallel_for_chunks(std::size_t(k), 8, nthreads, [&](std::size_t j0, std::size_t j1) {
+        for (std::size_t j = j0; j < j1; ++j)
+            b[j] = dot(Y + j * m, y, m);
+    });
+}
+
+} // namespace solver
+} // namespace merlfit

@@ -1,0 +1,27 @@
+#pragma once
+/// \file gram.h
+/// Private: the normal equations of float columns, G = YᵀY and b = Yᵀy in
+/// double (a product of two floats is exact in double, so only the sums
+/// round). Y is given as k columns of m floats, column j at Y + j·m.
+///
+/// Both run on thread_count(nthreads) workers through parallel.h, and their
+/// results do not depend on that count: G is summed panel by panel in row
+/// order, b column by column.
+
+#include <cstddef>
+#include <vector>
+
+namespace merlfit {
+namespace solver {
+
+/// G = YᵀY (k×k, symmetric, row-major): Eigen's symmetric rank update
+/// (a blocked GEMM) of each panel of rows converted to double.
+void gram_from_columns(
+    const float* Y, std::size_t m, int k, std::vector<double>& gram, int nthreads = 0);
+
+/// b = Yᵀy (k entries).
+void rhs_from_columns(const float* Y, std::size_t m, int k, const double* y, std::vector<double>& b,
+    int nthreads = 0);
+
+} // namespace solver
+} // namespace merlfit

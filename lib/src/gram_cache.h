@@ -1,0 +1,51 @@
+#pragma once
+/// \file gram_cache.h
+/// Private: the Gram matrices of one set of basis images and where a fit
+/// finds them (GramCache in memory, then the disk cache, else built).
+
+#include <merlfit/estimate.h>
+
+#include "solver.h"
+
+#include <list>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <unordered_map>
+#include <utility>
+#include <vector>
+
+namespace merlfit {
+namespace detail {
+
+/// Gram matrices of one set of basis images, plus eigen-decompositions of
+/// member blocks computed on demand (for GCV).
+struct GramSet {
+    std::size_t pixels = 0, brdfs = 0;
+    std::vector<double> gram[3];
+
+    /// Spectrum of the block `idx` (system `sub`) of channel c, computed once.
+    std::shared_ptr<const solver::Spectrum> spectrum(
+        int c, const std::vector<int>& idx, const solver::NormalSystem& sub, std::string& error);
+
+private:
+    std::mutex m_mutex;
+    std::unordered_map<std::string, std::shared_ptr<const solver::Spectrum>> m_spectra;
+};
+
+/// What a GramCache holds: sets by key, most recently used first.
+struct GramStore {
+    mutable std::mutex mutex;
+    std::size_t capacity = 0;
+    std::list<std::pair<std::string, std::shared_ptr<GramSet>>> entries;
+};
+
+/// The Gram matrices of `images`: from `cache` (the process-wide one when
+/// null), else from the disk cache `cache_dir` (when not empty), else built
+/// on `nthreads` workers and kept in both. `seconds` receives the time spent
+/// (0 when found in memory).
+std::shared_ptr<GramSet> gram_for(const BasisImages& images, GramCache* cache,
+    const std::string& cache_dir, int nthreads, double& seconds);
+
+} // namespace detail
+} // namespace merlfit
