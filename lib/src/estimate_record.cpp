@@ -3,7 +3,6 @@
 // so every front end writes the same metadata.
 
 #include <merlfit/estimate.h>
-#include <merlfit/joint.h>
 #include <merlfit/merlfit.h>
 
 #include <OpenImageIO/strutil.h>
