@@ -69,6 +69,9 @@ if(MERLFIT_BUILD_TESTS)
     "MERLFIT_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
     "MERLTOOL=$<TARGET_FILE:merltool>"
     "MERLFIT_CACHE=${CMAKE_BINARY_DIR}/test_cache")
+  if(MERLFIT_SANITIZE OR MERLFIT_FUZZ)
+    include(MerlfitSanitize) # LD_PRELOAD wrappers of Debian's tools
+  endif()
   add_subdirectory(tests)
   add_subdirectory(samples)
 endif()

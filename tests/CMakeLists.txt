@@ -42,6 +42,7 @@ foreach(case IN LISTS MERLFIT_INSTALL_CASES)
   add_test(NAME install.${case}
     COMMAND ${CMAKE_COMMAND} -E env "MERLFIT_BUILD_DIR=${CMAKE_BINARY_DIR}"
             "MERLFIT_SOURCE_DIR=${PROJECT_SOURCE_DIR}" "MERLFIT_PYTHON=$<TARGET_EXISTS:merlfit_python>"
+            ${MERLFIT_SANITIZE_ENV}
             bash ${CMAKE_CURRENT_SOURCE_DIR}/install/${case}.sh)
   set_tests_properties(install.${case} PROPERTIES LABELS install)
 endforeach()

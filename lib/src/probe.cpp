@@ -118,17 +118,10 @@ static bool finish_probe(const std::string& what, Probe& probe, Error& error)
 bool read_probe(const std::string& path, const ProbeOptions& options, const ColorContext& colors,
     Probe& probe, Error& error)
 {
-    // Checked before OIIO opens it: a FIFO would block the read.
-    std::string not_file;
-    if (!check_input_file(path, "read_probe", not_file)) {
-        error = {ErrorKind::InvalidInput, not_file};
-        return false;
-    }
-    OIIO::ImageBuf file(path);
-    if (!file.read(0, 0, true, OIIO::TypeDesc::FLOAT)) {
-        std::string msg = file.geterror();
-        error = {ErrorKind::InvalidInput,
-            format("read_probe \"{}\": cannot read: {}", path, msg.empty() ? "unknown" : msg)};
+    OIIO::ImageBuf file;
+    std::string unreadable;
+    if (!read_image_file(path, "read_probe", file, unreadable)) {
+        error = {ErrorKind::InvalidInput, unreadable};
         return false;
     }
     const OIIO::ImageSpec& spec = file.spec();

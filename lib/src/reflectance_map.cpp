@@ -120,18 +120,10 @@ bool map_from_image(
 bool read_reflectance_map(const std::string& path, const std::string& colorspace,
     const ColorContext& colors, ReflectanceMap& map, Error& error)
 {
-    // Checked before OIIO opens it: a FIFO would block the read.
+    OIIO::ImageBuf img;
     std::string why;
-    if (!check_input_file(path, "read_reflectance_map", why)) {
+    if (!read_image_file(path, "read_reflectance_map", img, why)) {
         error = {ErrorKind::InvalidInput, why};
-        return false;
-    }
-    OIIO::ImageBuf img(path);
-    if (!img.read(0, 0, true, OIIO::TypeDesc::FLOAT)) {
-        std::string msg = img.geterror();
-        error = {ErrorKind::InvalidInput,
-            format("read_reflectance_map \"{}\": cannot read: {}", path,
-                msg.empty() ? "unknown" : msg)};
         return false;
     }
     const OIIO::ImageSpec& spec = img.spec();

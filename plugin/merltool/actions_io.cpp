@@ -173,12 +173,9 @@ void cmd_input(State& st, const Invocation& inv)
             format("unknown colour space \"{}\" for \"{}\" (config \"{}\")", cs, path,
                 colors.config_path()));
     std::string why;
-    if (!merlfit::check_input_file(path, "cannot read", why))
+    OIIO::ImageBuf buf;
+    if (!merlfit::read_image_file(path, "cannot read", buf, why))
         throw ToolError(ExitCode::Input, cmd, why);
-    OIIO::ImageBuf buf(path);
-    if (!buf.read(0, 0, true, OIIO::TypeFloat))
-        throw ToolError(
-            ExitCode::Input, cmd, format("cannot read \"{}\": {}", path, buf.geterror()));
     // The data window is the map: a crop that kept its offset (oiiotool --crop)
     // is moved to the origin.
     if (buf.spec().x != 0 || buf.spec().y != 0) {

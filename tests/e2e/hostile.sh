@@ -162,9 +162,12 @@ case_ 0 '' "${M[@]}" --probe const_1x1.exr:layout=latlong --resolution 16 --rend
 expect_same lit_2x1.exr lit_fine.exr 0.01
 expect_same lit_1x1.exr lit_fine.exr 0.01
 # Memory is estimated before the big buffers: refused with the figure, never an abort.
-case_ 2 'needs about [0-9.]+ GiB, more than the [0-9.]+ GiB this process may use|out of memory' \
-  bash -c 'ulimit -v 8000000 && exec "$@"' sh "${M[@]}" --probe builtin:sky --resolution 16384 \
-  --render good.binary -o keep.exr
+# (Not under ASan: its shadow memory alone exceeds an 8 GB address-space limit.)
+if [ -z "${MERLFIT_SANITIZED:-}" ]; then
+  case_ 2 'needs about [0-9.]+ GiB, more than the [0-9.]+ GiB this process may use|out of memory' \
+    bash -c 'ulimit -v 8000000 && exec "$@"' sh "${M[@]}" --probe builtin:sky --resolution 16384 \
+    --render good.binary -o keep.exr
+fi
 
 # --- a bad entry of a batch list is one failed map, the batch goes on ----------
 printf 'keep.exr\nloop.exr\n%s.exr\nfifo.exr\n' "$long300" >list_bad.txt

@@ -10,30 +10,13 @@
 #include "../../lib/src/cache.h"
 
 #include "../../lib/src/blob.h"
+#include "scratch.h"
 
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <string>
-#include <sys/stat.h>
-#include <unistd.h>
 #include <vector>
-
-namespace {
-
-const std::string& scratch_dir()
-{
-    static std::string dir = [] {
-        const char* base = std::getenv("TMPDIR");
-        std::string d = std::string(base && *base ? base : "/tmp") + "/merlfit-fuzz-cache-"
-            + std::to_string(getpid());
-        mkdir(d.c_str(), 0700);
-        return d;
-    }();
-    return dir;
-}
-
-} // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size)
 {
@@ -49,13 +32,13 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size)
     const std::vector<char> bytes(data, data + size);
 
     // As an entry file.
-    const std::string path = scratch_dir() + "/classes-fuzz.bin";
+    const std::string path = fuzz_scratch_dir() + "/classes-fuzz.bin";
     if (std::FILE* f = std::fopen(path.c_str(), "wb")) {
         std::fwrite(data, 1, size, f);
         std::fclose(f);
     }
     std::vector<char> blob;
-    (void)cache_read(scratch_dir(), "classes", "fuzz", blob);
+    (void)cache_read(fuzz_scratch_dir(), "classes", "fuzz", blob);
 
     // As payloads of that shape.
     ClassModel model;

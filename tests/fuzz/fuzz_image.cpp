@@ -6,12 +6,13 @@
 
 #include <merlfit/merlfit.h>
 
+#include "scratch.h"
+
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <string>
-#include <unistd.h>
 #include <vector>
 
 namespace {
@@ -20,16 +21,6 @@ const merlfit::ColorContext& colors()
 {
     static merlfit::ColorContext c("");
     return c;
-}
-
-std::string scratch_file()
-{
-    static std::string path = [] {
-        const char* dir = std::getenv("TMPDIR");
-        return std::string(dir && *dir ? dir : "/tmp") + "/merlfit-fuzz-image-"
-            + std::to_string(getpid()) + ".pfm";
-    }();
-    return path;
 }
 
 } // namespace
@@ -46,7 +37,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size)
     std::vector<float> px(std::size_t(w) * h * nc, 0.0f);
     std::memcpy(px.data(), data + 3, std::min(size - 3, px.size() * sizeof(float)));
 
-    const std::string path = scratch_file();
+    const std::string path = fuzz_scratch_dir() + "/fuzz.pfm";
     std::FILE* f = std::fopen(path.c_str(), "wb");
     if (!f)
         return 0;

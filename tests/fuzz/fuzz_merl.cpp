@@ -10,6 +10,7 @@
 #include <merlfit/merlfit.h>
 
 #include "../../lib/src/merl_file.h"
+#include "scratch.h"
 
 #include <OpenImageIO/imageio.h>
 
@@ -17,21 +18,7 @@
 #include <cstdio>
 #include <cstring>
 #include <string>
-#include <unistd.h>
-
-namespace {
-
-std::string scratch_file()
-{
-    static std::string path = [] {
-        const char* dir = std::getenv("TMPDIR");
-        return std::string(dir && *dir ? dir : "/tmp") + "/merlfit-fuzz-merl-"
-            + std::to_string(getpid()) + ".binary";
-    }();
-    return path;
-}
-
-} // namespace
+#include <vector>
 
 extern "C" int LLVMFuzzerInitialize(int*, char***)
 {
@@ -63,7 +50,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size)
         }
     }
 
-    const std::string path = scratch_file();
+    const std::string path = fuzz_scratch_dir() + "/fuzz.binary";
     if (std::FILE* f = std::fopen(path.c_str(), "wb")) {
         std::fwrite(data, 1, size, f);
         std::fclose(f);
@@ -72,14 +59,22 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size)
     std::string read_error;
     if (!read_merl(path, table, read_error) && read_error.empty())
         __builtin_trap(); // a refusal always says why
-    auto in = OIIO::ImageInput::open(path);
-    if (in) {
+    // The plugin by its format name: ImageInput::open would go on to try every
+    // other format OIIO has on a refused file (their code, and slow).
+    auto in = OIIO::ImageInput::create("merl");
+    if (!in)
+        __builtin_trap();
+    OIIO::ImageSpec spec;
+    const bool valid = in->valid_file(path);
+    if (in->open(path, spec)) {
+        if (!valid)
+            __builtin_trap(); // what opens, OIIO's probe accepts
         std::vector<float> row(4 * kMerlImageWidth);
         for (int y = 0; y < 4; ++y)
             in->read_scanline(y, 0, OIIO::TypeFloat, row.data());
         in->close();
-    } else {
-        (void)OIIO::geterror();
+    } else if (in->geterror().empty()) {
+        __builtin_trap(); // a refusal always says why
     }
     return 0;
 }

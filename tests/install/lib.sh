@@ -14,7 +14,8 @@ cd "$WORK"
 # the plugin folder of P on OIIO_LIBRARY_PATH, P's Python modules on PYTHONPATH.
 in_prefix() {
   local p=$1; shift
-  env -i PATH=/usr/bin:/bin HOME="$WORK" OPENIMAGEIO_DEBUG=0 \
+  # (A sanitized build puts its LD_PRELOAD wrappers of Debian's tools first.)
+  env -i PATH="${MERLFIT_WRAP_PATH:+$MERLFIT_WRAP_PATH:}/usr/bin:/bin" HOME="$WORK" OPENIMAGEIO_DEBUG=0 \
     OIIO_LIBRARY_PATH="$p/lib/merlfit/plugins" PYTHONPATH="$p/lib/python3/dist-packages" \
     MERLFIT_CACHE="$WORK/cache" "$@"
 }

@@ -2,6 +2,7 @@
 
 #include <merlfit/files.h>
 
+#include <OpenImageIO/imagebuf.h>
 #include <gtest/gtest.h>
 
 #include <dirent.h>
@@ -108,6 +109,42 @@ TEST_F(FileUtil, TextFilesAreBoundedAndNeverBlock)
     ASSERT_EQ(mkfifo(path("fifo").c_str(), 0600), 0);
     EXPECT_FALSE(read_text_file(path("fifo"), "f", 100, text, error)); // returns at once
     EXPECT_NE(error.find("FIFO"), std::string::npos) << error;
+}
+
+// A grey PFM image of w x h pixels of value v.
+std::string pfm(int w, int h, float v)
+{
+    std::string s = "Pf\n" + std::to_string(w) + " " + std::to_string(h) + "\n-1.0\n";
+    for (int i = 0; i < w * h; ++i)
+        s.append(reinterpret_cast<const char*>(&v), sizeof v);
+    return s;
+}
+
+TEST_F(FileUtil, ImageFilesAreReadAsTheyAreNow)
+{
+    // Rewritten with another size between two reads of one process: OIIO's
+    // shared cache would give the old size and the read would overflow.
+    OIIO::ImageBuf image;
+    std::string error;
+    put("a.pfm", pfm(1, 2, 0.5f));
+    ASSERT_TRUE(read_image_file(path("a.pfm"), "f", image, error)) << error;
+    EXPECT_EQ(image.spec().width, 1);
+    put("a.pfm", pfm(4, 2, 0.25f));
+    ASSERT_TRUE(read_image_file(path("a.pfm"), "f", image, error)) << error;
+    EXPECT_EQ(image.spec().width, 4);
+    EXPECT_EQ(image.spec().height, 2);
+    EXPECT_EQ(image.getchannel(3, 1, 0, 0), 0.25f);
+
+    // A header claiming more pixels than memory holds is refused before reading.
+    put("huge.pfm", "Pf\n100000 100000\n-1.0\n");
+    EXPECT_FALSE(read_image_file(path("huge.pfm"), "f", image, error));
+    EXPECT_NE(error.find("100000x100000x1 image needs about"), std::string::npos) << error;
+    ASSERT_EQ(mkfifo(path("fifo.exr").c_str(), 0600), 0);
+    EXPECT_FALSE(read_image_file(path("fifo.exr"), "f", image, error));
+    EXPECT_NE(error.find("FIFO"), std::string::npos) << error;
+    put("bad.exr", "not an image");
+    EXPECT_FALSE(read_image_file(path("bad.exr"), "f", image, error));
+    EXPECT_EQ(error.rfind("f \"" + path("bad.exr") + "\": ", 0), 0u) << error;
 }
 
 TEST_F(FileUtil, AtomicWriteWorksForLongLegalNames)

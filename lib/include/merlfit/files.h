@@ -5,9 +5,15 @@
 /// waited on), small text files are read with a size bound, and outputs are
 /// written whole or not at all.
 
+#include <OpenImageIO/oiioversion.h>
+
 #include <cstddef>
 #include <functional>
 #include <string>
+
+OIIO_NAMESPACE_BEGIN
+class ImageBuf;
+OIIO_NAMESPACE_END
 
 namespace merlfit {
 
@@ -21,6 +27,15 @@ bool check_input_file(const std::string& path, const std::string& func, std::str
 /// configs) without blocking on special files.
 bool read_text_file(const std::string& path, const std::string& func, std::size_t max_bytes,
     std::string& content, std::string& error);
+
+/// Reads subimage 0 of the image file `path` whole, as float, into `image`
+/// (its spec and metadata kept). Checks first that `path` is a regular file
+/// and that its pixels fit in memory. Reads through ImageInput, not OIIO's
+/// shared ImageCache: the cache would give the old size of a file rewritten
+/// since this process last read it, and the read would overflow the pixels.
+/// On failure `error` is `<func> "<path>": <reason>`.
+bool read_image_file(
+    const std::string& path, const std::string& func, OIIO::ImageBuf& image, std::string& error);
 
 /// Writes `path` whole or not at all: `write` fills the temporary file whose
 /// path it is given (in the target's directory, a short name, so that any
