@@ -91,34 +91,43 @@ merlfit::EstimateOptions estimate_options(
     return o;
 }
 
-PyEstimate estimate(const PyMap& map, const PyProbe& probe,
+// The fit of maps, each under its probe (one map, or a joint fit of several),
+// as --estimate[:joint=1]; the estimate's image is the last map's re-rendering.
+PyEstimate fit_views(const std::vector<std::pair<const PyMap*, const PyProbe*>>& views, bool joint,
     std::shared_ptr<const merlfit::Basis> basis, const std::string& method, py::object lambda,
     int quality, double noise)
 {
-    if (map.map.rgb.size() != 3 * map.map.size())
-        fail(ErrorKind::Usage, format("estimate: map \"{}\" has no values", map.name));
+    if (views.empty())
+        fail(ErrorKind::Usage, "estimate_joint: no maps (give a list of (map, probe) pairs)");
+    for (const auto& v : views)
+        if (v.first->map.rgb.size() != 3 * v.first->map.size())
+            fail(ErrorKind::Usage, format("estimate: map \"{}\" has no values", v.first->name));
     merlfit::EstimateOptions opt = estimate_options(method, lambda, noise);
     merlfit::RenderOptions render = render_options(quality);
     const std::string working = colors()->working_space();
     PyEstimate out;
     merlfit::FitResult fit;
     merlfit::Error error;
-    bool ok;
+    bool ok = true;
     std::string render_error;
     {
         py::gil_scoped_release release;
         auto model = opt.method == merlfit::EstimateMethod::Classes
             ? class_model(*basis)
             : std::make_shared<const merlfit::ClassModel>();
-        merlfit::BasisImages images;
-        ok = merlfit::render_basis_images(
-            *basis, probe.probe, map.map, render, images, render_error);
+        std::vector<merlfit::BasisImages> images(views.size());
+        std::vector<merlfit::FitMap> maps;
+        for (std::size_t v = 0; v < views.size() && ok; ++v) {
+            const PyMap& map = *views[v].first;
+            const PyProbe& probe = *views[v].second;
+            ok = merlfit::render_basis_images(
+                *basis, probe.probe, map.map, render, images[v], render_error);
+            maps.push_back({&images[v], &map.map, map.name, &probe.probe, probe.key});
+        }
         if (ok) {
-            std::vector<merlfit::FitMap> maps
-                = {{&images, &map.map, map.name, &probe.probe, probe.key}};
-            ok = merlfit::fit_estimate(maps, false, *basis, *model, opt, working, fit, error);
+            ok = merlfit::fit_estimate(maps, joint, *basis, *model, opt, working, fit, error);
             if (ok)
-                out.rgb = merlfit::rerender(images, fit.estimate.weights);
+                out.rgb = merlfit::rerender(images.back(), fit.estimate.weights);
         }
     }
     check(render_error.empty(), render_error);
@@ -126,11 +135,28 @@ PyEstimate estimate(const PyMap& map, const PyProbe& probe,
         fail(error ? error.kind : ErrorKind::NoSignal, error.message);
     out.record = std::move(fit.record);
     out.basis = basis;
-    out.geometry = map.map;
+    out.geometry = views.back().first->map;
     out.geometry.rgb.clear();
     out.candidates = std::move(fit.estimate.candidates);
     out.warnings = std::move(fit.estimate.warnings);
     return out;
+}
+
+PyEstimate estimate(const PyMap& map, const PyProbe& probe,
+    std::shared_ptr<const merlfit::Basis> basis, const std::string& method, py::object lambda,
+    int quality, double noise)
+{
+    return fit_views({{&map, &probe}}, false, basis, method, lambda, quality, noise);
+}
+
+PyEstimate estimate_joint(const std::vector<std::pair<PyMap, PyProbe>>& views,
+    std::shared_ptr<const merlfit::Basis> basis, const std::string& method, py::object lambda,
+    int quality, double noise)
+{
+    std::vector<std::pair<const PyMap*, const PyProbe*>> v;
+    for (const auto& mp : views)
+        v.push_back({&mp.first, &mp.second});
+    return fit_views(v, true, basis, method, lambda, quality, noise);
 }
 
 // The basis of an estimate: its own, or `basis` checked against the record.
@@ -344,25 +370,28 @@ py::array_t<float> weights_array(const merlfit::MixtureWeights& w)
     return a;
 }
 
+// Every key an image carrying the record has (write_estimate_metadata), as
+// Python values: numbers, strings, and lists for arrays.
 py::dict metadata(const merlfit::EstimateRecord& r)
 {
+    OIIO::ImageSpec spec;
+    merlfit::write_estimate_metadata(spec, r);
     py::dict d;
-    d["merlfit:weights:R"] = r.weights[0];
-    d["merlfit:weights:G"] = r.weights[1];
-    d["merlfit:weights:B"] = r.weights[2];
-    d["merlfit:basis"] = merlfit::join_names(r.basis_names);
-    d["merlfit:basis_digest"] = r.basis_digest;
-    d["merlfit:class"] = r.class_name;
-    d["merlfit:class_index"] = r.class_index;
-    d["merlfit:method"] = r.method;
-    d["merlfit:lambda"] = r.lambda;
-    d["merlfit:rmse"] = r.rmse;
-    if (!r.candidate_errors.empty())
-        d["merlfit:candidate_errors"] = r.candidate_errors;
-    d["merlfit:probe"] = r.probe;
-    d["merlfit:probe_rotate"] = r.probe_rotate;
-    d["merlfit:working_space"] = r.working_space;
-    d["merlfit:version"] = r.version;
+    for (const OIIO::ParamValue& p : spec.extra_attribs) {
+        const OIIO::TypeDesc t = p.type();
+        const int n = p.nvalues() * int(t.basevalues());
+        py::list values;
+        for (int i = 0; i < n; ++i) {
+            if (t.basetype == OIIO::TypeDesc::STRING)
+                values.append(std::string(p.get_ustring(i)));
+            else if (t.basetype == OIIO::TypeDesc::INT)
+                values.append(p.get_int_indexed(i));
+            else
+                values.append(p.get_float_indexed(i));
+        }
+        const bool array = t.arraylen != 0 || p.nvalues() > 1;
+        d[py::str(p.name().string())] = array ? py::object(values) : values[0];
+    }
     return d;
 }
 
@@ -477,6 +506,13 @@ void bind_fit(py::module_& m)
         "Fits the map under the probe (as --estimate): method classes|lsq|tikhonov|nnls, "
         "lambda_ (None = default, a number >= 0, or 'auto'), quality 0..4, noise (relative "
         "noise of the map). Raises NoSignalError when there is nothing to fit.");
+    m.def("estimate_joint", &estimate_joint, py::arg("views"), py::arg("basis"),
+        py::arg("method") = "classes", py::arg("lambda_") = py::none(),
+        py::arg("quality") = merlfit::kDefaultQuality, py::arg("noise") = 0.01,
+        "Fits one BRDF to several maps of one material, each under its own probe (as "
+        "--estimate:joint=1): views is a list of (Map, Probe) pairs; options as estimate(). "
+        "The estimate's image is the last map's re-rendering; metadata has merlfit:maps and "
+        "merlfit:probes.");
     m.def("relight", &relight, py::arg("estimate"), py::arg("probe"), py::arg("resolution") = 0,
         py::arg("quality") = merlfit::kDefaultQuality, py::arg("basis") = BasisPtr(),
         "The estimate under another probe (as --relight): H x W x 4; resolution 0 = the fitted "

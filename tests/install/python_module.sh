@@ -12,4 +12,12 @@ expect_runpath "$module" '$ORIGIN/../..'
 cp "$MERLFIT_SOURCE_DIR/plugin/python/tests/test_merlfit.py" .
 in_prefix "$P" env MERLTOOL="$P/bin/merltool" python3 -m pytest -q -p no:cacheprovider \
   --basetemp="$WORK/pytest" test_merlfit.py || fail "pytest of the installed module"
+# Every ```python block of the README runs as printed with the installed module.
+awk '/^```python[ \t]*$/ {n++; inblock = 1; next} /^```/ {inblock = 0} inblock {print > sprintf("readme.%03d.py", n)}' \
+  "$MERLFIT_SOURCE_DIR/README.md"
+ls readme.*.py >/dev/null 2>&1 || fail "no python block in README.md"
+for b in readme.*.py; do
+  mkdir -p "run-$b" && (cd "run-$b" && in_prefix "$P" python3 "../$b") >"$b.log" 2>&1 \
+    || { cat "$b.log" >&2; fail "README python block $b"; }
+done
 echo "PASS python_module"

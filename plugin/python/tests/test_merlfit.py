@@ -139,3 +139,28 @@ def test_threads_and_gil(fit):
         ticks[0] += 1
     worker.join()
     assert ticks[0] > 1000
+
+
+def test_joint_fit_matches_merltool(tmp_path):
+    """estimate_joint over two maps under their own probes gives merltool's
+    --estimate:joint=1 weights and records both maps."""
+    run = lambda *a: subprocess.run([MERLTOOL, "-q", "--basis", BASIS, *a], cwd=tmp_path,
+                                    check=True)
+    run("--resolution", "32", "--probe", "builtin:sky", "--render", HELD_OUT, "-o", "a.exr",
+        "--probe", "builtin:indoor:exposure=-2", "--render", HELD_OUT, "-o", "b.exr")
+    run("--exclude", HELD_OUT, "--probe", "builtin:sky", "-i", "a.exr",
+        "--probe", "builtin:indoor:exposure=-2", "-i", "b.exr", "--estimate:joint=1",
+        "-o", "joint.exr")
+    basis = merlfit.Basis(BASIS, exclude=[HELD_OUT])
+    views = [(merlfit.Map(str(tmp_path / "a.exr")), merlfit.Probe("builtin:sky")),
+             (merlfit.Map(str(tmp_path / "b.exr")), merlfit.Probe("builtin:indoor", exposure=-2))]
+    est = merlfit.estimate_joint(views, basis)
+    tool = merlfit.read_estimate(str(tmp_path / "joint.exr"))
+    np.testing.assert_allclose(est.weights, tool.weights, rtol=1e-6, atol=1e-9)
+    assert est.metadata["merlfit:maps"] == 2
+    assert est.metadata["merlfit:probes"] == tool.metadata["merlfit:probes"]
+    # One view is the single fit.
+    one = merlfit.estimate_joint(views[:1], basis)
+    np.testing.assert_array_equal(one.weights, merlfit.estimate(*views[0], basis).weights)
+    with pytest.raises(merlfit.UsageError):
+        merlfit.estimate_joint([], basis)
