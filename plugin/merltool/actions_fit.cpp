@@ -575,7 +575,7 @@ void check_relight(const Invocation& inv, const OrderCheck& order)
 
 void check_render(const Invocation& inv, const OrderCheck&) { quality_of(State(), inv); }
 
-void check_estimate(const Invocation& inv, const OrderCheck& order)
+void check_estimate(const Invocation& inv, const OrderCheck&)
 {
     const std::string n = inv.name();
     quality_of(State(), inv);
@@ -584,9 +584,6 @@ void check_estimate(const Invocation& inv, const OrderCheck& order)
     const int joint = inv.mods.get_int("joint", 0, n);
     if (joint != 0 && joint != 1)
         throw ToolError(ExitCode::Usage, n, format(":joint={} is not 0 or 1", joint));
-    if (joint && order.in_batch())
-        throw ToolError(ExitCode::Usage, n + ":joint=1",
-            "not inside --batch (each batch item is one map; list the maps with -i)");
 }
 
 void check_directional(const Invocation& inv, const OrderCheck&)

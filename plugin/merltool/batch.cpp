@@ -20,15 +20,68 @@ namespace merltool {
 
 using OIIO::Strutil::fmt::format;
 
+namespace {
+
+// Where the body of a joint batch (an --estimate:joint=1 in it) has its
+// estimate; body.size() for a plain batch. Only --probe may come before it.
+std::size_t joint_lead(const std::vector<const Invocation*>& body)
+{
+    for (std::size_t k = 0; k < body.size(); ++k) {
+        const Invocation& inv = *body[k];
+        if (!(inv.def->provides & kEstimate) || std::string(inv.def->name) != "--estimate")
+            continue;
+        if (inv.mods.get_int("joint", 0, inv.name()) == 0)
+            return body.size();
+        for (std::size_t j = 0; j < k; ++j)
+            if (!(body[j]->def->provides & kProbe))
+                throw ToolError(ExitCode::Usage, body[j]->name(),
+                    "inside a --batch with --estimate:joint=1 only --probe may come before the "
+                    "estimate (it lights each map of a line)");
+        return k;
+    }
+    return body.size();
+}
+
+// The maps of one joint item, each read with the batch's -i options and lit
+// by `per_map` (the --probe commands, tokens expanded for that map), else by
+// the probe given before --batch; the item's tokens are then the first map's.
+void read_joint_maps(State& st, const Invocation& input, const std::string& item,
+    const std::vector<const Invocation*>& per_map)
+{
+    const std::shared_ptr<const merlfit::Probe> probe = st.probe;
+    const std::string probe_spec = st.probe_spec;
+    const std::vector<std::string> maps = joint_item_maps(item);
+    for (const std::string& path : maps) {
+        st.item.path = path;
+        st.probe = per_map.empty() ? probe : nullptr;
+        st.probe_spec = per_map.empty() ? probe_spec : std::string();
+        Invocation in = input;
+        in.args = {path};
+        cmd_input(st, in);
+        for (const Invocation* inv : per_map)
+            run_command(st, *inv);
+    }
+    st.item.path = maps.at(0);
+}
+
+} // namespace
+
 ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::size_t batch)
 {
     const Invocation& binv = program[batch];
     const std::string bcmd = binv.name();
-    std::vector<std::string> items = read_batch_list(binv.args.at(0), bcmd);
     std::vector<const Invocation*> body;
     for (std::size_t k = batch + 1; k < program.size(); ++k)
         if (!program[k].def->global)
             body.push_back(&program[k]);
+    // A joint fit: each item is the maps of one material ("a.exr;b.exr"), each
+    // read under the --probe commands before the estimate (expanded for it).
+    const std::size_t lead = joint_lead(body);
+    const bool joint = lead < body.size();
+    const std::vector<const Invocation*> per_map(body.begin(), body.begin() + (joint ? lead : 0));
+    if (joint)
+        body.erase(body.begin(), body.begin() + lead);
+    std::vector<std::string> items = read_batch_list(binv.args.at(0), bcmd, joint);
     if (items.size() > 1)
         for (const Invocation* inv : body) {
             const std::string n = inv->def->name;
@@ -67,10 +120,13 @@ ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::siz
         BatchItem it;
         it.active = true;
         it.index = int(k);
-        it.path = items[k];
+        it.path = joint_item_maps(items[k]).at(0); // tokens of outputs: the first map
         return it;
     };
     std::vector<std::string> groups(items.size(), base.probe_spec);
+    for (const Invocation* inv : per_map)
+        if (!probe_inv)
+            probe_inv = inv;
     if (probe_inv)
         for (std::size_t k = 0; k < items.size(); ++k)
             groups[k] = expand_pattern(probe_inv->args.at(0), item_of(k));
@@ -102,7 +158,7 @@ ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::siz
                 return;
             const std::size_t k = mine[j];
             if (skip_done) {
-                std::vector<std::string> outs, ins = {items[k]};
+                std::vector<std::string> outs, ins = joint_item_maps(items[k]);
                 for (const std::string& o : outputs)
                     outs.push_back(expand_pattern(o, item_of(k)));
                 for (const std::string& i : inputs)
@@ -131,7 +187,10 @@ ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::siz
             int code = 0;
             std::string message;
             try {
-                cmd_input(st, in);
+                if (joint)
+                    read_joint_maps(st, in, items[k], per_map);
+                else
+                    cmd_input(st, in);
                 for (const Invocation* inv : body)
                     run_command(st, *inv);
                 realize_image(st);

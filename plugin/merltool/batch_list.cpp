@@ -14,7 +14,37 @@ namespace merltool {
 using OIIO::Strutil::fmt::format;
 namespace fs = std::filesystem;
 
-std::vector<std::string> read_batch_list(const std::string& list, const std::string& command)
+namespace {
+
+// `item` with each of its paths relative to `base` (the list's folder); with
+// `joint`, each ';'-separated part is a path.
+std::string resolve_item(const std::string& item, const fs::path& base, bool joint)
+{
+    auto resolve = [&](const std::string& s) {
+        fs::path p(s);
+        return p.is_absolute() || base.empty() ? s : (base / p).string();
+    };
+    if (!joint)
+        return resolve(item);
+    std::vector<std::string> parts;
+    for (const std::string& part : joint_item_maps(item))
+        parts.push_back(resolve(part));
+    return OIIO::Strutil::join(parts, ";");
+}
+
+} // namespace
+
+std::vector<std::string> joint_item_maps(const std::string& item)
+{
+    std::vector<std::string> maps;
+    for (const std::string& part : OIIO::Strutil::splits(item, ";"))
+        if (!OIIO::Strutil::strip(part).empty())
+            maps.push_back(OIIO::Strutil::strip(part));
+    return maps;
+}
+
+std::vector<std::string> read_batch_list(
+    const std::string& list, const std::string& command, bool joint)
 {
     std::vector<std::string> items;
     std::error_code ec;
@@ -31,8 +61,8 @@ std::vector<std::string> read_batch_list(const std::string& list, const std::str
             std::string s = OIIO::Strutil::strip(line);
             if (s.empty() || s[0] == '#')
                 continue;
-            fs::path p(s);
-            items.push_back(p.is_absolute() || base.empty() ? s : (base / p).string());
+            if (!joint || !joint_item_maps(s).empty())
+                items.push_back(resolve_item(s, base, joint));
         }
         if (items.empty())
             throw ToolError(ExitCode::Input, command, format("list \"{}\" names no map", list));
@@ -44,8 +74,8 @@ std::vector<std::string> read_batch_list(const std::string& list, const std::str
                    "one per line, or a comma list)",
                 list));
     for (auto& s : OIIO::Strutil::splits(list, ","))
-        if (!OIIO::Strutil::strip(s).empty())
-            items.push_back(OIIO::Strutil::strip(s));
+        if (!OIIO::Strutil::strip(s).empty() && (!joint || !joint_item_maps(s).empty()))
+            items.push_back(resolve_item(OIIO::Strutil::strip(s), fs::path(), joint));
     if (items.empty())
         throw ToolError(ExitCode::Input, command, "the batch list names no map");
     return items;

@@ -236,7 +236,8 @@ const std::vector<CommandDef>& command_table()
                 "Run the commands that follow once per map of LIST (a file of paths, one per "
                 "line, or a comma list); outputs and --probe/--relight files take {stem} "
                 "{name} {dir} {index}; shard=I/N runs share I of N, skip-done=1 skips maps "
-                "whose outputs are newer than their inputs")
+                "whose outputs are newer than their inputs; with --estimate:joint=1 a line "
+                "names the maps of one material, separated by ;")
             .mods({"colorspace", "shard", "skip-done"})
             .flow(0, kImage | kEstimate | kFileEstimate, kBatchList)
             .action(no_action, check_batch),
