@@ -2,9 +2,7 @@
 // of several, and the record (SPEC §5) an image carrying the estimate stores,
 // so every front end writes the same metadata.
 
-#include <merlfit/estimate.h>
-#include <merlfit/joint.h>
-#include <merlfit/merlfit.h>
+#include <merlfit/merlfit.h> // estimate.h and the joint fit
 
 #include <OpenImageIO/strutil.h>
 

@@ -31,6 +31,16 @@ ReflectanceMap sphere_geometry(int width)
     return map;
 }
 
+int map_alpha_channel(const OIIO::ImageSpec& spec)
+{
+    int alpha = spec.alpha_channel;
+    if (alpha < 0 && spec.nchannels == 4)
+        alpha = 3;
+    if (alpha >= 0 && alpha < 3 && spec.nchannels != 1)
+        alpha = -1; // an "alpha" among R, G, B is not a mask
+    return alpha;
+}
+
 bool map_from_image(
     const OIIO::ImageBuf& img, const std::string& name, ReflectanceMap& map, Error& error)
 {
@@ -48,11 +58,7 @@ bool map_from_image(
                 name, nc)};
         return false;
     }
-    int alpha = spec.alpha_channel;
-    if (alpha < 0 && nc == 4)
-        alpha = 3;
-    if (alpha >= 0 && alpha < 3 && nc != 1)
-        alpha = -1; // an "alpha" among R, G, B is not a mask
+    const int alpha = map_alpha_channel(spec);
     ReflectanceMap out;
     out.width = w;
     std::vector<float> line(std::size_t(w) * nc);
@@ -120,41 +126,10 @@ bool map_from_image(
 bool read_reflectance_map(const std::string& path, const std::string& colorspace,
     const ColorContext& colors, ReflectanceMap& map, Error& error)
 {
-    // Checked before OIIO opens it: a FIFO would block the read.
-    std::string why;
-    if (!check_input_file(path, "read_reflectance_map", why)) {
-        error = {ErrorKind::InvalidInput, why};
-        return false;
-    }
-    OIIO::ImageBuf img(path);
-    if (!img.read(0, 0, true, OIIO::TypeDesc::FLOAT)) {
-        std::string msg = img.geterror();
-        error = {ErrorKind::InvalidInput,
-            format("read_reflectance_map \"{}\": cannot read: {}", path,
-                msg.empty() ? "unknown" : msg)};
-        return false;
-    }
-    const OIIO::ImageSpec& spec = img.spec();
-    if (spec.width != spec.height) {
-        error = {ErrorKind::InvalidInput,
-            format("read_reflectance_map \"{}\": a reflectance map must be square, got {}x{}", path,
-                spec.width, spec.height)};
-        return false;
-    }
-    if (spec.nchannels >= 3) {
-        std::string why;
-        if (!colors.to_working(img, colorspace, why)) {
-            error = {ErrorKind::InvalidInput, format("read_reflectance_map \"{}\": {}", path, why)};
-            return false;
-        }
-    } else if (!colorspace.empty() && !colors.has_space(colorspace)) {
-        error = {ErrorKind::InvalidInput,
-            format("read_reflectance_map \"{}\": unknown colour space \"{}\" in OCIO config "
-                   "\"{}\"",
-                path, colorspace, colors.config_path())};
-        return false;
-    }
-    return map_from_image(img, path, map, error);
+    OIIO::ImageBuf img;
+    MapImageInfo info;
+    return read_map_image(path, colorspace, colors, img, info, error)
+        && map_from_image(img, path, map, error);
 }
 
 OIIO::ImageBuf map_to_image(const ReflectanceMap& geometry, const std::vector<float>& rgb)

@@ -96,6 +96,23 @@ void convert_triples(const State& st, std::vector<float>& rgb, const std::string
     tmp.get_pixels(OIIO::ROI(0, int(n), 0, 1, 0, 1, 0, 3), OIIO::TypeDesc::FLOAT, rgb.data());
 }
 
+// The probe in the estimate's colour space `space`: its weights describe
+// channels of that space, so it is relit in it (said in a warning).
+std::shared_ptr<const merlfit::Probe> probe_in_space(
+    State& st, const merlfit::Probe& probe, const std::string& space, const std::string& command)
+{
+    const std::string& working = st.shared->colors().working_space();
+    auto converted = std::make_shared<merlfit::Probe>(probe);
+    convert_triples(st, converted->rgb, working, space, command);
+    for (float& v : converted->rgb)
+        v = std::max(v, 0.0f);
+    st.shared->warn(st.settings, command,
+        format("the estimate of \"{}\" was fitted in \"{}\": relit in it, pixels converted to "
+               "the working space \"{}\"",
+            st.image.name, space, working));
+    return converted;
+}
+
 void relit_metadata(State& st, const std::string& lighting)
 {
     st.image.buf.specmod().attribute("merlfit:lighting", lighting);
@@ -231,6 +248,43 @@ std::vector<FitInput> fit_inputs(State& st, const std::string& cmd, bool joint)
     return {std::move(f)};
 }
 
+// The maps of a fit with their basis images (kept in `fit` for -o :uncertainty=1).
+std::vector<merlfit::FitMap> fit_maps(State& st, const std::string& cmd,
+    const merlfit::Basis& basis, const std::vector<FitInput>& inputs, int quality, FitContext& fit,
+    nlohmann::json& counts)
+{
+    for (const FitInput& f : inputs) {
+        fit.images.push_back(
+            st.shared->basis_images(cmd, basis, *f.probe, f.map, quality, st.settings, &counts));
+        fit.maps.push_back(f.map);
+        fit.names.push_back(f.name);
+    }
+    std::vector<merlfit::FitMap> maps;
+    for (std::size_t v = 0; v < inputs.size(); ++v)
+        maps.push_back({fit.images[v].get(), &fit.maps[v], fit.names[v], inputs[v].probe.get(),
+            inputs[v].probe_spec});
+    return maps;
+}
+
+// The -v lines of a fit: the choice and every candidate.
+void print_fit(const std::string& input, const merlfit::FitResult& fit)
+{
+    const merlfit::Estimate& est = fit.estimate;
+    const merlfit::EstimateRecord& rec = fit.record;
+    std::printf("merltool: --estimate \"%s\": method %s, class %s (%d), lambda %g, relative rmse "
+                "%.4g\n",
+        input.c_str(), rec.method.c_str(), rec.class_name.c_str(), rec.class_index, est.lambda,
+        est.rmse);
+    for (std::size_t j = 0; j < est.candidates.size(); ++j) {
+        const auto& c = est.candidates[j];
+        std::printf("merltool:   candidate %d %-16s error %.6g (residual %.6g, prior %.6g), p "
+                    "%.3g%s\n",
+            c.class_index, c.class_name.c_str(), c.error, c.residual_term, c.prior_term,
+            j < est.class_probabilities.size() ? est.class_probabilities[j] : 0.0,
+            c.class_index == est.class_index ? "  <- chosen" : "");
+    }
+}
+
 // The --json entry and the -v lines of a fit.
 void report_fit(State& st, const merlfit::FitResult& fit, const std::vector<FitInput>& inputs,
     const merlfit::Basis& basis, const nlohmann::json& settings, const nlohmann::json& counts)
@@ -266,20 +320,8 @@ void report_fit(State& st, const merlfit::FitResult& fit, const std::vector<FitI
         {"counts", counts}, {"candidates", cands}, {"warnings", est.warnings}};
     entry.update(settings);
     st.shared->report_append("estimates", std::move(entry));
-    if (!st.settings.verbose)
-        return;
-    std::printf("merltool: --estimate \"%s\": method %s, class %s (%d), lambda %g, relative rmse "
-                "%.4g\n",
-        input.c_str(), rec.method.c_str(), rec.class_name.c_str(), rec.class_index, est.lambda,
-        est.rmse);
-    for (std::size_t j = 0; j < est.candidates.size(); ++j) {
-        const auto& c = est.candidates[j];
-        std::printf("merltool:   candidate %d %-16s error %.6g (residual %.6g, prior %.6g), p "
-                    "%.3g%s\n",
-            c.class_index, c.class_name.c_str(), c.error, c.residual_term, c.prior_term,
-            j < est.class_probabilities.size() ? est.class_probabilities[j] : 0.0,
-            c.class_index == est.class_index ? "  <- chosen" : "");
-    }
+    if (st.settings.verbose)
+        print_fit(input, fit);
 }
 
 } // namespace
@@ -300,16 +342,7 @@ void cmd_estimate(State& st, const Invocation& inv)
         : std::make_shared<merlfit::ClassModel>();
     fit->options = opt;
     nlohmann::json counts = nlohmann::json::object();
-    std::vector<merlfit::FitMap> maps;
-    for (const FitInput& f : inputs) {
-        fit->images.push_back(
-            st.shared->basis_images(cmd, *basis, *f.probe, f.map, quality, st.settings, &counts));
-        fit->maps.push_back(f.map);
-        fit->names.push_back(f.name);
-    }
-    for (std::size_t v = 0; v < inputs.size(); ++v)
-        maps.push_back({fit->images[v].get(), &fit->maps[v], fit->names[v], inputs[v].probe.get(),
-            inputs[v].probe_spec});
+    std::vector<merlfit::FitMap> maps = fit_maps(st, cmd, *basis, inputs, quality, *fit, counts);
     merlfit::FitResult result;
     merlfit::Error error;
     {
@@ -350,18 +383,8 @@ void cmd_relight(State& st, const Invocation& inv)
     const int quality = quality_of(st, inv);
     const std::string space = estimate_space(st, cmd);
     const std::string& working = st.shared->colors().working_space();
-    if (!space.empty()) {
-        // The weights describe channels of `space`: light them in it.
-        auto converted = std::make_shared<merlfit::Probe>(*probe);
-        convert_triples(st, converted->rgb, working, space, cmd);
-        for (float& v : converted->rgb)
-            v = std::max(v, 0.0f);
-        probe = converted;
-        st.shared->warn(st.settings, cmd,
-            format("the estimate of \"{}\" was fitted in \"{}\": relit in it, pixels converted "
-                   "to the working space \"{}\"",
-                st.image.name, space, working));
-    }
+    if (!space.empty())
+        probe = probe_in_space(st, *probe, space, cmd);
     std::vector<float> rgb;
     std::string error;
     merlfit::RenderStats stats;

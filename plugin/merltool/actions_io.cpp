@@ -48,32 +48,6 @@ bool is_eight_bit_format(const std::string& ext)
     return false;
 }
 
-// Disk ∩ alpha of a square image, without judging its values.
-merlfit::ReflectanceMap geometry_of(
-    const OIIO::ImageBuf& buf, const std::string& name, const std::string& command)
-{
-    const OIIO::ImageSpec& spec = buf.spec();
-    if (spec.width != spec.height)
-        throw ToolError(ExitCode::Input, command,
-            format("\"{}\" is {}x{}, a reflectance map must be square (or give "
-                   "--resolution W)",
-                name, spec.width, spec.height));
-    int alpha = spec.alpha_channel >= 0 ? spec.alpha_channel : (spec.nchannels >= 4 ? 3 : -1);
-    merlfit::ReflectanceMap map;
-    map.width = spec.width;
-    for (int j = 0; j < spec.height; ++j)
-        for (int i = 0; i < spec.width; ++i) {
-            merlfit::Vec3 n;
-            if (!merlfit::sphere_normal(i, j, spec.width, n))
-                continue;
-            if (alpha >= 0 && !(buf.getchannel(spec.x + i, spec.y + j, 0, alpha) > 0.5f))
-                continue;
-            map.pixels.push_back(uint32_t(j * spec.width + i));
-            map.normals.push_back(n);
-        }
-    return map;
-}
-
 } // namespace
 
 bool is_display_format(const std::string& path)
@@ -135,7 +109,10 @@ merlfit::ReflectanceMap render_geometry(State& st, const std::string& command)
         g.normals = st.image.map.normals;
         return g;
     }
-    return geometry_of(st.image.buf, st.image.name, command);
+    merlfit::Error error;
+    if (!merlfit::map_geometry(st.image.buf, st.image.name, g, error))
+        throw ToolError(command, error.kind, error.message + " (or give --resolution W)");
+    return g;
 }
 
 void set_rendered_image(State& st, const std::string& name, const merlfit::ReflectanceMap& geometry,
@@ -169,83 +146,25 @@ void cmd_input(State& st, const Invocation& inv)
 {
     const std::string cmd = inv.name();
     const std::string& path = inv.args.at(0);
-    const std::string cs = inv.mods.get("colorspace");
-    const merlfit::ColorContext& colors = st.shared->colors();
     StageTimer timer(*st.shared, "read image");
-    if (!cs.empty() && !colors.has_space(cs))
-        throw ToolError(ExitCode::Input, cmd,
-            format("unknown colour space \"{}\" for \"{}\" (config \"{}\")", cs, path,
-                colors.config_path()));
-    std::string why;
-    if (!merlfit::check_input_file(path, "cannot read", why))
-        throw ToolError(ExitCode::Input, cmd, why);
-    OIIO::ImageBuf buf(path);
-    if (!buf.read(0, 0, true, OIIO::TypeFloat))
-        throw ToolError(
-            ExitCode::Input, cmd, format("cannot read \"{}\": {}", path, buf.geterror()));
-    // The data window is the map: a crop that kept its offset (oiiotool --crop)
-    // is moved to the origin.
-    if (buf.spec().x != 0 || buf.spec().y != 0) {
-        buf.set_origin(0, 0);
-        buf.set_full(0, buf.spec().width, 0, buf.spec().height, 0, 1);
-    }
-    // The map is R, G, B (and A): grey maps (Y, YA) are expanded, extra
-    // channels (depth, AOVs) are dropped, named channels are found by name.
-    std::vector<int> order;
-    const OIIO::ImageSpec& in = buf.spec();
-    if (in.nchannels <= 2) {
-        order = {0, 0, 0};
-        if (in.nchannels == 2)
-            order.push_back(1);
-    } else {
-        for (const char* want : {"R", "G", "B"}) {
-            int c = in.channelindex(want);
-            order.push_back(c >= 0 ? c : int(order.size()));
-        }
-        int a = in.alpha_channel >= 0 ? in.alpha_channel : in.channelindex("A");
-        if (a < 0 && in.nchannels == 4)
-            a = 3;
-        if (a >= 0)
-            order.push_back(a);
-    }
-    bool identity = int(order.size()) == in.nchannels;
-    for (std::size_t k = 0; k < order.size(); ++k)
-        identity = identity && order[k] == int(k);
-    if (!identity) {
-        std::vector<std::string> names = {"R", "G", "B", "A"};
-        names.resize(order.size());
-        OIIO::ImageBuf rgba;
-        if (!OIIO::ImageBufAlgo::channels(rgba, buf, int(order.size()), order, {}, names))
-            throw ToolError(ExitCode::Input, cmd,
-                format("\"{}\": cannot take R, G, B, A of its {} channels: {}", path, in.nchannels,
-                    rgba.geterror()));
-        rgba.specmod().alpha_channel = order.size() == 4 ? 3 : -1;
-        buf = std::move(rgba);
-    }
-    std::string error;
-    // Without :colorspace=, what the file carries (merltool's tag, EXR
-    // chromaticities, oiio:ColorSpace), refused when those disagree.
-    std::string from = cs;
-    if (from.empty()) {
-        std::string source, warning;
-        if (!merlfit::file_color_space(buf.spec(), colors, from, source, warning, error))
-            throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
-        if (!warning.empty())
-            st.shared->warn(st.settings, cmd, format("\"{}\": {}", path, warning));
-        if (st.settings.verbose && !source.empty())
-            std::printf("merltool: -i \"%s\": pixels in \"%s\" (from %s)\n", path.c_str(),
-                from.c_str(), source.c_str());
-    }
-    if (!colors.to_working(buf, from, error))
-        throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
-    if (merlfit::has_estimate_metadata(buf.spec())) {
+    OIIO::ImageBuf buf;
+    merlfit::MapImageInfo info;
+    merlfit::Error error;
+    if (!merlfit::read_map_image(
+            path, inv.mods.get("colorspace"), st.shared->colors(), buf, info, error))
+        throw ToolError(cmd, error.kind, error.message);
+    if (!info.warning.empty())
+        st.shared->warn(st.settings, cmd, format("\"{}\": {}", path, info.warning));
+    if (st.settings.verbose && !info.source.empty())
+        std::printf("merltool: -i \"%s\": pixels in \"%s\" (from %s)\n", path.c_str(),
+            info.colorspace.c_str(), info.source.c_str());
+    const bool carries = merlfit::has_estimate_metadata(buf.spec());
+    if (carries) {
         merlfit::EstimateRecord record;
-        if (!merlfit::read_estimate_metadata(buf.spec(), record, error))
-            throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
-        st.estimate.valid = true;
-        st.estimate.record = std::move(record);
-        st.estimate.basis.reset();
-        st.estimate.fit.reset();
+        std::string why;
+        if (!merlfit::read_estimate_metadata(buf.spec(), record, why))
+            throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, why));
+        st.estimate = {true, std::move(record), nullptr, nullptr};
     }
     st.image = CurrentImage();
     st.image.valid = true;
@@ -255,7 +174,7 @@ void cmd_input(State& st, const Invocation& inv)
     if (st.settings.verbose)
         std::printf("merltool: -i \"%s\": %dx%d, %d channels%s\n", path.c_str(),
             st.image.buf.spec().width, st.image.buf.spec().height, st.image.buf.nchannels(),
-            merlfit::has_estimate_metadata(st.image.buf.spec()) ? ", carries an estimate" : "");
+            carries ? ", carries an estimate" : "");
 }
 
 void stamp_history(OIIO::ImageSpec& spec, const Shared& shared)
@@ -346,15 +265,15 @@ namespace {
 // The pixels -o writes: scene-referred in the working space or in
 // :colorspace=, or display-referred through the config's display/view (8-bit
 // formats by default, any format with :display= or :view=).
-void output_pixels(State& st, const Invocation& inv, const std::string& path, OIIO::ImageBuf& out,
-    bool& display_referred)
+void output_pixels(State& st, const Invocation& inv, const std::string& path, OIIO::ImageBuf& out)
 {
     const std::string cmd = inv.name();
     const std::string cs = inv.mods.get("colorspace");
     const merlfit::ColorContext& colors = st.shared->colors();
     const bool eight_bit = is_eight_bit_format(lower_extension(path));
     std::string error;
-    display_referred = cs.empty() && (eight_bit || inv.mods.has("display") || inv.mods.has("view"));
+    const bool display_referred
+        = cs.empty() && (eight_bit || inv.mods.has("display") || inv.mods.has("view"));
     if (!cs.empty()) {
         if (!colors.has_space(cs))
             throw ToolError(ExitCode::Input, cmd,
@@ -369,6 +288,22 @@ void output_pixels(State& st, const Invocation& inv, const std::string& path, OI
     } else {
         out.specmod().attribute("oiio:ColorSpace", colors.working_space());
     }
+}
+
+// The pixels' colour space in keys that survive OpenEXR (which drops
+// oiio:ColorSpace): merlfit:colorspace, which -i reads back, and the standard
+// chromaticities. An estimate keeps the working space of its solve.
+void tag_colour(OIIO::ImageSpec& spec, const merlfit::ColorContext& colors)
+{
+    if (!merlfit::has_estimate_metadata(spec))
+        spec.attribute("merlfit:working_space", colors.working_space());
+    const std::string pixels = spec.get_string_attribute("oiio:ColorSpace", colors.working_space());
+    spec.attribute("merlfit:colorspace", pixels);
+    float xy[8];
+    if (colors.chromaticities(pixels, xy))
+        spec.attribute("chromaticities", OIIO::TypeDesc(OIIO::TypeDesc::FLOAT, 8), xy);
+    else
+        spec.erase_attribute("chromaticities");
 }
 
 } // namespace
@@ -388,33 +323,11 @@ void cmd_output(State& st, const Invocation& inv)
     if (!out.copy(st.image.buf)) // e.g. out of memory for a huge image
         throw ToolError(ExitCode::Output, cmd,
             format("cannot write \"{}\": copying the image failed: {}", path, out.geterror()));
-    bool display_referred = false;
-    output_pixels(st, inv, path, out, display_referred);
-    if (inv.mods.get_int("uncertainty", 0, cmd) != 0) {
-        // σ is in the units of the working-space pixels; a display look or
-        // another colour space would need its own propagation.
-        const std::string cs = inv.mods.get("colorspace");
-        if (display_referred || (!cs.empty() && cs != colors.working_space()))
-            throw ToolError(ExitCode::Usage, cmd + ":uncertainty=1",
-                format("\"{}\": the sigma channels are in the working space \"{}\"; write "
-                       "linear EXR or TIFF without :colorspace= or a display transform",
-                    path, colors.working_space()));
+    output_pixels(st, inv, path, out);
+    if (inv.mods.get_int("uncertainty", 0, cmd) != 0) // scene-referred: check_output
         out = with_sigma_channels(st, out, cmd);
-    }
-    OIIO::ImageSpec& spec = out.specmod();
-    // An estimate keeps the working space of its solve (its weights' space).
-    if (!merlfit::has_estimate_metadata(spec))
-        spec.attribute("merlfit:working_space", colors.working_space());
-    // OpenEXR files do not keep oiio:ColorSpace: say the pixels' space in a key
-    // that survives, which -i reads back, and in the standard chromaticities.
-    const std::string pixels = spec.get_string_attribute("oiio:ColorSpace", colors.working_space());
-    spec.attribute("merlfit:colorspace", pixels);
-    float xy[8];
-    if (colors.chromaticities(pixels, xy))
-        spec.attribute("chromaticities", OIIO::TypeDesc(OIIO::TypeDesc::FLOAT, 8), xy);
-    else
-        spec.erase_attribute("chromaticities");
-    stamp_history(spec, *st.shared);
+    tag_colour(out.specmod(), colors);
+    stamp_history(out.specmod(), *st.shared);
     if (dtype == OIIO::TypeUnknown && is_eight_bit_format(lower_extension(path)))
         dtype = OIIO::TypeUInt8;
     write_atomic(out, path, dtype, cmd);
@@ -422,7 +335,6 @@ void cmd_output(State& st, const Invocation& inv)
     if (st.settings.verbose)
         std::printf("merltool: -o \"%s\" (%s)\n", path.c_str(),
             out.spec().get_string_attribute("oiio:ColorSpace").c_str());
-    (void)display_referred;
 }
 
 void cmd_write_probe(State& st, const Invocation& inv)
@@ -513,46 +425,26 @@ int synth_database_size()
     return basis ? int(basis->materials()) : 0;
 }
 
-void cmd_synth_basis(State& st, const Invocation& inv)
+namespace {
+
+// :only=NAME[,NAME…] writes just those materials of the count-N database,
+// from the same procedural values as builtin:synth.
+void write_synth_only(State& st, const std::string& cmd, const std::string& dir, int count,
+    const std::vector<std::string>& only)
 {
-    const std::string cmd = inv.name();
-    const std::string dir = expand_pattern(inv.args.at(0), st.item);
-    const int count = inv.mods.get_int("count", 100, cmd); // in range: check_synth_basis
-    StageTimer timer(*st.shared, "synth basis");
     std::string error;
-    std::error_code ec;
-    fs::create_directories(dir, ec);
-    if (ec)
-        throw ToolError(
-            ExitCode::Output, cmd, format("cannot create directory \"{}\": {}", dir, ec.message()));
-    if (!inv.mods.has("only")) {
-        bool ok = merlfit::write_synth_basis(dir, count, error, synth_progress, &st);
-        st.shared->end_progress();
-        if (!ok)
-            throw ToolError(ExitCode::Output, cmd, error);
-        if (st.settings.verbose)
-            std::printf("merltool: --synth-basis \"%s\": %d materials\n", dir.c_str(), count);
-        return;
-    }
-    // :only=NAME[,NAME…] writes just those materials of the count-N database,
-    // from the same procedural values as builtin:synth.
-    std::vector<std::string> only = merlfit::split_names(inv.mods.get("only"));
     auto basis = merlfit::Basis::open(format("builtin:synth:count={}", count), {}, error);
     if (!basis)
         throw ToolError(ExitCode::Input, cmd, error);
     const auto& names = basis->names();
-    std::vector<uint32_t> bins(merlfit::kMerlBins);
-    for (std::size_t b = 0; b < bins.size(); ++b)
-        bins[b] = uint32_t(b);
     for (const auto& name : only) {
         auto it = std::find(names.begin(), names.end(), name);
         if (it == names.end())
             throw ToolError(ExitCode::Input, cmd,
-                format("no material \"{}\" in the count={} synthetic database "
-                       "(names: {})",
-                    name, count, merlfit::join_names(names)));
-        std::size_t m = std::size_t(it - names.begin());
-        merlfit::MixtureWeights w = merlfit::material_weights(*basis, m);
+                format("no material \"{}\" in the count={} synthetic database (names: {})", name,
+                    count, merlfit::join_names(names)));
+        merlfit::MixtureWeights w
+            = merlfit::material_weights(*basis, std::size_t(it - names.begin()));
         merlfit::MerlTable table;
         table.name = name;
         std::size_t clamped = 0;
@@ -564,6 +456,30 @@ void cmd_synth_basis(State& st, const Invocation& inv)
         if (st.settings.verbose)
             std::printf("merltool: --synth-basis wrote \"%s\"\n", path.c_str());
     }
+}
+
+} // namespace
+
+void cmd_synth_basis(State& st, const Invocation& inv)
+{
+    const std::string cmd = inv.name();
+    const std::string dir = expand_pattern(inv.args.at(0), st.item);
+    const int count = inv.mods.get_int("count", 100, cmd); // in range: check_synth_basis
+    StageTimer timer(*st.shared, "synth basis");
+    std::error_code ec;
+    fs::create_directories(dir, ec);
+    if (ec)
+        throw ToolError(
+            ExitCode::Output, cmd, format("cannot create directory \"{}\": {}", dir, ec.message()));
+    if (inv.mods.has("only"))
+        return write_synth_only(st, cmd, dir, count, merlfit::split_names(inv.mods.get("only")));
+    std::string error;
+    bool ok = merlfit::write_synth_basis(dir, count, error, synth_progress, &st);
+    st.shared->end_progress();
+    if (!ok)
+        throw ToolError(ExitCode::Output, cmd, error);
+    if (st.settings.verbose)
+        std::printf("merltool: --synth-basis \"%s\": %d materials\n", dir.c_str(), count);
 }
 
 void check_input(const Invocation& inv, const OrderCheck& order)
@@ -593,6 +509,15 @@ void check_output(const Invocation& inv, const OrderCheck& order)
     order.check_space(inv, m.get("colorspace"));
     if (quick && !m.has("colorspace"))
         order.check_display(inv, m.get("display"), m.get("view"));
+    // σ is in the units of the working-space pixels; a display look or
+    // another colour space would need its own propagation.
+    const std::string working = order.colors() ? order.colors()->working_space() : "";
+    const std::string cs = m.get("colorspace");
+    if (u && ((quick && cs.empty()) || (!cs.empty() && order.colors() && cs != working)))
+        throw ToolError(ExitCode::Usage, n + ":uncertainty=1",
+            format("\"{}\": the sigma channels are in the working space \"{}\"; write linear "
+                   "EXR or TIFF without :colorspace= or a display transform",
+                path, working));
     output_format(path, n);
 }
 

@@ -23,6 +23,8 @@ public:
 
     /// For the rows' Check functions.
     bool in_batch() const { return m_batch != nullptr; }
+    /// The active config (null when it did not load).
+    const merlfit::ColorContext* colors() const { return m_colors; }
     /// Throws ToolError(Input) when the config has no colour space `cs`.
     void check_space(const Invocation& inv, const std::string& cs) const;
     /// Throws ToolError(Usage) for a display or view the config does not have.

@@ -213,19 +213,6 @@ struct EstimateRecord {
 /// candidate list (baseline methods) writes no merlfit:candidate_errors.
 void write_estimate_metadata(OIIO::ImageSpec& spec, const EstimateRecord& record);
 
-/// True when `spec` carries merlfit:weights:R (an image written with an estimate).
-bool has_estimate_metadata(const OIIO::ImageSpec& spec);
-
-/// Reads the record back. Fails, naming the key and the values, when a key is
-/// missing or has the wrong type, or when the weight counts do not match 3n
-/// for the n names of merlfit:basis, or a weight is not finite.
-bool read_estimate_metadata(
-    const OIIO::ImageSpec& spec, EstimateRecord& record, std::string& error);
-
-/// Checks that `basis` is the basis the record was fitted with (same names in
-/// the same order, same digest); `error` says what differs.
-bool check_record_basis(const EstimateRecord& record, const Basis& basis, std::string& error);
-
 /// One map of a fit: its basis images (rendered at its used pixels under its
 /// probe), its values and the probe that lights it.
 struct FitMap {
@@ -245,7 +232,7 @@ struct FitResult {
 };
 
 /// The fit of --estimate: estimate_brdf of one map, or, with `joint`,
-/// estimate_brdf_joint of every map (joint.h), then its complete record
+/// estimate_brdf_joint of every map (the joint fit), then its complete record
 /// (weights, basis names and digest, class, λ, errors, probabilities, maps
 /// and probes, the last map's probe with its rotation and digest,
 /// `working_space`, version). Errors as those functions, the map and probe
@@ -253,5 +240,18 @@ struct FitResult {
 bool fit_estimate(const std::vector<FitMap>& maps, bool joint, const Basis& basis,
     const ClassModel& model, const EstimateOptions& options, const std::string& working_space,
     FitResult& result, Error& error);
+
+/// True when `spec` carries merlfit:weights:R (an image written with an estimate).
+bool has_estimate_metadata(const OIIO::ImageSpec& spec);
+
+/// Reads the record back. Fails, naming the key and the values, when a key is
+/// missing or has the wrong type, or when the weight counts do not match 3n
+/// for the n names of merlfit:basis, or a weight is not finite.
+bool read_estimate_metadata(
+    const OIIO::ImageSpec& spec, EstimateRecord& record, std::string& error);
+
+/// Checks that `basis` is the basis the record was fitted with (same names in
+/// the same order, same digest); `error` says what differs.
+bool check_record_basis(const EstimateRecord& record, const Basis& basis, std::string& error);
 
 } // namespace merlfit

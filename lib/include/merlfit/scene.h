@@ -110,8 +110,35 @@ ReflectanceMap sphere_geometry(int width);
 bool map_from_image(
     const OIIO::ImageBuf& img, const std::string& name, ReflectanceMap& map, Error& error);
 
-/// Reads a map with OIIO and converts `colorspace` (empty: file metadata, else
-/// scene_linear) to the working space, then map_from_image.
+/// How read_map_image chose the colour space of a file's pixels.
+struct MapImageInfo {
+    std::string colorspace; ///< the space the pixels were converted from
+    std::string source; ///< the tag it came from (empty when given or defaulted)
+    std::string warning; ///< a tag that was not understood (else empty)
+};
+
+/// Reads a map image as merltool -i does: float R, G, B (and A) — grey (Y, YA)
+/// expanded, extra channels (depth, AOVs) dropped, channels found by name —
+/// the data window moved to the origin, the pixels converted to the working
+/// space from `colorspace` (empty: what the file carries, merltool's tag, EXR
+/// chromaticities or oiio:ColorSpace, refused when those disagree, else
+/// scene_linear). The file's metadata is kept. Values are not judged (see
+/// map_from_image). Failures (a missing or special file, an unknown colour
+/// space) are InvalidInput, naming the file.
+bool read_map_image(const std::string& path, const std::string& colorspace,
+    const ColorContext& colors, OIIO::ImageBuf& image, MapImageInfo& info, Error& error);
+
+/// Alpha channel that masks a map image (-1: none): the spec's, else the 4th
+/// of four; never one of R, G, B.
+int map_alpha_channel(const OIIO::ImageSpec& spec);
+
+/// The used pixels (disk ∩ alpha > 0.5) of a square image, without values:
+/// the geometry images rendered "at the map's size" take. InvalidInput for a
+/// non-square image.
+bool map_geometry(
+    const OIIO::ImageBuf& image, const std::string& name, ReflectanceMap& geometry, Error& error);
+
+/// read_map_image, then map_from_image.
 bool read_reflectance_map(const std::string& path, const std::string& colorspace,
     const ColorContext& colors, ReflectanceMap& map, Error& error);
 
