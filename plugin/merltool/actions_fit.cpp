@@ -603,7 +603,13 @@ void check_estimate(const Invocation& inv, const OrderCheck& order)
     const std::string n = inv.name();
     quality_of(State(), inv);
     std::string lambda;
-    estimate_options(inv, lambda);
+    const merlfit::EstimateOptions opt = estimate_options(inv, lambda);
+    const bool unregularised
+        = opt.method == merlfit::EstimateMethod::Lsq || opt.method == merlfit::EstimateMethod::Nnls;
+    if (!lambda.empty() && unregularised)
+        throw ToolError(ExitCode::Usage, n,
+            format(":lambda={} can affect nothing: :method={} has no regularisation", lambda,
+                merlfit::estimate_method_name(opt.method)));
     const int joint = inv.mods.get_int("joint", 0, n);
     if (joint != 0 && joint != 1)
         throw ToolError(ExitCode::Usage, n, format(":joint={} is not 0 or 1", joint));

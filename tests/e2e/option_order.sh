@@ -102,3 +102,8 @@ no_output ok.exr
 # A --json report into a missing directory: the directory is made.
 expect_exit 0 mt --json new/dir/r.json -i late.exr -o copy.exr
 [ -s new/dir/r.json ] || fail "no --json report in a new directory"
+
+# A modifier that can affect nothing: λ of a method without regularisation.
+expect_exit 1 mt --basis "$E2E_BASIS" "${P[@]}" -i late.exr --estimate:method=lsq:lambda=0.1 -o x8.exr
+expect_err '^merltool ERROR: --estimate : :lambda=0.1 can affect nothing: :method=lsq has no regularisation'
+no_output x8.exr
