@@ -11,7 +11,8 @@
 // with Gaussian noise of relative level L (default 0.01). Then R times
 // (default 5): a fresh Gram cache, map 0 (Gram built), maps 1..M−1 (Gram
 // reused). Prints the medians of the wall time of estimate_brdf for the first
-// map and its Gram part, and of each further map. --weights writes every
+// map and its Gram part, and of each further map, the work of the Gram and
+// the floor of a further map (one read of the basis images). --weights writes every
 // map's weights (%.17g, one line per map and channel) to compare two builds.
 
 #include <merlfit/basis.h>
@@ -20,6 +21,7 @@
 #include <merlfit/render.h>
 #include <merlfit/scene.h>
 
+#include "gram.h"
 #include "stats.h"
 
 #include <OpenImageIO/timer.h>
@@ -140,6 +142,35 @@ int main(int argc, char** argv)
         1e3 * lowest(first_gram));
     std::printf("  each further map     %8.2f  %8.2f   (%zu fits)\n", 1e3 * median(further),
         1e3 * lowest(further), further.size());
+    // The Gram's work: three symmetric k×k products over P rows.
+    const double fma
+        = 3.0 * double(images.brdfs) * double(images.brdfs + 1) / 2 * double(images.pixels);
+    std::printf("  Gram work %.2f G multiply-adds in double: %.1f G/s at the fastest build\n",
+        1e-9 * fma, 1e-9 * fma / lowest(first_gram));
+    // What every further map must do at least: read all basis images once
+    // (the floor, one thread), as the right-hand sides b_c = Y_cᵀy_c do.
+    std::vector<double> floor_s, rhs_s, y(images.pixels, 1.0), b;
+    double sink = 0;
+    for (int r = 0; r < 2 * reps; ++r) {
+        OIIO::Timer t;
+        double lane[16] = {}; // independent sums: the loop runs at memory speed
+        const std::size_t n = images.values.size() / 16 * 16;
+        for (std::size_t i = 0; i < n; i += 16)
+            for (int l = 0; l < 16; ++l)
+                lane[l] += images.values[i + std::size_t(l)];
+        floor_s.push_back(t());
+        for (double v : lane)
+            sink += v;
+        OIIO::Timer t2;
+        for (int c = 0; c < 3; ++c)
+            solver::rhs_from_columns(
+                images.column(c, 0), images.pixels, int(images.brdfs), y.data(), b, nthreads);
+        rhs_s.push_back(t2());
+    }
+    std::printf("  floor of a further map: one read of the %.0f MB of basis images %.2f ms (1 "
+                "thread; checksum %.3g)\n",
+        1e-6 * sizeof(float) * images.values.size(), 1e3 * lowest(floor_s), sink);
+    std::printf("    of which the right-hand sides Yᵀy take %.2f ms (min)\n", 1e3 * lowest(rhs_s));
     std::printf("  issue 13 targets: <= 20 ms and <= 5 ms\n");
 
     if (!weights_file.empty()) {
