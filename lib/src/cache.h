@@ -6,6 +6,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 namespace merlfit {
@@ -22,10 +23,22 @@ public:
     void update(const std::string& s); ///< length-prefixed
     void update_double(double v);
     void update_int(int64_t v);
+    /// update_int or update_double of each value in order (integers as
+    /// int64, floating point as double).
+    template <class... T> void update_values(T... values) { (update_value(values), ...); }
     /// 32 hex digits of everything updated so far.
     std::string hex() const;
 
 private:
+    template <class T> void update_value(T v)
+    {
+        static_assert(std::is_arithmetic<T>::value || std::is_enum<T>::value, "a number");
+        if constexpr (std::is_floating_point<T>::value)
+            update_double(double(v));
+        else
+            update_int(int64_t(v));
+    }
+
     void* m_state;
 };
 

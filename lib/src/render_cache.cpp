@@ -23,12 +23,8 @@ std::string basis_images_key(const Basis& basis, const Probe& probe, const Refle
     d.update(std::string(kKind));
     d.update_int(kFormatVersion);
     // Probe: pixels (after colour conversion and exposure) and options.
-    d.update_int(int64_t(probe.layout));
-    d.update_int(probe.width);
-    d.update_int(probe.height);
-    d.update_double(probe.rotate_deg);
-    d.update_double(probe.exposure_ev);
-    d.update_int(int64_t(probe.rgb.size()));
+    d.update_values(probe.layout, probe.width, probe.height, probe.rotate_deg, probe.exposure_ev,
+        probe.rgb.size());
     d.update(probe.rgb.data(), probe.rgb.size() * sizeof(float));
     // Map: width and used pixels (normals follow from them).
     d.update_int(geometry.width);
@@ -41,13 +37,8 @@ std::string basis_images_key(const Basis& basis, const Probe& probe, const Refle
     d.update_int(options.env_width);
     if (options.env_width == 0) {
         detail::QualityParams q = detail::quality_params(options.quality);
-        d.update_int(q.finest_width);
-        d.update_int(q.base_width);
-        d.update_double(q.kappa);
-        d.update_double(q.energy_eps);
-        d.update_double(q.horizon_deg);
-        d.update_double(q.dim_radiance);
-        d.update_double(q.dim_kappa);
+        d.update_values(q.finest_width, q.base_width, q.kappa, q.energy_eps, q.horizon_deg,
+            q.dim_radiance, q.dim_kappa);
     }
     return d.hex();
 }

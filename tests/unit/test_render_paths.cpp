@@ -186,9 +186,7 @@ TEST(RenderPaths, FastMatchesNaive)
 // a mixture is the weighted sum of basis images (linearity), without basis images.
 TEST(RenderPaths, MixtureMatchesBasisImages)
 {
-    auto basis = Basis::from_tables(two_tables());
-    ReflectanceMap map = sphere_geometry(20);
-    Probe probe = builtin_spec("sky:width=256");
+    auto [basis, map, probe] = two_table_scene(20, builtin_spec("sky:width=256"));
     std::string err;
     RenderOptions opt;
     BasisImages images;
