@@ -100,15 +100,22 @@ std::shared_ptr<GramSet> gram_for(const BasisImages& images, GramCache* cache,
     auto t0 = std::chrono::steady_clock::now();
     GramStore& store = (cache ? *cache : default_gram_cache()).store();
     const std::string key = images_key(images);
-    {
-        std::lock_guard<std::mutex> lock(store.mutex);
+    // The entry of these images, moved to the front; null when absent.
+    auto find = [&]() -> std::shared_ptr<GramSet> {
         for (auto it = store.entries.begin(); it != store.entries.end(); ++it)
             if (it->first == key && it->second->pixels == images.pixels
                 && it->second->brdfs == images.brdfs) {
                 store.entries.splice(store.entries.begin(), store.entries, it);
-                seconds = 0;
-                return store.entries.front().second;
+                return it->second;
             }
+        return nullptr;
+    };
+    {
+        std::lock_guard<std::mutex> lock(store.mutex);
+        if (auto found = find()) {
+            seconds = 0;
+            return found;
+        }
     }
     auto g = std::make_shared<GramSet>();
     g->pixels = images.pixels;
@@ -130,8 +137,12 @@ std::shared_ptr<GramSet> gram_for(const BasisImages& images, GramCache* cache,
         }
     }
     {
+        // Another fit may have built the same set meanwhile: keep one.
         std::lock_guard<std::mutex> lock(store.mutex);
-        store.entries.emplace_front(key, g);
+        if (auto found = find())
+            g = found;
+        else
+            store.entries.emplace_front(key, g);
         trim(store);
     }
     seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -8,6 +8,7 @@
 
 #include <gtest/gtest.h>
 
+#include <thread>
 #include <vector>
 
 using namespace merlfit;
@@ -143,4 +144,29 @@ TEST(GramCache, OwnedByTheCaller)
     e.digest = img.digest + "-default";
     fit(e);
     EXPECT_EQ(fit(e).seconds_gram, 0.0);
+}
+
+TEST(GramCache, ConcurrentFitsKeepOneSet)
+{
+    auto basis = synth(4);
+    const ClassModel model = model_of(*basis);
+    const ReflectanceMap geo = sphere_geometry(12);
+    const BasisImages img = images_of(*basis, builtin("sky", 64), geo, 1);
+    const ReflectanceMap map = map_of(*basis, img, geo, 1);
+    GramCache cache;
+    EstimateOptions o;
+    o.gram_cache = &cache;
+    std::vector<Estimate> out(4);
+    std::vector<std::thread> fits;
+    for (Estimate& e : out)
+        fits.emplace_back([&] {
+            Error err;
+            EXPECT_TRUE(estimate_brdf(img, map, model, o, e, err)) << err;
+        });
+    for (auto& t : fits)
+        t.join();
+    EXPECT_EQ(cache.size(), 1u);
+    for (const Estimate& e : out)
+        for (int c = 0; c < 3; ++c)
+            EXPECT_EQ(e.weights[c], out[0].weights[c]);
 }
