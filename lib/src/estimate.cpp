@@ -69,8 +69,9 @@ using detail::gram_for;
 using detail::GramSet;
 
 // Residuals below this fraction of ||y||² are round-off (float maps, Gram
-// form): the BIC early stop treats them as equal, so it does not chase noise
-// in the last digits (which would break the invariance to probe scale).
+// form): the early stop (AIC or BIC) treats them as equal, so it does not
+// chase noise in the last digits (which would break the invariance to probe
+// scale).
 constexpr double kRssFloor = 1e-12;
 constexpr double kLambdaLo = 1e-9, kLambdaHi = 1e3; // GCV search range (relative)
 
