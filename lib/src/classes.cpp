@@ -21,6 +21,8 @@
 //    each axis' variance), empty components re-seeded at the worst-fit point.
 // 5. Each BRDF goes to its most probable component; empty classes are dropped.
 // 6. Names from member statistics (see name_class below).
+// 7. The plausibility lattice (ClassModel::lattice): the values of every BRDF
+//    at a coarser subset of the kept bins, for the signed class solve.
 
 #include <merlfit/estimate.h>
 #include <merlfit/merlfit.h>
@@ -35,6 +37,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cfloat>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -47,8 +50,9 @@ namespace merlfit {
 
 namespace {
 
-// 2: names from cosine-weighted grazing statistics; 3: blob.h fields (int32 member lists)
-constexpr int kFormatVersion = 3;
+// 2: names from cosine-weighted grazing statistics; 3: blob.h fields (int32
+// member lists); 4: the plausibility lattice
+constexpr int kFormatVersion = 4;
 constexpr int kThetaDStep = 3;
 constexpr int kPhiDStep = 12;
 constexpr double kCovFloor = 1e-3;
@@ -72,7 +76,16 @@ struct BinSet {
     std::vector<double> cosines; // cosθi cosθo
     std::vector<int> theta_h; // θh index
     std::vector<double> theta_d;
+    std::vector<char> plausibility; // bin of the coarser lattice kept in the model
 };
+
+/// The plausibility lattice (ClassModel::lattice): every θh index below 12
+/// (the specular peak, where a signed mixture dips first) and every 3rd
+/// after, every 6th θd index, every 24th φd index.
+bool plausibility_bin(int i, int j, int k)
+{
+    return (i < 12 || i % 3 == 0) && j % 6 == 0 && k % 24 == 0;
+}
 
 BinSet lattice()
 {
@@ -97,6 +110,7 @@ BinSet lattice()
                 s.geo.push_back(std::sqrt(ci * co * J));
                 s.theta_h.push_back(i);
                 s.theta_d.push_back(td);
+                s.plausibility.push_back(plausibility_bin(i, j, k) ? 1 : 0);
             }
     return s;
 }
@@ -128,6 +142,7 @@ std::vector<char> serialise(const ClassModel& m)
     w.vec(m.assignment);
     w.vec(m.projection);
     w.vec(m.offset);
+    w.vec(m.lattice);
     return std::move(w.bytes());
 }
 
@@ -151,6 +166,7 @@ bool deserialise(const std::vector<char>& blob, ClassModel& m)
     m.assignment = r.vec<int>();
     m.projection = r.vec<double>();
     m.offset = r.vec<double>();
+    m.lattice = r.vec<float>();
     return r.done();
 }
 
@@ -163,8 +179,11 @@ bool valid_model(const ClassModel& m, int N, std::size_t n3)
     if (m.dims != N || m.classes.empty() || m.assignment.size() != n3
         || m.projection.size() != dn * n3 || m.offset.size() != dn
         || !all_finite(m.projection.data(), m.projection.size())
-        || !all_finite(m.offset.data(), m.offset.size()))
+        || !all_finite(m.offset.data(), m.offset.size()) || m.lattice.size() % n3 != 0)
         return false;
+    for (float v : m.lattice)
+        if (!(v >= 0 && v <= FLT_MAX))
+            return false;
     std::vector<char> seen(n3, 0);
     for (const MaterialClass& c : m.classes) {
         if (!(c.prior >= 0 && c.prior <= 1) || c.mean.size() != dn || c.cov.size() != dn * dn
@@ -617,6 +636,19 @@ bool reduced_projection(const std::vector<float>& raw, const BinSet& lat,
     return true;
 }
 
+/// Values of every BRDF at the kept bins of the plausibility lattice, row-major.
+std::vector<float> plausibility_lattice(
+    const std::vector<float>& raw, const BinSet& lat, const std::vector<std::size_t>& kept)
+{
+    const std::size_t nb = lat.bins.size(), n3 = raw.size() / nb;
+    std::vector<float> out;
+    for (std::size_t b : kept)
+        if (lat.plausibility[b])
+            for (std::size_t k = 0; k < n3; ++k)
+                out.push_back(raw[k * nb + b]);
+    return out;
+}
+
 /// The Gaussian mixture of the points z_k (columns of the projection),
 /// fitted in standardised coordinates (best of kRestarts), with the
 /// standardisation μ, sd and each point's most probable component.
@@ -805,6 +837,7 @@ bool build_class_model(
     out.offset.assign(N, 0.0);
     if (!reduced_projection(raw, lat, kept, mean_bin, N, out.projection, error))
         return false;
+    out.lattice = plausibility_lattice(raw, lat, kept);
     raw.clear();
     raw.shrink_to_fit();
     named_classes(fit_mixture(out.projection, N, n3, options.components), stats, N, out);

@@ -26,6 +26,15 @@
 //          map × s gives weights × s. Members with a black basis image are
 //          left out (weight 0).
 // λ is the user's, kDefaultLambda, or chosen per class and channel by GCV.
+// Signed alternative (signed_alternative, default): each channel is also
+// solved with signed weights at λ = kSignedLambda (the paper's), the mixture
+// BRDF kept ≥ 0 at the class model's lattice bins (solver::solve_constrained:
+// plausible without w ≥ 0) and the members from other channels of the class's
+// materials damped toward 0 (ridge × kForeignRidge); of the two solves the
+// one with the smaller Akaike criterion RSS/σ² + 2·dof is kept (dof: positive
+// weights, or tr((G + D)⁻¹G)). Measured: the sparse non-negative solve wins on
+// the synthetic set (mixtures of analytic lobes with exact copies), the signed
+// one on measured materials, whose clear coats no non-negative mix has.
 // Sparse early stop (sparse_stop, default Akaike): the Lawson–Hanson active
 // set enters one member per outer iteration; of the iterates on that path
 // (supports of p positive weights, p growing) the one with the smallest
@@ -113,6 +122,10 @@ constexpr int kMemoryEntries = 6;
 // in the last digits (which would break the invariance to probe scale).
 constexpr double kRssFloor = 1e-12;
 constexpr double kLambdaLo = 1e-9, kLambdaHi = 1e3; // GCV search range (relative)
+// Ridge factor of the foreign members of a signed class solve (ridge_for):
+// measured on the neural-BRDF set, 1000 keeps the BRDF error of per-channel
+// classes and the relit error of whole materials.
+constexpr double kForeignRidge = 1000;
 
 std::string fmt(double v)
 {
@@ -246,7 +259,30 @@ struct SubsetSolve {
     double lambda = 0; ///< relative λ
     bool lambda_auto = false; ///< λ by GCV instead
     double noise2 = 0; ///< noise variance per data point (absolute), for the early stop
+    /// ClassModel::lattice: its rows over the members stay ≥ 0 in a plausible
+    /// signed solve.
+    const std::vector<float>* lattice = nullptr;
+    bool plausible = false;
+    /// The class's own members (sorted): the others are foreign (see ridge_for).
+    const std::vector<int>* own = nullptr;
+    /// With `nonnegative`: also the signed solve at `signed_lambda`, the one
+    /// with the smaller Akaike criterion kept.
+    bool signed_alternative = false;
+    double signed_lambda = 0;
 };
+
+/// Rows of the plausibility lattice over the basis BRDFs `idx`.
+solver::Inequalities lattice_rows(
+    const std::vector<float>& lattice, std::size_t brdfs, const std::vector<int>& idx)
+{
+    solver::Inequalities q;
+    q.rows = int(lattice.size() / brdfs);
+    q.values.resize(std::size_t(q.rows) * idx.size());
+    for (std::size_t b = 0; b < std::size_t(q.rows); ++b)
+        for (std::size_t a = 0; a < idx.size(); ++a)
+            q.values[b * idx.size() + a] = lattice[b * brdfs + std::size_t(idx[a])];
+    return q;
+}
 
 /// The members with a non-black basis image (the others carry no information
 /// and keep weight 0), their system, and the scale of λ.
@@ -439,6 +475,51 @@ void split_parallel_members(const solver::NormalSystem& sub, const solver::Regul
     }
 }
 
+/// One solve of a subset: its weights, report and regulariser.
+struct Attempt {
+    std::vector<double> w;
+    solver::SolveReport rep;
+    solver::Regulariser reg;
+    double lambda = 0;
+    bool nonneg = false, plausible = false;
+};
+
+/// The ridge of one solve (see the top): D = λ_eff/Σ_j² toward the class
+/// prior; `foreign` members (other channels of the class's materials, in a
+/// signed solve) get kForeignRidge × D toward 0, so they only correct what
+/// the class's own members cannot fit.
+solver::Regulariser ridge_for(const Informative& in, const solver::Regulariser& prior,
+    double sigma2, double lam, const std::vector<char>& foreign)
+{
+    solver::Regulariser reg = prior;
+    if (!(lam > 0 && in.scale > 0)) {
+        reg.mean.clear();
+        return reg;
+    }
+    reg.diag.assign(std::size_t(in.sub.k), lam * in.scale / sigma2);
+    for (std::size_t a = 0; a < foreign.size(); ++a)
+        if (foreign[a]) {
+            reg.diag[a] *= kForeignRidge;
+            if (!reg.mean.empty())
+                reg.mean[a] = 0;
+        }
+    return reg;
+}
+
+/// Effective number of parameters of a ridge solve: tr((G + D)⁻¹G).
+double ridge_dof(const solver::NormalSystem& sub, const solver::Regulariser& reg)
+{
+    const int k = sub.k;
+    Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> G(
+        sub.gram.data(), k, k);
+    Eigen::MatrixXd H = G;
+    for (int i = 0; i < k && !reg.diag.empty(); ++i)
+        H(i, i) += reg.diag[std::size_t(i)];
+    Eigen::LDLT<Eigen::MatrixXd> ldlt(H);
+    const double dof = ldlt.solve(Eigen::MatrixXd(G)).trace();
+    return std::isfinite(dof) ? std::min(std::max(dof, 0.0), double(k)) : double(k);
+}
+
 /// One regularised (or non-negative) solve of the member subset `members` of
 /// channel c: informative members → prior → λ → solve → early stop.
 bool solve_subset(GramSet* gs, int c, const solver::NormalSystem& full,
@@ -456,41 +537,73 @@ bool solve_subset(GramSet* gs, int c, const solver::NormalSystem& full,
     }
     const solver::NormalSystem& sub = in.sub;
     const int k = sub.k;
-    solver::Regulariser reg;
-    const double sigma2 = how.use_prior ? class_prior(sub, reg) : 1.0;
+    solver::Regulariser prior;
+    const double sigma2 = how.use_prior ? class_prior(sub, prior) : 1.0;
     double lam = how.lambda;
-    if (how.lambda_auto && in.scale > 0 && !gcv_lambda(gs, c, in, reg, sigma2, pixels, lam, error))
+    if (how.lambda_auto && in.scale > 0
+        && !gcv_lambda(gs, c, in, prior, sigma2, pixels, lam, error))
         return false;
-    if (lam > 0 && in.scale > 0)
-        reg.diag.assign(std::size_t(k), lam * in.scale / sigma2);
-    else if (!reg.mean.empty() && reg.diag.empty())
-        reg.mean.clear();
-    solver::SolveReport rep;
-    std::vector<double> w;
-    const bool early = how.nonnegative && how.stop != SparseStop::None;
-    std::vector<std::vector<double>> path;
-    bool ok = how.nonnegative
-        ? solver::solve_nonnegative(sub, reg, w, rep, error, early ? &path : nullptr)
-        : solver::solve_regularised(sub, reg, w, rep, error);
-    if (!ok)
+    std::vector<char> foreign(std::size_t(k), 0);
+    if (how.own)
+        for (int a = 0; a < k; ++a)
+            foreign[std::size_t(a)]
+                = !std::binary_search(how.own->begin(), how.own->end(), in.idx[std::size_t(a)]);
+    const bool lattice = how.lattice && !how.lattice->empty() && how.plausible;
+    auto run = [&](bool nonneg, double l, Attempt& t) {
+        t.lambda = l;
+        t.nonneg = nonneg;
+        t.reg = ridge_for(in, prior, sigma2, l, nonneg ? std::vector<char>() : foreign);
+        t.plausible = !nonneg && lattice;
+        const bool early = nonneg && how.stop != SparseStop::None;
+        std::vector<std::vector<double>> path;
+        bool ok = nonneg
+            ? solver::solve_nonnegative(sub, t.reg, t.w, t.rep, error, early ? &path : nullptr)
+            : t.plausible ? solver::solve_constrained(sub, t.reg,
+                  lattice_rows(*how.lattice, std::size_t(full.k), in.idx), t.w, t.rep, error)
+                          : solver::solve_regularised(sub, t.reg, t.w, t.rep, error);
+        if (!ok)
+            return false;
+        if (early && !path.empty()) {
+            t.w = early_stop(sub, t.reg, path, how.stop, pixels, how.noise2);
+            t.rep.rank = 0;
+            for (double v : t.w)
+                t.rep.rank += v > 0 ? 1 : 0;
+            t.rep.path += how.stop == SparseStop::Bic ? "+bic" : "+aic";
+        }
+        if (!t.plausible) // the constrained optimum is unique (strictly convex)
+            split_parallel_members(sub, t.reg, nonneg, t.w);
+        return true;
+    };
+    Attempt best;
+    if (!run(how.nonnegative, lam, best))
         return false;
-    if (early && !path.empty()) {
-        w = early_stop(sub, reg, path, how.stop, pixels, how.noise2);
-        rep.rank = 0;
-        for (double v : w)
-            rep.rank += v > 0 ? 1 : 0;
-        rep.path += how.stop == SparseStop::Bic ? "+bic" : "+aic";
+    if (how.nonnegative && how.signed_alternative) {
+        // Akaike's criterion RSS/σ² + 2·dof (the expected prediction error)
+        // decides between the sparse non-negative and the signed solve.
+        Attempt alt;
+        if (!run(false, how.lambda_auto ? lam : how.signed_lambda, alt))
+            return false;
+        const double s2 = std::max(how.noise2, kRssFloor * sub.yy / pixels);
+        auto aic = [&](const Attempt& t) {
+            double dof = 0;
+            if (t.nonneg)
+                dof = double(std::count_if(t.w.begin(), t.w.end(), [](double v) { return v > 0; }));
+            else
+                dof = ridge_dof(sub, t.reg);
+            return solver::residual(sub, t.w) / s2 + 2 * dof;
+        };
+        if (aic(alt) < aic(best))
+            best = std::move(alt);
     }
-    split_parallel_members(sub, reg, how.nonnegative, w);
     for (std::size_t a = 0; a < in.pos.size(); ++a)
-        out.w[in.pos[a]] = w[a];
-    out.info.lambda = lam;
-    out.info.ridge = reg.diag.empty() ? 0.0 : reg.diag[0];
-    out.info.condition = rep.condition;
-    out.info.path = rep.path;
-    out.info.residual = full.yy > 0 ? solver::residual(sub, w) / full.yy : 0.0;
-    out.fell_back = rep.fell_back;
-    out.rank = rep.rank;
+        out.w[in.pos[a]] = best.w[a];
+    out.info.lambda = best.lambda;
+    out.info.ridge = best.reg.diag.empty() ? 0.0 : best.reg.diag[0];
+    out.info.condition = best.rep.condition;
+    out.info.path = best.rep.path;
+    out.info.residual = full.yy > 0 ? solver::residual(sub, best.w) / full.yy : 0.0;
+    out.fell_back = best.rep.fell_back;
+    out.rank = best.rep.rank;
     out.k = k;
     return true;
 }
@@ -667,6 +780,11 @@ bool solve_class_candidate(const FitProblem& pb, const ClassModel& model, std::s
     how.lambda = pb.lambda;
     how.lambda_auto = options.lambda_auto;
     how.noise2 = pb.sigma2;
+    how.lattice = &model.lattice;
+    how.plausible = options.plausible;
+    how.own = &cl.members;
+    how.signed_alternative = options.signed_alternative;
+    how.signed_lambda = std::isnan(options.lambda) ? kSignedLambda : pb.lambda;
     for (int c = 0; c < 3; ++c) {
         cand.weights[c].assign(k3, 0.0f);
         if (pb.sys[c].yy == 0)
@@ -782,6 +900,12 @@ bool validate_fit_inputs(const BasisImages& images, const ReflectanceMap& map,
         error = {ErrorKind::InvalidInput, "estimate_brdf: the class model covers " + std::to_string(model.assignment.size())
             + " basis BRDFs with " + std::to_string(model.classes.size())
             + " classes, the basis images " + std::to_string(k3)};
+        return false;
+    }
+    if (options.method == EstimateMethod::Classes && model.lattice.size() % k3 != 0) {
+        error = {ErrorKind::InvalidInput,
+            "estimate_brdf: the class model's lattice has " + std::to_string(model.lattice.size())
+                + " values, not a multiple of the " + std::to_string(k3) + " basis BRDFs"};
         return false;
     }
     const double lambda = std::isnan(options.lambda) ? kDefaultLambda : options.lambda;

@@ -409,6 +409,115 @@ bool solve_nonnegative(const NormalSystem& sys, const Regulariser& reg, std::vec
     return true;
 }
 
+bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const Inequalities& ineq,
+    std::vector<double>& w, SolveReport& report, std::string& error)
+{
+    report = SolveReport();
+    if (!check_input("solve_constrained", sys, reg, error))
+        return false;
+    const int k = sys.k;
+    if (ineq.rows < 0 || ineq.values.size() != std::size_t(ineq.rows) * std::size_t(k)
+        || !all_finite(ineq.values)) {
+        error = "solve_constrained: " + std::to_string(ineq.values.size())
+            + " finite constraint values expected as " + std::to_string(ineq.rows) + " rows of "
+            + std::to_string(k);
+        return false;
+    }
+    Equilibrated e = equilibrate(sys, reg, report.excluded);
+    const int n = int(e.keep.size());
+    w.assign(std::size_t(k), 0.0);
+    report.path = n == 0 ? "none" : "qp";
+    if (n == 0)
+        return true;
+    Eigen::LLT<MatrixXd> llt(e.A);
+    double rc = llt.info() == Eigen::Success ? llt.rcond() : 0.0;
+    if (!(rc * kMaxCondition >= 1)) {
+        // Singular or nearly (no ridge): the smallest ridge that makes the
+        // problem strictly convex, so its optimum is unique.
+        MatrixXd A = e.A;
+        A.diagonal().array() += 1e-10;
+        llt.compute(A);
+        report.fell_back = true;
+        if (llt.info() != Eigen::Success) {
+            error = "solve_constrained: the system is not positive semi-definite";
+            return false;
+        }
+        rc = llt.rcond();
+    }
+    report.condition = rc > 0 ? 1.0 / rc : std::numeric_limits<double>::infinity();
+    const VectorXd xu = llt.solve(e.r);
+    // Rows in equilibrated units and of unit norm (the feasible set is the
+    // same); rows without a kept unknown hold trivially.
+    MatrixXd B(std::max(ineq.rows, 0), n);
+    int nr = 0;
+    for (int b = 0; b < ineq.rows; ++b) {
+        const double* row = ineq.values.data() + std::size_t(b) * k;
+        for (int a = 0; a < n; ++a)
+            B(nr, a) = row[e.keep[a]] * e.scale[a];
+        double norm = B.row(nr).norm();
+        if (norm > 0)
+            B.row(nr++) /= norm;
+    }
+    B.conservativeResize(nr, n);
+    VectorXd x = xu;
+    std::vector<int> set;
+    std::vector<char> in_set(std::size_t(nr), 0);
+    std::vector<double> lambda;
+    const std::size_t add_per_round = std::size_t(std::max(8, n / 4));
+    for (;;) {
+        const VectorXd v = B * x;
+        const double tol = 1e-9 * x.norm();
+        std::vector<std::pair<double, int>> violated;
+        for (int b = 0; b < nr; ++b)
+            if (!in_set[std::size_t(b)] && v[b] < -tol)
+                violated.emplace_back(v[b], b);
+        if (violated.empty())
+            break;
+        const std::size_t add = std::min(add_per_round, violated.size());
+        std::partial_sort(violated.begin(), violated.begin() + std::ptrdiff_t(add), violated.end());
+        for (std::size_t i = 0; i < add; ++i) {
+            set.push_back(violated[i].second);
+            in_set[std::size_t(violated[i].second)] = 1;
+        }
+        // Dual of the QP over the set: x = xu + Ã⁻¹B_Sᵀλ with λ ≥ 0 minimising
+        // ½λᵀ(B_S Ã⁻¹ B_Sᵀ)λ + λᵀB_S xu; with Ã = LLᵀ and V = L⁻¹B_Sᵀ the
+        // Gram of the dual is VᵀV.
+        const int s = int(set.size());
+        MatrixXd Bs(s, n);
+        for (int i = 0; i < s; ++i)
+            Bs.row(i) = B.row(set[std::size_t(i)]);
+        const MatrixXd V = llt.matrixL().solve(Bs.transpose());
+        const MatrixXd Q = V.transpose() * V;
+        const VectorXd c = Bs * xu;
+        NormalSystem dual;
+        dual.k = s;
+        dual.gram.resize(std::size_t(s) * s);
+        dual.rhs.resize(std::size_t(s));
+        for (int i = 0; i < s; ++i) {
+            dual.rhs[std::size_t(i)] = -c[i];
+            for (int j = 0; j < s; ++j)
+                dual.gram[std::size_t(i) * s + j] = Q(i, j);
+        }
+        SolveReport dual_report;
+        if (!solve_nonnegative(dual, Regulariser(), lambda, dual_report, error)) {
+            error = "solve_constrained: dual: " + error;
+            return false;
+        }
+        report.fell_back = report.fell_back || dual_report.fell_back;
+        const VectorXd lam = Eigen::Map<const VectorXd>(lambda.data(), s);
+        x = xu + llt.matrixU().solve(V * lam);
+        ++report.iterations;
+    }
+    report.rank = int(std::count_if(lambda.begin(), lambda.end(), [](double l) { return l > 0; }));
+    for (int a = 0; a < n; ++a)
+        w[e.keep[a]] = x[a] * e.scale[a];
+    if (!all_finite(w)) {
+        error = "solve_constrained: non-finite solution (condition " + fmt(report.condition) + ")";
+        return false;
+    }
+    return true;
+}
+
 bool solve_min_norm(
     const NormalSystem& sys, std::vector<double>& w, SolveReport& report, std::string& error)
 {

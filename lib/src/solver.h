@@ -30,7 +30,7 @@ struct Regulariser {
 
 /// How a solve went.
 struct SolveReport {
-    std::string path; ///< "cholesky", "cod", "nnls", "nnls+cod", "eigen", "none"
+    std::string path; ///< "cholesky", "cod", "nnls", "nnls+cod", "eigen", "qp", "none"
     double condition = 1; ///< condition estimate of the equilibrated solved matrix
     int rank = 0; ///< numerical rank used (k minus excluded/truncated)
     int excluded = 0; ///< unknowns without data nor prior (fixed at 0)
@@ -71,6 +71,25 @@ bool solve_regularised(const NormalSystem& sys, const Regulariser& reg, std::vec
 /// of supports from the empty one to the optimum, for early stopping.
 bool solve_nonnegative(const NormalSystem& sys, const Regulariser& reg, std::vector<double>& w,
     SolveReport& report, std::string& error, std::vector<std::vector<double>>* path = nullptr);
+
+/// Linear inequalities A w ≥ 0 on the unknowns: `rows` rows of k values,
+/// row-major (row b at values + b·k).
+struct Inequalities {
+    int rows = 0;
+    std::vector<double> values;
+};
+
+/// Same objective subject to A w ≥ 0 (signed weights; e.g. the mixture BRDF
+/// non-negative at lattice bins). A strictly convex problem by constraint
+/// generation: the QP over a working set of rows is solved through its dual
+/// (λ ≥ 0 on the Gram of the rows in the metric of (G + D)⁻¹, by
+/// solve_nonnegative), then the most violated rows join the set, until none is
+/// violated (relative 1e-9): that optimum is the full problem's. G + D must be
+/// positive definite after equilibration; a singular one gets a ridge of 1e-10
+/// of its equilibrated diagonal (fell_back). `iterations` counts the rounds,
+/// `rank` the rows with a positive multiplier.
+bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const Inequalities& ineq,
+    std::vector<double>& w, SolveReport& report, std::string& error);
 
 /// Minimum-norm least squares (no regulariser): the pseudo-inverse solution of
 /// G w = b by complete orthogonal decomposition of G (relative threshold

@@ -337,7 +337,11 @@ bool weight_posterior(const std::vector<JointView>& views, const Estimate& estim
         for (std::size_t k = 0; k < k3; ++k)
             members.push_back(int(k));
     }
-    const bool nonneg = classes ? options.nonnegative : estimate.method == EstimateMethod::Nnls;
+    // Per channel: the class solve may have kept its signed alternative ("qp").
+    auto nonneg = [&](int c) {
+        return classes ? estimate.channel[c].path.compare(0, 4, "nnls") == 0
+                       : estimate.method == EstimateMethod::Nnls;
+    };
     // Weighted totals, as the joint fit sees them (one view: α = 1).
     double yy_all = 0, pixels = 0;
     for (std::size_t v = 0; v < views.size(); ++v) {
@@ -371,7 +375,7 @@ bool weight_posterior(const std::vector<JointView>& views, const Estimate& estim
         for (int i = 0; i < k; ++i)
             h[std::size_t(i) * k + i] += ridge;
         std::vector<std::vector<double>> f;
-        if (nonneg)
+        if (nonneg(c))
             f = truncated_sample(h, sys.rhs, sys.w, s2, 0x6a09e667f3bcc908ull + uint64_t(c));
         else if (!laplace_factors(h, s2, f, error)) {
             error = "weight_posterior: channel " + std::string(1, "RGB"[c]) + ": " + error;

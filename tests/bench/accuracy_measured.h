@@ -356,12 +356,15 @@ inline int run_measured(const MeasuredArgs& args)
                 group_median(v, {g}, &MeasuredScore::brdf_log));
         std::printf("\n");
     }
-    std::printf("\nper material (relit): chosen class, classes, oracle, paper, nnls\n");
+    std::printf("\nper material (relit / brdf log-RMS) and chosen class, in the order:");
+    for (const std::string& v : order)
+        std::printf(" %s", v.c_str());
+    std::printf("\n");
     for (std::size_t i = 0; i < held.size(); ++i) {
-        std::printf("%-30s %-18s", held[i].c_str(), results["classes"][i].cls.c_str());
-        for (const char* v : {"classes", kOracle, "classes:paper", "nnls"})
-            if (results.count(v))
-                std::printf(" %7.2f%%", 100 * results[v][i].relit);
+        std::printf("%-26s", held[i].c_str());
+        for (const std::string& v : order)
+            std::printf(" %6.2f%%/%5.2f %-8.8s", 100 * results[v][i].relit, results[v][i].brdf_log,
+                results[v][i].cls.c_str());
         std::printf("\n");
     }
     fs::remove_all(tmp);

@@ -151,6 +151,9 @@ inline std::vector<Variant> make_variants(const std::vector<std::string>& only)
     };
     EstimateOptions base;
     add("classes", base);
+    EstimateOptions nn = base;
+    nn.signed_alternative = false;
+    add("classes:nonneg", nn);
     EstimateOptions o = base;
     o.lambda_auto = true;
     add("classes:gcv", o);
@@ -161,13 +164,41 @@ inline std::vector<Variant> make_variants(const std::vector<std::string>& only)
         std::snprintf(buf, sizeof buf, "classes:l=%g", l);
         add(buf, o);
     }
+    // Signed weights with the mixture BRDF ≥ 0 on the class model's lattice.
+    for (double l : {1e-6, 1e-4, 1e-8}) {
+        o = base;
+        o.nonnegative = false;
+        o.lambda = l;
+        char buf[40];
+        std::snprintf(buf, sizeof buf, "classes:plausible:l=%g", l);
+        add(buf, o);
+        o.whole_materials = false;
+        std::snprintf(buf, sizeof buf, "classes:plausible:ch:l=%g", l);
+        add(buf, o);
+    }
     o = base;
     o.nonnegative = false;
+    o.lambda_auto = true;
+    add("classes:plausible:gcv", o);
+    o = base;
+    o.nonnegative = false;
+    o.lambda_auto = true;
+    o.whole_materials = false;
+    add("classes:plausible:ch:gcv", o);
+    o = base;
+    o.nonnegative = false;
+    o.lambda = 1e-7;
+    o.whole_materials = false;
+    add("classes:plausible:ch:l=1e-7", o);
+    o = base;
+    o.nonnegative = false;
+    o.plausible = false;
     add("classes:ridge", o);
     o.lambda_auto = true;
     add("classes:ridge+gcv", o);
     o = base;
     o.nonnegative = false;
+    o.plausible = false;
     o.lambda = 1e-2;
     add("classes:ridge:l=1e-2", o);
     o = base;
@@ -190,6 +221,7 @@ inline std::vector<Variant> make_variants(const std::vector<std::string>& only)
     o.whole_materials = false;
     o.sparse_stop = SparseStop::None;
     o.nonnegative = false;
+    o.plausible = false;
     o.lambda = 1e-6;
     add("classes:paper", o);
     o = EstimateOptions();

@@ -356,3 +356,45 @@ TEST(Estimate, EarlyStopKeepsNoiseOut)
         EXPECT_LT(relit(ec), 1e-3);
     }
 }
+
+TEST(Estimate, SignedSolveKeepsTheBrdfNonNegative)
+{
+    // Signed weights at a small λ on a noisy map: without the constraint the
+    // mixture BRDF of some candidate dips below 0 at a lattice bin of the
+    // class model; with it (the default for signed solves) none does.
+    const World& w = world();
+    const std::size_t n3 = w.basis->brdfs(), rows = w.model.lattice.size() / n3;
+    ASSERT_GT(rows, 100u);
+    std::size_t m = std::size_t(material_index(*w.basis, "synth-plastic-red-rough"));
+    ReflectanceMap map = map_of(*w.basis, w.sky, w.geo, m);
+    Gauss g(5);
+    for (float& v : map.rgb)
+        v = float(v * (1 + 0.05 * g.next()));
+    // Smallest value of a mixture over the lattice, relative to its size there.
+    auto lowest = [&](const Estimate& e) {
+        double low = 0;
+        for (const Candidate& cand : e.candidates)
+            for (int c = 0; c < 3; ++c)
+                for (std::size_t b = 0; b < rows; ++b) {
+                    double v = 0, size = 0;
+                    for (std::size_t k = 0; k < n3; ++k) {
+                        double t = double(cand.weights[c][k]) * w.model.lattice[b * n3 + k];
+                        v += t;
+                        size += std::abs(t);
+                    }
+                    if (size > 0)
+                        low = std::min(low, v / size);
+                }
+        return low;
+    };
+    EstimateOptions plausible;
+    plausible.nonnegative = false;
+    plausible.lambda = 1e-10;
+    EstimateOptions free = plausible;
+    free.plausible = false;
+    Estimate ep = fit(w.sky, map, plausible), ef = fit(w.sky, map, free);
+    EXPECT_EQ(ep.channel[0].path, "qp");
+    EXPECT_GE(lowest(ep), -1e-5);
+    EXPECT_LT(lowest(ef), -1e-2);
+    EXPECT_LT(ep.rmse, 0.1);
+}

@@ -121,11 +121,19 @@ TEST(Joint, SecondViewImprovesRelitError)
 {
     const World& w = world();
     ReflectanceMap a = noisy(w.truth_sky, 0.02, 2), b = noisy(w.truth_indoor, 0.02, 3);
-    Estimate one = joint({{&w.sky, &a, "sky"}});
-    Estimate two = joint({{&w.sky, &a, "sky"}, {&w.indoor, &b, "indoor"}});
+    // The non-negative solve, whose error here is the noise's: a second view
+    // lowers it. The default keeps the signed solve (Akaike) on this
+    // material, whose error is the basis's (the same with one view or two)
+    // and lower still.
+    EstimateOptions nonneg;
+    nonneg.signed_alternative = false;
+    Estimate one = joint({{&w.sky, &a, "sky"}}, nonneg);
+    Estimate two = joint({{&w.sky, &a, "sky"}, {&w.indoor, &b, "indoor"}}, nonneg);
     double e1 = rel_rmse(rerender(w.studio, one.weights), w.truth_studio);
     double e2 = rel_rmse(rerender(w.studio, two.weights), w.truth_studio);
     EXPECT_LT(e2, e1) << "relit under studio: sky only " << e1 << ", sky + indoor " << e2;
+    Estimate def = joint({{&w.sky, &a, "sky"}, {&w.indoor, &b, "indoor"}});
+    EXPECT_LT(rel_rmse(rerender(w.studio, def.weights), w.truth_studio), e2);
     // Each view is fitted: the joint re-renderings stay close to both maps.
     std::vector<double> r
         = view_rmse({{&w.sky, &a, "sky"}, {&w.indoor, &b, "indoor"}}, two.weights);

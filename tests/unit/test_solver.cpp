@@ -103,6 +103,14 @@ Problem hilbert_like(int m, int k, uint64_t seed)
     return pr;
 }
 
+double norm(const std::vector<double>& a)
+{
+    double s = 0;
+    for (double v : a)
+        s += v * v;
+    return std::sqrt(s);
+}
+
 double rel_diff(const std::vector<double>& a, const std::vector<double>& b)
 {
     double num = 0, den = 0;
@@ -305,6 +313,16 @@ TEST(Solver, LambdaPathContinuousAndTendsToPrior)
 
 namespace {
 
+/// The set bits of `mask` among its lowest n.
+std::vector<int> bits_of(int mask, int n)
+{
+    std::vector<int> out;
+    for (int j = 0; j < n; ++j)
+        if (mask & (1 << j))
+            out.push_back(j);
+    return out;
+}
+
 /// Brute force: every active set, unconstrained solve of the passive part,
 /// keep the feasible one with the smallest objective.
 std::vector<double> nnls_brute(const Problem& pr, const Regulariser& reg)
@@ -313,10 +331,7 @@ std::vector<double> nnls_brute(const Problem& pr, const Regulariser& reg)
     double best = 1e300;
     std::vector<double> best_w(k, 0.0);
     for (int mask = 0; mask < (1 << k); ++mask) {
-        std::vector<int> idx;
-        for (int j = 0; j < k; ++j)
-            if (mask & (1 << j))
-                idx.push_back(j);
+        const std::vector<int> idx = bits_of(mask, k);
         std::vector<double> Ys, ws;
         for (int j : idx)
             Ys.insert(Ys.end(), pr.Y.begin() + std::size_t(j) * pr.m,
@@ -347,7 +362,123 @@ std::vector<double> nnls_brute(const Problem& pr, const Regulariser& reg)
     return best_w;
 }
 
+/// Optimum of min ||Y w − y||² + ridge s.t. A w ≥ 0 by enumeration of the
+/// active rows: on each set S of at most k rows the equality-constrained
+/// optimum (A_S w = 0 imposed as rows of weight 1e6 in the long double SVD);
+/// the feasible one with the smallest objective.
+std::vector<double> constrained_brute(
+    const Problem& pr, const Regulariser& reg, const Inequalities& A)
+{
+    const int k = pr.k, rows = A.rows;
+    double best = 1e300;
+    std::vector<double> best_w(k, 0.0);
+    for (int mask = 0; mask < (1 << rows); ++mask) {
+        const std::vector<int> set = bits_of(mask, rows);
+        if (int(set.size()) > k)
+            continue;
+        const int m = pr.m + int(set.size());
+        std::vector<double> Y(std::size_t(m) * k), y(pr.y);
+        y.resize(std::size_t(m), 0.0);
+        for (int j = 0; j < k; ++j) {
+            for (int p = 0; p < pr.m; ++p)
+                Y[std::size_t(j) * m + p] = pr.Y[std::size_t(j) * pr.m + p];
+            for (std::size_t a = 0; a < set.size(); ++a)
+                Y[std::size_t(j) * m + pr.m + a] = 1e6 * A.values[std::size_t(set[a]) * k + j];
+        }
+        std::vector<double> w;
+        if (!solve_reference(Y, m, k, y, reg, w))
+            continue;
+        bool feasible = true;
+        for (int b = 0; b < rows; ++b) {
+            double v = 0, n = 0;
+            for (int j = 0; j < k; ++j) {
+                v += A.values[std::size_t(b) * k + j] * w[j];
+                n += std::abs(A.values[std::size_t(b) * k + j] * w[j]);
+            }
+            feasible = feasible && v >= -1e-9 * std::max(n, 1e-300);
+        }
+        double f = direct_objective(pr, reg, w);
+        if (feasible && f < best) {
+            best = f;
+            best_w = w;
+        }
+    }
+    return best_w;
+}
+
 } // namespace
+
+TEST(Solver, ConstrainedMatchesBruteForce)
+{
+    // Random rows (some columns negative) so that several are active at the
+    // optimum; with and without a ridge.
+    int active_seen = 0;
+    for (uint64_t seed = 40; seed < 48; ++seed) {
+        Problem pr = random_problem(30, 4, seed, 1.0);
+        Rng rng(seed * 7 + 1);
+        Inequalities A;
+        A.rows = 7;
+        for (int i = 0; i < A.rows * pr.k; ++i)
+            A.values.push_back(rng.next() + 0.3);
+        for (double t : {0.0, 0.5}) {
+            Regulariser reg;
+            if (t > 0)
+                reg = ridge(pr.k, t, 0.1);
+            std::vector<double> w;
+            SolveReport rep;
+            std::string err;
+            ASSERT_TRUE(solve_constrained(pr.sys, reg, A, w, rep, err)) << err;
+            EXPECT_EQ(rep.path, "qp");
+            active_seen += rep.rank;
+            std::vector<double> ref = constrained_brute(pr, reg, A), free;
+            ASSERT_TRUE(solve_regularised(pr.sys, reg, free, rep, err)) << err;
+            // Relative to the unconstrained optimum: the cone may be {0}.
+            std::vector<double> d(w);
+            for (std::size_t i = 0; i < d.size(); ++i)
+                d[i] -= ref[i];
+            EXPECT_LT(norm(d), 1e-6 * norm(free)) << "seed " << seed << " t " << t;
+            EXPECT_LE(direct_objective(pr, reg, w), direct_objective(pr, reg, ref) * (1 + 1e-9));
+        }
+    }
+    EXPECT_GT(active_seen, 8); // the constraints did bind
+}
+
+TEST(Solver, ConstrainedWithIdentityRowsIsNnls)
+{
+    // A = I: w ≥ 0, the problem of solve_nonnegative (another algorithm).
+    for (uint64_t seed = 50; seed < 54; ++seed) {
+        Problem pr = random_problem(40, 9, seed, 1.0);
+        Regulariser reg = ridge(pr.k, 1e-2, -0.05);
+        Inequalities I;
+        I.rows = pr.k;
+        I.values.assign(std::size_t(pr.k) * pr.k, 0.0);
+        for (int i = 0; i < pr.k; ++i)
+            I.values[std::size_t(i) * pr.k + i] = 1;
+        std::vector<double> wq, wn;
+        SolveReport rq, rn;
+        std::string err;
+        ASSERT_TRUE(solve_constrained(pr.sys, reg, I, wq, rq, err)) << err;
+        ASSERT_TRUE(solve_nonnegative(pr.sys, reg, wn, rn, err)) << err;
+        EXPECT_LT(rel_diff(wq, wn), 1e-8) << "seed " << seed;
+        for (double v : wq)
+            EXPECT_GE(v, -1e-9);
+    }
+}
+
+TEST(Solver, ConstrainedRejectsBadRows)
+{
+    Problem pr = random_problem(20, 3, 5);
+    Inequalities A;
+    A.rows = 2;
+    A.values = {1, 2, 3, 4, 5}; // 5 values for 2 rows of 3
+    std::vector<double> w;
+    SolveReport rep;
+    std::string err;
+    EXPECT_FALSE(solve_constrained(pr.sys, Regulariser(), A, w, rep, err));
+    EXPECT_NE(err.find("2 rows of 3"), std::string::npos) << err;
+    A.values = {1, 2, 3, 4, 5, NAN};
+    EXPECT_FALSE(solve_constrained(pr.sys, Regulariser(), A, w, rep, err));
+}
 
 TEST(Solver, NnlsMatchesBruteForceAndKkt)
 {

@@ -99,6 +99,7 @@ TEST(Stability, LambdaSweepContinuousTowardPrior)
     for (bool nn : {true, false}) {
         EstimateOptions o;
         o.nonnegative = nn;
+        o.signed_alternative = false; // one solve per pass: w ≥ 0, then signed
         double prev = -1;
         MixtureWeights prev_w;
         for (double lam : {0.0, 1e-12, 1e-9, 1e-6, 1e-3, 1.0, 1e3, 1e6, 1e9, 1e12}) {
@@ -114,7 +115,8 @@ TEST(Stability, LambdaSweepContinuousTowardPrior)
             prev_w = cand.weights;
         }
         // λ = 1e12: every member weight of the candidate equals the prior mean
-        // β, members being all channels of the class's materials (default).
+        // β, members being all channels of the class's materials (default);
+        // the signed solve damps the channels outside the class toward 0.
         const MaterialClass& cl = c.model.classes[0];
         std::vector<int> members;
         for (int k : cl.members)
@@ -124,8 +126,12 @@ TEST(Stability, LambdaSweepContinuousTowardPrior)
         for (int ch = 0; ch < 3; ++ch) {
             double w0 = prev_w[ch][std::size_t(cl.members[0])];
             EXPECT_GT(w0, 0.0);
-            for (int k : members)
-                EXPECT_NEAR(prev_w[ch][std::size_t(k)], w0, 1e-6 * w0) << "BRDF " << k;
+            for (int k : members) {
+                const bool own
+                    = std::find(cl.members.begin(), cl.members.end(), k) != cl.members.end();
+                EXPECT_NEAR(prev_w[ch][std::size_t(k)], nn || own ? w0 : 0.0, 1e-6 * w0)
+                    << "BRDF " << k;
+            }
         }
     }
 }

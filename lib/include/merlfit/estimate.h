@@ -48,6 +48,10 @@ struct ClassModel {
     /// projection N×3n row-major, offset N. Used for the prior of a candidate.
     std::vector<double> projection;
     std::vector<double> offset;
+    /// Values (1/sr) of every basis BRDF at a coarse lattice of bins measured
+    /// in every material, row-major (bin b of BRDF k at b·3n + k): the signed
+    /// class solve keeps its mixture BRDF ≥ 0 there. Empty: no such constraint.
+    std::vector<float> lattice;
 
     /// Negative log density of reduced coordinates z (N) under the mixture.
     double neg_log_prior(const std::vector<double>& z) const;
@@ -83,6 +87,8 @@ enum class SparseStop {
 
 /// Default relative λ (see README): λ_eff = λ · median diag(G_members) / Σ_j².
 constexpr double kDefaultLambda = 1e-10;
+/// Default relative λ of a signed class solve (the paper's recipe).
+constexpr double kSignedLambda = 1e-6;
 
 struct EstimateOptions {
     EstimateMethod method = EstimateMethod::Classes;
@@ -96,6 +102,16 @@ struct EstimateOptions {
     /// Classes method: constrain the class solve to w ≥ 0 (non-negative
     /// mixtures of measured BRDFs are physically plausible BRDFs).
     bool nonnegative = true;
+    /// Classes method with signed weights (nonnegative = false): keep the
+    /// mixture BRDF of every channel ≥ 0 at the class model's lattice bins
+    /// (ClassModel::lattice): physically plausible without forcing w ≥ 0.
+    bool plausible = true;
+    /// Classes method with `nonnegative`: solve each channel also with signed
+    /// weights (plausible, λ = kSignedLambda unless given, the other channels
+    /// of the class's materials damped) and keep the solve with the smaller
+    /// Akaike criterion RSS/σ² + 2·dof (dof: positive weights, or the trace
+    /// of the ridge's hat matrix).
+    bool signed_alternative = true;
     SelectionPrior selection = SelectionPrior::Mixture;
     /// Classes method: a class candidate may use all three channels of every
     /// material with a channel in the class (false: only the class's own
@@ -117,7 +133,7 @@ struct ChannelSolve {
     double lambda = 0; ///< λ used (relative)
     double condition = 0; ///< condition estimate of the solved system
     std::string path; ///< "cholesky", "svd" (fallback), "cod" (lsq), "nnls", "nnls+svd", with
-                      ///< "+bic" after a BIC early stop, "none"
+                      ///< "+aic"/"+bic" after an early stop, "qp" (plausible signed), "none"
     double residual = 0; ///< ||Y w − y||² / ||y||²
     double ridge = 0; ///< diagonal D of the solve's penalty (w − μ)ᵀD(w − μ), Gram units
 };

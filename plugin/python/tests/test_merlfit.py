@@ -90,7 +90,9 @@ def test_relight_directional_and_merl(tmp_path, fit):
     merl = str(tmp_path / "est.binary")
     counts = merlfit.write_merl(est, merl)
     assert os.path.getsize(merl) == 12 + 3 * 90 * 90 * 180 * 8
-    assert counts["clamped"] == 0
+    # The signed class solve keeps the mixture >= 0 at the class model's
+    # lattice bins; a small share of the bins between them dips below 0.
+    assert counts["clamped"] < 0.01 * 3 * 90 * 90 * 180
     # The file renders back to the estimate's own rendering.
     np.testing.assert_allclose(merlfit.render(merl, sky, resolution=32), again, rtol=1e-3, atol=1e-4)
     oiio = pytest.importorskip("OpenImageIO")
