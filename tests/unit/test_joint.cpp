@@ -134,6 +134,8 @@ TEST(Joint, SecondViewImprovesRelitError)
     EXPECT_LT(e2, e1) << "relit under studio: sky only " << e1 << ", sky + indoor " << e2;
     Estimate def = joint({{&w.sky, &a, "sky"}, {&w.indoor, &b, "indoor"}});
     EXPECT_LT(rel_rmse(rerender(w.studio, def.weights), w.truth_studio), e2);
+    for (int c = 0; c < 3; ++c)
+        EXPECT_EQ(def.channel[c].path, "qp") << "channel " << c;
     // Each view is fitted: the joint re-renderings stay close to both maps.
     std::vector<double> r
         = view_rmse({{&w.sky, &a, "sky"}, {&w.indoor, &b, "indoor"}}, two.weights);
