@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 
 namespace merlfit {
 
@@ -118,17 +119,10 @@ static bool finish_probe(const std::string& what, Probe& probe, Error& error)
 bool read_probe(const std::string& path, const ProbeOptions& options, const ColorContext& colors,
     Probe& probe, Error& error)
 {
-    // Checked before OIIO opens it: a FIFO would block the read.
-    std::string not_file;
-    if (!check_input_file(path, "read_probe", not_file)) {
-        error = {ErrorKind::InvalidInput, not_file};
-        return false;
-    }
-    OIIO::ImageBuf file(path);
-    if (!file.read(0, 0, true, OIIO::TypeDesc::FLOAT)) {
-        std::string msg = file.geterror();
-        error = {ErrorKind::InvalidInput,
-            format("read_probe \"{}\": cannot read: {}", path, msg.empty() ? "unknown" : msg)};
+    OIIO::ImageBuf file;
+    std::string unreadable;
+    if (!read_image_file(path, "read_probe", file, unreadable)) {
+        error = {ErrorKind::InvalidInput, unreadable};
         return false;
     }
     const OIIO::ImageSpec& spec = file.spec();
@@ -236,6 +230,29 @@ bool load_probe(const std::string& spec, const ProbeOptions& options, const Colo
     if (spec.compare(0, prefix.size(), prefix) == 0)
         return builtin_probe(spec.substr(prefix.size()), options, probe, error);
     return read_probe(spec, options, colors, probe, error);
+}
+
+std::string probe_key(const std::string& spec, const ProbeOptions& options)
+{
+    // A file by its absolute path, so the record names it from anywhere.
+    std::string key = spec;
+    if (spec.compare(0, 8, "builtin:") != 0) {
+        std::error_code ec;
+        std::filesystem::path abs = std::filesystem::absolute(spec, ec);
+        if (!ec)
+            key = abs.lexically_normal().string();
+    }
+    if (options.layout == ProbeLayout::LatLong)
+        key += ":layout=latlong";
+    else if (options.layout == ProbeLayout::Angular)
+        key += ":layout=angular";
+    if (!options.colorspace.empty())
+        key += ":colorspace=" + options.colorspace;
+    if (options.rotate_deg != 0)
+        key += format(":rotate={}", options.rotate_deg);
+    if (options.exposure_ev != 0)
+        key += format(":exposure={}", options.exposure_ev);
+    return key;
 }
 
 // Used by builtin_probes.cpp: validates and finishes a procedurally filled probe.

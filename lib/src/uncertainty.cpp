@@ -1,9 +1,12 @@
-// Uncertainty of an estimate (uncertainty.h): class posterior, Laplace
+// Uncertainty of an estimate (estimate.h, Uncertainty): class posterior, Laplace
 // posterior of the weights on the active set, predicted per-pixel σ.
 
-#include <merlfit/uncertainty.h>
+#include <merlfit/estimate.h>
 
 #include "cache.h"
+#include "estimate_problem.h"
+#include "gram.h"
+#include "random.h"
 #include "solver.h"
 
 #include <algorithm>
@@ -52,21 +55,6 @@ private:
     const Basis& m_parent;
     std::vector<std::size_t> m_index;
 };
-
-/// Every channel of every material with a channel in `members` (sorted).
-std::vector<int> material_closure(const std::vector<int>& members, std::size_t k3)
-{
-    std::vector<char> in(k3, 0);
-    for (int k : members)
-        for (int c = 0; c < 3; ++c)
-            if (std::size_t(k / 3 * 3 + c) < k3)
-                in[std::size_t(k / 3 * 3 + c)] = 1;
-    std::vector<int> out;
-    for (std::size_t k = 0; k < k3; ++k)
-        if (in[k])
-            out.push_back(int(k));
-    return out;
-}
 
 /// The weighted normal equations of one channel over a member set (members
 /// with a black basis image in every view dropped), and the estimate there.
@@ -146,37 +134,25 @@ double quadratic(const std::vector<double>& a, const std::vector<double>& x)
     return s;
 }
 
-/// Deterministic random numbers (SplitMix64), so σ images are reproducible.
-struct Random {
-    uint64_t s;
-    double uniform()
-    {
-        uint64_t z = (s += 0x9e3779b97f4a7c15ull);
-        z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
-        z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
-        z ^= z >> 31;
-        return (double(z >> 11) + 0.5) / double(1ull << 53);
-    }
-    double normal() { return std::sqrt(-2 * std::log(uniform())) * std::cos(2 * kPi * uniform()); }
-    /// Standard normal conditioned on z ≥ a: rejection from the normal for
-    /// a ≤ 0.5, else from an exponential (Robert 1995).
-    double normal_above(double a)
-    {
-        if (a <= 0.5) {
-            for (;;) {
-                double z = normal();
-                if (z >= a)
-                    return z;
-            }
-        }
-        const double lam = 0.5 * (a + std::sqrt(a * a + 4));
+/// Standard normal conditioned on z ≥ a: rejection from the normal for
+/// a ≤ 0.5, else from an exponential (Robert 1995). Seeded (random.h), so σ
+/// images are reproducible.
+double normal_above(detail::SplitMix64& rng, double a)
+{
+    if (a <= 0.5) {
         for (;;) {
-            double z = a - std::log(uniform()) / lam;
-            if (uniform() <= std::exp(-0.5 * (z - lam) * (z - lam)))
+            double z = rng.normal();
+            if (z >= a)
                 return z;
         }
     }
-};
+    const double lam = 0.5 * (a + std::sqrt(a * a + 4));
+    for (;;) {
+        double z = a - std::log(rng.uniform()) / lam;
+        if (rng.uniform() <= std::exp(-0.5 * (z - lam) * (z - lam)))
+            return z;
+    }
+}
 
 /// Posterior sample of w ≥ 0 under exp(−(wᵀHw − 2bᵀw)/(2σ²)) by Gibbs
 /// sweeps (each weight from its truncated-normal conditional), started at the
@@ -191,7 +167,7 @@ std::vector<std::vector<double>> truncated_sample(const std::vector<double>& h,
     for (std::size_t i = 0; i < k; ++i)
         for (std::size_t j = 0; j < k; ++j)
             hw[i] += h[i * k + j] * w[j];
-    Random rng{seed};
+    detail::SplitMix64 rng(seed);
     std::vector<std::vector<double>> out;
     const double norm = 1.0 / std::sqrt(double(kPosteriorSamples));
     const int sweeps = kBurnInSweeps + kPosteriorSamples * kThinSweeps;
@@ -200,7 +176,7 @@ std::vector<std::vector<double>> truncated_sample(const std::vector<double>& h,
             const double hii = h[i * k + i];
             const double mean = (b[i] - (hw[i] - hii * w[i])) / hii;
             const double sd = std::sqrt(s2 / hii);
-            const double wn = mean + sd * rng.normal_above(-mean / sd);
+            const double wn = mean + sd * normal_above(rng, -mean / sd);
             const double d = wn - w[i];
             if (d != 0 && std::isfinite(d)) {
                 for (std::size_t j = 0; j < k; ++j)
@@ -296,6 +272,22 @@ std::size_t WeightPosterior::rank() const
     return std::max({factors[0].size(), factors[1].size(), factors[2].size()});
 }
 
+namespace {
+
+/// Σ_v α_v Σ_p y_vc(p)²: the weighted energy of channel c over the views.
+double channel_energy(const std::vector<JointView>& views, const std::vector<double>& alpha, int c)
+{
+    double yy = 0;
+    for (std::size_t v = 0; v < views.size(); ++v) {
+        const std::vector<float>& rgb = views[v].map->rgb;
+        for (std::size_t i = std::size_t(c); i < rgb.size(); i += 3)
+            yy += alpha[v] * double(rgb[i]) * rgb[i];
+    }
+    return yy;
+}
+
+} // namespace
+
 bool weight_posterior(const BasisImages& images, const ReflectanceMap& map,
     const Estimate& estimate, const ClassModel& model, const EstimateOptions& options,
     WeightPosterior& posterior, std::string& error)
@@ -332,7 +324,7 @@ bool weight_posterior(const std::vector<JointView>& views, const Estimate& estim
     std::vector<int> members;
     if (classes) {
         const auto& own = model.classes[std::size_t(estimate.class_index)].members;
-        members = options.whole_materials ? material_closure(own, k3) : own;
+        members = options.whole_materials ? detail::material_closure(own, k3) : own;
     } else {
         for (std::size_t k = 0; k < k3; ++k)
             members.push_back(int(k));
@@ -355,6 +347,7 @@ bool weight_posterior(const std::vector<JointView>& views, const Estimate& estim
     const double sigma0 = noise * noise * yy_all / (3.0 * pixels);
     double var_total = 0;
     for (int c = 0; c < 3; ++c) {
+        posterior.mean[c] = estimate.weights[c];
         posterior.noise_sigma[c] = std::sqrt(sigma0);
         ChannelSystem sys;
         if (!channel_system(views, alpha, c, members, estimate.weights[c], sys, error))
@@ -370,6 +363,11 @@ bool weight_posterior(const std::vector<JointView>& views, const Estimate& estim
         if (pixels > p && sys.rss / (pixels - p) > s2)
             s2 = sys.rss / (pixels - p);
         posterior.noise_sigma[c] = std::sqrt(s2);
+        const double yy_c = channel_energy(views, alpha, c);
+        if (yy_c > 0 && s2 > sigma0) {
+            posterior.misfit[c] = std::sqrt((s2 - sigma0) * pixels / yy_c);
+            var_total += kMisfitScale * kMisfitScale * (s2 - sigma0) * pixels;
+        }
         std::vector<double> h = sys.gram;
         const double ridge = estimate.channel[c].ridge;
         for (int i = 0; i < k; ++i)
@@ -393,24 +391,36 @@ bool weight_posterior(const std::vector<JointView>& views, const Estimate& estim
     return true;
 }
 
-std::vector<float> pixel_sigma(const BasisImages& images, const WeightPosterior& posterior)
+std::vector<float> pixel_sigma(
+    const BasisImages& images, const WeightPosterior& posterior, double misfit_scale)
 {
     const std::size_t P = images.pixels;
     std::vector<double> var(3 * P, 0.0), acc(P);
-    for (int c = 0; c < 3; ++c)
+    // acc = the image of weights f in channel c
+    auto image_of = [&](int c, const std::vector<float>& f) {
+        std::fill(acc.begin(), acc.end(), 0.0);
+        for (std::size_t k = 0; k < images.brdfs && k < f.size(); ++k) {
+            if (f[k] == 0.0f)
+                continue;
+            const double fk = f[k];
+            const float* col = images.column(c, k);
+            for (std::size_t p = 0; p < P; ++p)
+                acc[p] += fk * col[p];
+        }
+    };
+    for (int c = 0; c < 3; ++c) {
         for (const std::vector<float>& f : posterior.factors[c]) {
-            std::fill(acc.begin(), acc.end(), 0.0);
-            for (std::size_t k = 0; k < images.brdfs && k < f.size(); ++k) {
-                if (f[k] == 0.0f)
-                    continue;
-                const double fk = f[k];
-                const float* col = images.column(c, k);
-                for (std::size_t p = 0; p < P; ++p)
-                    acc[p] += fk * col[p];
-            }
+            image_of(c, f);
             for (std::size_t p = 0; p < P; ++p)
                 var[3 * p + c] += acc[p] * acc[p];
         }
+        const double e = misfit_scale * posterior.misfit[c];
+        if (e > 0) {
+            image_of(c, posterior.mean[c]);
+            for (std::size_t p = 0; p < P; ++p)
+                var[3 * p + c] += e * e * acc[p] * acc[p];
+        }
+    }
     std::vector<float> out(3 * P);
     for (std::size_t i = 0; i < out.size(); ++i)
         out[i] = float(std::sqrt(var[i]));
@@ -424,14 +434,16 @@ bool relit_sigma(const Basis& basis, const WeightPosterior& posterior, const Pro
     // Materials any factor touches, and the factors over just those.
     std::vector<std::size_t> mats;
     for (std::size_t m = 0; m < basis.materials(); ++m) {
+        auto touches = [&](const std::vector<float>& f) {
+            return f.size() == basis.brdfs()
+                && (f[3 * m] != 0.0f || f[3 * m + 1] != 0.0f || f[3 * m + 2] != 0.0f);
+        };
         bool used = false;
-        for (int c = 0; c < 3 && !used; ++c)
+        for (int c = 0; c < 3 && !used; ++c) {
+            used = posterior.misfit[c] > 0 && touches(posterior.mean[c]);
             for (const auto& f : posterior.factors[c])
-                if (f.size() == basis.brdfs()
-                    && (f[3 * m] != 0.0f || f[3 * m + 1] != 0.0f || f[3 * m + 2] != 0.0f)) {
-                    used = true;
-                    break;
-                }
+                used = used || touches(f);
+        }
         if (used)
             mats.push_back(m);
     }
@@ -439,15 +451,21 @@ bool relit_sigma(const Basis& basis, const WeightPosterior& posterior, const Pro
         sigma.assign(3 * geometry.size(), 0.0f);
         return true;
     }
-    WeightPosterior sub;
-    for (int c = 0; c < 3; ++c)
-        for (const auto& f : posterior.factors[c]) {
-            std::vector<float> g(3 * mats.size());
+    auto restrict = [&](const std::vector<float>& f) {
+        std::vector<float> g(3 * mats.size(), 0.0f);
+        if (f.size() == basis.brdfs())
             for (std::size_t i = 0; i < mats.size(); ++i)
                 for (int ch = 0; ch < 3; ++ch)
                     g[3 * i + ch] = f[3 * mats[i] + ch];
-            sub.factors[c].push_back(std::move(g));
-        }
+        return g;
+    };
+    WeightPosterior sub;
+    for (int c = 0; c < 3; ++c) {
+        for (const auto& f : posterior.factors[c])
+            sub.factors[c].push_back(restrict(f));
+        sub.mean[c] = restrict(posterior.mean[c]);
+        sub.misfit[c] = posterior.misfit[c];
+    }
     SubsetBasis subset(basis, mats);
     BasisImages img;
     if (!render_basis_images(subset, probe, geometry, options, img, error)) {
@@ -463,18 +481,33 @@ bool directional_sigma(const Basis& basis, const WeightPosterior& posterior, con
     int nthreads)
 {
     std::vector<double> var(3 * geometry.size(), 0.0);
-    for (std::size_t i = 0; i < posterior.rank(); ++i) {
-        MixtureWeights w;
-        for (int c = 0; c < 3; ++c)
-            w[c] = i < posterior.factors[c].size() ? posterior.factors[c][i]
-                                                   : std::vector<float>(basis.brdfs(), 0.0f);
+    const std::vector<float> none(basis.brdfs(), 0.0f);
+    // Adds the squared render of w[c] × scale[c] to var.
+    auto add_render = [&](const MixtureWeights& w, const double scale[3]) {
         std::vector<float> rgb;
         if (!render_mixture_directional(
                 basis, w, to_light, intensity, geometry, rgb, error, nthreads))
             return false;
         for (std::size_t k = 0; k < var.size() && k < rgb.size(); ++k)
-            var[k] += double(rgb[k]) * rgb[k];
+            var[k] += scale[k % 3] * scale[k % 3] * double(rgb[k]) * rgb[k];
+        return true;
+    };
+    const double ones[3] = {1, 1, 1};
+    for (std::size_t i = 0; i < posterior.rank(); ++i) {
+        MixtureWeights w;
+        for (int c = 0; c < 3; ++c)
+            w[c] = i < posterior.factors[c].size() ? posterior.factors[c][i] : none;
+        if (!add_render(w, ones))
+            return false;
     }
+    double scale[3];
+    MixtureWeights mean;
+    for (int c = 0; c < 3; ++c) {
+        scale[c] = kMisfitScale * posterior.misfit[c];
+        mean[c] = posterior.mean[c].size() == basis.brdfs() ? posterior.mean[c] : none;
+    }
+    if ((scale[0] > 0 || scale[1] > 0 || scale[2] > 0) && !add_render(mean, scale))
+        return false;
     sigma.resize(var.size());
     for (std::size_t k = 0; k < var.size(); ++k)
         sigma[k] = float(std::sqrt(var[k]));

@@ -5,9 +5,15 @@
 /// waited on), small text files are read with a size bound, and outputs are
 /// written whole or not at all.
 
+#include <OpenImageIO/oiioversion.h>
+
 #include <cstddef>
 #include <functional>
 #include <string>
+
+OIIO_NAMESPACE_BEGIN
+class ImageBuf;
+OIIO_NAMESPACE_END
 
 namespace merlfit {
 
@@ -22,6 +28,15 @@ bool check_input_file(const std::string& path, const std::string& func, std::str
 bool read_text_file(const std::string& path, const std::string& func, std::size_t max_bytes,
     std::string& content, std::string& error);
 
+/// Reads subimage 0 of the image file `path` whole, as float, into `image`
+/// (its spec and metadata kept). Checks first that `path` is a regular file
+/// and that its pixels fit in memory. Reads through ImageInput, not OIIO's
+/// shared ImageCache: the cache would give the old size of a file rewritten
+/// since this process last read it, and the read would overflow the pixels.
+/// On failure `error` is `<func> "<path>": <reason>`.
+bool read_image_file(
+    const std::string& path, const std::string& func, OIIO::ImageBuf& image, std::string& error);
+
 /// Writes `path` whole or not at all: `write` fills the temporary file whose
 /// path it is given (in the target's directory, a short name, so that any
 /// legal target name works) and returns false with a reason on failure. The
@@ -33,5 +48,12 @@ bool read_text_file(const std::string& path, const std::string& func, std::size_
 bool write_file_atomic(const std::string& path, const std::string& func,
     const std::function<bool(const std::string& tmp_path, std::string& why)>& write,
     std::string& error);
+
+/// True when write_file_atomic(path, …) can create or replace `path` as far as
+/// can be told before writing: it is not a directory, FIFO, device or link
+/// loop, and its directory exists and is writable or can be created (the
+/// nearest existing ancestor is a writable directory). Otherwise false and
+/// `error` = `<func> "<path>": <reason>`. Creates and opens nothing.
+bool check_output_file(const std::string& path, const std::string& func, std::string& error);
 
 } // namespace merlfit
