@@ -61,6 +61,8 @@
 #include "gram_cache.h"
 #include "solver.h"
 
+#include <Eigen/Dense>
+
 #include <algorithm>
 #include <cfloat>
 #include <chrono>
