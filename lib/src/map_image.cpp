@@ -69,13 +69,9 @@ bool read_map_image(const std::string& path, const std::string& colorspace,
         return false;
     }
     std::string why;
-    if (!check_input_file(path, "cannot read", why)) { // a FIFO would block the read
+    OIIO::ImageBuf buf;
+    if (!read_image_file(path, "cannot read", buf, why)) {
         error = {ErrorKind::InvalidInput, why};
-        return false;
-    }
-    OIIO::ImageBuf buf(path);
-    if (!buf.read(0, 0, true, OIIO::TypeFloat)) {
-        error = {ErrorKind::InvalidInput, format("cannot read \"{}\": {}", path, buf.geterror())};
         return false;
     }
     // The data window is the map: a crop that kept its offset (oiiotool --crop)

@@ -6,17 +6,19 @@
 // (estimate_brdf_joint), relit under a probe no fit used and compared with
 // m's true render there (relative RMSE over the sphere). Calibration: for the
 // fit from one probe, the share of pixel values whose true relit error lies
-// within the predicted 1σ and 2σ (uncertainty.h; a calibrated Gaussian gives
+// within the predicted 1σ and 2σ (estimate.h, Uncertainty; a calibrated Gaussian gives
 // 68% and 95%). Medians per class of m (full-basis class model). Basis images
 // are rendered once for the full basis and m's columns dropped.
 //
 //   bench_joint [--basis SPEC] [--count N] [--map W] [--quality Q] [--stride S]
-//               [--fit P1,P2,P3] [--relight P] [--relight-rotate DEG] [--quick]
+//               [--offset O] [--fit P1,P2,P3] [--relight P] [--relight-rotate DEG] [--quick]
+//
+// Materials held out: O, O + S, O + 2S, … (--offset O, default 0; --stride S).
 
 #include <merlfit/estimate.h>
-#include <merlfit/joint.h>
 #include <merlfit/render.h>
-#include <merlfit/uncertainty.h>
+
+#include "stats.h"
 
 #include <algorithm>
 #include <chrono>
@@ -31,67 +33,17 @@
 #include <vector>
 
 using namespace merlfit;
+using merlfit_test::add_noise;
+using merlfit_test::median;
+using merlfit_test::rel_rmse;
 
 namespace {
 
 constexpr int kViews = 3;
 const double kNoises[2] = {0.01, 0.05};
-
-double median(std::vector<double> v)
-{
-    if (v.empty())
-        return NAN;
-    std::sort(v.begin(), v.end());
-    std::size_t n = v.size();
-    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-double rel_rmse(const std::vector<float>& a, const std::vector<float>& b)
-{
-    double num = 0, den = 0;
-    for (std::size_t i = 0; i < a.size() && i < b.size(); ++i) {
-        double d = double(a[i]) - b[i];
-        num += d * d;
-        den += double(b[i]) * b[i];
-    }
-    return std::sqrt(num / std::max(den, 1e-300));
-}
-
-/// Gaussian noise of relative level `level` (of the RMS value), fixed seed.
-void add_noise(std::vector<float>& v, double level, uint64_t seed)
-{
-    double rms = 0;
-    for (float x : v)
-        rms += double(x) * x;
-    rms = std::sqrt(rms / std::max<std::size_t>(1, v.size()));
-    uint64_t s = seed;
-    auto uni = [&]() {
-        uint64_t z = (s += 0x9e3779b97f4a7c15ull);
-        z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
-        z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
-        z ^= z >> 31;
-        return (double(z >> 11) + 0.5) / double(1ull << 53);
-    };
-    for (float& x : v) {
-        double g = std::sqrt(-2 * std::log(uni())) * std::cos(2 * M_PI * uni());
-        x = float(x + level * rms * g);
-    }
-}
-
-std::vector<std::string> split(const std::string& s)
-{
-    std::vector<std::string> out;
-    std::size_t a = 0;
-    while (a <= s.size()) {
-        std::size_t b = s.find(',', a);
-        if (b == std::string::npos)
-            b = s.size();
-        if (b > a)
-            out.push_back(s.substr(a, b - a));
-        a = b + 1;
-    }
-    return out;
-}
+// Scales of the basis-misfit term tried (estimate.h kMisfitScale).
+constexpr int kScales = 5;
+const double kScaleSweep[kScales] = {0, 1, 2, 3, 4};
 
 /// Basis images without material m's three columns.
 BasisImages drop_material(const BasisImages& img, std::size_t m, const std::string& tag)
@@ -146,7 +98,7 @@ struct Table {
 int main(int argc, char** argv)
 {
     std::string basis_spec;
-    int count = 100, width = 64, quality = 1, stride = 1;
+    int count = 100, width = 64, quality = 1, stride = 1, offset = 0;
     double relight_rotate = 0;
     std::vector<std::string> fit_probes = {"builtin:sky", "builtin:indoor", "builtin:studio"};
     std::string relight = "builtin:sky";
@@ -168,8 +120,10 @@ int main(int argc, char** argv)
             quality = std::atoi(next().c_str());
         else if (a == "--stride")
             stride = std::max(1, std::atoi(next().c_str()));
+        else if (a == "--offset")
+            offset = std::max(0, std::atoi(next().c_str()));
         else if (a == "--fit")
-            fit_probes = split(next());
+            fit_probes = split_names(next());
         else if (a == "--relight")
             relight = next();
         else if (a == "--relight-rotate") {
@@ -182,7 +136,7 @@ int main(int argc, char** argv)
         } else {
             std::fprintf(stderr,
                 "usage: bench_joint [--basis SPEC] [--count N] [--map W] [--quality Q] "
-                "[--stride S] [--fit P1,P2,P3] [--relight P] [--relight-rotate DEG] [--quick]\n");
+                "[--stride S] [--offset O] [--fit P1,P2,P3] [--relight P] [--relight-rotate DEG] [--quick]\n");
             return 1;
         }
     }
@@ -234,9 +188,10 @@ int main(int argc, char** argv)
     // relit[noise][views-1], within1/2[noise], ms of the fit and of σ.
     Table relit[2][kViews], within1[2], within2[2], rel_sigma[2];
     Table in_within1[2], in_within2[2]; // the material kept in the basis: noise only
+    Table sweep1[2][kScales], sweep2[2][kScales]; // held out, misfit scale kScaleSweep[s]
     std::vector<double> ms_fit, ms_post, ms_sigma;
     int held = 0;
-    for (std::size_t m = 0; m < n; m += std::size_t(stride)) {
+    for (std::size_t m = std::size_t(offset); m < n; m += std::size_t(stride)) {
         const std::string& name = basis->names()[m];
         auto reduced = Basis::open(basis->source(), {name}, err);
         if (!reduced)
@@ -291,6 +246,17 @@ int main(int argc, char** argv)
                 }
                 within1[ni].add(cls, in1 / double(est.size()));
                 within2[ni].add(cls, in2 / double(est.size()));
+                for (int s = 0; s < kScales; ++s) {
+                    std::vector<float> sk = pixel_sigma(runused, post, kScaleSweep[s]);
+                    double k1 = 0, k2 = 0;
+                    for (std::size_t i = 0; i < est.size(); ++i) {
+                        double d = std::fabs(double(est[i]) - truth_unused[i]);
+                        k1 += d <= sk[i] ? 1 : 0;
+                        k2 += d <= 2 * sk[i] ? 1 : 0;
+                    }
+                    sweep1[ni][s].add(cls, k1 / double(est.size()));
+                    sweep2[ni][s].add(cls, k2 / double(est.size()));
+                }
                 rel_sigma[ni].add(cls, post.relative_sigma);
                 // The same map fitted with m in the basis: the spread of
                 // the noise alone, which the Laplace posterior models.
@@ -346,6 +312,23 @@ int main(int argc, char** argv)
                 100 * kNoises[ni], 100 * within1[ni].mean(c), 100 * within2[ni].mean(c),
                 100 * in_within1[ni].mean(c), 100 * in_within2[ni].mean(c),
                 100 * rel_sigma[ni].med(c));
+    std::printf("\n## held out: share within 1σ / 2σ against the misfit scale (kMisfitScale = %g)\n\n",
+        kMisfitScale);
+    std::printf("| class | noise |");
+    for (double k : kScaleSweep)
+        std::printf(" scale %g |", k);
+    std::printf("\n|---|---|");
+    for (int k = 0; k < kScales; ++k)
+        std::printf("---|");
+    std::printf("\n");
+    for (const std::string& c : classes)
+        for (int ni = 0; ni < 2; ++ni) {
+            std::printf("| %s | %g%% |", c.c_str(), 100 * kNoises[ni]);
+            for (int k = 0; k < kScales; ++k)
+                std::printf(" %.0f%% / %.0f%% |", 100 * sweep1[ni][k].mean(c),
+                    100 * sweep2[ni][k].mean(c));
+            std::printf("\n");
+        }
     std::printf("\n# cost per map (median ms): fit %.1f, weight posterior %.2f, sigma image %.2f\n",
         median(ms_fit), median(ms_post), median(ms_sigma));
     return 0;
