@@ -1,6 +1,7 @@
 // libFuzzer target: merltool's ":name=value" modifier parser. The input is a
 // command token ("--estimate:lambda=1:method=lsq") given to split_command and
-// an argument ("sky.exr:rotate=90") given to peel_modifiers; every modifier
+// an argument ("sky.exr:rotate=90") given to peel_modifiers (an unknown
+// ":word=" suffix is a usage error); every modifier
 // found is then read with each getter. Whatever the bytes, parsing either
 // succeeds with modifiers that rebuild the input or fails with a usage error;
 // a number getter returns a finite value or a usage error, never throws
@@ -74,6 +75,14 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size)
         }
     }
 
+    // The number parsers alone: a success is finite and in range.
+    double d = 0;
+    if (merltool::parse_double(input, d))
+        check(std::isfinite(d));
+    int i = 0;
+    if (merltool::parse_int(input, i))
+        check(i >= -2147483647);
+
     // As an argument with trailing modifiers; a modifier already set (as one
     // on the command would be) wins.
     {
@@ -81,7 +90,14 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size)
             = {"rotate", "exposure", "layout", "colorspace", "intensity"};
         Modifiers mods;
         mods.set("exposure", "1");
-        const std::string rest = merltool::peel_modifiers(input, allowed, mods);
+        std::string rest = input;
+        try {
+            rest = merltool::peel_modifiers(input, allowed, mods, "--fuzz");
+        } catch (const ToolError& e) {
+            // A ":word=" suffix whose word is not allowed: a usage error naming it.
+            check(e.code == ExitCode::Usage && e.command == "--fuzz" && *e.what());
+            return 0;
+        }
         check(input.compare(0, rest.size(), rest) == 0);
         check(mods.get("exposure") == "1");
         std::string tail = input.substr(rest.size());
@@ -102,12 +118,5 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size)
         read_all(mods);
     }
 
-    // The number parsers alone: a success is finite and in range.
-    double d = 0;
-    if (merltool::parse_double(input, d))
-        check(std::isfinite(d));
-    int i = 0;
-    if (merltool::parse_int(input, i))
-        check(i >= -2147483647);
     return 0;
 }
