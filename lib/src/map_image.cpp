@@ -70,7 +70,7 @@ bool read_map_image(const std::string& path, const std::string& colorspace,
     }
     std::string why;
     OIIO::ImageBuf buf;
-    if (!read_image_file(path, "cannot read", buf, why)) { // regular files only, no cache
+    if (!read_image_file(path, "cannot read", buf, why)) {
         error = {ErrorKind::InvalidInput, why};
         return false;
     }
