@@ -52,6 +52,9 @@
 #include "gram_cache.h"
 #include "solver.h"
 
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
+
 #include <algorithm>
 #include <cfloat>
 #include <chrono>

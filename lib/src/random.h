@@ -18,7 +18,8 @@ struct SplitMix64 {
         : state(seed)
     {
     }
-    uint64_t next()
+    /// The next 64 random bits.
+    uint64_t bits()
     {
         uint64_t z = (state += 0x9e3779b97f4a7c15ull);
         z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
@@ -26,9 +27,9 @@ struct SplitMix64 {
         return z ^ (z >> 31);
     }
     /// Uniform in (0, 1), never 0 (so log() is finite).
-    double uniform() { return (double(next() >> 11) + 0.5) / double(1ull << 53); }
+    double uniform() { return (double(bits() >> 11) + 0.5) / double(1ull << 53); }
     /// Uniform in [−1, 1).
-    double symmetric() { return double(next() >> 11) / double(1ull << 52) - 1.0; }
+    double symmetric() { return double(bits() >> 11) / double(1ull << 52) - 1.0; }
     /// Standard normal (Box–Muller, one value of each pair).
     double normal()
     {

@@ -2,8 +2,8 @@
 /// \file solver.h
 /// Private: regularised least squares on the normal equations of precomputed
 /// Gram matrices (built by gram.h). Eigen stays inside the .cpp files that
-/// need it (solver.cpp, gram.cpp, classes.cpp); this header is plain C++ so
-/// the estimation code and the unit tests need no Eigen include path.
+/// need it; this header is plain C++ so the unit tests need no Eigen include
+/// path.
 ///
 /// Every problem is  min_w ||Y w − y||² + (w − μ)ᵀ D (w − μ)  given only
 /// G = YᵀY (k×k), b = Yᵀy and yy = yᵀy, a prior mean μ and a diagonal D ≥ 0.

@@ -20,6 +20,12 @@ namespace merlfit_test {
 
 using namespace merlfit;
 
+/// Standard normal numbers of a seed: Rng::normal() as next().
+struct Gauss : Rng {
+    using Rng::Rng;
+    double next() { return normal(); }
+};
+
 inline Probe builtin(const std::string& name, int width = 128)
 {
     Probe p;

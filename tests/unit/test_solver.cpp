@@ -13,9 +13,14 @@
 #include <vector>
 
 using namespace merlfit::solver;
-using merlfit_test::Rng;
 
 namespace {
+
+/// Uniform numbers in [-1, 1) of a seed.
+struct Rng : merlfit_test::Rng {
+    using merlfit_test::Rng::Rng;
+    double next() { return symmetric(); }
+};
 
 /// A least-squares problem kept both as Y (column-major) and as its Gram form.
 struct Problem {
@@ -54,15 +59,15 @@ Problem random_problem(int m, int k, uint64_t seed, double noise = 0.1)
     Rng rng(seed);
     pr.Y.resize(std::size_t(m) * k);
     for (double& v : pr.Y)
-        v = rng.symmetric();
+        v = rng.next();
     std::vector<double> w(k);
     for (double& v : w)
-        v = rng.symmetric();
+        v = rng.next();
     pr.y.assign(m, 0.0);
     for (int p = 0; p < m; ++p) {
         for (int j = 0; j < k; ++j)
             pr.y[p] += pr.Y[std::size_t(j) * m + p] * w[j];
-        pr.y[p] += noise * rng.symmetric();
+        pr.y[p] += noise * rng.next();
     }
     pr.finish();
     return pr;
@@ -83,7 +88,7 @@ Problem hilbert_like(int m, int k, uint64_t seed)
         }
     pr.y.resize(m);
     for (int p = 0; p < m; ++p)
-        pr.y[p] = std::exp(-double(p) / m) + 0.01 * rng.symmetric();
+        pr.y[p] = std::exp(-double(p) / m) + 0.01 * rng.next();
     pr.finish();
     return pr;
 }
@@ -422,7 +427,7 @@ TEST(Solver, GcvMinimisesIndependentScore)
     // Noisier data so that GCV has an interior optimum.
     Rng rng(31);
     for (double& v : pr.y)
-        v += 0.05 * rng.symmetric();
+        v += 0.05 * rng.next();
     pr.finish();
     Spectrum spec;
     std::string err;
