@@ -4,82 +4,35 @@
 // the run goes on; the exit code is the worst of all maps. :shard=I/N runs one
 // share of the list (shard.h), :skip-done=1 skips maps whose outputs are done.
 
+#include "batch_list.h"
 #include "driver.h"
 #include "shard.h"
-
-#include <merlfit/files.h>
 
 #include <OpenImageIO/strutil.h>
 
 #include <algorithm>
 #include <atomic>
-#include <ctime>
 #include <cstdio>
-#include <filesystem>
-#include <sstream>
+#include <ctime>
 #include <thread>
 
 namespace merltool {
 
 using OIIO::Strutil::fmt::format;
-namespace fs = std::filesystem;
-
-namespace {
-
-// A list file (one path per line, '#' comments; relative paths are relative
-// to the list's directory) or a comma-separated list.
-std::vector<std::string> read_list(const std::string& list, const std::string& command)
-{
-    std::vector<std::string> items;
-    std::error_code ec;
-    const bool exists = fs::exists(list, ec);
-    if (exists || (ec && list.find(',') == std::string::npos)) {
-        // A FIFO, a directory, a link loop or an over-long name is named, not read.
-        std::string text, why;
-        if (!merlfit::read_text_file(list, "cannot read list", 64u << 20, text, why))
-            throw ToolError(ExitCode::Input, command, why);
-        std::istringstream in(text);
-        fs::path base = fs::path(list).parent_path();
-        std::string line;
-        while (std::getline(in, line)) {
-            std::string s = OIIO::Strutil::strip(line);
-            if (s.empty() || s[0] == '#')
-                continue;
-            fs::path p(s);
-            items.push_back(p.is_absolute() || base.empty() ? s : (base / p).string());
-        }
-        if (items.empty())
-            throw ToolError(ExitCode::Input, command, format("list \"{}\" names no map", list));
-        return items;
-    }
-    if (list.find(',') == std::string::npos)
-        throw ToolError(ExitCode::Input, command,
-            format("cannot read list \"{}\": no such file (give a file of paths, "
-                   "one per line, or a comma list)",
-                list));
-    for (auto& s : OIIO::Strutil::splits(list, ","))
-        if (!OIIO::Strutil::strip(s).empty())
-            items.push_back(OIIO::Strutil::strip(s));
-    if (items.empty())
-        throw ToolError(ExitCode::Input, command, "the batch list names no map");
-    return items;
-}
-
-} // namespace
 
 ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::size_t batch)
 {
     const Invocation& binv = program[batch];
     const std::string bcmd = binv.name();
-    std::vector<std::string> items = read_list(binv.args.at(0), bcmd);
+    std::vector<std::string> items = read_batch_list(binv.args.at(0), bcmd);
     std::vector<const Invocation*> body;
     for (std::size_t k = batch + 1; k < program.size(); ++k)
         if (!program[k].def->global)
             body.push_back(&program[k]);
     if (items.size() > 1)
         for (const Invocation* inv : body) {
-            std::string n = inv->def->name;
-            if ((n == "-o" || n == "--write-merl") && !has_pattern_token(inv->args.at(0)))
+            const std::string n = inv->def->name;
+            if ((inv->def->uses & kOutputArg) && !has_pattern_token(inv->args.at(0)))
                 throw ToolError(ExitCode::Usage, n,
                     format("\"{}\" would be written by each of the {} maps of the "
                            "batch; use {{stem}}, {{name}}, {{dir}} or {{index}} in "
@@ -96,19 +49,19 @@ ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::siz
     std::vector<std::string> outputs, inputs; // patterns of the body
     const Invocation* probe_inv = nullptr;
     for (const Invocation* inv : body) {
-        std::string n = inv->def->name;
-        if (n == "-o" || n == "--write-merl")
+        const unsigned u = inv->def->uses;
+        if (u & kOutputArg)
             outputs.push_back(inv->args.at(0));
-        else if (n == "--probe" || n == "--relight" || n == "--render")
+        else if (u & kInputArg)
             inputs.push_back(inv->args.at(0));
-        if (n == "--probe" && !probe_inv)
+        if ((inv->def->provides & kProbe) && !probe_inv)
             probe_inv = inv;
     }
     if (skip_done && outputs.empty())
         throw ToolError(ExitCode::Usage, bcmd,
             ":skip-done=1 can affect nothing: no -o or --write-merl follows --batch");
     for (std::size_t k = 0; k < batch; ++k) // the probe given before --batch
-        if (std::string(program[k].def->name) == "--probe")
+        if (program[k].def->provides & kProbe)
             inputs.push_back(program[k].args.at(0));
     auto item_of = [&](std::size_t k) {
         BatchItem it;
@@ -180,7 +133,8 @@ ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::siz
             try {
                 cmd_input(st, in);
                 for (const Invocation* inv : body)
-                    inv->def->action(st, *inv);
+                    run_command(st, *inv);
+                realize_image(st);
             } catch (const std::exception& ex) {
                 // A ToolError, or anything else (one bad map never ends the batch).
                 const ToolError* te = dynamic_cast<const ToolError*>(&ex);
@@ -207,8 +161,8 @@ ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::siz
             // Farm logs (stderr not a terminal): one line per map.
             shared.log_line(settings,
                 format("merltool: batch map {} \"{}\" {} ({}/{} done, {})", k, items[k],
-                    code ? format("failed, exit {}", code) : std::string("done"), d,
-                    mine.size(), eta_text(now_seconds() - start, f)));
+                    code ? format("failed, exit {}", code) : std::string("done"), d, mine.size(),
+                    eta_text(now_seconds() - start, f)));
         }
     };
     std::vector<std::thread> threads;
