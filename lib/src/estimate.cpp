@@ -61,7 +61,8 @@
 #include "gram_cache.h"
 #include "solver.h"
 
-#include <Eigen/Dense>
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
 
 #include <algorithm>
 #include <cfloat>
