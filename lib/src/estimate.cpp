@@ -374,20 +374,6 @@ solver::Regulariser ridge_for(const Informative& in, const solver::Regulariser& 
     return reg;
 }
 
-/// Effective number of parameters of a ridge solve: tr((G + D)⁻¹G).
-double ridge_dof(const solver::NormalSystem& sub, const solver::Regulariser& reg)
-{
-    const int k = sub.k;
-    Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> G(
-        sub.gram.data(), k, k);
-    Eigen::MatrixXd H = G;
-    for (int i = 0; i < k && !reg.diag.empty(); ++i)
-        H(i, i) += reg.diag[std::size_t(i)];
-    Eigen::LDLT<Eigen::MatrixXd> ldlt(H);
-    const double dof = ldlt.solve(Eigen::MatrixXd(G)).trace();
-    return std::isfinite(dof) ? std::min(std::max(dof, 0.0), double(k)) : double(k);
-}
-
 /// One regularised (or non-negative) solve of the member subset `members` of
 /// channel c: informative members → prior → λ → solve → early stop.
 bool solve_subset(GramSet* gs, int c, const solver::NormalSystem& full,
@@ -457,7 +443,7 @@ bool solve_subset(GramSet* gs, int c, const solver::NormalSystem& full,
             if (t.nonneg)
                 dof = double(std::count_if(t.w.begin(), t.w.end(), [](double v) { return v > 0; }));
             else
-                dof = ridge_dof(sub, t.reg);
+                dof = solver::ridge_dof(sub, t.reg);
             return solver::residual(sub, t.w) / s2 + 2 * dof;
         };
         if (aic(alt) < aic(best))

@@ -348,6 +348,19 @@ bool solve_nonnegative(const NormalSystem& sys, const Regulariser& reg, std::vec
     return true;
 }
 
+double ridge_dof(const NormalSystem& sys, const Regulariser& reg)
+{
+    const int k = sys.k;
+    Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> G(
+        sys.gram.data(), k, k);
+    MatrixXd H = G;
+    for (int i = 0; i < k && !reg.diag.empty(); ++i)
+        H(i, i) += reg.diag[std::size_t(i)];
+    Eigen::LDLT<MatrixXd> ldlt(H);
+    const double dof = ldlt.solve(MatrixXd(G)).trace();
+    return std::isfinite(dof) ? std::min(std::max(dof, 0.0), double(k)) : double(k);
+}
+
 bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const Inequalities& ineq,
     std::vector<double>& w, SolveReport& report, std::string& error)
 {

@@ -67,6 +67,10 @@ bool solve_regularised(const NormalSystem& sys, const Regulariser& reg, std::vec
 bool solve_nonnegative(const NormalSystem& sys, const Regulariser& reg, std::vector<double>& w,
     SolveReport& report, std::string& error, std::vector<std::vector<double>>* path = nullptr);
 
+/// Effective number of parameters of the regularised solve: tr((G + D)⁻¹G),
+/// in [0, k] (k when G + D is singular).
+double ridge_dof(const NormalSystem& sys, const Regulariser& reg);
+
 /// Linear inequalities A w ≥ 0 on the unknowns: `rows` rows of k values,
 /// row-major (row b at values + b·k).
 struct Inequalities {

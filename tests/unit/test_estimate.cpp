@@ -355,9 +355,7 @@ TEST(Estimate, SignedSolveKeepsTheBrdfNonNegative)
     ASSERT_GT(rows, 100u);
     std::size_t m = std::size_t(material_index(*w.basis, "synth-plastic-red-rough"));
     ReflectanceMap map = map_of(*w.basis, w.sky, w.geo, m);
-    Gauss g(5);
-    for (float& v : map.rgb)
-        v = float(v * (1 + 0.05 * g.next()));
+    add_noise(map.rgb, 0.05, 5);
     // Smallest value of a mixture over the lattice, relative to its size there.
     auto lowest = [&](const Estimate& e) {
         double low = 0;

@@ -404,7 +404,7 @@ TEST(Solver, ConstrainedMatchesBruteForce)
         Inequalities A;
         A.rows = 7;
         for (int i = 0; i < A.rows * pr.k; ++i)
-            A.values.push_back(rng.next() + 0.3);
+            A.values.push_back(rng.symmetric() + 0.3);
         for (double t : {0.0, 0.5}) {
             Regulariser reg;
             if (t > 0)
@@ -595,4 +595,20 @@ TEST(Solver, RejectsNonFinite)
     EXPECT_NE(err.find("non-finite"), std::string::npos) << err;
     EXPECT_FALSE(solve_nonnegative(pr.sys, Regulariser(), w, rep, err));
     EXPECT_FALSE(solve_min_norm(pr.sys, w, rep, err));
+}
+
+TEST(Solver, RidgeDofIsTheTraceOfTheHatMatrix)
+{
+    // tr((G + tI)⁻¹G) = Σ e_i / (e_i + t) over the eigenvalues of G.
+    Problem pr = random_problem(30, 6, 61);
+    Spectrum spec;
+    std::string err;
+    ASSERT_TRUE(spectrum(pr.sys.gram, pr.k, spec, err)) << err;
+    for (double t : {0.0, 0.3, 3.0, 1e9}) {
+        double ref = 0;
+        for (double e : spec.values)
+            ref += e / (e + t);
+        EXPECT_NEAR(ridge_dof(pr.sys, ridge(pr.k, t)), ref, 1e-9 * pr.k) << "t " << t;
+    }
+    EXPECT_NEAR(ridge_dof(pr.sys, Regulariser()), double(pr.k), 1e-9);
 }
