@@ -2,7 +2,9 @@
 # Debian's oiiotool, iinfo, idiff and python3 are not built with ASan: to load
 # the sanitized plugin or Python module they must load the ASan runtime first
 # (LD_PRELOAD), or ASan stops them ("runtime does not come first"). Wrappers of
-# those names, first on the tests' PATH, do that.
+# those names, first on the tests' PATH, do that (libstdc++ too: preloaded
+# into python3, which lacks it, ASan finds no __cxa_throw and stops at the
+# first C++ exception).
 # Usage: include(MerlfitSanitize) once MERLFIT_TEST_ENV is set; appends to it
 # and sets MERLFIT_SANITIZE_ENV (the part the install cases need too).
 if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
@@ -28,7 +30,7 @@ foreach(tool oiiotool iinfo idiff python3)
   file(WRITE ${_wrap_dir}.tmp/${tool}
     "#!/bin/sh\n"
     "# ${tool} with the ASan runtime loaded first (MerlfitSanitize.cmake).\n"
-    "LD_PRELOAD=\"${MERLFIT_ASAN_RUNTIME}\${LD_PRELOAD:+:\$LD_PRELOAD}\" \\\n"
+    "LD_PRELOAD=\"${MERLFIT_ASAN_RUNTIME}:libstdc++.so.6\${LD_PRELOAD:+:\$LD_PRELOAD}\" \\\n"
     "ASAN_OPTIONS=\"\${ASAN_OPTIONS:+\$ASAN_OPTIONS:}detect_leaks=0\" \\\n"
     "  exec ${_real_${tool}} \"\$@\"\n")
   file(COPY ${_wrap_dir}.tmp/${tool} DESTINATION ${_wrap_dir}
@@ -36,10 +38,11 @@ foreach(tool oiiotool iinfo idiff python3)
                         WORLD_READ WORLD_EXECUTE)
 endforeach()
 
-# Halt with a stack at the first report; MERLFIT_SANITIZED lets a case skip
-# what ASan cannot run (an address-space limit below its shadow memory).
+# Halt with a stack at the first report. MERLFIT_SANITIZED (what to preload)
+# lets a case skip what ASan cannot run (an address-space limit below its
+# shadow memory) and run a program built without ASan against the library.
 set(MERLFIT_SANITIZE_ENV
   "MERLFIT_WRAP_PATH=${_wrap_dir}"
-  "MERLFIT_SANITIZED=1"
+  "MERLFIT_SANITIZED=${MERLFIT_ASAN_RUNTIME}:libstdc++.so.6"
   "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1")
 list(APPEND MERLFIT_TEST_ENV ${MERLFIT_SANITIZE_ENV} "PATH=${_wrap_dir}:$ENV{PATH}")

@@ -39,7 +39,8 @@ in_prefix "$P" cmake -S "$P/share/merlfit/samples" -B samples-build -DCMAKE_PREF
 in_prefix "$P" cmake --build samples-build >>samples.log 2>&1 || { cat samples.log; fail "samples: build"; }
 ! readelf -d samples-build/api_example | grep -qF "$MERLFIT_BUILD_DIR" ||
   fail "samples-build/api_example links the build tree"
-in_prefix "$P" samples-build/api_example >api_example.txt || { cat api_example.txt; fail "api_example exited $?"; }
+# (Built without ASan, it needs the runtime first against a sanitized library.)
+in_prefix "$P" ${MERLFIT_SANITIZED:+env LD_PRELOAD=$MERLFIT_SANITIZED} samples-build/api_example >api_example.txt || { cat api_example.txt; fail "api_example exited $?"; }
 grep -q '^class ' api_example.txt || fail "api_example printed no class"
 
 # pkg-config finds the moved prefix by the .pc file's own place.

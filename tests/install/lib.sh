@@ -24,6 +24,8 @@ in_prefix() {
 # (RUNPATHs, compiled-in paths, CMake and pkg-config files).
 expect_no_tree_paths() {
   local t hits
+  # A sanitized build's debug info and ASan metadata name its source files.
+  [ -z "${MERLFIT_SANITIZED:-}" ] || return 0
   for t in "$MERLFIT_BUILD_DIR" "$MERLFIT_SOURCE_DIR"; do
     hits=$(grep -rlF -- "$t" "$1" || true)
     [ -z "$hits" ] || fail "files under $1 name $t: $hits"
