@@ -205,6 +205,20 @@ void make_output_dir(const std::string& path, const std::string& command)
 
 namespace {
 
+// `out` converted from the working space to colour space `cs` of -o or
+// --write-probe, and tagged with it; throws ToolError(Input) naming `path`.
+void convert_output(const merlfit::ColorContext& colors, OIIO::ImageBuf& out,
+    const std::string& cs, const std::string& path, const std::string& cmd)
+{
+    std::string error;
+    if (!colors.has_space(cs))
+        throw ToolError(ExitCode::Input, cmd,
+            format("unknown colour space \"{}\" (config \"{}\")", cs, colors.config_path()));
+    if (!colors.from_working(out, cs, error))
+        throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
+    out.specmod().attribute("oiio:ColorSpace", cs);
+}
+
 // The image format of an output path's extension; throws ToolError(Output)
 // when there is none.
 std::string output_format(const std::string& path, const std::string& command)
@@ -275,12 +289,7 @@ void output_pixels(State& st, const Invocation& inv, const std::string& path, OI
     const bool display_referred
         = cs.empty() && (eight_bit || inv.mods.has("display") || inv.mods.has("view"));
     if (!cs.empty()) {
-        if (!colors.has_space(cs))
-            throw ToolError(ExitCode::Input, cmd,
-                format("unknown colour space \"{}\" (config \"{}\")", cs, colors.config_path()));
-        if (!colors.from_working(out, cs, error))
-            throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
-        out.specmod().attribute("oiio:ColorSpace", cs);
+        convert_output(colors, out, cs, path, cmd);
     } else if (display_referred) {
         const double ev = inv.mods.get_double("exposure", 0.0, cmd);
         if (!colors.to_display(out, error, inv.mods.get("display"), inv.mods.get("view"), ev))
@@ -352,16 +361,10 @@ void cmd_write_probe(State& st, const Invocation& inv)
     if (!merlfit::probe_to_image(*st.probe, out, error))
         throw ToolError(ExitCode::Usage, cmd, error);
     std::string cs = inv.mods.get("colorspace");
-    if (cs.empty()) {
+    if (cs.empty())
         out.specmod().attribute("oiio:ColorSpace", colors.working_space());
-    } else {
-        if (!colors.has_space(cs))
-            throw ToolError(ExitCode::Input, cmd,
-                format("unknown colour space \"{}\" (config \"{}\")", cs, colors.config_path()));
-        if (!colors.from_working(out, cs, error))
-            throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
-        out.specmod().attribute("oiio:ColorSpace", cs);
-    }
+    else
+        convert_output(colors, out, cs, path, cmd);
     out.specmod().attribute(
         "merlfit:colorspace", out.spec().get_string_attribute("oiio:ColorSpace"));
     out.specmod().attribute("merlfit:working_space", colors.working_space());

@@ -202,16 +202,11 @@ inline int run_measured(const MeasuredArgs& args)
         std::vector<float> truth_rel = rerender(rel2, truth_w), truth_dir;
         if (!render_mixture_directional(*basis, truth_w, light, kPi, geo, truth_dir, err))
             return fail(err);
-        auto expand = [&](const MixtureWeights& w) {
-            MixtureWeights f;
-            for (int c = 0; c < 3; ++c) {
-                f[c].assign(n3, 0.0f);
-                for (std::size_t a = 0; a < keep.size(); ++a)
-                    for (int q = 0; q < 3; ++q)
-                        f[c][3 * keep[a] + std::size_t(q)] = w[c][3 * a + std::size_t(q)];
-            }
-            return f;
-        };
+        std::vector<std::size_t> columns; // full BRDF of each reduced one
+        for (std::size_t a : keep)
+            for (std::size_t q = 0; q < 3; ++q)
+                columns.push_back(3 * a + q);
+        auto expand = [&](const MixtureWeights& w) { return expand_weights(w, columns, n3); };
         auto score = [&](const MixtureWeights& wf, MeasuredScore& s) {
             s.relit = rel_rmse(rerender(rel2, wf), truth_rel);
             std::vector<float> dir;

@@ -36,6 +36,21 @@ struct BrdfLattice {
     std::vector<double> cosines; ///< cosθi cosθo
 };
 
+/// Weights over a reduced basis (reduced BRDF i is full BRDF column_of[i])
+/// spread over the n3 BRDFs of the full basis, zero elsewhere.
+template <class Index>
+MixtureWeights expand_weights(
+    const MixtureWeights& w, const std::vector<Index>& column_of, std::size_t n3)
+{
+    MixtureWeights f;
+    for (int c = 0; c < 3; ++c) {
+        f[c].assign(n3, 0.0f);
+        for (std::size_t i = 0; i < column_of.size() && i < w[c].size(); ++i)
+            f[c][std::size_t(column_of[i])] = w[c][i];
+    }
+    return f;
+}
+
 inline BrdfLattice brdf_lattice()
 {
     BrdfLattice L;

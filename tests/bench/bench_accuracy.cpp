@@ -221,15 +221,7 @@ int main(int argc, char** argv)
             std::fprintf(stderr, "bench_accuracy: %s\n", err.c_str());
             return 2;
         }
-        auto expand = [&](const MixtureWeights& w) {
-            MixtureWeights f;
-            for (int c = 0; c < 3; ++c) {
-                f[c].assign(n3, 0.0f);
-                for (std::size_t a = 0; a < keep.size(); ++a)
-                    f[c][std::size_t(keep[a])] = w[c][a];
-            }
-            return f;
-        };
+        auto expand = [&](const MixtureWeights& w) { return expand_weights(w, keep, n3); };
         auto score = [&](const MixtureWeights& wf, Score& s) {
             s.relit = rel_rmse(rerender(img2, wf), truth2);
             std::vector<float> dir;
