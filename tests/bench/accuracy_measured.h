@@ -208,10 +208,8 @@ inline int run_measured(const MeasuredArgs& args)
                 columns.push_back(3 * a + q);
         auto expand = [&](const MixtureWeights& w) { return expand_weights(w, columns, n3); };
         auto score = [&](const MixtureWeights& wf, MeasuredScore& s) {
-            s.relit = rel_rmse(rerender(rel2, wf), truth_rel);
-            std::vector<float> dir;
-            if (render_mixture_directional(*basis, wf, light, kPi, geo, dir, err))
-                s.directional = rel_rmse(dir, truth_dir);
+            relit_errors(
+                *basis, wf, rel2, truth_rel, light, geo, truth_dir, s.relit, s.directional);
             double sum = 0;
             std::size_t cnt = 0;
             for (int c = 0; c < 3; ++c) {
@@ -274,17 +272,8 @@ inline int run_measured(const MeasuredArgs& args)
             results[v.name].push_back(s);
             if (v.name == "classes") {
                 MeasuredScore best;
-                best.relit = INFINITY;
-                int arg = -1;
-                for (const Candidate& c : e.candidates) {
-                    MeasuredScore cs;
-                    score(expand(c.weights), cs);
-                    if (cs.relit < best.relit) {
-                        best = cs;
-                        best.cls = c.class_name;
-                        arg = c.class_index;
-                    }
-                }
+                const int arg = oracle_candidate(e.candidates,
+                    [&](const MixtureWeights& w, MeasuredScore& cs) { score(expand(w), cs); }, best);
                 results[kOracle].push_back(best);
                 agree += arg == e.class_index ? 1 : 0;
             }

@@ -51,6 +51,40 @@ MixtureWeights expand_weights(
     return f;
 }
 
+/// Relative RMSE of weights `wf` relit by `images` against `truth`, and under
+/// the directional `light` against `truth_dir` (NaN when that render fails).
+inline void relit_errors(const Basis& basis, const MixtureWeights& wf, const BasisImages& images,
+    const std::vector<float>& truth, const Vec3& light, const ReflectanceMap& geo,
+    const std::vector<float>& truth_dir, double& relit, double& directional)
+{
+    relit = merlfit_test::rel_rmse(rerender(images, wf), truth);
+    std::vector<float> dir;
+    std::string err;
+    directional = render_mixture_directional(basis, wf, light, kPi, geo, dir, err)
+        ? merlfit_test::rel_rmse(dir, truth_dir)
+        : NAN;
+}
+
+/// The oracle class: the candidate whose weights `score` gives the smallest
+/// relit error. Returns its class index (-1 without candidates) and its score
+/// in `best` (cls set to the candidate's class name).
+template <class S, class Score>
+int oracle_candidate(const std::vector<Candidate>& candidates, Score score, S& best)
+{
+    best.relit = INFINITY;
+    int arg = -1;
+    for (const Candidate& c : candidates) {
+        S cs;
+        score(c.weights, cs);
+        if (cs.relit < best.relit) {
+            best = cs;
+            best.cls = c.class_name;
+            arg = c.class_index;
+        }
+    }
+    return arg;
+}
+
 inline BrdfLattice brdf_lattice()
 {
     BrdfLattice L;

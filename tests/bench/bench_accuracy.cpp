@@ -223,12 +223,7 @@ int main(int argc, char** argv)
         }
         auto expand = [&](const MixtureWeights& w) { return expand_weights(w, keep, n3); };
         auto score = [&](const MixtureWeights& wf, Score& s) {
-            s.relit = rel_rmse(rerender(img2, wf), truth2);
-            std::vector<float> dir;
-            if (render_mixture_directional(*basis, wf, light, kPi, geo, dir, err))
-                s.directional = rel_rmse(dir, truth_dir);
-            else
-                s.directional = NAN;
+            relit_errors(*basis, wf, img2, truth2, light, geo, truth_dir, s.relit, s.directional);
             double num = 0, den = 0;
             std::size_t neg = 0;
             for (int c = 0; c < 3; ++c) {
@@ -280,18 +275,12 @@ int main(int argc, char** argv)
                 if (v.name == "classes") {
                     // Oracle: the candidate with the smallest relit error.
                     Score best;
-                    best.relit = INFINITY;
-                    int arg = -1;
-                    for (const Candidate& c : e.candidates) {
-                        Score cs;
-                        cs.fit = NAN;
-                        cs.cls = c.class_name;
-                        score(expand(c.weights), cs);
-                        if (cs.relit < best.relit) {
-                            best = cs;
-                            arg = c.class_index;
-                        }
-                    }
+                    const int arg = oracle_candidate(e.candidates,
+                        [&](const MixtureWeights& w, Score& cs) {
+                            cs.fit = NAN;
+                            score(expand(w), cs);
+                        },
+                        best);
                     best.ms = s.ms;
                     results[ni][kOracle].push_back(best);
                     chosen_is_oracle[ni] += arg == e.class_index ? 1 : 0;
