@@ -1,6 +1,8 @@
-// merltool: oiiotool-style front end of merlfit. The command table, the
-// left-to-right driver, error reporting and exit codes; the actions live in
-// actions_*.cpp, batch processing in batch.cpp.
+// merltool: oiiotool-style front end of merlfit. This file holds the command
+// table (each row: arguments, modifiers, help, what it needs, provides and
+// uses, its check and its action), the global options' actions and main();
+// parsing and the left-to-right run are in driver.cpp, the generic order
+// check in order.cpp, the actions in actions_*.cpp, batches in batch.cpp.
 
 #include "commands.h"
 #include "driver.h"
