@@ -207,13 +207,11 @@ namespace {
 
 // `out` converted from the working space to colour space `cs` of -o or
 // --write-probe, and tagged with it; throws ToolError(Input) naming `path`.
+// (An unknown `cs` was refused by the order check before any work.)
 void convert_output(const merlfit::ColorContext& colors, OIIO::ImageBuf& out,
     const std::string& cs, const std::string& path, const std::string& cmd)
 {
     std::string error;
-    if (!colors.has_space(cs))
-        throw ToolError(ExitCode::Input, cmd,
-            format("unknown colour space \"{}\" (config \"{}\")", cs, colors.config_path()));
     if (!colors.from_working(out, cs, error))
         throw ToolError(ExitCode::Input, cmd, format("\"{}\": {}", path, error));
     out.specmod().attribute("oiio:ColorSpace", cs);
