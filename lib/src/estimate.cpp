@@ -32,7 +32,9 @@
 // plausible without w ≥ 0) and the members from other channels of the class's
 // materials damped toward 0 (ridge × kForeignRidge); of the two solves the
 // one with the smaller Akaike criterion RSS/σ² + 2·dof is kept (dof: positive
-// weights, or tr((G + D)⁻¹G)). Measured: the sparse non-negative solve wins on
+// weights, or tr((G + D)⁻¹G)); the signed solve is skipped where its 2·dof
+// alone reaches the non-negative one's criterion (RSS ≥ 0). The lattice rows
+// over a class's members are built once for its three channels. Measured: the sparse non-negative solve wins on
 // the synthetic set (mixtures of analytic lobes with exact copies), the signed
 // one on measured materials, whose clear coats no non-negative mix has.
 // Sparse early stop (sparse_stop, default Akaike): the Lawson–Hanson active
@@ -131,10 +133,10 @@ struct SubsetSolve {
     double lambda = 0; ///< relative λ
     bool lambda_auto = false; ///< λ by GCV instead
     double noise2 = 0; ///< noise variance per data point (absolute), for the early stop
-    /// ClassModel::lattice: its rows over the members stay ≥ 0 in a plausible
-    /// signed solve.
-    const std::vector<float>* lattice = nullptr;
-    bool plausible = false;
+    /// Rows of ClassModel::lattice over the members (lattice_rows, built
+    /// once per class): they stay ≥ 0 in a plausible signed solve; null:
+    /// no such constraint.
+    const solver::Inequalities* lattice = nullptr;
     /// The class's own members (sorted): the others are foreign (see ridge_for).
     const std::vector<int>* own = nullptr;
     /// With `nonnegative`: also the signed solve at `signed_lambda`, the one
@@ -143,16 +145,19 @@ struct SubsetSolve {
     double signed_lambda = 0;
 };
 
-/// Rows of the plausibility lattice over the basis BRDFs `idx`.
+/// Rows of a row-major table of `values` (`columns` per row) over the columns
+/// `idx`: the plausibility lattice over a class's members, or those rows over
+/// a channel's informative members.
+template <class T>
 solver::Inequalities lattice_rows(
-    const std::vector<float>& lattice, std::size_t brdfs, const std::vector<int>& idx)
+    const std::vector<T>& values, std::size_t columns, const std::vector<int>& idx)
 {
     solver::Inequalities q;
-    q.rows = int(lattice.size() / brdfs);
+    q.rows = columns ? int(values.size() / columns) : 0;
     q.values.resize(std::size_t(q.rows) * idx.size());
     for (std::size_t b = 0; b < std::size_t(q.rows); ++b)
         for (std::size_t a = 0; a < idx.size(); ++a)
-            q.values[b * idx.size() + a] = lattice[b * brdfs + std::size_t(idx[a])];
+            q.values[b * idx.size() + a] = values[b * columns + std::size_t(idx[a])];
     return q;
 }
 
@@ -406,7 +411,16 @@ bool solve_subset(GramSet* gs, int c, const solver::NormalSystem& full,
         for (int a = 0; a < k; ++a)
             foreign[std::size_t(a)]
                 = !std::binary_search(how.own->begin(), how.own->end(), in.idx[std::size_t(a)]);
-    const bool lattice = how.lattice && !how.lattice->empty() && how.plausible;
+    // The lattice rows over the informative members (all of them, unless a
+    // basis image is black in this channel).
+    solver::Inequalities own_rows;
+    const solver::Inequalities* rows = how.lattice;
+    if (rows && in.idx.size() != members.size()) {
+        std::vector<int> pos(in.pos.begin(), in.pos.end());
+        own_rows = lattice_rows(rows->values, members.size(), pos);
+        rows = &own_rows;
+    }
+    const bool lattice = rows && rows->rows > 0;
     auto run = [&](bool nonneg, double l, Attempt& t) {
         t.lambda = l;
         t.nonneg = nonneg;
@@ -416,8 +430,7 @@ bool solve_subset(GramSet* gs, int c, const solver::NormalSystem& full,
         std::vector<std::vector<double>> path;
         bool ok = nonneg
             ? solver::solve_nonnegative(sub, t.reg, t.w, t.rep, error, early ? &path : nullptr)
-            : t.plausible ? solver::solve_constrained(sub, t.reg,
-                  lattice_rows(*how.lattice, std::size_t(full.k), in.idx), t.w, t.rep, error)
+            : t.plausible ? solver::solve_constrained(sub, t.reg, *rows, t.w, t.rep, error)
                           : solver::solve_regularised(sub, t.reg, t.w, t.rep, error);
         if (!ok)
             return false;
@@ -437,21 +450,24 @@ bool solve_subset(GramSet* gs, int c, const solver::NormalSystem& full,
         return false;
     if (how.nonnegative && how.signed_alternative) {
         // Akaike's criterion RSS/σ² + 2·dof (the expected prediction error)
-        // decides between the sparse non-negative and the signed solve.
-        Attempt alt;
-        if (!run(false, how.lambda_auto ? lam : how.signed_lambda, alt))
-            return false;
+        // decides between the sparse non-negative and the signed solve. The
+        // signed one's dof is known before its solve, and RSS ≥ 0: where
+        // 2·dof alone reaches the non-negative criterion (e.g. a noise-free
+        // map fitted exactly) it cannot win and is not solved.
         const double s2 = std::max(how.noise2, kRssFloor * sub.yy / pixels);
-        auto aic = [&](const Attempt& t) {
-            double dof = 0;
-            if (t.nonneg)
-                dof = double(std::count_if(t.w.begin(), t.w.end(), [](double v) { return v > 0; }));
-            else
-                dof = solver::ridge_dof(sub, t.reg);
-            return solver::residual(sub, t.w) / s2 + 2 * dof;
-        };
-        if (aic(alt) < aic(best))
-            best = std::move(alt);
+        const double positive
+            = double(std::count_if(best.w.begin(), best.w.end(), [](double v) { return v > 0; }));
+        const double aic_nonneg = solver::residual(sub, best.w) / s2 + 2 * positive;
+        const double signed_lambda = how.lambda_auto ? lam : how.signed_lambda;
+        const double dof
+            = solver::ridge_dof(sub, ridge_for(in, prior, sigma2, signed_lambda, foreign));
+        Attempt alt;
+        if (2 * dof < aic_nonneg) {
+            if (!run(false, signed_lambda, alt))
+                return false;
+            if (solver::residual(sub, alt.w) / s2 + 2 * dof < aic_nonneg)
+                best = std::move(alt);
+        }
     }
     for (std::size_t a = 0; a < in.pos.size(); ++a)
         out.w[in.pos[a]] = best.w[a];
@@ -624,8 +640,13 @@ bool solve_class_candidate(const FitProblem& pb, const ClassModel& model, std::s
     how.lambda = pb.lambda;
     how.lambda_auto = options.lambda_auto;
     how.noise2 = pb.sigma2;
-    how.lattice = &model.lattice;
-    how.plausible = options.plausible;
+    // The lattice rows over the members, once for the three channels.
+    solver::Inequalities rows;
+    const bool is_signed = !options.nonnegative || options.signed_alternative;
+    if (options.plausible && is_signed && !model.lattice.empty()) {
+        rows = lattice_rows(model.lattice, k3, members);
+        how.lattice = &rows;
+    }
     how.own = &cl.members;
     how.signed_alternative = options.signed_alternative;
     how.signed_lambda = std::isnan(options.lambda) ? kSignedLambda : pb.lambda;

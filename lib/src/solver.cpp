@@ -353,11 +353,29 @@ double ridge_dof(const NormalSystem& sys, const Regulariser& reg)
     const int k = sys.k;
     Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> G(
         sys.gram.data(), k, k);
+    if (reg.diag.empty())
+        return double(k);
     MatrixXd H = G;
-    for (int i = 0; i < k && !reg.diag.empty(); ++i)
+    for (int i = 0; i < k; ++i)
         H(i, i) += reg.diag[std::size_t(i)];
-    Eigen::LDLT<MatrixXd> ldlt(H);
-    const double dof = ldlt.solve(MatrixXd(G)).trace();
+    // tr(H⁻¹G) = k − Σ d_i (H⁻¹)_ii, the diagonal of H⁻¹ from the columns of
+    // L⁻¹ (H equilibrated to unit diagonal, H = LLᵀ): a third of the work of
+    // solving for H⁻¹G.
+    VectorXd sc(k);
+    for (int i = 0; i < k; ++i)
+        sc[i] = H(i, i) > 0 ? 1.0 / std::sqrt(H(i, i)) : 1.0;
+    const MatrixXd He = sc.asDiagonal() * H * sc.asDiagonal();
+    Eigen::LLT<MatrixXd> llt(He);
+    double dof = NAN;
+    if (llt.info() == Eigen::Success) {
+        const MatrixXd Linv = llt.matrixL().solve(MatrixXd::Identity(k, k));
+        dof = double(k);
+        for (int i = 0; i < k; ++i)
+            dof -= reg.diag[std::size_t(i)] * sc[i] * sc[i] * Linv.col(i).squaredNorm();
+    } else {
+        Eigen::LDLT<MatrixXd> ldlt(H);
+        dof = ldlt.solve(MatrixXd(G)).trace();
+    }
     return std::isfinite(dof) ? std::min(std::max(dof, 0.0), double(k)) : double(k);
 }
 
@@ -398,46 +416,53 @@ bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const In
     }
     report.condition = rc > 0 ? 1.0 / rc : std::numeric_limits<double>::infinity();
     const VectorXd xu = llt.solve(e.r);
-    // Rows in equilibrated units and of unit norm (the feasible set is the
-    // same); rows without a kept unknown hold trivially.
-    MatrixXd B(std::max(ineq.rows, 0), n);
-    int nr = 0;
-    for (int b = 0; b < ineq.rows; ++b) {
-        const double* row = ineq.values.data() + std::size_t(b) * k;
+    // The rows stay as given (no copy: a lattice has thousands): a round
+    // scans A w in original units, and only a violated row is scaled to
+    // equilibrated units and unit norm (the feasible set is the same), to
+    // rank it and to join the working set. Rows without a kept unknown hold
+    // trivially.
+    const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>
+        A(ineq.values.data(), ineq.rows, k);
+    auto scaled_row = [&](int b) {
+        VectorXd r(n);
         for (int a = 0; a < n; ++a)
-            B(nr, a) = row[e.keep[a]] * e.scale[a];
-        double norm = B.row(nr).norm();
-        if (norm > 0)
-            B.row(nr++) /= norm;
-    }
-    B.conservativeResize(nr, n);
-    VectorXd x = xu;
-    std::vector<int> set;
-    std::vector<char> in_set(std::size_t(nr), 0);
+            r[a] = A(b, e.keep[a]) * e.scale[a];
+        return r;
+    };
+    VectorXd x = xu, wk = VectorXd::Zero(k);
+    MatrixXd Bs(0, n);
+    std::vector<char> in_set(std::size_t(ineq.rows), 0);
     std::vector<double> lambda;
     const std::size_t add_per_round = std::size_t(std::max(8, n / 4));
     for (;;) {
-        const VectorXd v = B * x;
+        for (int a = 0; a < n; ++a)
+            wk[e.keep[a]] = x[a] * e.scale[a];
+        const VectorXd v = A * wk;
         const double tol = 1e-9 * x.norm();
         std::vector<std::pair<double, int>> violated;
-        for (int b = 0; b < nr; ++b)
-            if (!in_set[std::size_t(b)] && v[b] < -tol)
-                violated.emplace_back(v[b], b);
+        for (int b = 0; b < ineq.rows; ++b) {
+            if (in_set[std::size_t(b)] || !(v[b] < 0))
+                continue;
+            const double norm = scaled_row(b).norm();
+            if (norm > 0 && v[b] < -tol * norm)
+                violated.emplace_back(v[b] / norm, b);
+        }
         if (violated.empty())
             break;
         const std::size_t add = std::min(add_per_round, violated.size());
         std::partial_sort(violated.begin(), violated.begin() + std::ptrdiff_t(add), violated.end());
+        const Eigen::Index s0 = Bs.rows();
+        Bs.conservativeResize(s0 + Eigen::Index(add), n);
         for (std::size_t i = 0; i < add; ++i) {
-            set.push_back(violated[i].second);
-            in_set[std::size_t(violated[i].second)] = 1;
+            const int b = violated[i].second;
+            in_set[std::size_t(b)] = 1;
+            const VectorXd r = scaled_row(b);
+            Bs.row(s0 + Eigen::Index(i)) = r.transpose() / r.norm();
         }
         // Dual of the QP over the set: x = xu + Ã⁻¹B_Sᵀλ with λ ≥ 0 minimising
         // ½λᵀ(B_S Ã⁻¹ B_Sᵀ)λ + λᵀB_S xu; with Ã = LLᵀ and V = L⁻¹B_Sᵀ the
         // Gram of the dual is VᵀV.
-        const int s = int(set.size());
-        MatrixXd Bs(s, n);
-        for (int i = 0; i < s; ++i)
-            Bs.row(i) = B.row(set[std::size_t(i)]);
+        const int s = int(Bs.rows());
         const MatrixXd V = llt.matrixL().solve(Bs.transpose());
         const MatrixXd Q = V.transpose() * V;
         const VectorXd c = Bs * xu;

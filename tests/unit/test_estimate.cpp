@@ -52,6 +52,27 @@ double max_rel_weight_diff(const MixtureWeights& a, const MixtureWeights& b, dou
     return std::sqrt(num / std::max(den, 1e-300));
 }
 
+/// Smallest value of any candidate's mixture over `rows` bins (row b: every
+/// basis BRDF's value there), relative to its size there.
+double lowest_mixture(const Estimate& e, const std::vector<float>& values, std::size_t rows)
+{
+    const std::size_t n3 = rows ? values.size() / rows : 0;
+    double low = 0;
+    for (const Candidate& cand : e.candidates)
+        for (int c = 0; c < 3; ++c)
+            for (std::size_t b = 0; b < rows; ++b) {
+                double v = 0, size = 0;
+                for (std::size_t k = 0; k < n3; ++k) {
+                    double t = double(cand.weights[c][k]) * values[b * n3 + k];
+                    v += t;
+                    size += std::abs(t);
+                }
+                if (size > 0)
+                    low = std::min(low, v / size);
+            }
+    return low;
+}
+
 } // namespace
 
 TEST(Estimate, InBasisMaterialRecovered)
@@ -356,23 +377,7 @@ TEST(Estimate, SignedSolveKeepsTheBrdfNonNegative)
     std::size_t m = std::size_t(material_index(*w.basis, "synth-plastic-red-rough"));
     ReflectanceMap map = map_of(*w.basis, w.sky, w.geo, m);
     add_noise(map.rgb, 0.05, 5);
-    // Smallest value of a mixture over the lattice, relative to its size there.
-    auto lowest = [&](const Estimate& e) {
-        double low = 0;
-        for (const Candidate& cand : e.candidates)
-            for (int c = 0; c < 3; ++c)
-                for (std::size_t b = 0; b < rows; ++b) {
-                    double v = 0, size = 0;
-                    for (std::size_t k = 0; k < n3; ++k) {
-                        double t = double(cand.weights[c][k]) * w.model.lattice[b * n3 + k];
-                        v += t;
-                        size += std::abs(t);
-                    }
-                    if (size > 0)
-                        low = std::min(low, v / size);
-                }
-        return low;
-    };
+    auto lowest = [&](const Estimate& e) { return lowest_mixture(e, w.model.lattice, rows); };
     EstimateOptions plausible;
     plausible.nonnegative = false;
     plausible.lambda = 1e-10;
@@ -383,4 +388,53 @@ TEST(Estimate, SignedSolveKeepsTheBrdfNonNegative)
     EXPECT_GE(lowest(ep), -1e-5);
     EXPECT_LT(lowest(ef), -1e-2);
     EXPECT_LT(ep.rmse, 0.1);
+}
+
+TEST(Estimate, SignedSolveKeepsTheSpecularPeakNonNegativeAtEveryBin)
+{
+    // The plausibility lattice holds every bin of the class lattice (every
+    // 3rd θd, every 12th φd) at the specular peak (θh index below 8), where a
+    // signed mix of sharp lobes dips first: no candidate goes below 0 there.
+    const World& w = world();
+    // θh < 0.7° there: every such bin is above both horizons (θd ≤ 87.5°).
+    std::vector<uint32_t> bins;
+    for (int i = 0; i < 8; ++i)
+        for (int j = 0; j < kMerlThetaD; j += 3)
+            for (int k = 0; k < kMerlPhiD; k += 12)
+                bins.push_back(merl_bin_index(i, j, k));
+    const std::size_t nb = bins.size(), n = w.basis->materials(), n3 = w.basis->brdfs();
+    std::vector<float> table(n3 * nb);
+    std::string err;
+    for (std::size_t m = 0; m < n; ++m)
+        ASSERT_TRUE(w.basis->gather(m, bins.data(), nb, table.data() + 3 * m * nb, err)) << err;
+    std::size_t m = std::size_t(material_index(*w.basis, "synth-plastic-red-rough"));
+    ReflectanceMap map = map_of(*w.basis, w.sky, w.geo, m);
+    add_noise(map.rgb, 0.05, 5);
+    EstimateOptions plausible;
+    plausible.nonnegative = false;
+    plausible.lambda = 1e-10;
+    Estimate e = fit(w.sky, map, plausible);
+    // The table by bin, as the lattice: row b holds every BRDF's value there.
+    std::vector<float> rows(nb * n3);
+    for (std::size_t k = 0; k < n3; ++k)
+        for (std::size_t b = 0; b < nb; ++b)
+            rows[b * n3 + k] = table[k * nb + b];
+    EXPECT_GE(lowest_mixture(e, rows, nb), -1e-5);
+}
+
+TEST(Estimate, SignedAlternativeSkippedOnlyWhereItCannotWin)
+{
+    // A clean map of an in-basis material is fitted exactly by the sparse
+    // non-negative solve: the signed one is skipped (its 2·dof alone exceeds
+    // Akaike's criterion) and the weights are those of the non-negative
+    // solve alone, to the bit.
+    const World& w = world();
+    std::size_t m = std::size_t(material_index(*w.basis, "synth-plastic-red-rough"));
+    ReflectanceMap clean = map_of(*w.basis, w.sky, w.geo, m);
+    EstimateOptions nonneg_only;
+    nonneg_only.signed_alternative = false;
+    Estimate ed = fit(w.sky, clean, EstimateOptions()), en = fit(w.sky, clean, nonneg_only);
+    EXPECT_EQ(max_rel_weight_diff(ed.weights, en.weights), 0.0);
+    for (int c = 0; c < 3; ++c)
+        EXPECT_NE(ed.channel[c].path, "qp");
 }

@@ -396,6 +396,17 @@ std::vector<double> constrained_brute(
     return best_w;
 }
 
+/// `rows` rows of k values offset + spread·u, u uniform in [−1, 1].
+Inequalities random_rows(int rows, int k, uint64_t seed, double offset, double spread)
+{
+    Rng rng(seed);
+    Inequalities A;
+    A.rows = rows;
+    for (int i = 0; i < rows * k; ++i)
+        A.values.push_back(offset + spread * rng.symmetric());
+    return A;
+}
+
 } // namespace
 
 TEST(Solver, ConstrainedMatchesBruteForce)
@@ -405,11 +416,7 @@ TEST(Solver, ConstrainedMatchesBruteForce)
     int active_seen = 0;
     for (uint64_t seed = 40; seed < 48; ++seed) {
         Problem pr = random_problem(30, 4, seed, 1.0);
-        Rng rng(seed * 7 + 1);
-        Inequalities A;
-        A.rows = 7;
-        for (int i = 0; i < A.rows * pr.k; ++i)
-            A.values.push_back(rng.symmetric() + 0.3);
+        Inequalities A = random_rows(7, pr.k, seed * 7 + 1, 0.3, 1.0);
         for (double t : {0.0, 0.5}) {
             Regulariser reg;
             if (t > 0)
@@ -452,6 +459,42 @@ TEST(Solver, ConstrainedWithIdentityRowsIsNnls)
         EXPECT_LT(rel_diff(wq, wn), 1e-8) << "seed " << seed;
         for (double v : wq)
             EXPECT_GE(v, -1e-9);
+    }
+}
+
+TEST(Solver, ConstrainedOverManyRowsIsTheOptimumOfItsBindingRows)
+{
+    // Thousands of rows (a lattice): every row holds at the solution, some
+    // bind, and the problem restricted to the binding rows has the same
+    // optimum (the rows that never entered the working set change nothing).
+    for (uint64_t seed = 60; seed < 63; ++seed) {
+        Problem pr = random_problem(60, 12, seed, 1.0);
+        Inequalities A = random_rows(3000, pr.k, seed * 5 + 3, 1.0, 0.9);
+        Regulariser reg = ridge(pr.k, 1e-3, 0.05);
+        std::vector<double> w, wb;
+        SolveReport rep;
+        std::string err;
+        ASSERT_TRUE(solve_constrained(pr.sys, reg, A, w, rep, err)) << err;
+        Inequalities binding;
+        double scale = norm(w);
+        for (int b = 0; b < A.rows; ++b) {
+            double v = 0, size = 0;
+            for (int j = 0; j < pr.k; ++j) {
+                v += A.values[std::size_t(b) * pr.k + j] * w[j];
+                size += std::abs(A.values[std::size_t(b) * pr.k + j]);
+            }
+            EXPECT_GE(v, -1e-8 * size * scale) << "row " << b;
+            if (std::abs(v) <= 1e-8 * size * scale) {
+                ++binding.rows;
+                binding.values.insert(binding.values.end(),
+                    A.values.begin() + std::ptrdiff_t(b) * pr.k,
+                    A.values.begin() + std::ptrdiff_t(b + 1) * pr.k);
+            }
+        }
+        EXPECT_GT(binding.rows, 0) << "seed " << seed;
+        EXPECT_GT(scale, 1e-3) << "seed " << seed; // not the trivial cone {0}
+        ASSERT_TRUE(solve_constrained(pr.sys, reg, binding, wb, rep, err)) << err;
+        EXPECT_LT(rel_diff(w, wb), 1e-7) << "seed " << seed;
     }
 }
 
