@@ -51,9 +51,9 @@ namespace merlfit {
 namespace {
 
 // 2: names from cosine-weighted grazing statistics; 3: blob.h fields (int32
-// member lists); 4: the plausibility lattice; 5: that lattice dense at the
-// specular peak
-constexpr int kFormatVersion = 5;
+// member lists); 4: the plausibility lattice; 5, 6: that lattice dense at
+// the specular peak, sparse elsewhere
+constexpr int kFormatVersion = 6;
 constexpr int kThetaDStep = 3;
 constexpr int kPhiDStep = 12;
 constexpr double kCovFloor = 1e-3;
@@ -83,15 +83,16 @@ struct BinSet {
 /// The plausibility lattice (ClassModel::lattice): at the specular peak
 /// (θh index below 8, θh < 0.7°), where a signed mixture of sharp lobes dips
 /// first, every bin of the class lattice (every 3rd θd, every 12th φd);
-/// elsewhere every θh index below 12 and every 3rd after, every 6th θd index,
-/// every 24th φd index: 1.7× the rows of that sparse rule alone, a fifth of
-/// every class lattice bin. Measured on the neural-BRDF set (bench_accuracy
-/// --measured, relit median): 3.11% against 3.37% for the sparse rule and
-/// 3.24% for every bin.
+/// elsewhere every 6th θh, every 6th θd and every 24th φd index: 4791 rows
+/// over the bins above both horizons, a sixth of the class lattice's.
+/// Measured on the neural-BRDF set (bench_accuracy --measured, relit median
+/// over all 51): 3.65% against 3.79% with every θh index below 12 and every
+/// 3rd after away from the peak (6407 rows): the rows away from the peak bind
+/// the clear coats' relighting more than they guard their BRDF.
 bool plausibility_bin(int i, int j, int k)
 {
     constexpr int kPeak = 8;
-    return i < kPeak || ((i < 12 || i % 3 == 0) && j % 6 == 0 && k % 24 == 0);
+    return i < kPeak || (i % 6 == 0 && j % 6 == 0 && k % 24 == 0);
 }
 
 BinSet lattice()
