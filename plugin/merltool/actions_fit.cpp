@@ -196,30 +196,16 @@ merlfit::Vec3 directional_light(const Invocation& inv, double& intensity)
     return d;
 }
 
-// Options of --estimate; `lambda` gets the :lambda= text ("" when absent).
-merlfit::EstimateOptions estimate_options(const Invocation& inv, std::string& lambda)
+// Options of --estimate, checked as the Python module checks them.
+merlfit::EstimateOptions estimate_options(const Invocation& inv)
 {
-    const std::string cmd = inv.name();
     merlfit::EstimateOptions opt;
-    std::string method = inv.mods.get("method", "classes");
-    if (!merlfit::parse_estimate_method(method, opt.method))
-        throw ToolError(ExitCode::Usage, cmd,
-            ":method=" + method + " is not one of classes, lsq, tikhonov, nnls");
-    lambda = inv.mods.get("lambda");
-    if (lambda == "auto") {
-        opt.lambda_auto = true;
-    } else if (!lambda.empty()) {
-        opt.lambda = inv.mods.get_double("lambda", 0, cmd);
-        if (!(opt.lambda >= 0 && opt.lambda <= FLT_MAX)) // stored as float metadata
-            throw ToolError(ExitCode::Usage, cmd,
-                ":lambda=" + lambda + " must be >= 0 and at most 3.4e38, or auto");
-    }
-    if (inv.mods.has("noise")) { // else estimated from the map
-        opt.noise_sigma = inv.mods.get_double("noise", 0, cmd);
-        if (!(opt.noise_sigma > 0))
-            throw ToolError(
-                ExitCode::Usage, cmd, ":noise= must be > 0 (relative noise of the map)");
-    }
+    const double noise = inv.mods.has("noise") ? inv.mods.get_double("noise", 0, inv.name())
+                                               : std::nan(""); // else estimated from the map
+    std::string error;
+    if (!merlfit::estimate_options_from(
+            inv.mods.get("method", "classes"), inv.mods.get("lambda"), noise, opt, error))
+        throw ToolError(ExitCode::Usage, inv.name(), ":" + error);
     return opt;
 }
 
@@ -331,8 +317,7 @@ void cmd_estimate(State& st, const Invocation& inv)
     const std::string cmd = inv.name();
     const bool joint = inv.mods.get_int("joint", 0, cmd) != 0;
     std::vector<FitInput> inputs = fit_inputs(st, cmd, joint);
-    std::string lambda;
-    merlfit::EstimateOptions opt = estimate_options(inv, lambda);
+    merlfit::EstimateOptions opt = estimate_options(inv);
     opt.nthreads = st.settings.threads;
     const int quality = quality_of(st, inv);
     auto basis = st.shared->basis(cmd, st.settings.basis_spec, st.settings.exclude, st.settings);
@@ -365,7 +350,7 @@ void cmd_estimate(State& st, const Invocation& inv)
     st.image.sigma.view = int(inputs.size()) - 1;
     relit_metadata(st, inputs.back().probe_spec);
     report_fit(st, result, inputs, *basis,
-        {{"lambda_rule", opt.lambda_auto ? "auto" : (lambda.empty() ? "default" : "given")},
+        {{"lambda_rule", opt.lambda_auto ? "auto" : (std::isnan(opt.lambda) ? "default" : "given")},
             {"quality", quality}},
         counts);
 }
@@ -602,14 +587,7 @@ void check_estimate(const Invocation& inv, const OrderCheck&)
 {
     const std::string n = inv.name();
     quality_of(State(), inv);
-    std::string lambda;
-    const merlfit::EstimateOptions opt = estimate_options(inv, lambda);
-    const bool unregularised
-        = opt.method == merlfit::EstimateMethod::Lsq || opt.method == merlfit::EstimateMethod::Nnls;
-    if (!lambda.empty() && unregularised)
-        throw ToolError(ExitCode::Usage, n,
-            format(":lambda={} can affect nothing: :method={} has no regularisation", lambda,
-                merlfit::estimate_method_name(opt.method)));
+    estimate_options(inv);
     const int joint = inv.mods.get_int("joint", 0, n);
     if (joint != 0 && joint != 1)
         throw ToolError(ExitCode::Usage, n, format(":joint={} is not 0 or 1", joint));

@@ -67,25 +67,19 @@ std::shared_ptr<const merlfit::ClassModel> class_model(const merlfit::Basis& bas
     return model;
 }
 
+// As merltool's --estimate modifiers: lambda_ None, a number or "auto";
+// noise None (estimated from the map) or a number.
 merlfit::EstimateOptions estimate_options(
-    const std::string& method, py::object lambda, double noise)
+    const std::string& method, py::object lambda, py::object noise)
 {
+    std::string lambda_text;
+    if (!lambda.is_none()) // Python's str() of a float reads back exactly
+        lambda_text = py::str(lambda).cast<std::string>();
     merlfit::EstimateOptions o;
-    if (!merlfit::parse_estimate_method(method, o.method))
-        fail(ErrorKind::Usage, "method=" + method + " is not one of classes, lsq, tikhonov, nnls");
-    if (py::isinstance<py::str>(lambda)) {
-        std::string text = lambda.cast<std::string>();
-        if (text != "auto")
-            fail(ErrorKind::Usage, "lambda=" + text + " must be >= 0 or auto");
-        o.lambda_auto = true;
-    } else if (!lambda.is_none()) {
-        o.lambda = lambda.cast<double>();
-        if (!(o.lambda >= 0) || !std::isfinite(o.lambda))
-            fail(ErrorKind::Usage, format("lambda={} must be >= 0 or auto", o.lambda));
-    }
-    if (!(noise > 0) || !std::isfinite(noise))
-        fail(ErrorKind::Usage, "noise= must be > 0 (relative noise of the map)");
-    o.noise_sigma = noise;
+    std::string error;
+    if (!merlfit::estimate_options_from(method, lambda_text,
+            noise.is_none() ? std::nan("") : noise.cast<double>(), o, error))
+        fail(ErrorKind::Usage, error);
     o.nthreads = settings().threads;
     o.cache_dir = settings().cache_dir;
     return o;
@@ -95,7 +89,7 @@ merlfit::EstimateOptions estimate_options(
 // as --estimate[:joint=1]; the estimate's image is the last map's re-rendering.
 PyEstimate fit_views(const std::vector<std::pair<const PyMap*, const PyProbe*>>& views, bool joint,
     std::shared_ptr<const merlfit::Basis> basis, const std::string& method, py::object lambda,
-    int quality, double noise)
+    int quality, py::object noise)
 {
     if (views.empty())
         fail(ErrorKind::Usage, "estimate_joint: no maps (give a list of (map, probe) pairs)");
@@ -144,14 +138,14 @@ PyEstimate fit_views(const std::vector<std::pair<const PyMap*, const PyProbe*>>&
 
 PyEstimate estimate(const PyMap& map, const PyProbe& probe,
     std::shared_ptr<const merlfit::Basis> basis, const std::string& method, py::object lambda,
-    int quality, double noise)
+    int quality, py::object noise)
 {
     return fit_views({{&map, &probe}}, false, basis, method, lambda, quality, noise);
 }
 
 PyEstimate estimate_joint(const std::vector<std::pair<PyMap, PyProbe>>& views,
     std::shared_ptr<const merlfit::Basis> basis, const std::string& method, py::object lambda,
-    int quality, double noise)
+    int quality, py::object noise)
 {
     std::vector<std::pair<const PyMap*, const PyProbe*>> v;
     for (const auto& mp : views)
@@ -502,13 +496,13 @@ void bind_fit(py::module_& m)
 
     m.def("estimate", &estimate, py::arg("map"), py::arg("probe"), py::arg("basis"),
         py::arg("method") = "classes", py::arg("lambda_") = py::none(),
-        py::arg("quality") = merlfit::kDefaultQuality, py::arg("noise") = 0.01,
+        py::arg("quality") = merlfit::kDefaultQuality, py::arg("noise") = py::none(),
         "Fits the map under the probe (as --estimate): method classes|lsq|tikhonov|nnls, "
         "lambda_ (None = default, a number >= 0, or 'auto'), quality 0..4, noise (relative "
         "noise of the map). Raises NoSignalError when there is nothing to fit.");
     m.def("estimate_joint", &estimate_joint, py::arg("views"), py::arg("basis"),
         py::arg("method") = "classes", py::arg("lambda_") = py::none(),
-        py::arg("quality") = merlfit::kDefaultQuality, py::arg("noise") = 0.01,
+        py::arg("quality") = merlfit::kDefaultQuality, py::arg("noise") = py::none(),
         "Fits one BRDF to several maps of one material, each under its own probe (as "
         "--estimate:joint=1): views is a list of (Map, Probe) pairs; options as estimate(). "
         "The estimate's image is the last map's re-rendering; metadata has merlfit:maps and "

@@ -105,5 +105,5 @@ expect_exit 0 mt --json new/dir/r.json -i late.exr -o copy.exr
 
 # A modifier that can affect nothing: λ of a method without regularisation.
 expect_exit 1 mt --basis "$E2E_BASIS" "${P[@]}" -i late.exr --estimate:method=lsq:lambda=0.1 -o x8.exr
-expect_err '^merltool ERROR: --estimate : :lambda=0.1 can affect nothing: :method=lsq has no regularisation'
+expect_err '^merltool ERROR: --estimate : :lambda=0.1 can affect nothing: method=lsq has no regularisation'
 no_output x8.exr

@@ -76,6 +76,16 @@ enum class EstimateMethod { Classes, Lsq, Tikhonov, Nnls };
 bool parse_estimate_method(const std::string& s, EstimateMethod& m);
 const char* estimate_method_name(EstimateMethod m);
 
+struct EstimateOptions;
+/// Sets the method, λ and noise of `options` as the front ends spell them
+/// (merltool's --estimate modifiers, the Python module's arguments): `method`
+/// classes|lsq|tikhonov|nnls; `lambda` "" (the default), "auto" or a number in
+/// [0, 3.4e38]; `noise` the map's relative noise (> 0), NaN to estimate it from
+/// the map. False, with a message naming the value, on a bad one or on a λ that
+/// can affect nothing (lsq and nnls have no regularisation).
+bool estimate_options_from(const std::string& method, const std::string& lambda, double noise,
+    EstimateOptions& options, std::string& error);
+
 /// Which prior enters the MAP selection error of a class candidate.
 enum class SelectionPrior {
     Mixture, ///< −log Σ_j π_j N(z) of the candidate's BRDFs, then − log π_j

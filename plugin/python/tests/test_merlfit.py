@@ -117,6 +117,13 @@ def test_errors_carry_merltool_messages(tmp_path, fit):
     with pytest.raises(ValueError, match="method=best"):  # UsageError is a ValueError
         merlfit.estimate(merlfit.Map.from_array(np.ones((8, 8, 3), np.float32)), sky, basis,
                          method="best")
+    ones = merlfit.Map.from_array(np.ones((8, 8, 3), np.float32))
+    with pytest.raises(merlfit.UsageError, match="lambda=0.1 can affect nothing: method=lsq"):
+        merlfit.estimate(ones, sky, basis, method="lsq", lambda_=0.1)
+    with pytest.raises(merlfit.UsageError, match="lambda=-1 must be >= 0"):
+        merlfit.estimate(ones, sky, basis, lambda_=-1)
+    with pytest.raises(merlfit.UsageError, match="relative noise of the map"):
+        merlfit.estimate(ones, sky, basis, noise=0)
     with pytest.raises(merlfit.NoSignalError, match="no signal"):
         merlfit.Map.from_array(np.zeros((8, 8, 3), np.float32), "black")
     with pytest.raises(merlfit.UsageError):
