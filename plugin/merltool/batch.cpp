@@ -64,151 +64,179 @@ void read_joint_maps(State& st, const Invocation& input, const std::string& item
     st.item.path = maps.at(0);
 }
 
-} // namespace
-
-ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::size_t batch)
-{
-    const Invocation& binv = program[batch];
-    const std::string bcmd = binv.name();
-    std::vector<const Invocation*> body;
-    for (std::size_t k = batch + 1; k < program.size(); ++k)
-        if (!program[k].def->global)
-            body.push_back(&program[k]);
-    // A joint fit: each item is the maps of one material ("a.exr;b.exr"), each
-    // read under the --probe commands before the estimate (expanded for it).
-    const std::size_t lead = joint_lead(body);
-    const bool joint = lead < body.size();
-    const std::vector<const Invocation*> per_map(body.begin(), body.begin() + (joint ? lead : 0));
-    if (joint)
-        body.erase(body.begin(), body.begin() + lead);
-    std::vector<std::string> items = read_batch_list(binv.args.at(0), bcmd, joint);
-    if (items.size() > 1)
-        for (const Invocation* inv : body) {
-            const std::string n = inv->def->name;
-            if ((inv->def->uses & kOutputArg) && !has_pattern_token(inv->args.at(0)))
-                throw ToolError(ExitCode::Usage, n,
-                    format("\"{}\" would be written by each of the {} maps of the "
-                           "batch; use {{stem}}, {{name}}, {{dir}} or {{index}} in "
-                           "the name",
-                        inv->args[0], items.size()));
-        }
-
-    // The share of this shard: maps grouped by their probe (a --probe after
-    // --batch may name a per-map file with {dir}, {stem}, …).
+// What --batch runs: its body, the list, and this shard's share of it.
+struct BatchPlan {
+    std::string command, list;
+    std::vector<const Invocation*> body; ///< commands run per item (after the joint lead)
+    std::vector<const Invocation*> per_map; ///< joint: the --probe commands of each map
+    bool joint = false;
+    std::vector<std::string> items;
     Shard shard;
-    if (binv.mods.has("shard"))
-        shard = parse_shard(binv.mods.get("shard"), bcmd);
-    const bool skip_done = binv.mods.get_int("skip-done", 0, bcmd) != 0;
-    std::vector<std::string> outputs, inputs; // patterns of the body
-    const Invocation* probe_inv = nullptr;
-    for (const Invocation* inv : body) {
-        const unsigned u = inv->def->uses;
-        if (u & kOutputArg)
-            outputs.push_back(inv->args.at(0));
-        else if (u & kInputArg)
-            inputs.push_back(inv->args.at(0));
-        if ((inv->def->provides & kProbe) && !probe_inv)
-            probe_inv = inv;
-    }
-    if (skip_done && outputs.empty())
-        throw ToolError(ExitCode::Usage, bcmd,
-            ":skip-done=1 can affect nothing: no -o or --write-merl follows --batch");
-    for (std::size_t k = 0; k < batch; ++k) // the probe given before --batch
-        if (program[k].def->provides & kProbe)
-            inputs.push_back(program[k].args.at(0));
-    auto item_of = [&](std::size_t k) {
+    bool skip_done = false;
+    std::vector<std::string> outputs, inputs; ///< file patterns the body writes and reads
+    std::vector<std::size_t> mine; ///< items of this shard
+    Invocation input; ///< the -i of each item (the batch's modifiers)
+
+    BatchItem item(std::size_t k) const
+    {
         BatchItem it;
         it.active = true;
         it.index = int(k);
         it.path = joint_item_maps(items[k]).at(0); // tokens of outputs: the first map
         return it;
-    };
-    std::vector<std::string> groups(items.size(), base.probe_spec);
-    for (const Invocation* inv : per_map)
-        if (!probe_inv)
+    }
+};
+
+// The body of `program[batch]` and its checks before any work: outputs named
+// per map, :skip-done with something to skip; the shard's items grouped by
+// their probe (a --probe after --batch may name a per-map file with {dir}, …).
+BatchPlan plan_batch(const State& base, const std::vector<Invocation>& program, std::size_t batch)
+{
+    const Invocation& binv = program[batch];
+    BatchPlan plan;
+    plan.command = binv.name();
+    plan.list = binv.args.at(0);
+    for (std::size_t k = batch + 1; k < program.size(); ++k)
+        if (!program[k].def->global)
+            plan.body.push_back(&program[k]);
+    // A joint fit: each item is the maps of one material ("a.exr;b.exr"), each
+    // read under the --probe commands before the estimate (expanded for it).
+    const std::size_t lead = joint_lead(plan.body);
+    plan.joint = lead < plan.body.size();
+    if (plan.joint) {
+        plan.per_map.assign(plan.body.begin(), plan.body.begin() + lead);
+        plan.body.erase(plan.body.begin(), plan.body.begin() + lead);
+    }
+    plan.items = read_batch_list(plan.list, plan.command, plan.joint);
+    if (plan.items.size() > 1)
+        for (const Invocation* inv : plan.body)
+            if ((inv->def->uses & kOutputArg) && !has_pattern_token(inv->args.at(0)))
+                throw ToolError(ExitCode::Usage, inv->def->name,
+                    format("\"{}\" would be written by each of the {} maps of the "
+                           "batch; use {{stem}}, {{name}}, {{dir}} or {{index}} in "
+                           "the name",
+                        inv->args[0], plan.items.size()));
+    if (binv.mods.has("shard"))
+        plan.shard = parse_shard(binv.mods.get("shard"), plan.command);
+    plan.skip_done = binv.mods.get_int("skip-done", 0, plan.command) != 0;
+    const Invocation* probe_inv = nullptr;
+    for (const Invocation* inv : plan.body) {
+        const unsigned u = inv->def->uses;
+        if (u & kOutputArg)
+            plan.outputs.push_back(inv->args.at(0));
+        else if (u & kInputArg)
+            plan.inputs.push_back(inv->args.at(0));
+        if ((inv->def->provides & kProbe) && !probe_inv)
             probe_inv = inv;
+    }
+    if (plan.skip_done && plan.outputs.empty())
+        throw ToolError(ExitCode::Usage, plan.command,
+            ":skip-done=1 can affect nothing: no -o or --write-merl follows --batch");
+    for (std::size_t k = 0; k < batch; ++k) // the probe given before --batch
+        if (program[k].def->provides & kProbe)
+            plan.inputs.push_back(program[k].args.at(0));
+    if (!probe_inv && !plan.per_map.empty())
+        probe_inv = plan.per_map.front();
+    std::vector<std::string> groups(plan.items.size(), base.probe_spec);
     if (probe_inv)
-        for (std::size_t k = 0; k < items.size(); ++k)
-            groups[k] = expand_pattern(probe_inv->args.at(0), item_of(k));
-    const std::vector<std::size_t> mine = shard_items(groups, shard);
-    base.shared->report_set("shard",
-        {{"index", shard.index}, {"count", shard.count}, {"list", binv.args.at(0)},
-            {"list_size", items.size()}, {"maps", mine}, {"inputs", items}});
+        for (std::size_t k = 0; k < plan.items.size(); ++k)
+            groups[k] = expand_pattern(probe_inv->args.at(0), plan.item(k));
+    plan.mine = shard_items(groups, plan.shard);
+    plan.input.def = find_command("-i");
+    plan.input.token = "-i";
+    plan.input.mods = binv.mods;
+    return plan;
+}
+
+// :skip-done=1: every output of item k is newer than its inputs.
+bool item_done(const BatchPlan& plan, std::size_t k)
+{
+    std::vector<std::string> outs, ins = joint_item_maps(plan.items[k]);
+    for (const std::string& o : plan.outputs)
+        outs.push_back(expand_pattern(o, plan.item(k)));
+    for (const std::string& i : plan.inputs)
+        ins.push_back(expand_pattern(i, plan.item(k)));
+    return outputs_done(outs, ins);
+}
+
+// Runs the body on item k in a state of its own; the exit code (0: done) and
+// the error's message. One bad map never ends the batch.
+int run_item(const BatchPlan& plan, const State& base, const Settings& settings, std::size_t k,
+    std::string& message)
+{
+    State st;
+    st.shared = base.shared;
+    st.settings = settings;
+    st.probe = base.probe;
+    st.probe_spec = base.probe_spec;
+    st.estimate = base.estimate;
+    st.item.active = true;
+    st.item.index = int(k);
+    st.item.path = plan.items[k];
+    Invocation in = plan.input;
+    in.args = {plan.items[k]};
+    try {
+        if (plan.joint)
+            read_joint_maps(st, in, plan.items[k], plan.per_map);
+        else
+            cmd_input(st, in);
+        for (const Invocation* inv : plan.body)
+            run_command(st, *inv);
+        realize_image(st);
+        return 0;
+    } catch (const std::exception& ex) {
+        // A ToolError, or anything else.
+        const ToolError* te = dynamic_cast<const ToolError*>(&ex);
+        ToolError e = te ? *te : ToolError(ExitCode::Input, in.name(), ex.what());
+        message = e.what();
+        base.shared->end_progress();
+        print_error(ToolError(
+            e.code, e.command, format("batch map {} \"{}\": {}", k, plan.items[k], message)));
+        return int(e.code);
+    }
+}
+
+} // namespace
+
+ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::size_t batch)
+{
+    const BatchPlan plan = plan_batch(base, program, batch);
+    const std::vector<std::size_t>& mine = plan.mine;
+    Shared& shared = *base.shared;
+    shared.report_set("shard",
+        {{"index", plan.shard.index}, {"count", plan.shard.count}, {"list", plan.list},
+            {"list_size", plan.items.size()}, {"maps", mine}, {"inputs", plan.items}});
 
     const int nworkers = std::max(
         1, std::min<int>(int(mine.size()), merlfit::thread_count(base.settings.threads)));
-    Shared& shared = *base.shared;
     Settings settings = base.settings;
     if (nworkers > 1)
         settings.render_progress = false; // one line per batch, not per worker
 
-    Invocation input;
-    input.def = find_command("-i");
-    input.token = "-i";
-    input.mods = binv.mods;
-
     const double start = now_seconds();
     std::atomic<std::size_t> next{0}, done{0};
-    std::atomic<int> worst{0};
-    std::atomic<int> failed{0}, skipped{0};
+    std::atomic<int> worst{0}, failed{0}, skipped{0};
     auto worker = [&]() {
-        for (;;) {
-            std::size_t j = next++;
-            if (j >= mine.size())
-                return;
+        for (std::size_t j; (j = next++) < mine.size();) {
             const std::size_t k = mine[j];
-            if (skip_done) {
-                std::vector<std::string> outs, ins = joint_item_maps(items[k]);
-                for (const std::string& o : outputs)
-                    outs.push_back(expand_pattern(o, item_of(k)));
-                for (const std::string& i : inputs)
-                    ins.push_back(expand_pattern(i, item_of(k)));
-                if (outputs_done(outs, ins)) {
-                    skipped++;
-                    shared.report_append("batch",
-                        {{"index", k}, {"input", items[k]}, {"exit_code", 0}, {"skipped", true},
-                            {"seconds", 0.0}, {"finished", double(std::time(nullptr))}});
-                    ++done;
-                    continue;
-                }
+            const std::string& item = plan.items[k];
+            if (plan.skip_done && item_done(plan, k)) {
+                skipped++;
+                shared.report_append("batch",
+                    {{"index", k}, {"input", item}, {"exit_code", 0}, {"skipped", true},
+                        {"seconds", 0.0}, {"finished", double(std::time(nullptr))}});
+                ++done;
+                continue;
             }
             const double t0 = now_seconds();
-            State st;
-            st.shared = &shared;
-            st.settings = settings;
-            st.probe = base.probe;
-            st.probe_spec = base.probe_spec;
-            st.estimate = base.estimate;
-            st.item.active = true;
-            st.item.index = int(k);
-            st.item.path = items[k];
-            Invocation in = input;
-            in.args = {items[k]};
-            int code = 0;
             std::string message;
-            try {
-                if (joint)
-                    read_joint_maps(st, in, items[k], per_map);
-                else
-                    cmd_input(st, in);
-                for (const Invocation* inv : body)
-                    run_command(st, *inv);
-                realize_image(st);
-            } catch (const std::exception& ex) {
-                // A ToolError, or anything else (one bad map never ends the batch).
-                const ToolError* te = dynamic_cast<const ToolError*>(&ex);
-                ToolError e = te ? *te : ToolError(ExitCode::Input, in.name(), ex.what());
-                code = int(e.code);
-                message = e.what();
-                shared.end_progress();
-                ToolError shown(
-                    e.code, e.command, format("batch map {} \"{}\": {}", k, items[k], message));
-                print_error(shown);
+            const int code = run_item(plan, base, settings, k, message);
+            if (code) {
                 failed++;
                 int w = worst.load();
                 while (code > w && !worst.compare_exchange_weak(w, code)) { }
             }
-            nlohmann::json entry = {{"index", k}, {"input", items[k]}, {"exit_code", code},
+            nlohmann::json entry = {{"index", k}, {"input", item}, {"exit_code", code},
                 {"seconds", now_seconds() - t0}, {"finished", double(std::time(nullptr))}};
             if (code)
                 entry["error"] = message;
@@ -219,7 +247,7 @@ ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::siz
                 shared.progress(settings, "batch", f);
             // Farm logs (stderr not a terminal): one line per map.
             shared.log_line(settings,
-                format("merltool: batch map {} \"{}\" {} ({}/{} done, {})", k, items[k],
+                format("merltool: batch map {} \"{}\" {} ({}/{} done, {})", k, item,
                     code ? format("failed, exit {}", code) : std::string("done"), d, mine.size(),
                     eta_text(now_seconds() - start, f)));
         }
@@ -232,8 +260,9 @@ ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::siz
         th.join();
     shared.end_progress();
     if (failed || settings.verbose) {
-        std::string share = shard.count > 1
-            ? format(" (shard {}/{} of a list of {})", shard.index, shard.count, items.size())
+        std::string share = plan.shard.count > 1
+            ? format(" (shard {}/{} of a list of {})", plan.shard.index, plan.shard.count,
+                plan.items.size())
             : "";
         std::string skips = skipped ? format(", {} done before", skipped.load()) : "";
         std::fprintf(failed ? stderr : stdout, "merltool: batch: %zu maps%s, %d failed%s\n",
