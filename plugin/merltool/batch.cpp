@@ -260,10 +260,9 @@ ExitCode run_batch(State& base, const std::vector<Invocation>& program, std::siz
         th.join();
     shared.end_progress();
     if (failed || settings.verbose) {
-        std::string share = plan.shard.count > 1
-            ? format(" (shard {}/{} of a list of {})", plan.shard.index, plan.shard.count,
-                plan.items.size())
-            : "";
+        std::string share = plan.shard.count > 1 ? format(" (shard {}/{} of a list of {})",
+                                plan.shard.index, plan.shard.count, plan.items.size())
+                                                 : "";
         std::string skips = skipped ? format(", {} done before", skipped.load()) : "";
         std::fprintf(failed ? stderr : stdout, "merltool: batch: %zu maps%s, %d failed%s\n",
             mine.size(), share.c_str(), failed.load(), skips.c_str());

@@ -87,13 +87,11 @@ double median(std::vector<double> v)
     return v.size() % 2 ? v[h] : 0.5 * (v[h - 1] + v[h]);
 }
 
-} // namespace
+using nlohmann::json;
 
-int merge_batch_reports(
-    const std::string& out, const std::vector<std::string>& reports, std::string& line)
-{
-    const std::string cmd = "--batch-summary";
-    using nlohmann::json;
+// The --json reports of a list's shards, read one by one: each map's latest
+// result (a rerun's replaces the earlier one) and what each report held.
+struct ShardReports {
     struct Result {
         json entry;
         double finished = -1;
@@ -106,70 +104,86 @@ int merge_batch_reports(
     std::string list;
     std::vector<std::string> inputs;
     bool any = false;
-    for (const std::string& path : reports) {
-        std::error_code ec;
-        if (!std::filesystem::exists(path, ec)) {
-            missing_reports.push_back(path); // a shard that never ran (or never finished)
-            continue;
-        }
-        json doc;
-        std::ifstream in(path);
-        try {
-            doc = json::parse(in);
-        } catch (const std::exception& e) {
-            throw ToolError(
-                ExitCode::Input, cmd, format("\"{}\" is not a JSON report: {}", path, e.what()));
-        }
-        if (!doc.is_object() || !doc.contains("shard") || !doc["shard"].is_object()
-            || !doc.contains("batch") || !doc["batch"].is_array())
-            throw ToolError(ExitCode::Input, cmd,
-                format("\"{}\" is not the --json report of a --batch run (no \"shard\" and "
-                       "\"batch\")",
-                    path));
-        const json& sh = doc["shard"];
-        std::size_t size = 0;
-        int count = 0, index = 0;
-        try {
-            size = sh.at("list_size").get<std::size_t>();
-            count = sh.at("count").get<int>();
-            index = sh.at("index").get<int>();
-        } catch (const std::exception& e) {
-            throw ToolError(
-                ExitCode::Input, cmd, format("\"{}\": bad \"shard\": {}", path, e.what()));
-        }
-        if (!any) {
-            list_size = size;
-            shard_count = count;
-            list = sh.value("list", "");
-            if (sh.contains("inputs") && sh["inputs"].is_array())
-                for (const json& s : sh["inputs"])
-                    inputs.push_back(s.is_string() ? s.get<std::string>() : "");
-            any = true;
-        } else if (size != list_size) {
-            // Reruns may split the list differently; the list must be the same.
-            throw ToolError(ExitCode::Input, cmd,
-                format("\"{}\" is a report of another batch: a list of {} maps, the first "
-                       "report read has {}",
-                    path, size, list_size));
-        }
-        read.push_back({{"file", path}, {"shard", index}, {"exit_code", doc.value("exit_code", -1)},
-            {"seconds", doc.value("total_seconds", 0.0)}, {"maps", doc["batch"].size()}});
-        for (const json& e : doc["batch"]) {
-            if (!e.is_object() || !e.contains("index") || !e["index"].is_number_unsigned())
-                continue;
-            const std::size_t k = e["index"].get<std::size_t>();
-            if (k >= list_size)
-                throw ToolError(ExitCode::Input, cmd,
-                    format("\"{}\" lists map {} of a list of {} maps", path, k, list_size));
-            const double finished = e.value("finished", 0.0);
-            Result& r = results[k];
-            if (finished >= r.finished) // a rerun's result replaces the earlier one
-                r = Result{e, finished, index};
-        }
+
+    void add(const std::string& path);
+};
+
+void ShardReports::add(const std::string& path)
+{
+    const std::string cmd = "--batch-summary";
+    std::error_code ec;
+    if (!std::filesystem::exists(path, ec)) {
+        missing_reports.push_back(path); // a shard that never ran (or never finished)
+        return;
     }
-    if (!any)
+    json doc;
+    std::ifstream in(path);
+    try {
+        doc = json::parse(in);
+    } catch (const std::exception& e) {
+        throw ToolError(
+            ExitCode::Input, cmd, format("\"{}\" is not a JSON report: {}", path, e.what()));
+    }
+    if (!doc.is_object() || !doc.contains("shard") || !doc["shard"].is_object()
+        || !doc.contains("batch") || !doc["batch"].is_array())
+        throw ToolError(ExitCode::Input, cmd,
+            format("\"{}\" is not the --json report of a --batch run (no \"shard\" and "
+                   "\"batch\")",
+                path));
+    const json& sh = doc["shard"];
+    std::size_t size = 0;
+    int count = 0, index = 0;
+    try {
+        size = sh.at("list_size").get<std::size_t>();
+        count = sh.at("count").get<int>();
+        index = sh.at("index").get<int>();
+    } catch (const std::exception& e) {
+        throw ToolError(ExitCode::Input, cmd, format("\"{}\": bad \"shard\": {}", path, e.what()));
+    }
+    if (!any) {
+        list_size = size;
+        shard_count = count;
+        list = sh.value("list", "");
+        if (sh.contains("inputs") && sh["inputs"].is_array())
+            for (const json& s : sh["inputs"])
+                inputs.push_back(s.is_string() ? s.get<std::string>() : "");
+        any = true;
+    } else if (size != list_size) {
+        // Reruns may split the list differently; the list must be the same.
+        throw ToolError(ExitCode::Input, cmd,
+            format("\"{}\" is a report of another batch: a list of {} maps, the first "
+                   "report read has {}",
+                path, size, list_size));
+    }
+    read.push_back({{"file", path}, {"shard", index}, {"exit_code", doc.value("exit_code", -1)},
+        {"seconds", doc.value("total_seconds", 0.0)}, {"maps", doc["batch"].size()}});
+    for (const json& e : doc["batch"]) {
+        if (!e.is_object() || !e.contains("index") || !e["index"].is_number_unsigned())
+            continue;
+        const std::size_t k = e["index"].get<std::size_t>();
+        if (k >= list_size)
+            throw ToolError(ExitCode::Input, cmd,
+                format("\"{}\" lists map {} of a list of {} maps", path, k, list_size));
+        const double finished = e.value("finished", 0.0);
+        Result& r = results[k];
+        if (finished >= r.finished) // a rerun's result replaces the earlier one
+            r = Result{e, finished, index};
+    }
+}
+
+} // namespace
+
+int merge_batch_reports(
+    const std::string& out, const std::vector<std::string>& reports, std::string& line)
+{
+    const std::string cmd = "--batch-summary";
+    ShardReports rs;
+    for (const std::string& path : reports)
+        rs.add(path);
+    if (!rs.any)
         throw ToolError(ExitCode::Input, cmd,
             format("none of the {} reports exists (no shard ran)", reports.size()));
+    const std::size_t list_size = rs.list_size;
 
     json done = json::array(), failed = json::array(), missing = json::array(),
          per_map = json::array();
@@ -177,9 +191,9 @@ int merge_batch_reports(
     std::size_t skipped = 0;
     std::vector<double> seconds;
     for (std::size_t k = 0; k < list_size; ++k) {
-        const std::string input = k < inputs.size() ? inputs[k] : "";
-        auto it = results.find(k);
-        if (it == results.end()) {
+        const std::string input = k < rs.inputs.size() ? rs.inputs[k] : "";
+        auto it = rs.results.find(k);
+        if (it == rs.results.end()) {
             missing.push_back({{"index", k}, {"input", input}});
             worst = std::max(worst, int(ExitCode::Input));
             continue;
@@ -205,10 +219,10 @@ int merge_batch_reports(
     double total = 0, slowest = 0;
     for (double s : seconds)
         total += s, slowest = std::max(slowest, s);
-    json doc = {{"tool", "merltool"}, {"list", list}, {"maps", list_size}, {"shards", shard_count},
-        {"done", done.size()}, {"skipped", skipped}, {"failed", failed.size()},
-        {"missing", missing.size()}, {"failures", failed}, {"missing_maps", missing},
-        {"reports", read}, {"missing_reports", missing_reports},
+    json doc = {{"tool", "merltool"}, {"list", rs.list}, {"maps", list_size},
+        {"shards", rs.shard_count}, {"done", done.size()}, {"skipped", skipped},
+        {"failed", failed.size()}, {"missing", missing.size()}, {"failures", failed},
+        {"missing_maps", missing}, {"reports", rs.read}, {"missing_reports", rs.missing_reports},
         {"seconds_per_map",
             {{"median", median(seconds)}, {"mean", seconds.empty() ? 0 : total / seconds.size()},
                 {"max", slowest}, {"total", total}, {"maps_timed", seconds.size()}}},

@@ -77,8 +77,8 @@ merlfit::EstimateOptions estimate_options(
         lambda_text = py::str(lambda).cast<std::string>();
     merlfit::EstimateOptions o;
     std::string error;
-    if (!merlfit::estimate_options_from(method, lambda_text,
-            noise.is_none() ? std::nan("") : noise.cast<double>(), o, error))
+    if (!merlfit::estimate_options_from(
+            method, lambda_text, noise.is_none() ? std::nan("") : noise.cast<double>(), o, error))
         fail(ErrorKind::Usage, error);
     o.nthreads = settings().threads;
     o.cache_dir = settings().cache_dir;

@@ -11,8 +11,8 @@ using namespace merlfit;
 
 namespace {
 
-bool parse(const std::string& method, const std::string& lambda, double noise,
-    EstimateOptions& o, std::string& error)
+bool parse(const std::string& method, const std::string& lambda, double noise, EstimateOptions& o,
+    std::string& error)
 {
     o = EstimateOptions();
     error.clear();
@@ -54,7 +54,8 @@ TEST(EstimateOptions, BadValuesNameThemselves)
     EXPECT_EQ(error, "method=best is not one of classes, lsq, tikhonov, nnls");
     for (const char* bad : {"-1", "1e300", "1e400", "0.1x", "nan", "inf", "x"}) {
         EXPECT_FALSE(parse("classes", bad, std::nan(""), o, error)) << bad;
-        EXPECT_EQ(error, std::string("lambda=") + bad + " must be >= 0 and at most 3.4e38, or auto");
+        EXPECT_EQ(
+            error, std::string("lambda=") + bad + " must be >= 0 and at most 3.4e38, or auto");
     }
     for (double bad : {0.0, -0.01, double(INFINITY), 1e300}) {
         EXPECT_FALSE(parse("classes", "", bad, o, error)) << bad;
