@@ -118,27 +118,77 @@ void run_command(State& st, const Invocation& inv)
     inv.def->run(st, inv);
 }
 
+namespace {
+
+// The global options, then every check made before any work (command order,
+// colour spaces, output paths); the position of --batch (program.size(): none).
+std::unique_ptr<Shared> prepare(
+    const std::vector<Invocation>& program, State& pre, std::size_t& batch)
+{
+    pre.settings.cache_dir = merlfit::default_cache_dir();
+    batch = program.size();
+    for (std::size_t k = 0; k < program.size(); ++k) {
+        if (program[k].def->global)
+            program[k].def->run(pre, program[k]);
+        if ((program[k].def->uses & kBatchList) && batch == program.size())
+            batch = k;
+    }
+    auto shared = std::make_unique<Shared>(pre.settings);
+    OrderCheck check(shared->colors().ok() ? &shared->colors() : nullptr);
+    check.run(program);
+    std::string error;
+    if (!pre.settings.json_path.empty()
+        && !merlfit::check_output_file(pre.settings.json_path, "cannot write", error))
+        throw ToolError(ExitCode::Output, "--json", error);
+    return shared;
+}
+
+// --json: the run's report (settings, stages, the commands' records, errors);
+// the exit code, raised to 4 when the report cannot be written.
+ExitCode write_report(const Shared& shared, const Settings& s, const std::string& command_line,
+    double total, const std::vector<std::string>& errors, ExitCode code)
+{
+    nlohmann::json doc = shared.report();
+    doc["tool"] = "merltool";
+    doc["version"] = merlfit::version();
+    doc["command_line"] = command_line;
+    doc["settings"]
+        = {{"colorconfig", shared.colors().ok() ? shared.colors().config_path() : s.colorconfig},
+            {"working_space", shared.colors().ok() ? shared.colors().working_space() : ""},
+            {"basis", s.basis_spec}, {"exclude", s.exclude}, {"threads", s.threads},
+            {"quality", s.quality}, {"resolution", s.resolution},
+            {"cache", s.cache_dir.empty() ? nlohmann::json(nullptr) : nlohmann::json(s.cache_dir)}};
+    nlohmann::json stages = nlohmann::json::array();
+    for (const auto& sg : shared.stages())
+        stages.push_back({{"stage", sg.name}, {"calls", sg.calls}, {"seconds", sg.seconds}});
+    doc["stages"] = stages;
+    doc["total_seconds"] = total;
+    doc["peak_rss_mb"] = peak_rss_mb();
+    doc["warnings"] = shared.warnings();
+    doc["errors"] = errors;
+    for (const char* key : {"estimates", "relights", "renders", "outputs", "batch"})
+        if (!doc.contains(key))
+            doc[key] = nlohmann::json::array();
+    doc["exit_code"] = int(code);
+    std::string error;
+    if (!write_json(s.json_path, doc, error)) {
+        print_error(ToolError(ExitCode::Output, "--json", error));
+        if (int(code) < int(ExitCode::Output))
+            code = ExitCode::Output;
+    }
+    return code;
+}
+
+} // namespace
+
 int run_program(const std::vector<Invocation>& program, const std::string& command_line)
 {
     const double start = now_seconds();
     State pre;
-    pre.settings.cache_dir = merlfit::default_cache_dir();
-    std::size_t batch = program.size();
+    std::size_t batch = 0;
     std::unique_ptr<Shared> owned;
     try {
-        for (std::size_t k = 0; k < program.size(); ++k) {
-            if (program[k].def->global)
-                program[k].def->run(pre, program[k]);
-            if ((program[k].def->uses & kBatchList) && batch == program.size())
-                batch = k;
-        }
-        owned = std::make_unique<Shared>(pre.settings);
-        OrderCheck check(owned->colors().ok() ? &owned->colors() : nullptr);
-        check.run(program);
-        std::string error;
-        if (!pre.settings.json_path.empty()
-            && !merlfit::check_output_file(pre.settings.json_path, "cannot write", error))
-            throw ToolError(ExitCode::Output, "--json", error);
+        owned = prepare(program, pre, batch);
     } catch (const ToolError& e) {
         print_error(e);
         std::fprintf(stderr, "  command line: %s\n", command_line.c_str());
@@ -189,37 +239,8 @@ int run_program(const std::vector<Invocation>& program, const std::string& comma
     const double total = now_seconds() - start;
     if (st.settings.runstats)
         print_runstats(shared, total);
-    if (!st.settings.json_path.empty()) {
-        nlohmann::json doc = shared.report();
-        doc["tool"] = "merltool";
-        doc["version"] = merlfit::version();
-        doc["command_line"] = command_line;
-        const Settings& s = st.settings;
-        doc["settings"] = {
-            {"colorconfig", shared.colors().ok() ? shared.colors().config_path() : s.colorconfig},
-            {"working_space", shared.colors().ok() ? shared.colors().working_space() : ""},
-            {"basis", s.basis_spec}, {"exclude", s.exclude}, {"threads", s.threads},
-            {"quality", s.quality}, {"resolution", s.resolution},
-            {"cache", s.cache_dir.empty() ? nlohmann::json(nullptr) : nlohmann::json(s.cache_dir)}};
-        nlohmann::json stages = nlohmann::json::array();
-        for (const auto& sg : shared.stages())
-            stages.push_back({{"stage", sg.name}, {"calls", sg.calls}, {"seconds", sg.seconds}});
-        doc["stages"] = stages;
-        doc["total_seconds"] = total;
-        doc["peak_rss_mb"] = peak_rss_mb();
-        doc["warnings"] = shared.warnings();
-        doc["errors"] = errors;
-        for (const char* key : {"estimates", "relights", "renders", "outputs", "batch"})
-            if (!doc.contains(key))
-                doc[key] = nlohmann::json::array();
-        doc["exit_code"] = int(code);
-        std::string error;
-        if (!write_json(st.settings.json_path, doc, error)) {
-            print_error(ToolError(ExitCode::Output, "--json", error));
-            if (int(code) < int(ExitCode::Output))
-                code = ExitCode::Output;
-        }
-    }
+    if (!st.settings.json_path.empty())
+        code = write_report(shared, st.settings, command_line, total, errors, code);
     return int(code);
 }
 
