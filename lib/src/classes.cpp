@@ -593,13 +593,16 @@ bool reduced_projection(const std::vector<float>& raw, const BinSet& lat,
     for (double v : mean_bin)
         mean_all += v / double(nk);
     const double eps = 1e-3 * mean_all + 1e-30;
+    // The weight of each kept bin: its measure over the compressed mean BRDF.
+    std::vector<double> scale(nk);
+    for (std::size_t a = 0; a < nk; ++a)
+        scale[a] = lat.geo[kept[a]] / std::pow(mean_bin[a] + eps, kCompression);
     std::vector<float> X(std::size_t(n3) * nk);
     for (int k = 0; k < n3; ++k) {
         const float* col = raw.data() + std::size_t(k) * nb;
         float* dst = X.data() + std::size_t(k) * nk;
         for (std::size_t a = 0; a < nk; ++a)
-            dst[a] = float(
-                col[kept[a]] * lat.geo[kept[a]] / std::pow(mean_bin[a] + eps, kCompression));
+            dst[a] = float(col[kept[a]] * scale[a]);
     }
     std::vector<double> gram;
     solver::gram_from_columns(X.data(), nk, n3, gram);
