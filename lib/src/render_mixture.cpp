@@ -12,7 +12,9 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <cmath>
+#include <memory>
 
 namespace merlfit {
 namespace detail {
@@ -46,34 +48,42 @@ bool mixture_table(const Basis& basis, const MixtureWeights& weights,
         if (any)
             used.push_back(m);
     }
-    const int threads = std::max(1, std::min<int>(thread_count(nthreads), int(used.size())));
-    std::vector<std::vector<double>> acc(threads, std::vector<double>());
+    // Blocks of bins in parallel, each summing every used material over its
+    // own rows of the table (so one material still uses every core).
+    constexpr std::size_t kBlockBins = 16384;
+    const std::size_t nblocks = (nbins + kBlockBins - 1) / kBlockBins;
+    const int threads = detail::worker_count(nblocks, nthreads);
     std::vector<std::vector<float>> vals(threads);
+    std::vector<std::vector<double>> acc(threads);
     std::vector<std::string> errs(threads);
     std::atomic<bool> failed{false};
-    parallel_for_each(used.size(), threads, [&](std::size_t u, int worker) {
+    table.assign(3 * nbins, 0.0f);
+    parallel_for_each(nblocks, threads, [&](std::size_t blk, int worker) {
         if (failed)
             return;
-        const std::size_t m = used[u];
+        const std::size_t b0 = blk * kBlockBins, nb = std::min(kBlockBins, nbins - b0);
         auto& v = vals[worker];
         auto& a = acc[worker];
-        v.resize(3 * nbins);
-        if (a.empty())
-            a.assign(3 * nbins, 0.0);
-        if (!basis.gather(m, bins.data(), nbins, v.data(), errs[worker])) {
-            failed = true;
-            return;
-        }
-        for (int ch = 0; ch < 3; ++ch) {
-            const float* src = v.data() + ch * nbins;
-            for (int c = 0; c < 3; ++c) {
-                const double w = weights[c][3 * m + ch];
-                if (w == 0)
-                    continue;
-                for (std::size_t b = 0; b < nbins; ++b)
-                    a[b * 3 + c] += w * std::max(0.0f, src[b]); // missing → 0
+        v.resize(3 * nb);
+        a.assign(3 * nb, 0.0);
+        for (const std::size_t m : used) {
+            if (!basis.gather(m, bins.data() + b0, nb, v.data(), errs[worker])) {
+                failed = true;
+                return;
+            }
+            for (int ch = 0; ch < 3; ++ch) {
+                const float* src = v.data() + ch * nb;
+                for (int c = 0; c < 3; ++c) {
+                    const double w = weights[c][3 * m + ch];
+                    if (w == 0)
+                        continue;
+                    for (std::size_t b = 0; b < nb; ++b)
+                        a[b * 3 + c] += w * std::max(0.0f, src[b]); // missing → 0
+                }
             }
         }
+        for (std::size_t k = 0; k < 3 * nb; ++k)
+            table[3 * b0 + k] = float(a[k]);
     });
     if (failed) {
         for (auto& e : errs)
@@ -81,25 +91,55 @@ bool mixture_table(const Basis& basis, const MixtureWeights& weights,
                 error = "render_mixture: " + e;
         return false;
     }
-    table.assign(3 * nbins, 0.0f);
-    for (std::size_t k = 0; k < 3 * nbins; ++k) {
-        double s = 0;
-        for (auto& a : acc)
-            if (!a.empty())
-                s += a[k];
-        table[k] = float(s);
-    }
     return true;
+}
+
+double flat_distance(const Basis& basis, const MixtureWeights& weights, int nthreads,
+    std::vector<float>& scratch, std::string& error)
+{
+    // Profiles along θh from the mirror (θh index 0) at every 5th θd and
+    // four φd; each channel of each profile bounds the distance by the first
+    // θh bin whose value leaves ±kFlatVariation of the mirror's value. 0.3
+    // keeps every single render of the synthetic materials within the basis
+    // images' error (bench_transport: worst 0.42% under the sky, 0.79%
+    // indoors, against 0.50% and 0.90%).
+    constexpr double kFlatVariation = 0.3;
+    std::vector<uint32_t> bins;
+    for (int kd = 0; kd < kMerlThetaD; kd += 5)
+        for (int kp : {0, 45, 90, 135})
+            for (int kh = 0; kh < kMerlThetaH; ++kh)
+                bins.push_back(merl_bin_index(kh, kd, kp));
+    if (!mixture_table(basis, weights, bins, nthreads, scratch, error))
+        return -1;
+    double theta = kPi / 2;
+    for (std::size_t p0 = 0; p0 < bins.size(); p0 += kMerlThetaH)
+        for (int c = 0; c < 3; ++c) {
+            const float* v = &scratch[p0 * 3 + c];
+            const double top = v[0];
+            if (!(top > 0))
+                continue; // dark (or missing) at the mirror: nothing to resolve there
+            for (int kh = 1; kh < kMerlThetaH; ++kh)
+                if (std::abs(v[3 * kh] - top) > kFlatVariation * top) {
+                    const double u = double(kh) / kMerlThetaH;
+                    theta = std::min(theta, u * u * kPi / 2);
+                    break;
+                }
+        }
+    // A light at angle α from the mirror direction has θh ≈ α/2.
+    return 2 * theta;
 }
 
 } // namespace detail
 
 namespace {
 
-// Pixels per chunk: leaves of one chunk are held at once (≈ 900 per pixel
+// Pixels per chunk: leaves of one chunk are held at once (≈ 400 per pixel
 // at the default quality, 16 bytes each), so memory stays bounded at every
-// quality; the chunk shrinks when its pixels hold more.
+// quality; the first chunk has kChunkPixels, the next ones about kChunkLeaves
+// leaves at the density seen (up to kMaxChunkPixels: fewer, larger chunks
+// sweep the bin marks less often).
 constexpr std::size_t kChunkPixels = 1024;
+constexpr std::size_t kMaxChunkPixels = 2048;
 constexpr std::size_t kChunkLeaves = std::size_t(1) << 22;
 
 } // namespace
@@ -116,8 +156,7 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     // chunks bound the leaves, so the image, the pixel order and the one
     // table over all MERL bins are what grows.
     if (!check_memory(uint64_t(geometry.size()) * 32 + uint64_t(kMerlBins) * 13,
-            "render_mixture: a map of " + std::to_string(geometry.size()) + " used pixels",
-            error))
+            "render_mixture: a map of " + std::to_string(geometry.size()) + " used pixels", error))
         return false;
     // Progress by chunk of pixels.
     auto progress = [&](double f) {
@@ -128,10 +167,19 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     detail::PixelLights lights;
     if (!detail::check_geometry(geometry, error) || !lights.init(probe, options, error))
         return false;
-    // The weights are checked before any work (an empty bin list gathers nothing).
+    // The weights are checked before any work (an empty bin list gathers
+    // nothing); then the mixture's flat distance sets how finely the walk
+    // resolves the mirror direction (none when the grid is forced).
     std::vector<float> values;
     if (!detail::mixture_table(basis, weights, {}, options.nthreads, values, error))
         return false;
+    if (options.env_width <= 0) {
+        const double flat = detail::flat_distance(basis, weights, options.nthreads, values, error);
+        if (flat < 0)
+            return false;
+        lights.set_flat_distance(flat);
+        st.bins += values.size() / 3;
+    }
     const std::size_t n = geometry.size();
     st.pixels = n;
     st.texels = lights.lit_cells();
@@ -142,36 +190,45 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     // not seen before (one 3-channel table over all MERL bins, filled as the
     // chunks reach new bins), then each pixel's sum.
     std::vector<float> table(3 * kMerlBins, 0.0f);
-    std::vector<uint8_t> filled(kMerlBins, 0);
+    std::unique_ptr<std::atomic<uint8_t>[]> filled(new std::atomic<uint8_t>[kMerlBins]());
     const std::vector<uint32_t> order = detail::tile_order(geometry);
     const int threads = thread_count(options.nthreads);
-    std::vector<std::vector<detail::Leaf>> leaves(std::min(n, kChunkPixels));
+    std::vector<std::vector<detail::Leaf>> leaves(std::min(n, kMaxChunkPixels));
     std::vector<std::vector<uint32_t>> stacks(threads);
+    struct Counts {
+        std::size_t held = 0, marked = 0;
+    };
+    std::vector<Counts> counts(threads);
     std::vector<uint32_t> fresh;
     rgb.assign(3 * n, 0.0f);
     std::size_t chunk = std::min(n, kChunkPixels);
-    for (std::size_t p0 = 0; p0 < n; p0 += chunk) {
-        const std::size_t count = std::min(chunk, n - p0);
+    for (std::size_t p0 = 0, count = 0; p0 < n; p0 += count) {
+        count = std::min(chunk, n - p0);
+        // Leaves of each pixel; bins not seen before are marked 2 on the way
+        // (by whichever worker reaches them first).
+        std::fill(counts.begin(), counts.end(), Counts());
         detail::parallel_for_each(count, threads, [&](std::size_t k, int worker) {
             leaves[k].clear();
             lights.leaves(geometry.normals[order[p0 + k]], leaves[k], stacks[worker]);
+            Counts& cn = counts[worker];
+            cn.held += leaves[k].size();
+            for (const detail::Leaf& l : leaves[k])
+                if (filled[l.bin].load(std::memory_order_relaxed) == 0
+                    && filled[l.bin].exchange(2, std::memory_order_relaxed) == 0)
+                    ++cn.marked;
         });
-        // New bins are marked 2, then collected in increasing order by one
-        // sweep of the marks (cheaper than sorting them).
+        // The marks are collected in increasing order by one sweep (cheaper
+        // than sorting them).
         fresh.clear();
         std::size_t held = 0, marked = 0;
-        for (std::size_t k = 0; k < count; ++k) {
-            held += leaves[k].size();
-            for (const detail::Leaf& l : leaves[k])
-                if (!filled[l.bin]) {
-                    filled[l.bin] = 2;
-                    ++marked;
-                }
+        for (const Counts& cn : counts) {
+            held += cn.held;
+            marked += cn.marked;
         }
         fresh.reserve(marked);
         for (uint32_t bin = 0; bin < kMerlBins && fresh.size() < marked; ++bin)
-            if (filled[bin] == 2) {
-                filled[bin] = 1;
+            if (filled[bin].load(std::memory_order_relaxed) == 2) {
+                filled[bin].store(1, std::memory_order_relaxed);
                 fresh.push_back(bin);
             }
         st.pairs += held;

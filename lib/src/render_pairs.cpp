@@ -121,36 +121,57 @@ void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& t
     tree.finest_width = fine.width;
 
     const int w0 = fine.width, h0 = fine.height;
+    const int threads = thread_count(options.nthreads);
     const double rot = probe.rotate_deg;
-    auto world = [&](const Vec3& d) { return rot != 0.0 ? rotate_about_y(d, rot) : d; };
+    const double rot_c = std::cos(rot * kPi / 180.0), rot_s = std::sin(rot * kPi / 180.0);
+    auto world = [&](const Vec3& d) {
+        return rot != 0.0 ? Vec3{rot_c * d.x + rot_s * d.z, d.y, -rot_s * d.x + rot_c * d.z} : d;
+    };
 
-    // Level 0: texels.
+    // Level 0: texels. Directions are separable in (φ, θ): one sine and
+    // cosine per column and per row rather than per texel.
     tree.levels.emplace_back();
     {
         auto& L = tree.levels.back();
         L.width = w0;
         L.height = h0;
         L.cells.resize(std::size_t(w0) * h0);
-        double half_diag = 0.5 * std::hypot(2 * kPi / w0, kPi / h0);
-        for (int j = 0; j < h0; ++j) {
-            double sa = latlong_solid_angle(j, w0, h0);
-            for (int i = 0; i < w0; ++i) {
-                EnvCell& c = L.cells[std::size_t(j) * w0 + i];
-                const float* px = &fine.rgb[(std::size_t(j) * w0 + i) * 3];
-                Vec3 d = world(latlong_direction(i, j, w0, h0));
-                double lum = 0;
-                for (int ch = 0; ch < 3; ++ch) {
-                    c.power[ch] = float(px[ch] * sa);
-                    lum += kLumWeights[ch] * px[ch] * sa;
-                }
-                c.lum = float(lum);
-                store(c.mean, d);
-                store(c.centre, d);
-                c.sin_radius = float(std::sin(half_diag));
-                c.focus_cos = 2; // leaves are never refined
-                tree.total_lum += lum;
-            }
+        const double half_diag = 0.5 * std::hypot(2 * kPi / w0, kPi / h0);
+        const float sin_half_diag = float(std::sin(half_diag));
+        std::vector<double> sin_phi(w0), cos_phi(w0), row_lum(h0, 0.0);
+        for (int i = 0; i < w0; ++i) {
+            const double phi = 2.0 * kPi * ((i + 0.5) / w0 - 0.5);
+            sin_phi[i] = std::sin(phi);
+            cos_phi[i] = std::cos(phi);
         }
+        parallel_for_chunks(std::size_t(h0), 16, threads, [&](std::size_t j0, std::size_t j1) {
+            for (int j = int(j0); j < int(j1); ++j) {
+                const double sa = latlong_solid_angle(j, w0, h0);
+                const double theta = kPi * ((j + 0.5) / h0);
+                const double st = std::sin(theta), ct = std::cos(theta);
+                double lum_sum = 0;
+                for (int i = 0; i < w0; ++i) {
+                    EnvCell& c = L.cells[std::size_t(j) * w0 + i];
+                    const float* px = &fine.rgb[(std::size_t(j) * w0 + i) * 3];
+                    const Vec3 d = world({st * sin_phi[i], ct, -st * cos_phi[i]});
+                    double lum = 0;
+                    for (int ch = 0; ch < 3; ++ch) {
+                        c.power[ch] = float(px[ch] * sa);
+                        lum += kLumWeights[ch] * px[ch] * sa;
+                    }
+                    c.lum = float(lum);
+                    store(c.mean, d);
+                    store(c.centre, d);
+                    c.sin_radius = sin_half_diag;
+                    c.focus_cos = 2; // leaves are never refined
+                    c.reach = 0;
+                    lum_sum += lum;
+                }
+                row_lum[j] = lum_sum;
+            }
+        });
+        for (double v : row_lum) // in row order: the same total on any thread count
+            tree.total_lum += v;
     }
 
     // Coarser levels until the base grid is reached.
@@ -164,50 +185,55 @@ void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& t
         L.height = (F.height + 1) / 2;
         L.cells.resize(std::size_t(L.width) * L.height);
         const int span = 1 << level;
-        for (int b = 0; b < L.height; ++b) {
-            double row_radius = -1, row_radius_last = -1;
-            for (int a = 0; a < L.width; ++a) {
-                EnvCell& c = L.cells[std::size_t(b) * L.width + a];
-                double power[3] = {0, 0, 0}, lum = 0;
-                Vec3 mean;
-                for (int dy = 0; dy < 2; ++dy)
-                    for (int dx = 0; dx < 2; ++dx) {
-                        int i = 2 * a + dx, j = 2 * b + dy;
-                        if (i >= F.width || j >= F.height)
-                            continue;
-                        const EnvCell& k = F.cells[std::size_t(j) * F.width + i];
-                        for (int ch = 0; ch < 3; ++ch)
-                            power[ch] += k.power[ch];
-                        lum += k.lum;
-                        mean = mean + double(k.lum) * load(k.mean);
-                    }
-                for (int ch = 0; ch < 3; ++ch)
-                    c.power[ch] = float(power[ch]);
-                c.lum = float(lum);
-                store(c.mean, lum > 0 ? (1.0 / lum) * mean : Vec3{});
-                // Geometry of the covered texel rectangle, in (u, v).
-                double u0 = double(a * span) / w0, u1 = double(std::min((a + 1) * span, w0)) / w0;
-                double v0 = double(b * span) / h0, v1 = double(std::min((b + 1) * span, h0)) / h0;
-                Vec3 centre = latlong_dir(0.5 * (u0 + u1), 0.5 * (v0 + v1));
-                // Cells of a row differ by a turn about the pole: one cone
-                // radius per row (and one for a narrower last column).
-                const bool last = (a + 1) * span > w0;
-                double& radius = last ? row_radius_last : row_radius;
-                if (radius < 0)
-                    radius = cone_radius(u1 - u0, v0, v1);
-                store(c.centre, world(centre));
-                c.sin_radius = radius >= kPi / 2 ? 1.0f : float(std::sin(radius));
-                // Mirror focus: refine while the cell is large compared with its
-                // distance to the mirror direction (see Traversal).
-                // Dim cells (radiance below dim_radiance × the probe's mean)
-                // carry little of any pixel: they take the looser dim_kappa.
-                double omega = 2 * kPi * (u1 - u0) * (std::cos(kPi * v0) - std::cos(kPi * v1));
-                bool dim = lum < q.dim_radiance * mean_radiance * omega;
-                double k = dim ? q.dim_kappa : kappa;
-                double focus = std::min(kPi, radius * (1.0 + 1.0 / k));
-                c.focus_cos = tree.uniform ? -2.0f : float(std::cos(focus));
+        parallel_for_chunks(std::size_t(L.height), 4, threads, [&](std::size_t b0, std::size_t b1) {
+            for (int b = int(b0); b < int(b1); ++b) {
+                double row_radius = -1, row_radius_last = -1;
+                for (int a = 0; a < L.width; ++a) {
+                    EnvCell& c = L.cells[std::size_t(b) * L.width + a];
+                    double power[3] = {0, 0, 0}, lum = 0;
+                    Vec3 mean;
+                    for (int dy = 0; dy < 2; ++dy)
+                        for (int dx = 0; dx < 2; ++dx) {
+                            int i = 2 * a + dx, j = 2 * b + dy;
+                            if (i >= F.width || j >= F.height)
+                                continue;
+                            const EnvCell& k = F.cells[std::size_t(j) * F.width + i];
+                            for (int ch = 0; ch < 3; ++ch)
+                                power[ch] += k.power[ch];
+                            lum += k.lum;
+                            mean = mean + double(k.lum) * load(k.mean);
+                        }
+                    for (int ch = 0; ch < 3; ++ch)
+                        c.power[ch] = float(power[ch]);
+                    c.lum = float(lum);
+                    store(c.mean, lum > 0 ? (1.0 / lum) * mean : Vec3{});
+                    // Geometry of the covered texel rectangle, in (u, v).
+                    double u0 = double(a * span) / w0,
+                           u1 = double(std::min((a + 1) * span, w0)) / w0;
+                    double v0 = double(b * span) / h0,
+                           v1 = double(std::min((b + 1) * span, h0)) / h0;
+                    Vec3 centre = latlong_dir(0.5 * (u0 + u1), 0.5 * (v0 + v1));
+                    // Cells of a row differ by a turn about the pole: one cone
+                    // radius per row (and one for a narrower last column).
+                    const bool last = (a + 1) * span > w0;
+                    double& radius = last ? row_radius_last : row_radius;
+                    if (radius < 0)
+                        radius = cone_radius(u1 - u0, v0, v1);
+                    store(c.centre, world(centre));
+                    c.sin_radius = radius >= kPi / 2 ? 1.0f : float(std::sin(radius));
+                    // Mirror focus: refine while the cell is large compared with its
+                    // distance to the mirror direction (see Traversal).
+                    // Dim cells (radiance below dim_radiance × the probe's mean)
+                    // carry little of any pixel: they take the looser dim_kappa.
+                    double omega = 2 * kPi * (u1 - u0) * (std::cos(kPi * v0) - std::cos(kPi * v1));
+                    bool dim = lum < q.dim_radiance * mean_radiance * omega;
+                    double k = dim ? q.dim_kappa : kappa;
+                    double focus = std::min(kPi, radius * (1.0 + 1.0 / k));
+                    c.focus_cos = tree.uniform ? -2.0f : float(std::cos(focus));
+                    c.reach = tree.uniform ? HUGE_VALF : float(radius / k);
+                }
             }
-        }
+        });
         tree.levels.push_back(std::move(L));
     }
     // Energy: cells above ε of the total power are always refined.
@@ -215,25 +241,35 @@ void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& t
         const double limit = q.energy_eps * tree.total_lum;
         for (std::size_t l = 1; l < tree.levels.size(); ++l)
             for (EnvCell& c : tree.levels[l].cells)
-                if (c.lum > limit)
+                if (c.lum > limit) {
                     c.focus_cos = -2.0f;
+                    c.reach = HUGE_VALF;
+                }
     }
     tree.base = int(tree.levels.size()) - 1;
-    // Lights: texels from their centre, coarser cells from their mean direction.
+    // Walk nodes: lights of texels from their centre, of coarser cells from
+    // their mean direction.
     for (std::size_t l = 0; l < tree.levels.size(); ++l) {
         auto& L = tree.levels[l];
-        L.lights.resize(L.cells.size());
-        OIIO::parallel_for_chunked(
-            0, int64_t(L.cells.size()), 4096,
-            [&](int64_t c0, int64_t c1) {
-                for (int64_t k = c0; k < c1; ++k) {
-                    const EnvCell& c = L.cells[k];
-                    Vec3 m = l == 0 ? load(c.centre) : load(c.mean);
-                    double len = length(m);
-                    make_light(len > 0 ? (1.0 / len) * m : Vec3{0, 0, 1}, len, L.lights[k]);
-                }
-            },
-            OIIO::paropt(thread_count(options.nthreads)));
+        L.nodes.resize(L.cells.size());
+        parallel_for_chunks(L.cells.size(), 4096, threads, [&](std::size_t c0, std::size_t c1) {
+            for (std::size_t k = c0; k < c1; ++k) {
+                const EnvCell& c = L.cells[k];
+                EnvNode& nd = L.nodes[k];
+                std::copy_n(c.centre, 3, nd.centre);
+                const bool lit = c.lum > 0 || c.power[0] > 0 || c.power[1] > 0 || c.power[2] > 0;
+                nd.sin_radius = lit ? c.sin_radius : -2.0f;
+                nd.focus_cos = c.focus_cos;
+                nd.reach = c.reach;
+                const Vec3 m = l == 0 ? load(c.centre) : load(c.mean);
+                const double len = length(m);
+                make_light(len > 0 ? (1.0 / len) * m : Vec3{0, 0, 1}, nd.light);
+                if (!(len > 0))
+                    nd.light.kd = -1;
+                for (int ch = 0; ch < 3; ++ch)
+                    nd.weight[ch] = float(c.power[ch] * len);
+            }
+        });
     }
 }
 
@@ -342,29 +378,27 @@ constexpr double kExactChord2 = 1e-6;
 
 } // namespace
 
-void make_light(const Vec3& d, double len, CellLight& li)
+void make_light(const Vec3& dir, CellLight& li)
 {
+    // Everything from the float direction the walk reads, so the light's
+    // bins are those of that direction.
+    store(li.d, dir);
+    const Vec3 d = normalize(load(li.d));
     Vec3 sum = d + kViewDirection, dif = d - kViewDirection;
     double ls = length(sum), ld = length(dif);
     Vec3 h = ls > 0 ? (1.0 / ls) * sum : Vec3{0, 0, 1};
-    double hd = dot(h, d);
-    store(li.d, d);
     store(li.h, h);
-    store(li.e, hd * h - d);
-    store(li.c, cross(h, d));
-    li.len = float(len);
     li.kd = theta_d_bin(ls, ld);
 }
 
 uint32_t light_bin(
     const CellLight& li, const Vec3& n, const Vec3& t, const Vec3& b, const Vec3& wo_local)
 {
-    double dx = n.x - li.h[0], dy = n.y - li.h[1], dz = n.z - li.h[2];
-    double s2 = dx * dx + dy * dy + dz * dz;
-    if (s2 < kExactChord2) {
-        Vec3 d = load(li.d);
+    const Vec3 h = load(li.h), d = load(li.d);
+    const Vec3 dh = n - h;
+    const double s2 = dot(dh, dh);
+    if (s2 < kExactChord2)
         return fast_bin(normalize(Vec3{dot(d, t), dot(d, b), dot(d, n)}), wo_local);
-    }
     // θh = 2 asin(s/2): a series guess, then exact comparisons of s².
     double q = 0.25 * s2, a = std::sqrt(q);
     double th = 2 * a * (1 + q * (1.0 / 6 + q * (3.0 / 40 + q * (5.0 / 112))));
@@ -373,8 +407,9 @@ uint32_t light_bin(
         ++kh;
     while (kh > 0 && kChords.s2[kh] > s2)
         --kh;
-    double x = n.x * li.e[0] + n.y * li.e[1] + n.z * li.e[2];
-    double y = n.x * li.c[0] + n.y * li.c[1] + n.z * li.c[2];
+    // n·e and n·c from h and d (fewer bytes per light than storing e and c).
+    const double x = dot(h, d) * dot(n, h) - dot(n, d);
+    const double y = dot(n, cross(h, d));
     return merl_bin_index(kh, li.kd, phi_d_bin(x, y));
 }
 
@@ -460,15 +495,13 @@ void PixelLights::leaves(const Vec3& n, std::vector<Leaf>& out, std::vector<uint
         int level = int(e >> 27);
         uint32_t idx = e & ((1u << 27) - 1);
         const auto& L = tree.levels[level];
-        const EnvCell& c = L.cells[idx];
-        if (!(c.lum > 0) && !(c.power[0] > 0 || c.power[1] > 0 || c.power[2] > 0))
-            continue;
+        const EnvNode& c = L.nodes[idx];
         Vec3 centre = load(c.centre);
         double cd = dot(n, centre);
         if (cd < -double(c.sin_radius))
-            continue; // wholly below the horizon
+            continue; // wholly below the horizon, or no light
         bool straddles = cd < double(c.sin_radius);
-        bool refine = level > 0 && dot(mirror, centre) > double(c.focus_cos);
+        bool refine = level > 0 && dot(mirror, centre) > double(c.focus_cos) && c.reach > m_flat;
         if (refine) {
             const auto& F = tree.levels[level - 1];
             int a = int(idx % L.width), bb = int(idx / L.width);
@@ -493,23 +526,22 @@ void PixelLights::leaves(const Vec3& n, std::vector<Leaf>& out, std::vector<uint
             Vec3 wi = {dot(m, t), dot(m, b), dot(m, n)};
             if (!(wi.z > 0))
                 continue;
-            Leaf leaf;
+            Leaf& leaf = out.emplace_back();
             leaf.bin = fast_bin(wi, wo_local);
             for (int ch = 0; ch < 3; ++ch)
                 leaf.w[ch] = float(w[ch]);
-            out.push_back(leaf);
             continue;
         }
-        const CellLight& li = L.lights[idx];
+        const CellLight& li = c.light;
         double nd = n.x * li.d[0] + n.y * li.d[1] + n.z * li.d[2];
-        if (!(nd > 0) || !(li.len > 0))
+        if (!(nd > 0) || li.kd < 0)
             continue;
-        Leaf leaf;
+        // Written in place: a Leaf assembled on the stack and copied stalls
+        // on store forwarding.
+        Leaf& leaf = out.emplace_back();
         leaf.bin = light_bin(li, n, t, b, wo_local);
-        const double cosv = nd * li.len;
         for (int ch = 0; ch < 3; ++ch)
-            leaf.w[ch] = float(c.power[ch] * cosv);
-        out.push_back(leaf);
+            leaf.w[ch] = float(c.weight[ch] * nd);
     }
 }
 

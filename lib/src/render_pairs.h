@@ -34,22 +34,32 @@ struct EnvCell {
     float mean[3]; ///< luminance-power-weighted mean direction (length ≤ 1)
     float centre[3]; ///< unit direction of the cell's (φ, θ) midpoint
     float sin_radius; ///< sin of the bounding cone's radius (1 when ≥ 90°)
-    float focus_cos; ///< refine when dot(centre, mirror) > focus_cos
+    float focus_cos; ///< refine when dot(centre, mirror) > focus_cos…
+    float reach; ///< …and radius / κ > the BRDF's flat distance (+inf: always)
     float lum; ///< luminance power
 };
 
 /// A cell seen as one light, for the bins of its pairs. With the view fixed
 /// at +Z the half vector h and θd depend on the light direction d only; per
-/// pixel normal n, θh follows from |n − h| and φd from n·e and n·c (the half
-/// frame's axes are n×h and (n×h)×h), so a pair costs three dot products.
+/// pixel normal n, θh follows from |n − h| and φd from n·e and n·c with
+/// e = (h·d)h − d and c = h × d (the half frame's axes are n×h and (n×h)×h).
 struct CellLight {
     float d[3]; ///< unit light direction (world)
     float h[3]; ///< unit half vector of d and the view
-    float e[3]; ///< (h·d)h − d, so that x_φ ∝ n·e
-    float c[3]; ///< h × d, so that y_φ ∝ n·c
-    float len; ///< |mean direction| (1 for texels, 0: no light)
     int kd; ///< θd index
 };
+
+/// What the per-pixel walk reads of a cell, in one 64-byte line (the walk is
+/// bound by memory: one line per visited cell).
+struct alignas(64) EnvNode {
+    float centre[3]; ///< as EnvCell
+    float sin_radius; ///< as EnvCell; −2 for a cell without light, so the walk culls it
+    float focus_cos; ///< as EnvCell
+    float weight[3]; ///< power × |mean direction|: the light's weight is weight · n·d
+    CellLight light; ///< from the mean direction; kd < 0 when it has none
+    float reach; ///< as EnvCell
+};
+static_assert(sizeof(EnvNode) == 64, "one cache line per node");
 
 /// Mip hierarchy of a probe: level 0 is the finest grid, each coarser level
 /// halves both axes (the last cell of a row or column may cover fewer texels).
@@ -57,7 +67,7 @@ struct EnvTree {
     struct Level {
         int width = 0, height = 0;
         std::vector<EnvCell> cells;
-        std::vector<CellLight> lights; ///< per cell, from its mean direction
+        std::vector<EnvNode> nodes; ///< per cell, what the walk reads
     };
     std::vector<Level> levels;
     int base = 0; ///< level the traversal starts from
@@ -83,6 +93,11 @@ public:
     /// Checks the probe and options, then builds the hierarchy. False (with
     /// `error`) on a probe whose pixels do not match its size or a bad env_width.
     bool init(const Probe& probe, const RenderOptions& options, std::string& error);
+    /// Cells nearer the mirror direction than `radians` are refined no
+    /// further than at that distance: a BRDF that varies little over a cone of
+    /// half that angle about the mirror needs no finer cells there (0: the
+    /// scale-free bound alone, as the basis images use).
+    void set_flat_distance(double radians) { m_flat = float(radians); }
     /// Appends the leaves of the pixel of unit normal n to `out` (several may
     /// share a bin); `stack` is the caller's scratch.
     void leaves(const Vec3& n, std::vector<Leaf>& out, std::vector<uint32_t>& stack) const;
@@ -95,6 +110,7 @@ private:
     void clip(int level, uint32_t idx, const Vec3& n, double w[3], Vec3& centroid) const;
     EnvTree m_tree;
     double m_sin_horizon = 2; ///< straddling cells with sin(radius) above this are refined
+    float m_flat = 0; ///< see set_flat_distance
 };
 
 /// False (with `error`) when the map's pixels and normals disagree.
@@ -144,8 +160,8 @@ uint32_t fast_bin(const Vec3& wi, const Vec3& wo);
 uint32_t light_bin(
     const CellLight& li, const Vec3& n, const Vec3& t, const Vec3& b, const Vec3& wo_local);
 
-/// Fills li for unit light direction d (world) of mean length len.
-void make_light(const Vec3& d, double len, CellLight& li);
+/// Fills li for unit light direction d (world).
+void make_light(const Vec3& d, CellLight& li);
 
 /// Orthonormal frame whose z axis is n (any tangent; BRDFs are isotropic).
 void local_frame(const Vec3& n, Vec3& t, Vec3& b);
@@ -154,6 +170,13 @@ void local_frame(const Vec3& n, Vec3& t, Vec3& b);
 /// table (bin-major, 3 per compact bin) of the mixture. Missing bins are 0.
 bool mixture_table(const Basis& basis, const MixtureWeights& weights,
     const std::vector<uint32_t>& bins, int nthreads, std::vector<float>& table, std::string& error);
+
+/// Angle (radians) from the mirror direction within which the mixture varies
+/// by less than 30% of its mirror value along θh, for every θd, φd and channel
+/// sampled: PixelLights::set_flat_distance of a render of that mixture. −1
+/// (with `error`) when its values cannot be read; `scratch` holds them.
+double flat_distance(const Basis& basis, const MixtureWeights& weights, int nthreads,
+    std::vector<float>& scratch, std::string& error);
 
 } // namespace detail
 } // namespace merlfit

@@ -447,6 +447,39 @@ int main(int argc, char** argv)
             std::filesystem::remove_all(cache_dir);
         }
     }
+    if (stages) {
+        // One material through render_mixture, as --render and --relight do.
+        RenderOptions o;
+        o.nthreads = threads;
+        const MixtureWeights w = material_weights(*basis, 0);
+        std::vector<double> sp, sg, sx, stt;
+        RenderStats s;
+        std::vector<float> rgb;
+        for (int r = 0; r < std::max(3, reps); ++r) {
+            OIIO::Timer t;
+            if (!render_mixture(*basis, w, probe, map, o, rgb, err, &s))
+                fail("render_mixture", err);
+            stt.push_back(t());
+            sp.push_back(s.seconds_pairs);
+            sg.push_back(s.seconds_gather);
+            sx.push_back(s.seconds_product);
+        }
+        // The environment hierarchy alone (part of the pairs stage).
+        std::vector<double> se;
+        for (int r = 0; r < std::max(3, reps); ++r) {
+            detail::PixelLights lights;
+            OIIO::Timer t;
+            if (!lights.init(probe, o, err))
+                fail("environment", err);
+            se.push_back(t());
+        }
+        std::printf("single render of %s (render_mixture, median of %d): %.3f s = pairs %.3f "
+                    "(environment %.3f) + gather %.3f + product %.3f; %zu leaves (%.0f per "
+                    "pixel), %zu bins\n",
+            basis->names()[0].c_str(), int(stt.size()), median(stt), median(sp), median(se),
+            median(sg), median(sx), s.pairs, double(s.pairs) / std::max<std::size_t>(1, s.pixels),
+            s.bins);
+    }
     std::printf("  peak RSS        %8.1f MB\n\n", peak_rss_mb());
     if (scaling)
         scaling_table(argv[0], which, count, map_width, nthreads, quick);
@@ -502,7 +535,36 @@ int main(int argc, char** argv)
                 q == kDefaultQuality ? "*" : " ", secs, double(s.pairs) / s.pixels, s.bins,
                 100 * median(e), 100 * percentile(e, 0.95), 100 * percentile(e, 1.0));
         }
-        std::printf("  (* default; time = pairs + gather + product of the full map)\n\n");
+        std::printf("  (* default; time = pairs + gather + product of the full map)\n");
+        // Single renders (render_mixture: leaves per mixture) of every material
+        // at the default quality against the reference's diagonal images.
+        std::vector<double> se;
+        std::size_t leaves = 0;
+        for (std::size_t m = 0; m < basis->materials(); ++m) {
+            RenderOptions o;
+            o.nthreads = threads;
+            std::vector<float> rgb;
+            RenderStats s;
+            if (!render_mixture(*basis, material_weights(*basis, m), probe, sub, o, rgb, err, &s))
+                fail("single render", err);
+            leaves += s.pairs;
+            double num = 0, den = 0;
+            for (int c = 0; c < 3; ++c) {
+                const float* y = ref.column(c, 3 * m + c);
+                for (std::size_t p = 0; p < sub.size(); ++p) {
+                    const double d = double(rgb[3 * p + c]) - y[p];
+                    num += d * d;
+                    den += double(y[p]) * y[p];
+                }
+            }
+            if (den > 0)
+                se.push_back(std::sqrt(num / den));
+        }
+        std::printf("  single renders of the %zu materials at quality %d: %.0f leaves/px, err "
+                    "median %.4f%%, p95 %.4f%%, max %.4f%%\n\n",
+            basis->materials(), kDefaultQuality,
+            double(leaves) / (basis->materials() * sub.size()), 100 * median(se),
+            100 * percentile(se, 0.95), 100 * percentile(se, 1.0));
     }
 
     // Naive renderer: per material, per pixel, per texel, bin lookup in a

@@ -131,7 +131,7 @@ TEST(RenderPaths, LightBinMatchesReference)
             d = normalize(r + eps * sphere());
         }
         detail::CellLight li;
-        detail::make_light(d, 1.0, li);
+        detail::make_light(d, li);
         // The light holds a float direction: the reference sees the same one
         // (within 1e-3 rad of the mirror, φd changes with its rounding).
         d = {li.d[0], li.d[1], li.d[2]};
@@ -183,47 +183,89 @@ TEST(RenderPaths, FastMatchesNaive)
 }
 
 // render_mixture of material m is the m-th diagonal of the basis images, and
-// a mixture is the weighted sum of basis images (linearity), without basis images.
+// a mixture is the weighted sum of basis images (linearity), without basis
+// images: exactly on a forced grid (the same lights for both), within the
+// default quality's error where a mixture's lights follow its own lobe.
 TEST(RenderPaths, MixtureMatchesBasisImages)
 {
-    auto [basis, map, probe] = two_table_scene(20, builtin_spec("sky:width=256"));
-    std::string err;
-    RenderOptions opt;
-    BasisImages images;
-    ASSERT_TRUE(render_basis_images(*basis, probe, map, opt, images, err)) << err;
-    MixtureWeights w;
-    const float coef[3][6] = {{0.3f, 0.1f, 0, 0.5f, 0, 0.2f}, {0, 0.6f, 0.1f, 0, 0.4f, 0},
-        {0.2f, 0, 0.7f, 0.1f, 0, 0.3f}};
-    for (int c = 0; c < 3; ++c)
-        w[c].assign(coef[c], coef[c] + 6);
-    std::vector<float> rgb;
-    ASSERT_TRUE(render_mixture(*basis, w, probe, map, opt, rgb, err)) << err;
-    std::vector<float> expect(rgb.size());
-    for (std::size_t p = 0; p < map.size(); ++p)
-        for (int c = 0; c < 3; ++c) {
-            double s = 0;
-            for (std::size_t k = 0; k < 6; ++k)
-                s += double(w[c][k]) * images.column(c, k)[p];
-            expect[p * 3 + c] = float(s);
-        }
-    EXPECT_LT(rel_rms(rgb, expect), 1e-5);
-    std::vector<float> m1;
-    ASSERT_TRUE(render_mixture(*basis, material_weights(*basis, 1), probe, map, opt, m1, err));
-    for (std::size_t p = 0; p < map.size(); ++p)
+    for (int env_width : {64, 0}) {
+        SCOPED_TRACE("env_width " + std::to_string(env_width));
+        const double tol = env_width > 0 ? 1e-5 : 5e-3;
+        auto [basis, map, probe] = two_table_scene(20, builtin_spec("sky:width=256"));
+        std::string err;
+        RenderOptions opt;
+        opt.env_width = env_width;
+        BasisImages images;
+        ASSERT_TRUE(render_basis_images(*basis, probe, map, opt, images, err)) << err;
+        MixtureWeights w;
+        const float coef[3][6] = {{0.3f, 0.1f, 0, 0.5f, 0, 0.2f}, {0, 0.6f, 0.1f, 0, 0.4f, 0},
+            {0.2f, 0, 0.7f, 0.1f, 0, 0.3f}};
         for (int c = 0; c < 3; ++c)
-            ASSERT_NEAR(m1[p * 3 + c], images.column(c, 3 + c)[p],
-                1e-5 * (1 + std::abs(images.column(c, 3 + c)[p])));
+            w[c].assign(coef[c], coef[c] + 6);
+        std::vector<float> rgb;
+        ASSERT_TRUE(render_mixture(*basis, w, probe, map, opt, rgb, err)) << err;
+        std::vector<float> expect(rgb.size());
+        for (std::size_t p = 0; p < map.size(); ++p)
+            for (int c = 0; c < 3; ++c) {
+                double s = 0;
+                for (std::size_t k = 0; k < 6; ++k)
+                    s += double(w[c][k]) * images.column(c, k)[p];
+                expect[p * 3 + c] = float(s);
+            }
+        EXPECT_LT(rel_rms(rgb, expect), tol);
+        std::vector<float> m1;
+        ASSERT_TRUE(render_mixture(*basis, material_weights(*basis, 1), probe, map, opt, m1, err));
+        for (std::size_t p = 0; p < map.size(); ++p)
+            for (int c = 0; c < 3; ++c)
+                expect[p * 3 + c] = images.column(c, 3 + c)[p];
+        EXPECT_LT(rel_rms(m1, expect), tol);
+    }
+}
+
+// The flat distance of a mixture: unbounded for a Lambertian table (no finer
+// cells toward the mirror than anywhere else), shrinking with the lobe.
+TEST(RenderPaths, FlatDistanceFollowsTheLobe)
+{
+    auto basis = Basis::from_tables(
+        {lambert_table(0.7, 0.4, 0.2), ggx_table(0.3, 0.7, "wide"), ggx_table(0.05, 0.7, "sharp")});
+    std::string err;
+    std::vector<float> scratch;
+    double d[3];
+    for (std::size_t m = 0; m < 3; ++m)
+        d[m] = detail::flat_distance(*basis, material_weights(*basis, m), 0, scratch, err);
+    EXPECT_DOUBLE_EQ(d[0], kPi);
+    EXPECT_LT(d[1], kPi);
+    EXPECT_GT(d[1], 2 * d[2]);
+    EXPECT_GT(d[2], 0);
+    // Half the wide lobe and half the Lambertian: the lobe bounds it.
+    MixtureWeights half = material_weights(*basis, 0);
+    for (int c = 0; c < 3; ++c) {
+        half[c][c] = 0.5f;
+        half[c][3 + c] = 0.5f;
+    }
+    double dh = detail::flat_distance(*basis, half, 0, scratch, err);
+    EXPECT_GE(dh, d[1]);
+    EXPECT_LT(dh, kPi);
+    // A Lambertian render needs fewer lights than the basis images' pairs.
+    ReflectanceMap map = sphere_geometry(24);
+    Probe probe = builtin_spec("sky:width=256");
+    std::vector<float> rgb;
+    RenderStats st, bs;
+    ASSERT_TRUE(render_mixture(*basis, material_weights(*basis, 0), probe, map, {}, rgb, err, &st));
+    BasisImages images;
+    ASSERT_TRUE(render_basis_images(*basis, probe, map, {}, images, err, &bs));
+    EXPECT_LT(st.pairs, bs.pairs / 2);
 }
 
 // A single render reads only its material, each touched bin once, and
-// reaches the bins the basis images use.
+// agrees with the basis images.
 TEST(RenderPaths, MixtureReadsOnlyItsMaterial)
 {
     std::string err;
     auto synth = Basis::open("builtin:synth:count=6", {}, err);
     ASSERT_TRUE(synth) << err;
     CountingBasis basis(synth);
-    ReflectanceMap map = sphere_geometry(24);
+    ReflectanceMap map = sphere_geometry(48); // > 1024 pixels: several chunks
     Probe probe = builtin_spec("sky:width=256");
     RenderOptions opt;
     std::vector<float> rgb;
@@ -235,11 +277,12 @@ TEST(RenderPaths, MixtureReadsOnlyItsMaterial)
     BasisImages images;
     RenderStats bs;
     ASSERT_TRUE(render_basis_images(*synth, probe, map, opt, images, err, &bs)) << err;
-    EXPECT_EQ(st.bins, bs.bins);
+    EXPECT_LE(st.bins, bs.bins + kMerlThetaH * kMerlThetaD); // + the lobe's profiles
+    std::vector<float> expect(rgb.size());
     for (std::size_t p = 0; p < map.size(); ++p)
         for (int c = 0; c < 3; ++c)
-            ASSERT_NEAR(rgb[p * 3 + c], images.column(c, 12 + c)[p],
-                1e-5 * (1 + std::abs(images.column(c, 12 + c)[p])));
+            expect[p * 3 + c] = images.column(c, 12 + c)[p];
+    EXPECT_LT(rel_rms(rgb, expect), 5e-3);
 }
 
 // One lit texel of radiance L and solid angle Δω is a directional light of
