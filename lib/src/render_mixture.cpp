@@ -3,6 +3,7 @@
 // once; no basis image and no pair list is built. Only materials with a
 // non-zero weight are read, and only at the bins the pixels reach.
 
+#include "bin_trig.h"
 #include "memory.h"
 #include "render_pairs.h"
 
@@ -94,6 +95,20 @@ bool mixture_table(const Basis& basis, const MixtureWeights& weights,
     return true;
 }
 
+namespace {
+
+// Whether the centre of a bin has wi or wo below the horizon: in the half
+// frame turned by θh, z = cosθh cosθd ∓ sinθh sinθd cosφd.
+bool below_horizon(uint32_t bin)
+{
+    const BinTrig<double>& t = bin_trig<double>();
+    const int k = int(bin % kMerlPhiD), j = int((bin / kMerlPhiD) % kMerlThetaD),
+              i = int(bin / (kMerlPhiD * kMerlThetaD));
+    return t.cth[i] * t.ctd[j] <= t.sth[i] * t.std_[j] * std::abs(t.cpd[k]);
+}
+
+} // namespace
+
 double flat_distance(const Basis& basis, const MixtureWeights& weights, int nthreads,
     std::vector<float>& scratch, std::string& error)
 {
@@ -118,12 +133,15 @@ double flat_distance(const Basis& basis, const MixtureWeights& weights, int nthr
             const double top = v[0];
             if (!(top > 0))
                 continue; // dark (or missing) at the mirror: nothing to resolve there
-            for (int kh = 1; kh < kMerlThetaH; ++kh)
+            for (int kh = 1; kh < kMerlThetaH; ++kh) {
+                if (below_horizon(bins[p0 + kh]))
+                    break; // the profile ends (a missing value is no variation)
                 if (std::abs(v[3 * kh] - top) > kFlatVariation * top) {
                     const double u = double(kh) / kMerlThetaH;
                     theta = std::min(theta, u * u * kPi / 2);
                     break;
                 }
+            }
         }
     // A light at angle α from the mirror direction has θh ≈ α/2.
     return 2 * theta;
