@@ -109,8 +109,8 @@ bool below_horizon(uint32_t bin)
 
 } // namespace
 
-double flat_distance(const Basis& basis, const MixtureWeights& weights, int nthreads,
-    std::vector<float>& scratch, std::string& error)
+bool flat_distances(const Basis& basis, const MixtureWeights& weights, int nthreads,
+    std::vector<float>& scratch, std::vector<float>& out, std::string& error)
 {
     // Profiles along θh from the mirror (θh index 0) at every 5th θd and
     // four φd; each channel of each profile bounds the distance by the first
@@ -119,45 +119,55 @@ double flat_distance(const Basis& basis, const MixtureWeights& weights, int nthr
     // images' error (bench_transport: worst 0.42% under the sky, 0.79%
     // indoors, against 0.50% and 0.90%).
     constexpr double kFlatVariation = 0.3;
+    constexpr int kStep = 5, kWindow = 10; // θd of the profiles; θd reach of each
     std::vector<uint32_t> bins;
-    for (int kd = 0; kd < kMerlThetaD; kd += 5)
+    for (int kd = 0; kd < kMerlThetaD; kd += kStep)
         for (int kp : {0, 45, 90, 135})
             for (int kh = 0; kh < kMerlThetaH; ++kh)
                 bins.push_back(merl_bin_index(kh, kd, kp));
     if (!mixture_table(basis, weights, bins, nthreads, scratch, error))
-        return -1;
-    double theta = kPi / 2;
+        return false;
+    const std::size_t per_kd = bins.size() / ((kMerlThetaD + kStep - 1) / kStep);
+    std::vector<double> theta((kMerlThetaD + kStep - 1) / kStep, kPi / 2);
     for (std::size_t p0 = 0; p0 < bins.size(); p0 += kMerlThetaH)
         for (int c = 0; c < 3; ++c) {
             const float* v = &scratch[p0 * 3 + c];
             const double top = v[0];
             if (!(top > 0))
                 continue; // dark (or missing) at the mirror: nothing to resolve there
+            double& t = theta[p0 / per_kd];
             for (int kh = 1; kh < kMerlThetaH; ++kh) {
                 if (below_horizon(bins[p0 + kh]))
                     break; // the profile ends (a missing value is no variation)
                 if (std::abs(v[3 * kh] - top) > kFlatVariation * top) {
                     const double u = double(kh) / kMerlThetaH;
-                    theta = std::min(theta, u * u * kPi / 2);
+                    t = std::min(t, u * u * kPi / 2);
                     break;
                 }
             }
         }
-    // A light at angle α from the mirror direction has θh ≈ α/2.
-    return 2 * theta;
+    // Per θd of the mirror light, the profiles within kWindow of it (cells
+    // about the mirror see nearby θd); a light at angle α from the mirror
+    // direction has θh ≈ α/2.
+    out.assign(kMerlThetaD, 0.0f);
+    for (int kd = 0; kd < kMerlThetaD; ++kd) {
+        double t = kPi / 2;
+        for (std::size_t g = 0; g < theta.size(); ++g)
+            if (std::abs(int(g) * kStep - kd) <= kWindow)
+                t = std::min(t, theta[g]);
+        out[kd] = float(2 * t);
+    }
+    return true;
 }
 
 } // namespace detail
 
 namespace {
 
-// Pixels per chunk: leaves of one chunk are held at once (≈ 400 per pixel
+// Pixels per chunk: leaves of one chunk are held at once (≈ 300 per pixel
 // at the default quality, 16 bytes each), so memory stays bounded at every
-// quality; the first chunk has kChunkPixels, the next ones about kChunkLeaves
-// leaves at the density seen (up to kMaxChunkPixels: fewer, larger chunks
-// sweep the bin marks less often).
+// quality; the chunk shrinks when its pixels hold more.
 constexpr std::size_t kChunkPixels = 1024;
-constexpr std::size_t kMaxChunkPixels = 2048;
 constexpr std::size_t kChunkLeaves = std::size_t(1) << 22;
 
 } // namespace
@@ -192,10 +202,10 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     if (!detail::mixture_table(basis, weights, {}, options.nthreads, values, error))
         return false;
     if (options.env_width <= 0) {
-        const double flat = detail::flat_distance(basis, weights, options.nthreads, values, error);
-        if (flat < 0)
+        std::vector<float> flat;
+        if (!detail::flat_distances(basis, weights, options.nthreads, values, flat, error))
             return false;
-        lights.set_flat_distance(flat);
+        lights.set_flat_distances(std::move(flat));
         st.bins += values.size() / 3;
     }
     const std::size_t n = geometry.size();
@@ -211,7 +221,7 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     std::unique_ptr<std::atomic<uint8_t>[]> filled(new std::atomic<uint8_t>[kMerlBins]());
     const std::vector<uint32_t> order = detail::tile_order(geometry);
     const int threads = thread_count(options.nthreads);
-    std::vector<std::vector<detail::Leaf>> leaves(std::min(n, kMaxChunkPixels));
+    std::vector<std::vector<detail::Leaf>> leaves(std::min(n, kChunkPixels));
     std::vector<std::vector<uint32_t>> stacks(threads);
     struct Counts {
         std::size_t held = 0, marked = 0;

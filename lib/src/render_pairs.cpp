@@ -484,6 +484,12 @@ void PixelLights::leaves(const Vec3& n, std::vector<Leaf>& out, std::vector<uint
     local_frame(n, t, b);
     const Vec3 wo_local = {dot(kViewDirection, t), dot(kViewDirection, b), dot(kViewDirection, n)};
     const Vec3 mirror = (2.0 * dot(n, kViewDirection)) * n - kViewDirection;
+    // θd of the mirror light is the angle between n and the view.
+    const float flat = m_flat.empty()
+        ? 0.0f
+        : m_flat[std::clamp(int(std::acos(std::clamp(dot(n, kViewDirection), -1.0, 1.0))
+                                * (kMerlThetaD / (kPi / 2))),
+            0, kMerlThetaD - 1)];
     const auto& base = tree.levels[tree.base];
     stack.clear();
     // Stack entries: level in the top 5 bits, cell index below.
@@ -501,7 +507,7 @@ void PixelLights::leaves(const Vec3& n, std::vector<Leaf>& out, std::vector<uint
         if (cd < -double(c.sin_radius))
             continue; // wholly below the horizon, or no light
         bool straddles = cd < double(c.sin_radius);
-        bool refine = level > 0 && dot(mirror, centre) > double(c.focus_cos) && c.reach > m_flat;
+        bool refine = level > 0 && dot(mirror, centre) > double(c.focus_cos) && c.reach > flat;
         if (refine) {
             const auto& F = tree.levels[level - 1];
             int a = int(idx % L.width), bb = int(idx / L.width);

@@ -93,11 +93,12 @@ public:
     /// Checks the probe and options, then builds the hierarchy. False (with
     /// `error`) on a probe whose pixels do not match its size or a bad env_width.
     bool init(const Probe& probe, const RenderOptions& options, std::string& error);
-    /// Cells nearer the mirror direction than `radians` are refined no
-    /// further than at that distance: a BRDF that varies little over a cone of
-    /// half that angle about the mirror needs no finer cells there (0: the
-    /// scale-free bound alone, as the basis images use).
-    void set_flat_distance(double radians) { m_flat = float(radians); }
+    /// Cells nearer the mirror direction than flat[k] (radians; k the θd
+    /// index of the pixel's mirror light) are refined no further than at that
+    /// distance: a BRDF that varies little over a cone of half that angle
+    /// about the mirror needs no finer cells there (empty: the scale-free
+    /// bound alone, as the basis images use).
+    void set_flat_distances(std::vector<float> flat) { m_flat = std::move(flat); }
     /// Appends the leaves of the pixel of unit normal n to `out` (several may
     /// share a bin); `stack` is the caller's scratch.
     void leaves(const Vec3& n, std::vector<Leaf>& out, std::vector<uint32_t>& stack) const;
@@ -110,7 +111,7 @@ private:
     void clip(int level, uint32_t idx, const Vec3& n, double w[3], Vec3& centroid) const;
     EnvTree m_tree;
     double m_sin_horizon = 2; ///< straddling cells with sin(radius) above this are refined
-    float m_flat = 0; ///< see set_flat_distance
+    std::vector<float> m_flat; ///< see set_flat_distances
 };
 
 /// False (with `error`) when the map's pixels and normals disagree.
@@ -171,12 +172,13 @@ void local_frame(const Vec3& n, Vec3& t, Vec3& b);
 bool mixture_table(const Basis& basis, const MixtureWeights& weights,
     const std::vector<uint32_t>& bins, int nthreads, std::vector<float>& table, std::string& error);
 
-/// Angle (radians) from the mirror direction within which the mixture varies
-/// by less than 30% of its mirror value along θh, for every θd, φd and channel
-/// sampled: PixelLights::set_flat_distance of a render of that mixture. −1
-/// (with `error`) when its values cannot be read; `scratch` holds them.
-double flat_distance(const Basis& basis, const MixtureWeights& weights, int nthreads,
-    std::vector<float>& scratch, std::string& error);
+/// Per θd index k of the mirror light, the angle (radians) from the mirror
+/// direction within which the mixture varies by less than 30% of its mirror
+/// value along θh, for every φd and channel sampled at θd within 10° of k:
+/// PixelLights::set_flat_distances of a render of that mixture. False (with
+/// `error`) when its values cannot be read; `scratch` holds them.
+bool flat_distances(const Basis& basis, const MixtureWeights& weights, int nthreads,
+    std::vector<float>& scratch, std::vector<float>& out, std::string& error);
 
 } // namespace detail
 } // namespace merlfit

@@ -229,11 +229,17 @@ TEST(RenderPaths, FlatDistanceFollowsTheLobe)
     auto basis = Basis::from_tables(
         {lambert_table(0.7, 0.4, 0.2), ggx_table(0.3, 0.7, "wide"), ggx_table(0.05, 0.7, "sharp")});
     std::string err;
-    std::vector<float> scratch;
+    std::vector<float> scratch, flat;
+    // The smallest distance over θd (that of the lobe's sharpest side).
+    auto distance = [&](const MixtureWeights& w) {
+        EXPECT_TRUE(detail::flat_distances(*basis, w, 0, scratch, flat, err)) << err;
+        EXPECT_EQ(flat.size(), std::size_t(kMerlThetaD));
+        return double(*std::min_element(flat.begin(), flat.end()));
+    };
     double d[3];
     for (std::size_t m = 0; m < 3; ++m)
-        d[m] = detail::flat_distance(*basis, material_weights(*basis, m), 0, scratch, err);
-    EXPECT_DOUBLE_EQ(d[0], kPi);
+        d[m] = distance(material_weights(*basis, m));
+    EXPECT_FLOAT_EQ(d[0], float(kPi));
     EXPECT_LT(d[1], kPi);
     EXPECT_GT(d[1], 2 * d[2]);
     EXPECT_GT(d[2], 0);
@@ -243,7 +249,7 @@ TEST(RenderPaths, FlatDistanceFollowsTheLobe)
         half[c][c] = 0.5f;
         half[c][3 + c] = 0.5f;
     }
-    double dh = detail::flat_distance(*basis, half, 0, scratch, err);
+    double dh = distance(half);
     EXPECT_GE(dh, d[1]);
     EXPECT_LT(dh, kPi);
     // A Lambertian render needs fewer lights than the basis images' pairs.
