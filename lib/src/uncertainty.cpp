@@ -1,5 +1,6 @@
 // Uncertainty of an estimate (estimate.h, Uncertainty): class posterior, Laplace
-// posterior of the weights on the active set, predicted per-pixel σ.
+// posterior of the weights on the active set, basis jackknife, predicted
+// per-pixel σ.
 
 #include <merlfit/estimate.h>
 
@@ -25,6 +26,9 @@ constexpr double kEigenFloor = 1e-12;
 // sample every kThinSweeps (neighbouring sweeps are strongly correlated).
 constexpr int kBurnInSweeps = 100;
 constexpr int kThinSweeps = 10;
+// Materials carrying less of the estimate's image than this are not held
+// out by the basis jackknife (their term is that small; it saves solves).
+constexpr double kMinJackknifeShare = 0.01;
 
 /// The materials `index` of `parent`, in that order (for rendering only the
 /// basis images a posterior touches).
@@ -218,6 +222,89 @@ bool laplace_factors(const std::vector<double>& h, double s2, std::vector<std::v
     return true;
 }
 
+/// Share of the estimate's image in channel c carried by each material of
+/// the system: Σ over its members of |ŵ_a|·||image_a||, normalised to sum 1.
+std::vector<double> material_shares(const ChannelSystem& sys)
+{
+    const std::size_t k = sys.index.size();
+    std::vector<double> share(k, 0.0);
+    double sum = 0;
+    for (std::size_t a = 0; a < k; ++a) {
+        const double v = std::fabs(sys.w[a]) * std::sqrt(sys.gram[a * k + a]);
+        for (std::size_t t = 0; t < k; ++t)
+            if (sys.index[t] / 3 == sys.index[a] / 3)
+                share[t] += v;
+        sum += v;
+    }
+    for (double& v : share)
+        v = sum > 0 ? v / sum : 0.0;
+    return share;
+}
+
+/// Basis jackknife of channel c: each material the estimate is made of held
+/// out in turn, its channel-c image fitted from the other materials as the
+/// channel's own solve would (w ≥ 0, or signed under the lattice rows). The
+/// error factor e_t − w over the basis BRDFs, scaled so the held-out image
+/// has the map's energy and weighted by the material's share of the
+/// estimate: its image under any light is the error the estimate would show
+/// there were that material missing from the basis — what a material near
+/// the basis but not in it shows.
+bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, double ridge,
+    const ClassModel& model, double energy, std::size_t k3, std::vector<std::vector<double>>& out,
+    std::string& error)
+{
+    const std::size_t k = sys.index.size();
+    const std::size_t rows = model.lattice.size() / std::max<std::size_t>(k3, 1);
+    const std::vector<double> share = material_shares(sys);
+    for (std::size_t t = 0; t < k; ++t) {
+        const int target = sys.index[t];
+        const double gtt = sys.gram[t * k + t];
+        if (target % 3 != c || !(gtt > 0) || !(share[t] >= kMinJackknifeShare))
+            continue;
+        std::vector<std::size_t> rest;
+        for (std::size_t a = 0; a < k; ++a)
+            if (sys.index[a] / 3 != target / 3)
+                rest.push_back(a);
+        if (rest.empty())
+            continue;
+        const std::size_t r = rest.size();
+        solver::NormalSystem ns;
+        ns.k = int(r);
+        ns.yy = gtt;
+        ns.gram.resize(r * r);
+        for (std::size_t i = 0; i < r; ++i) {
+            ns.rhs.push_back(sys.gram[rest[i] * k + t]);
+            for (std::size_t j = 0; j < r; ++j)
+                ns.gram[i * r + j] = sys.gram[rest[i] * k + rest[j]];
+        }
+        solver::Regulariser reg;
+        reg.diag.assign(r, ridge);
+        std::vector<double> w;
+        solver::SolveReport rep;
+        bool ok = true;
+        if (nonneg)
+            ok = solver::solve_nonnegative(ns, reg, w, rep, error);
+        else if (rows > 0) {
+            solver::Inequalities q;
+            q.rows = int(rows);
+            for (std::size_t b = 0; b < rows; ++b)
+                for (std::size_t i = 0; i < r; ++i)
+                    q.values.push_back(model.lattice[b * k3 + std::size_t(sys.index[rest[i]])]);
+            ok = solver::solve_constrained(ns, reg, q, w, rep, error);
+        } else
+            ok = solver::solve_regularised(ns, reg, w, rep, error);
+        if (!ok)
+            return false;
+        const double s = std::sqrt(share[t] * energy / gtt);
+        std::vector<double> f(k, 0.0);
+        f[t] = s;
+        for (std::size_t i = 0; i < r; ++i)
+            f[rest[i]] = -s * w[i];
+        out.push_back(std::move(f));
+    }
+    return true;
+}
+
 } // namespace
 
 std::vector<double> class_probabilities(
@@ -379,20 +466,32 @@ bool weight_posterior(const std::vector<JointView>& views, const Estimate& estim
             error = "weight_posterior: channel " + std::string(1, "RGB"[c]) + ": " + error;
             return false;
         }
-        for (const std::vector<double>& x : f) {
-            std::vector<float> full(k3, 0.0f);
-            for (int i = 0; i < k; ++i)
-                full[std::size_t(sys.index[std::size_t(i)])] = float(x[std::size_t(i)]);
-            posterior.factors[c].push_back(std::move(full));
-            var_total += quadratic(sys.gram, x); // its variance in the re-rendering
+        std::vector<std::vector<double>> jk;
+        if (!jackknife_factors(sys, c, nonneg(c), ridge, model, yy_c, k3, jk, error)) {
+            error
+                = "weight_posterior: channel " + std::string(1, "RGB"[c]) + ", jackknife: " + error;
+            return false;
         }
+        // Both sets over the 3n basis BRDFs, and their variance in the re-rendering.
+        auto keep = [&](const std::vector<std::vector<double>>& set, double scale,
+                        std::vector<std::vector<float>>& dst) {
+            for (const std::vector<double>& x : set) {
+                std::vector<float> full(k3, 0.0f);
+                for (int i = 0; i < k; ++i)
+                    full[std::size_t(sys.index[std::size_t(i)])] = float(x[std::size_t(i)]);
+                dst.push_back(std::move(full));
+                var_total += scale * scale * quadratic(sys.gram, x);
+            }
+        };
+        keep(f, 1.0, posterior.factors[c]);
+        keep(jk, kJackknifeScale, posterior.jackknife[c]);
     }
     posterior.relative_sigma = yy_all > 0 ? std::sqrt(var_total / yy_all) : 0.0;
     return true;
 }
 
-std::vector<float> pixel_sigma(
-    const BasisImages& images, const WeightPosterior& posterior, double misfit_scale)
+std::vector<float> pixel_sigma(const BasisImages& images, const WeightPosterior& posterior,
+    double misfit_scale, double jackknife_scale)
 {
     const std::size_t P = images.pixels;
     std::vector<double> var(3 * P, 0.0), acc(P);
@@ -413,6 +512,13 @@ std::vector<float> pixel_sigma(
             image_of(c, f);
             for (std::size_t p = 0; p < P; ++p)
                 var[3 * p + c] += acc[p] * acc[p];
+        }
+        const double j2 = jackknife_scale * jackknife_scale;
+        for (const std::vector<float>& f :
+            j2 > 0 ? posterior.jackknife[c] : std::vector<std::vector<float>>()) {
+            image_of(c, f);
+            for (std::size_t p = 0; p < P; ++p)
+                var[3 * p + c] += j2 * acc[p] * acc[p];
         }
         const double e = misfit_scale * posterior.misfit[c];
         if (e > 0) {
@@ -443,6 +549,8 @@ bool relit_sigma(const Basis& basis, const WeightPosterior& posterior, const Pro
             used = posterior.misfit[c] > 0 && touches(posterior.mean[c]);
             for (const auto& f : posterior.factors[c])
                 used = used || touches(f);
+            for (const auto& f : posterior.jackknife[c])
+                used = used || touches(f);
         }
         if (used)
             mats.push_back(m);
@@ -463,6 +571,8 @@ bool relit_sigma(const Basis& basis, const WeightPosterior& posterior, const Pro
     for (int c = 0; c < 3; ++c) {
         for (const auto& f : posterior.factors[c])
             sub.factors[c].push_back(restrict(f));
+        for (const auto& f : posterior.jackknife[c])
+            sub.jackknife[c].push_back(restrict(f));
         sub.mean[c] = restrict(posterior.mean[c]);
         sub.misfit[c] = posterior.misfit[c];
     }
@@ -492,14 +602,23 @@ bool directional_sigma(const Basis& basis, const WeightPosterior& posterior, con
             var[k] += scale[k % 3] * scale[k % 3] * double(rgb[k]) * rgb[k];
         return true;
     };
-    const double ones[3] = {1, 1, 1};
-    for (std::size_t i = 0; i < posterior.rank(); ++i) {
-        MixtureWeights w;
-        for (int c = 0; c < 3; ++c)
-            w[c] = i < posterior.factors[c].size() ? posterior.factors[c][i] : none;
-        if (!add_render(w, ones))
-            return false;
-    }
+    // One render per factor index (its R, G, B channels at once), × s.
+    using Factors = std::array<std::vector<std::vector<float>>, 3>;
+    auto add_factors = [&](const Factors& set, double s) {
+        const double scales[3] = {s, s, s};
+        const std::size_t n = std::max({set[0].size(), set[1].size(), set[2].size()});
+        for (std::size_t i = 0; i < n; ++i) {
+            MixtureWeights w;
+            for (int c = 0; c < 3; ++c)
+                w[c] = i < set[c].size() ? set[c][i] : none;
+            if (!add_render(w, scales))
+                return false;
+        }
+        return true;
+    };
+    if (!add_factors(posterior.factors, 1.0)
+        || (kJackknifeScale > 0 && !add_factors(posterior.jackknife, kJackknifeScale)))
+        return false;
     double scale[3];
     MixtureWeights mean;
     for (int c = 0; c < 3; ++c) {

@@ -12,8 +12,13 @@
 //
 //   bench_joint [--basis SPEC] [--count N] [--map W] [--quality Q] [--stride S]
 //               [--offset O] [--fit P1,P2,P3] [--relight P] [--relight-rotate DEG] [--quick]
+//               [--sigma-only] [--dump FILE]
 //
 // Materials held out: O, O + S, O + 2S, … (--offset O, default 0; --stride S).
+// --sigma-only: the calibration alone (no fits from two and three probes).
+// --dump FILE: one line per relit value of the one-probe fits (held out and
+// in basis): truth, estimate and each σ term at scale 1, to choose the
+// scales on one half of the materials and check them on the other.
 
 #include <merlfit/estimate.h>
 #include <merlfit/render.h>
@@ -41,9 +46,12 @@ namespace {
 
 constexpr int kViews = 3;
 const double kNoises[2] = {0.01, 0.05};
-// Scales of the basis-misfit term tried (estimate.h kMisfitScale).
-constexpr int kScales = 5;
-const double kScaleSweep[kScales] = {0, 1, 2, 3, 4};
+// Scales of the basis-misfit and basis-jackknife terms tried (estimate.h
+// kMisfitScale, kJackknifeScale): the weights' spread alone, the misfit
+// term alone (the earlier model), the jackknife alone, and around the default.
+constexpr int kScales = 8;
+const double kScaleSweep[kScales][2]
+    = {{0, 0}, {3, 0}, {0, 1}, {2, 1}, {3, 0.7}, {3, 1}, {3, 1.5}, {4, 1}};
 
 /// Basis images without material m's three columns.
 BasisImages drop_material(const BasisImages& img, std::size_t m, const std::string& tag)
@@ -87,6 +95,39 @@ struct Table {
     }
 };
 
+/// Squared σ of each term alone: total² − weights-only².
+std::vector<double> term2(const BasisImages& img, const WeightPosterior& post, double misfit,
+    double jackknife, const std::vector<float>& base)
+{
+    std::vector<float> s = pixel_sigma(img, post, misfit, jackknife);
+    std::vector<double> out(s.size());
+    for (std::size_t i = 0; i < s.size(); ++i)
+        out[i] = std::max(0.0, double(s[i]) * s[i] - double(base[i]) * base[i]);
+    return out;
+}
+
+/// One row per relit value of a held-out fit (and of the same map fitted
+/// with the material in the basis): the truth, the estimate and every σ
+/// term at scale 1, for fitting the scales offline (--dump).
+void dump_rows(FILE* f, std::size_t m, const std::string& cls, int ni, const BasisImages& rimg,
+    const BasisImages& fimg, const std::vector<float>& truth, const Estimate& e,
+    const WeightPosterior& post, const Estimate& fe, const WeightPosterior& fpost)
+{
+    const std::vector<float> est = rerender(rimg, e.weights), fest = rerender(fimg, fe.weights);
+    const std::vector<float> sw = pixel_sigma(rimg, post, 0, 0),
+                             fsw = pixel_sigma(fimg, fpost, 0, 0);
+    const std::vector<double> mis = term2(rimg, post, 1, 0, sw), jk = term2(rimg, post, 0, 1, sw);
+    const std::vector<double> fmis = term2(fimg, fpost, 1, 0, fsw),
+                              fjk = term2(fimg, fpost, 0, 1, fsw);
+    for (std::size_t i = 0; i < est.size(); ++i) {
+        const int c = int(i % 3);
+        std::fprintf(f, "%zu %s %d %d %g %g %g %g %g %g %d %g %g %g %g %g\n", m, cls.c_str(), ni, c,
+            truth[i], est[i], sw[i], std::sqrt(mis[i]), std::sqrt(jk[i]), post.misfit[c],
+            e.channel[c].path.compare(0, 4, "nnls") == 0 ? 1 : 0, fest[i], fsw[i],
+            std::sqrt(fmis[i]), std::sqrt(fjk[i]), fpost.misfit[c]);
+    }
+}
+
 [[noreturn]] void fail(const std::string& e)
 {
     std::fprintf(stderr, "bench_joint: %s\n", e.c_str());
@@ -103,6 +144,8 @@ int main(int argc, char** argv)
     std::vector<std::string> fit_probes = {"builtin:sky", "builtin:indoor", "builtin:studio"};
     std::string relight = "builtin:sky";
     bool rotate_given = false;
+    bool sigma_only = false;
+    std::string dump_path;
     for (int i = 1; i < argc; ++i) {
         std::string a = argv[i];
         auto next = [&]() -> std::string {
@@ -129,14 +172,20 @@ int main(int argc, char** argv)
         else if (a == "--relight-rotate") {
             relight_rotate = std::atof(next().c_str());
             rotate_given = true;
-        } else if (a == "--quick") {
+        } else if (a == "--sigma-only")
+            sigma_only = true;
+        else if (a == "--dump")
+            dump_path = next();
+        else if (a == "--quick") {
             count = 16;
             width = 32;
             quality = 0;
         } else {
             std::fprintf(stderr,
                 "usage: bench_joint [--basis SPEC] [--count N] [--map W] [--quality Q] "
-                "[--stride S] [--offset O] [--fit P1,P2,P3] [--relight P] [--relight-rotate DEG] [--quick]\n");
+                "[--stride S] [--offset O] [--fit P1,P2,P3] [--relight P] [--relight-rotate DEG] "
+                "[--quick]"
+                " [--sigma-only] [--dump FILE]\n");
             return 1;
         }
     }
@@ -185,10 +234,17 @@ int main(int argc, char** argv)
         fit_probes[1].c_str(), fit_probes[2].c_str(), relight.c_str(), relight_rotate,
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
 
+    FILE* dump = dump_path.empty() ? nullptr : std::fopen(dump_path.c_str(), "w");
+    if (!dump_path.empty() && !dump)
+        fail("cannot write " + dump_path);
+    if (dump)
+        std::fprintf(dump,
+            "m class noise c truth est sw mis jk eps nonneg fest fsw fmis fjk"
+            " feps\n");
     // relit[noise][views-1], within1/2[noise], ms of the fit and of σ.
     Table relit[2][kViews], within1[2], within2[2], rel_sigma[2];
     Table in_within1[2], in_within2[2]; // the material kept in the basis: noise only
-    Table sweep1[2][kScales], sweep2[2][kScales]; // held out, misfit scale kScaleSweep[s]
+    Table sweep1[2][kScales], sweep2[2][kScales]; // held out, scales kScaleSweep[s]
     std::vector<double> ms_fit, ms_post, ms_sigma;
     int held = 0;
     for (std::size_t m = std::size_t(offset); m < n; m += std::size_t(stride)) {
@@ -214,7 +270,7 @@ int main(int argc, char** argv)
                 add_noise(maps[std::size_t(v)].rgb, kNoises[ni], 977 * m + 31 * v + ni);
             }
             std::vector<JointView> views;
-            for (int v = 0; v < kViews; ++v) {
+            for (int v = 0; v < (sigma_only ? 1 : kViews); ++v) {
                 views.push_back(
                     {&rimg[std::size_t(v)], &maps[std::size_t(v)], fit_probes[std::size_t(v)]});
                 std::vector<JointView> used(views.begin(), views.end());
@@ -247,7 +303,8 @@ int main(int argc, char** argv)
                 within1[ni].add(cls, in1 / double(est.size()));
                 within2[ni].add(cls, in2 / double(est.size()));
                 for (int s = 0; s < kScales; ++s) {
-                    std::vector<float> sk = pixel_sigma(runused, post, kScaleSweep[s]);
+                    std::vector<float> sk
+                        = pixel_sigma(runused, post, kScaleSweep[s][0], kScaleSweep[s][1]);
                     double k1 = 0, k2 = 0;
                     for (std::size_t i = 0; i < est.size(); ++i) {
                         double d = std::fabs(double(est[i]) - truth_unused[i]);
@@ -277,17 +334,21 @@ int main(int argc, char** argv)
                 }
                 in_within1[ni].add(cls, in1 / double(fest.size()));
                 in_within2[ni].add(cls, in2 / double(fest.size()));
+                if (dump)
+                    dump_rows(dump, m, cls, ni, runused, img_unused, truth_unused, e, post, fe, fp);
             }
         }
         ++held;
     }
+    if (dump)
+        std::fclose(dump);
     std::printf("# %d held-out materials\n\n", held);
     std::vector<std::string> classes;
     for (const auto& kv : relit[0][0].by_class)
         if (kv.first != "all")
             classes.push_back(kv.first);
     classes.push_back("all");
-    for (int ni = 0; ni < 2; ++ni) {
+    for (int ni = 0; ni < (sigma_only ? 0 : 2); ++ni) {
         std::printf("## relit error under the unused probe, noise %g%% (median relative RMSE)\n\n",
             100 * kNoises[ni]);
         std::printf("| class | materials | 1 probe | 2 probes | 3 probes | 1 → 3 |\n");
@@ -312,11 +373,12 @@ int main(int argc, char** argv)
                 100 * kNoises[ni], 100 * within1[ni].mean(c), 100 * within2[ni].mean(c),
                 100 * in_within1[ni].mean(c), 100 * in_within2[ni].mean(c),
                 100 * rel_sigma[ni].med(c));
-    std::printf("\n## held out: share within 1σ / 2σ against the misfit scale (kMisfitScale = %g)\n\n",
-        kMisfitScale);
+    std::printf("\n## held out: share within 1σ / 2σ against the misfit / jackknife scales"
+                " (kMisfitScale = %g, kJackknifeScale = %g)\n\n",
+        kMisfitScale, kJackknifeScale);
     std::printf("| class | noise |");
-    for (double k : kScaleSweep)
-        std::printf(" scale %g |", k);
+    for (const auto& k : kScaleSweep)
+        std::printf(" %g / %g |", k[0], k[1]);
     std::printf("\n|---|---|");
     for (int k = 0; k < kScales; ++k)
         std::printf("---|");
@@ -325,8 +387,8 @@ int main(int argc, char** argv)
         for (int ni = 0; ni < 2; ++ni) {
             std::printf("| %s | %g%% |", c.c_str(), 100 * kNoises[ni]);
             for (int k = 0; k < kScales; ++k)
-                std::printf(" %.0f%% / %.0f%% |", 100 * sweep1[ni][k].mean(c),
-                    100 * sweep2[ni][k].mean(c));
+                std::printf(
+                    " %.0f%% / %.0f%% |", 100 * sweep1[ni][k].mean(c), 100 * sweep2[ni][k].mean(c));
             std::printf("\n");
         }
     std::printf("\n# cost per map (median ms): fit %.1f, weight posterior %.2f, sigma image %.2f\n",

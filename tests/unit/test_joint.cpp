@@ -344,7 +344,9 @@ TEST(Uncertainty, JointPosteriorUsesEveryView)
     EXPECT_GT(post.relative_sigma, 0.0);
     // The same weights seen from the first map alone are less certain.
     ASSERT_TRUE(weight_posterior(w.sky, a, e, w.model, EstimateOptions(), one, err)) << err;
-    std::vector<float> s1 = pixel_sigma(w.studio, one), s2 = pixel_sigma(w.studio, post);
+    // (The weights' spread: the basis terms are not about the noise.)
+    std::vector<float> s1 = pixel_sigma(w.studio, one, 0, 0),
+                       s2 = pixel_sigma(w.studio, post, 0, 0);
     double v1 = 0, v2 = 0;
     for (std::size_t i = 0; i < s1.size(); ++i) {
         v1 += double(s1[i]) * s1[i];
@@ -353,6 +355,83 @@ TEST(Uncertainty, JointPosteriorUsesEveryView)
     EXPECT_LT(v2, v1);
     std::vector<float> s = pixel_sigma(w.indoor, post);
     EXPECT_EQ(s.size(), b.rgb.size());
+}
+
+namespace {
+
+/// `img` with material m's three columns appended again (an exact copy of m).
+BasisImages with_copy_of(const BasisImages& img, std::size_t m)
+{
+    BasisImages out;
+    out.pixels = img.pixels;
+    out.brdfs = img.brdfs + 3;
+    out.values.resize(3 * out.brdfs * out.pixels);
+    for (int c = 0; c < 3; ++c)
+        for (std::size_t k = 0; k < out.brdfs; ++k) {
+            const std::size_t from = k < img.brdfs ? k : 3 * m + (k - img.brdfs);
+            std::copy_n(img.column(c, from), img.pixels, out.column(c, k));
+        }
+    return out;
+}
+
+/// RMS of σ's basis-jackknife term alone, relative to the RMS of `truth`.
+double jackknife_rms(
+    const BasisImages& img, const WeightPosterior& post, const std::vector<float>& truth)
+{
+    std::vector<float> all = pixel_sigma(img, post, 0, 1), base = pixel_sigma(img, post, 0, 0);
+    double num = 0, den = 0;
+    for (std::size_t i = 0; i < all.size(); ++i) {
+        num += double(all[i]) * all[i] - double(base[i]) * base[i];
+        den += double(truth[i]) * truth[i];
+    }
+    return std::sqrt(std::max(num, 0.0) / den);
+}
+
+} // namespace
+
+TEST(Uncertainty, JackknifePredictsTheErrorOfAMaterialMissingFromTheBasis)
+{
+    const World& w = world();
+    // An estimate made of one material m (its own map, non-negative fit over
+    // every basis BRDF): the jackknife holds m out and refits it from the others.
+    const std::size_t m = std::size_t(material_index(*w.rest, "synth-gold-glossy"));
+    const MixtureWeights truth_w = material_weights(*w.rest, m);
+    ReflectanceMap map = w.geo;
+    map.rgb = rerender(w.sky, truth_w);
+    EstimateOptions o;
+    o.method = EstimateMethod::Nnls;
+    o.noise_sigma = 0.001;
+    auto posterior_of = [&](const BasisImages& img, WeightPosterior& post) {
+        Estimate e;
+        Error fit_err;
+        ASSERT_TRUE(estimate_brdf(img, map, w.model, o, e, fit_err)) << fit_err;
+        std::string err;
+        ASSERT_TRUE(weight_posterior(img, map, e, w.model, o, post, err)) << err;
+    };
+    WeightPosterior post;
+    posterior_of(w.sky, post);
+    ASSERT_FALSE(post.jackknife[0].empty());
+    // Without m the others miss its highlight under another light.
+    const std::vector<float> truth_indoor = rerender(w.indoor, truth_w);
+    const double unique = jackknife_rms(w.indoor, post, truth_indoor);
+    EXPECT_GT(unique, 0.01);
+    // Its error is what fitting m from the rest gives: the term's scale is the map's.
+    ReflectanceMap bright = map;
+    for (float& v : bright.rgb)
+        v *= 4;
+    std::swap(map, bright);
+    WeightPosterior post4;
+    posterior_of(w.sky, post4);
+    std::swap(map, bright);
+    std::vector<float> truth4 = truth_indoor;
+    for (float& v : truth4)
+        v *= 4;
+    EXPECT_NEAR(jackknife_rms(w.indoor, post4, truth4), unique, 1e-3 * unique);
+    // A basis that also holds an exact copy of m loses nothing when m is held out.
+    const BasisImages sky2 = with_copy_of(w.sky, m), indoor2 = with_copy_of(w.indoor, m);
+    WeightPosterior copy;
+    posterior_of(sky2, copy);
+    EXPECT_LT(jackknife_rms(indoor2, copy, truth_indoor), 1e-3 * unique + 1e-5);
 }
 
 TEST(Uncertainty, SigmaChannelsAppended)

@@ -340,10 +340,23 @@ bool estimate_brdf_joint(const std::vector<JointView>& views, const ClassModel& 
 // the noise (a material far from the basis), the excess ε_c (RMS of the
 // residual beyond the noise, relative to the RMS of channel c) is carried to
 // every prediction as a relative error of the estimate's own image:
-// σ² = σ_weights² + (kMisfitScale · ε_c · value)². kMisfitScale is measured,
-// not assumed (README, "Measured joint fit and calibration of σ"): the error
-// of a relit image grows beyond the fit's residual because the new light
-// reaches directions the map did not constrain.
+// σ² = σ_weights² + (kMisfitScale · ε_c · value)²: the error of a relit
+// image grows beyond the fit's residual because the new light reaches
+// directions the map did not constrain.
+//
+// Basis jackknife: a material near the basis but not in it can fit the map
+// to the noise (a signed solve especially) and still be wrong under another
+// light, which neither the noise nor the residual shows. The basis itself
+// says how large that error is: each material the estimate is made of (its
+// share of the estimate's image at least 1%) is held out in turn, its image
+// under the fitting light(s) fitted from the other materials of the system
+// by the channel's own kind of solve (w ≥ 0, or signed with the lattice
+// rows), and the error of that fit, scaled to the map's energy and weighted
+// by the material's share, is a factor like the weights' (its image under
+// any light is that error there): σ² += kJackknifeScale² Σ (image)².
+// Both scales are measured, not assumed (README, "Measured joint fit and
+// calibration of σ"), on one half of the measured materials and checked on
+// the others.
 
 /// Posterior probability of every class candidate, from its selection error E
 /// (a negative log posterior): p_j ∝ exp(−(E_j − E_min)/T). T ≥ 1 is the
@@ -365,6 +378,8 @@ constexpr int kMaxSigmaFactors = 32;
 constexpr int kPosteriorSamples = 32;
 /// Scale of the basis-misfit term (see above), from the held-out benchmark.
 constexpr double kMisfitScale = 3.0;
+/// Scale of the basis-jackknife term (see above), from the held-out benchmark.
+constexpr double kJackknifeScale = 1.0;
 
 /// Posterior covariance of the weights of each observed channel c as a
 /// factorisation Cov_c = Σ_i f_ci f_ciᵀ, each f_ci a vector over the 3n basis
@@ -381,6 +396,11 @@ struct WeightPosterior {
     /// ε_c: residual beyond the noise, relative to the RMS of channel c (0 when
     /// the fit is within the noise).
     double misfit[3] = {0, 0, 0};
+    /// Basis jackknife of each channel (see above): one factor over the 3n
+    /// basis BRDFs per material held out, e_t − w scaled by √(share · energy
+    /// of the map / energy of the material's image); σ² += kJackknifeScale²
+    /// Σ (image of factor)².
+    std::array<std::vector<std::vector<float>>, 3> jackknife;
     /// Scalar summary: RMS predicted σ of the re-rendering over the used
     /// pixels and channels, relative to the RMS of the map (as merlfit:rmse).
     double relative_sigma = 0;
@@ -402,10 +422,11 @@ bool weight_posterior(const std::vector<JointView>& views, const Estimate& estim
     std::string& error);
 
 /// Predicted σ (3 per used pixel) of the mixture's image given basis images at
-/// those pixels (the fit's own, or any other probe's); `misfit_scale` scales
-/// the basis-misfit term (0: the weights' spread alone).
+/// those pixels (the fit's own, or any other probe's); `misfit_scale` and
+/// `jackknife_scale` scale the basis-misfit and basis-jackknife terms (both 0:
+/// the weights' spread alone).
 std::vector<float> pixel_sigma(const BasisImages& images, const WeightPosterior& posterior,
-    double misfit_scale = kMisfitScale);
+    double misfit_scale = kMisfitScale, double jackknife_scale = kJackknifeScale);
 
 /// Predicted σ (3 per used pixel of `geometry`) of the estimate relit under
 /// `probe`: basis images of just the materials the factors touch are rendered
