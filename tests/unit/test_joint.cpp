@@ -1,7 +1,8 @@
 // Joint fit and uncertainty: the joint fit of one map is the single fit, a
 // second view of the same material improves the relit error, the weighting
 // makes the fit independent of each map's exposure, σ follows the noise, and
-// the class posterior is a distribution.
+// the class posterior is a distribution; the basis terms of σ cover what a
+// material missing from the basis gets wrong.
 
 #include "estimation_util.h"
 
@@ -85,6 +86,25 @@ Estimate joint(const std::vector<JointView>& views, const EstimateOptions& o = E
     Error err;
     EXPECT_TRUE(estimate_brdf_joint(views, world().model, o, e, err)) << err;
     return e;
+}
+
+/// kHeld's map under the sky (relative noise `level`), its estimate and posterior.
+struct SkyFit {
+    ReflectanceMap map;
+    Estimate e;
+    WeightPosterior post;
+};
+
+SkyFit sky_fit(double level, uint64_t seed)
+{
+    const World& w = world();
+    SkyFit f;
+    f.map = noisy(w.truth_sky, level, seed);
+    f.e = joint({{&w.sky, &f.map, "sky"}});
+    std::string err;
+    EXPECT_TRUE(weight_posterior(w.sky, f.map, f.e, w.model, EstimateOptions(), f.post, err))
+        << err;
+    return f;
 }
 
 double weight_diff(const MixtureWeights& a, const MixtureWeights& b)
@@ -261,11 +281,8 @@ TEST(Uncertainty, SigmaShrinksWithLessNoise)
 TEST(Uncertainty, RelitSigmaMatchesTheFullBasisImages)
 {
     const World& w = world();
-    ReflectanceMap map = noisy(w.truth_sky, 0.02, 9);
-    Estimate e = joint({{&w.sky, &map, "sky"}});
-    WeightPosterior post;
+    const auto [map, e, post] = sky_fit(0.02, 9);
     std::string err;
-    ASSERT_TRUE(weight_posterior(w.sky, map, e, w.model, EstimateOptions(), post, err)) << err;
     ASSERT_GT(post.rank(), 0u);
     RenderOptions ro;
     ro.quality = 1;
@@ -293,11 +310,8 @@ TEST(Uncertainty, MisfitTermCarriesTheResidualBeyondTheNoise)
 {
     const World& w = world();
     // Held out (kHeld is not in w.rest): a residual the noise does not explain.
-    ReflectanceMap map = noisy(w.truth_sky, 0.001, 12);
-    Estimate e = joint({{&w.sky, &map, "sky"}});
-    WeightPosterior post;
+    const auto [map, e, post] = sky_fit(0.001, 12);
     std::string err;
-    ASSERT_TRUE(weight_posterior(w.sky, map, e, w.model, EstimateOptions(), post, err)) << err;
     const double eps = post.misfit[0];
     EXPECT_GT(eps, 0.0);
     // ε is the excess residual relative to the channel's RMS: about the fit's rmse.
@@ -432,6 +446,28 @@ TEST(Uncertainty, JackknifePredictsTheErrorOfAMaterialMissingFromTheBasis)
     WeightPosterior copy;
     posterior_of(sky2, copy);
     EXPECT_LT(jackknife_rms(indoor2, copy, truth_indoor), 1e-3 * unique + 1e-5);
+}
+
+TEST(Uncertainty, BasisTermsCoverTheRelitErrorOfAHeldOutMaterial)
+{
+    const World& w = world();
+    // kHeld is not in w.rest: fitted under the sky, relit under the indoor probe.
+    const auto [map, e, post] = sky_fit(0.01, 13);
+    std::string err;
+    const std::vector<float> est = rerender(w.indoor, e.weights);
+    auto within_2sigma = [&](const std::vector<float>& sigma) {
+        double n = 0;
+        for (std::size_t i = 0; i < est.size(); ++i)
+            n += std::fabs(double(est[i]) - w.truth_indoor[i]) <= 2 * sigma[i] ? 1 : 0;
+        return n / double(est.size());
+    };
+    // The noise alone explains little of the error; the basis terms most of it.
+    const double weights_only = within_2sigma(pixel_sigma(w.indoor, post, 0, 0));
+    const double jackknife = within_2sigma(pixel_sigma(w.indoor, post, 0, kJackknifeScale));
+    const double all = within_2sigma(pixel_sigma(w.indoor, post));
+    EXPECT_LT(weights_only, 0.5);
+    EXPECT_GT(jackknife, weights_only + 0.2);
+    EXPECT_GT(all, 0.85);
 }
 
 TEST(Uncertainty, SigmaChannelsAppended)
