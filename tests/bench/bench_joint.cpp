@@ -35,6 +35,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 using namespace merlfit;
@@ -94,6 +95,19 @@ struct Table {
         return s / double(it->second.size());
     }
 };
+
+/// Shares of values whose error |est − truth| is within σ and within 2σ.
+std::pair<double, double> coverage(
+    const std::vector<float>& est, const std::vector<float>& truth, const std::vector<float>& sigma)
+{
+    double in1 = 0, in2 = 0;
+    for (std::size_t i = 0; i < est.size(); ++i) {
+        const double d = std::fabs(double(est[i]) - truth[i]);
+        in1 += d <= sigma[i] ? 1 : 0;
+        in2 += d <= 2 * sigma[i] ? 1 : 0;
+    }
+    return {in1 / double(est.size()), in2 / double(est.size())};
+}
 
 /// Squared σ of each term alone: total² − weights-only².
 std::vector<double> term2(const BasisImages& img, const WeightPosterior& post, double misfit,
@@ -244,6 +258,7 @@ int main(int argc, char** argv)
     // relit[noise][views-1], within1/2[noise], ms of the fit and of σ.
     Table relit[2][kViews], within1[2], within2[2], rel_sigma[2];
     Table in_within1[2], in_within2[2]; // the material kept in the basis: noise only
+    Table joint1[2], joint2[2]; // held out, the fit from every probe
     Table sweep1[2][kScales], sweep2[2][kScales]; // held out, scales kScaleSweep[s]
     std::vector<double> ms_fit, ms_post, ms_sigma;
     int held = 0;
@@ -281,6 +296,16 @@ int main(int argc, char** argv)
                     fail(name + ": " + why.message);
                 auto f1 = std::chrono::steady_clock::now();
                 relit[ni][v].add(cls, rel_rmse(rerender(runused, e.weights), truth_unused));
+                if (v == kViews - 1) {
+                    // Calibration of the joint fit from every probe.
+                    WeightPosterior jp;
+                    if (!weight_posterior(used, e, model, eo, jp, err))
+                        fail(name + " (joint): " + err);
+                    auto cj = coverage(
+                        rerender(runused, e.weights), truth_unused, pixel_sigma(runused, jp));
+                    joint1[ni].add(cls, cj.first);
+                    joint2[ni].add(cls, cj.second);
+                }
                 if (v != 0)
                     continue;
                 ms_fit.push_back(std::chrono::duration<double, std::milli>(f1 - f0).count());
@@ -294,25 +319,15 @@ int main(int argc, char** argv)
                 ms_post.push_back(std::chrono::duration<double, std::milli>(f2 - f1).count());
                 ms_sigma.push_back(std::chrono::duration<double, std::milli>(f3 - f2).count());
                 std::vector<float> est = rerender(runused, e.weights);
-                double in1 = 0, in2 = 0;
-                for (std::size_t i = 0; i < est.size(); ++i) {
-                    double d = std::fabs(double(est[i]) - truth_unused[i]);
-                    in1 += d <= sigma[i] ? 1 : 0;
-                    in2 += d <= 2 * sigma[i] ? 1 : 0;
-                }
-                within1[ni].add(cls, in1 / double(est.size()));
-                within2[ni].add(cls, in2 / double(est.size()));
+                auto c1 = coverage(est, truth_unused, sigma);
+                within1[ni].add(cls, c1.first);
+                within2[ni].add(cls, c1.second);
                 for (int s = 0; s < kScales; ++s) {
                     std::vector<float> sk
                         = pixel_sigma(runused, post, kScaleSweep[s][0], kScaleSweep[s][1]);
-                    double k1 = 0, k2 = 0;
-                    for (std::size_t i = 0; i < est.size(); ++i) {
-                        double d = std::fabs(double(est[i]) - truth_unused[i]);
-                        k1 += d <= sk[i] ? 1 : 0;
-                        k2 += d <= 2 * sk[i] ? 1 : 0;
-                    }
-                    sweep1[ni][s].add(cls, k1 / double(est.size()));
-                    sweep2[ni][s].add(cls, k2 / double(est.size()));
+                    auto ck = coverage(est, truth_unused, sk);
+                    sweep1[ni][s].add(cls, ck.first);
+                    sweep2[ni][s].add(cls, ck.second);
                 }
                 rel_sigma[ni].add(cls, post.relative_sigma);
                 // The same map fitted with m in the basis: the spread of
@@ -326,14 +341,9 @@ int main(int argc, char** argv)
                     fail(name + " (in basis): " + err);
                 std::vector<float> fs = pixel_sigma(img_unused, fp);
                 std::vector<float> fest = rerender(img_unused, fe.weights);
-                in1 = in2 = 0;
-                for (std::size_t i = 0; i < fest.size(); ++i) {
-                    double d = std::fabs(double(fest[i]) - truth_unused[i]);
-                    in1 += d <= fs[i] ? 1 : 0;
-                    in2 += d <= 2 * fs[i] ? 1 : 0;
-                }
-                in_within1[ni].add(cls, in1 / double(fest.size()));
-                in_within2[ni].add(cls, in2 / double(fest.size()));
+                auto cf = coverage(fest, truth_unused, fs);
+                in_within1[ni].add(cls, cf.first);
+                in_within2[ni].add(cls, cf.second);
                 if (dump)
                     dump_rows(dump, m, cls, ni, runused, img_unused, truth_unused, e, post, fe, fp);
             }
@@ -365,14 +375,16 @@ int main(int argc, char** argv)
     std::printf("(held out: the material is not in the basis; in basis: the same map fitted with"
                 " it, noise only)\n\n");
     std::printf("| class | noise | held out: within 1σ | within 2σ | in basis: within 1σ | within"
-                " 2σ | median σ/RMS (fit) |\n");
-    std::printf("|---|---|---|---|---|---|---|\n");
+                " 2σ | median σ/RMS (fit) | %d probes, held out: within 1σ | within 2σ |\n",
+        kViews);
+    std::printf("|---|---|---|---|---|---|---|---|---|\n");
     for (const std::string& c : classes)
         for (int ni = 0; ni < 2; ++ni)
-            std::printf("| %s | %g%% | %.0f%% | %.0f%% | %.0f%% | %.0f%% | %.3f%% |\n", c.c_str(),
-                100 * kNoises[ni], 100 * within1[ni].mean(c), 100 * within2[ni].mean(c),
+            std::printf(
+                "| %s | %g%% | %.0f%% | %.0f%% | %.0f%% | %.0f%% | %.3f%% | %.0f%% | %.0f%% |\n",
+                c.c_str(), 100 * kNoises[ni], 100 * within1[ni].mean(c), 100 * within2[ni].mean(c),
                 100 * in_within1[ni].mean(c), 100 * in_within2[ni].mean(c),
-                100 * rel_sigma[ni].med(c));
+                100 * rel_sigma[ni].med(c), 100 * joint1[ni].mean(c), 100 * joint2[ni].mean(c));
     std::printf("\n## held out: share within 1σ / 2σ against the misfit / jackknife scales"
                 " (kMisfitScale = %g, kJackknifeScale = %g)\n\n",
         kMisfitScale, kJackknifeScale);
