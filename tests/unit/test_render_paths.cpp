@@ -261,6 +261,19 @@ TEST(RenderPaths, FlatDistanceFollowsTheLobe)
     BasisImages images;
     ASSERT_TRUE(render_basis_images(*basis, probe, map, {}, images, err, &bs));
     EXPECT_LT(st.pairs, bs.pairs / 2);
+    // A basis whose bins below the horizon are missing (the synthetic one):
+    // the end of a profile is no variation, so a diffuse material is flat.
+    auto synth = Basis::open("builtin:synth:count=20", {}, err);
+    ASSERT_TRUE(synth) << err;
+    const auto& names = synth->names();
+    const std::size_t diffuse
+        = std::find(names.begin(), names.end(), "synth-diffuse-blue") - names.begin();
+    ASSERT_LT(diffuse, names.size());
+    ASSERT_TRUE(
+        detail::flat_distances(*synth, material_weights(*synth, diffuse), 0, scratch, flat, err))
+        << err;
+    for (float f : flat)
+        EXPECT_FLOAT_EQ(f, float(kPi));
 }
 
 // A single render reads only its material, each touched bin once, and
