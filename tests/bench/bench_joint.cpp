@@ -96,6 +96,14 @@ struct Table {
     }
 };
 
+/// "12%", or "–" for no value (NaN: a table of runs not made).
+std::string pct(double v)
+{
+    char b[32];
+    std::snprintf(b, sizeof b, "%.0f%%", 100 * v);
+    return std::isnan(v) ? std::string("–") : std::string(b);
+}
+
 /// Shares of values whose error |est − truth| is within σ and within 2σ.
 std::pair<double, double> coverage(
     const std::vector<float>& est, const std::vector<float>& truth, const std::vector<float>& sigma)
@@ -380,11 +388,11 @@ int main(int argc, char** argv)
     std::printf("|---|---|---|---|---|---|---|---|---|\n");
     for (const std::string& c : classes)
         for (int ni = 0; ni < 2; ++ni)
-            std::printf(
-                "| %s | %g%% | %.0f%% | %.0f%% | %.0f%% | %.0f%% | %.3f%% | %.0f%% | %.0f%% |\n",
+            std::printf("| %s | %g%% | %.0f%% | %.0f%% | %.0f%% | %.0f%% | %.3f%% | %s | %s |\n",
                 c.c_str(), 100 * kNoises[ni], 100 * within1[ni].mean(c), 100 * within2[ni].mean(c),
                 100 * in_within1[ni].mean(c), 100 * in_within2[ni].mean(c),
-                100 * rel_sigma[ni].med(c), 100 * joint1[ni].mean(c), 100 * joint2[ni].mean(c));
+                100 * rel_sigma[ni].med(c), pct(joint1[ni].mean(c)).c_str(),
+                pct(joint2[ni].mean(c)).c_str());
     std::printf("\n## held out: share within 1σ / 2σ against the misfit / jackknife scales"
                 " (kMisfitScale = %g, kJackknifeScale = %g)\n\n",
         kMisfitScale, kJackknifeScale);
