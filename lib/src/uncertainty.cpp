@@ -243,13 +243,14 @@ std::vector<double> material_shares(const ChannelSystem& sys)
 
 /// Basis jackknife of channel c: each material the estimate is made of held
 /// out in turn, its channel-c image fitted from the other materials as the
-/// channel's own solve would (w ≥ 0, or signed under the lattice rows). The
+/// channel's own solve would (w ≥ 0; signed under the lattice rows when
+/// `plausible`, else signed with the ridge alone). The
 /// error factor e_t − w over the basis BRDFs, scaled so the held-out image
 /// has the map's energy and weighted by the material's share of the
 /// estimate: its image under any light is the error the estimate would show
 /// there were that material missing from the basis — what a material near
 /// the basis but not in it shows.
-bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, double ridge,
+bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, bool plausible, double ridge,
     const ClassModel& model, double energy, std::size_t k3, std::vector<std::vector<double>>& out,
     std::string& error)
 {
@@ -284,7 +285,7 @@ bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, double ridg
         bool ok = true;
         if (nonneg)
             ok = solver::solve_nonnegative(ns, reg, w, rep, error);
-        else if (rows > 0) {
+        else if (plausible && rows > 0) {
             solver::Inequalities q;
             q.rows = int(rows);
             for (std::size_t b = 0; b < rows; ++b)
@@ -467,7 +468,8 @@ bool weight_posterior(const std::vector<JointView>& views, const Estimate& estim
             return false;
         }
         std::vector<std::vector<double>> jk;
-        if (!jackknife_factors(sys, c, nonneg(c), ridge, model, yy_c, k3, jk, error)) {
+        if (!jackknife_factors(sys, c, nonneg(c), classes && options.plausible, ridge, model, yy_c,
+                k3, jk, error)) {
             error
                 = "weight_posterior: channel " + std::string(1, "RGB"[c]) + ", jackknife: " + error;
             return false;

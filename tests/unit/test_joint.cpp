@@ -448,6 +448,26 @@ TEST(Uncertainty, JackknifePredictsTheErrorOfAMaterialMissingFromTheBasis)
     EXPECT_LT(jackknife_rms(indoor2, copy, truth_indoor), 1e-3 * unique + 1e-5);
 }
 
+TEST(Uncertainty, JackknifeOfSignedSolves)
+{
+    const World& w = world();
+    ReflectanceMap map = noisy(w.truth_sky, 0.01, 14);
+    // Signed with the lattice rows (plausible) and without (the paper's recipe).
+    for (bool plausible : {true, false}) {
+        EstimateOptions o;
+        o.nonnegative = false;
+        o.plausible = plausible;
+        Estimate e = joint({{&w.sky, &map, "sky"}}, o);
+        ASSERT_EQ(e.channel[0].path.compare(0, 4, "nnls") == 0, false) << e.channel[0].path;
+        WeightPosterior post;
+        std::string err;
+        ASSERT_TRUE(weight_posterior(w.sky, map, e, w.model, o, post, err)) << err;
+        EXPECT_FALSE(post.jackknife[0].empty()) << plausible;
+        const double rel = jackknife_rms(w.indoor, post, w.truth_indoor);
+        EXPECT_TRUE(rel > 0 && std::isfinite(rel)) << plausible << " " << rel;
+    }
+}
+
 TEST(Uncertainty, BasisTermsCoverTheRelitErrorOfAHeldOutMaterial)
 {
     const World& w = world();
