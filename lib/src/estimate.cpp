@@ -851,11 +851,40 @@ bool solve_fit_problem(const FitProblem& problem, const ClassModel& model,
     estimate.noise = problem.noise;
     estimate.warnings.insert(
         estimate.warnings.end(), problem.warnings.begin(), problem.warnings.end());
+    const Estimate before = estimate; // what the caller set, for a second solve
     // Valid inputs that no solve can fit: estimation impossible.
     std::string why;
-    const bool ok = options.method == EstimateMethod::Classes
-        ? solve_classes(problem, model, options, estimate, why)
-        : solve_baselines(problem, options, estimate, why);
+    const bool classes = options.method == EstimateMethod::Classes;
+    bool ok = classes ? solve_classes(problem, model, options, estimate, why)
+                      : solve_baselines(problem, options, estimate, why);
+    // The noise estimated from the map's own differences also sees its
+    // texture and the sphere's curvature (too high on small or mirror-like
+    // maps, which keeps the early stop too sparse). When the chosen fit leaves
+    // clearly less than that, its residual per degree of freedom is the better
+    // estimate, and the classes are solved again with it.
+    if (ok && classes && std::isnan(options.noise_sigma)) {
+        double rss = 0, dof = 0;
+        for (int c = 0; c < 3; ++c) {
+            rss += estimate.channel[c].residual * problem.sys[c].yy;
+            for (float w : estimate.weights[c])
+                dof += w != 0.0f ? 1 : 0;
+        }
+        // A residual below the basis images' own render error says nothing
+        // about the map's noise (a clean map keeps its sparse exact fit).
+        const double m = 3.0 * double(problem.pixels);
+        const double floor2 = kNoiseRefitFloor * kNoiseRefitFloor * problem.yy_all / m;
+        const double resid2 = m > dof ? rss / (m - dof) : problem.sigma2;
+        if (resid2 >= floor2 && resid2 < kNoiseRefit * kNoiseRefit * problem.sigma2) {
+            FitProblem again = problem;
+            again.sigma2 = resid2;
+            again.noise = std::sqrt(resid2 * m / problem.yy_all);
+            Estimate second = before;
+            second.noise = again.noise;
+            std::string why2;
+            if (solve_classes(again, model, options, second, why2))
+                estimate = std::move(second);
+        }
+    }
     if (!ok)
         error = {ErrorKind::NoSignal, why};
     return ok;

@@ -298,8 +298,8 @@ void report_fit(State& st, const merlfit::FitResult& fit, const std::vector<FitI
     const std::string input = joint ? format("{} maps", inputs.size()) : inputs[0].name;
     nlohmann::json entry = {{"input", input}, {"probe", rec.probe}, {"method", rec.method},
         {"class", rec.class_name}, {"class_index", rec.class_index}, {"lambda", est.lambda},
-        {"rmse", est.rmse}, {"seconds", est.seconds}, {"joint", joint}, {"maps", maps},
-        {"class_probabilities", est.class_probabilities},
+        {"noise", est.noise}, {"rmse", est.rmse}, {"seconds", est.seconds}, {"joint", joint},
+        {"maps", maps}, {"class_probabilities", est.class_probabilities},
         {"basis",
             {{"source", basis.source()}, {"materials", basis.materials()}, {"brdfs", basis.brdfs()},
                 {"digest", basis.digest()}}},

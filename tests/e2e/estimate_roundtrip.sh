@@ -46,6 +46,12 @@ for key in '"settings"' '"stages"' '"estimates"' '"candidates"' '"condition"' '"
            '"chosen": true' '"warnings"' '"exit_code": 0' '"pairs"' '"class"'; do
   expect_out_file report.json "$key"
 done
+# The relative noise the fit used: estimated (a clean map: small), or as given.
+jq -e '.estimates[0].noise > 0 and .estimates[0].noise < 0.01' report.json >/dev/null \
+  || fail "the estimate's noise in --json: $(jq '.estimates[0].noise' report.json)"
+expect_exit 0 "$MERLTOOL" -q --json given.json "${common[@]}" -i map.exr \
+  --probe builtin:sky --estimate:noise=0.02 -o est_given.exr
+[ "$(jq '.estimates[0].noise' given.json)" = 0.02 ] || fail "a given :noise= is the noise used"
 
 # Baselines are methods of the same command; their images say so.
 for method in lsq tikhonov nnls; do

@@ -438,3 +438,33 @@ TEST(Estimate, SignedAlternativeSkippedOnlyWhereItCannotWin)
     for (int c = 0; c < 3; ++c)
         EXPECT_NE(ed.channel[c].path, "qp");
 }
+
+TEST(Estimate, NoiseFromTheResidualWhereTheMapOverstatesIt)
+{
+    // 32² maps with 1% noise: the map's own differences also see its texture
+    // and curvature, so they overstate the noise; where the chosen fit leaves
+    // clearly less, the fit is solved again with its residual's noise, which
+    // comes closer to the truth. A given noise is used as given.
+    const World& w = world();
+    std::vector<double> from_map, used;
+    int refits = 0;
+    for (std::size_t m = 0; m < w.basis->materials(); ++m) {
+        ReflectanceMap noisy = map_of(*w.basis, w.sky, w.geo, m);
+        add_noise(noisy.rgb, 0.01, 100 + m);
+        const double mad = estimate_map_noise(noisy);
+        const Estimate e = fit(w.sky, noisy, EstimateOptions());
+        EXPECT_LE(e.noise, std::max(mad, kMinNoise) * (1 + 1e-12)) << m;
+        if (e.noise < mad) {
+            ++refits;
+            EXPECT_LT(e.noise, kNoiseRefit * mad) << m;
+        }
+        from_map.push_back(std::abs(mad - 0.01));
+        used.push_back(std::abs(e.noise - 0.01));
+        EstimateOptions given;
+        given.noise_sigma = 0.02;
+        EXPECT_EQ(fit(w.sky, noisy, given).noise, 0.02) << m;
+    }
+    EXPECT_GT(refits, 0);
+    EXPECT_LT(median(used), median(from_map));
+    EXPECT_LT(median(used), 0.002) << "median |noise − 1%|";
+}

@@ -228,6 +228,14 @@ double estimate_map_noise(const ReflectanceMap& map);
 
 /// Smallest relative noise the estimator assumes (float maps, Gram form).
 constexpr double kMinNoise = 1e-4;
+/// When the chosen fit's residual per degree of freedom is below this × the
+/// noise estimated from the map, the classes are solved again with the
+/// residual's noise (see solve_fit_problem).
+constexpr double kNoiseRefit = 0.9;
+/// …and when it is at least this relative noise: below, the residual is at
+/// the level of the basis images' render error at the default quality (worst
+/// image 0.5%, README "Probes, quality and the cache"), not the map's noise.
+constexpr double kNoiseRefitFloor = 2.5e-3;
 
 /// Re-rendering of an estimate from its basis images: 3 per used pixel.
 std::vector<float> rerender(const BasisImages& images, const MixtureWeights& weights);
