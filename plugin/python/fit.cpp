@@ -499,7 +499,8 @@ void bind_fit(py::module_& m)
         py::arg("quality") = merlfit::kDefaultQuality, py::arg("noise") = py::none(),
         "Fits the map under the probe (as --estimate): method classes|lsq|tikhonov|nnls, "
         "lambda_ (None = default, a number >= 0, or 'auto'), quality 0..4, noise (relative "
-        "noise of the map). Raises NoSignalError when there is nothing to fit.");
+        "noise of the map; None = estimated from the map, as merltool). Raises NoSignalError when "
+        "there is nothing to fit.");
     m.def("estimate_joint", &estimate_joint, py::arg("views"), py::arg("basis"),
         py::arg("method") = "classes", py::arg("lambda_") = py::none(),
         py::arg("quality") = merlfit::kDefaultQuality, py::arg("noise") = py::none(),
