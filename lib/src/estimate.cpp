@@ -34,9 +34,10 @@
 // one with the smaller Akaike criterion RSS/σ² + 2·dof is kept (dof: positive
 // weights, or tr((G + D)⁻¹G)); the signed solve is skipped where its 2·dof
 // alone reaches the non-negative one's criterion (RSS ≥ 0). The lattice rows
-// over a class's members are built once for its three channels. Measured: the sparse non-negative solve wins on
-// the synthetic set (mixtures of analytic lobes with exact copies), the signed
-// one on measured materials, whose clear coats no non-negative mix has.
+// over a class's members are built once for its three channels. Measured: the
+// sparse non-negative solve wins on the synthetic set (mixtures of analytic
+// lobes with exact copies), the signed one on measured materials, whose clear
+// coats no non-negative mix has.
 // Sparse early stop (sparse_stop, default Akaike): the Lawson–Hanson active
 // set enters one member per outer iteration; of the iterates on that path
 // (supports of p positive weights, p growing) the one with the smallest
