@@ -1,7 +1,7 @@
 // Basis images: the shared pairs times the basis values at the used bins.
 //
 // Materials go in blocks of kBlock: the block's values at the used bins are
-// gathered (in parallel over its materials) into one bin-major float table of
+// gathered (in parallel over chunks of bins) into one bin-major float table of
 // 3·kBlock values per bin. The pairs come in tiles of up to 2048 positions
 // sorted by bin, so each tile reads its rows of the table forward and
 // accumulates into ≤ 2048 × 72 floats (590 KB) that stay in L2: per pair, nine 8-wide FMAs
@@ -36,6 +36,7 @@ namespace {
 
 constexpr int kBlock = 8; // materials per block
 constexpr int kRow = 3 * kBlock; // floats per bin row (24 = three 8-wide vectors)
+constexpr std::size_t kGatherChunk = 4096; // bins per gather task (its scratch and rows stay in L2)
 
 typedef float v8f __attribute__((vector_size(32)));
 
@@ -59,6 +60,7 @@ namespace {
 // pairs, so the error does not grow with the pair count.
 constexpr std::size_t kFlushEntries = 65536;
 constexpr std::size_t kAccWidth = 3 * kRow; // light channels × row
+constexpr std::size_t kPrefetch = 24; // pairs ahead whose table row is fetched
 
 // acc[slot][c·kRow + k] = Σ w_c · row[k] over the tile's pairs (sorted by
 // bin, so the table is read forward): per pair, nine 8-wide FMAs into
@@ -72,6 +74,13 @@ void tile_product(const std::vector<detail::PairSet::Entry>& entries, const floa
     for (std::size_t e0 = 0; e0 < entries.size(); e0 += kFlushEntries) {
         const std::size_t e1 = std::min(entries.size(), e0 + kFlushEntries);
         for (std::size_t e = e0; e < e1; ++e) {
+            // The rows are read forward but sparsely: the hardware does not
+            // foresee them (without this the loop waits on the row loads).
+            if (e + kPrefetch < e1) {
+                const float* ahead = table + std::size_t(entries[e + kPrefetch].bin()) * kRow;
+                __builtin_prefetch(ahead);
+                __builtin_prefetch(ahead + 16);
+            }
             const detail::PairSet::Entry& en = entries[e];
             const float* row = table + std::size_t(en.bin()) * kRow;
             const v8f v0 = *reinterpret_cast<const v8f*>(row);
@@ -158,7 +167,6 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
     const std::size_t nbins = pairs.bins.size();
     const int threads = thread_count(options.nthreads);
     AlignedFloats table = aligned_floats(std::max<std::size_t>(nbins, 1) * kRow);
-    const int gather_threads = std::min(kBlock, threads);
 
     // Per worker: one tile's float and double accumulators.
     std::vector<AlignedFloats> acc_f;
@@ -167,41 +175,40 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
         acc_f.push_back(aligned_floats(pairs.tile_size * kAccWidth));
         acc_d[w].resize(pairs.tile_size * kAccWidth);
     }
-    // One buffer per material of a block (3·nbins floats, channel-planar).
-    std::vector<std::vector<float>> scratch(kBlock);
+    // Per worker: one chunk's values of every material of a block (channel-planar).
+    std::vector<std::vector<float>> scratch(threads, std::vector<float>(kBlock * 3 * kGatherChunk));
+    const std::size_t nchunks = (nbins + kGatherChunk - 1) / kGatherChunk;
     const std::size_t nblocks = (nmat + kBlock - 1) / kBlock;
     for (std::size_t blk = 0; blk < nblocks; ++blk) {
         const std::size_t m0 = blk * kBlock, mcount = std::min<std::size_t>(kBlock, nmat - m0);
-        // Gather the block's materials (in parallel over materials), then
-        // interleave them into the bin-major table (in parallel over bins).
+        // Per chunk of bins: the block's materials are gathered into the
+        // worker's scratch, then interleaved into the table's rows while both
+        // are in L2 (no whole-material copy).
         std::string gather_error;
         std::atomic<bool> failed{false};
-        detail::parallel_for_each(mcount, gather_threads, [&](std::size_t mi, int) {
-            std::vector<float>& vals = scratch[mi];
-            vals.resize(3 * nbins);
-            std::string err;
-            if (!basis.gather(m0 + mi, pairs.bins.data(), nbins, vals.data(), err)) {
-                if (!failed.exchange(true))
+        detail::parallel_for_each(nchunks, threads, [&](std::size_t chunk, int worker) {
+            const std::size_t b0 = chunk * kGatherChunk, n = std::min(kGatherChunk, nbins - b0);
+            float* vals = scratch[std::size_t(worker)].data();
+            for (std::size_t mi = 0; mi < mcount && !failed; ++mi) {
+                std::string err;
+                if (!basis.gather(m0 + mi, pairs.bins.data() + b0, n, vals + mi * 3 * n, err)
+                    && !failed.exchange(true))
                     gather_error = err;
+            }
+            if (failed)
+                return;
+            for (std::size_t k = 0; k < n; ++k) {
+                float* row = table.get() + (b0 + k) * kRow;
+                for (std::size_t mi = 0; mi < std::size_t(kBlock); ++mi)
+                    for (std::size_t ch = 0; ch < 3; ++ch) // missing (< 0) and padding → 0
+                        row[mi * 3 + ch]
+                            = mi < mcount ? std::max(0.0f, vals[(mi * 3 + ch) * n + k]) : 0.0f;
             }
         });
         if (failed) {
             error = "render_basis_images: " + gather_error;
             return false;
         }
-        OIIO::parallel_for_chunked(
-            0, int64_t(nbins), 4096,
-            [&](int64_t b0, int64_t b1) {
-                for (int64_t bin = b0; bin < b1; ++bin) {
-                    float* row = table.get() + std::size_t(bin) * kRow;
-                    for (std::size_t mi = 0; mi < std::size_t(kBlock); ++mi)
-                        for (int ch = 0; ch < 3; ++ch)
-                            row[mi * 3 + ch] = mi < mcount
-                                ? std::max(0.0f, scratch[mi][ch * nbins + bin])
-                                : 0.0f; // missing (< 0) and padding → 0
-                }
-            },
-            OIIO::paropt(thread_count(options.nthreads)));
         st.seconds_gather += timer.lap();
 
         // Product: tiles in parallel, each walking its pairs in bin order.
