@@ -59,6 +59,7 @@
 
 #include <merlfit/estimate.h>
 
+#include "cache.h"
 #include "estimate_problem.h"
 #include "gram.h"
 #include "gram_cache.h"
@@ -160,6 +161,33 @@ solver::Inequalities lattice_rows(
         for (std::size_t a = 0; a < idx.size(); ++a)
             q.values[b * idx.size() + a] = values[b * columns + std::size_t(idx[a])];
     return q;
+}
+
+/// The lattice rows over a class's `members` (k3 basis BRDFs), from the Gram
+/// set's cache when there is one: they depend on the class model alone, and
+/// copying them costs more than a solve. `lattice_key` is a digest of the
+/// lattice's values (lattice_digest).
+std::shared_ptr<const solver::Inequalities> class_lattice_rows(GramSet* gs,
+    const std::string& lattice_key, const ClassModel& model, std::size_t k3,
+    const std::vector<int>& members)
+{
+    auto make = [&]() { return lattice_rows(model.lattice, k3, members); };
+    if (!gs)
+        return std::make_shared<const solver::Inequalities>(make());
+    std::string key = lattice_key;
+    key.append(reinterpret_cast<const char*>(members.data()), members.size() * sizeof(int));
+    return gs->lattice_rows(key, make);
+}
+
+/// Names a class model's lattice by its values: hashing them costs a small
+/// part of one copy of the rows.
+std::string lattice_digest(const ClassModel& model)
+{
+    Digest d;
+    d.update(std::string("merlfit-class-lattice"));
+    d.update_int(int64_t(model.assignment.size()));
+    d.update(model.lattice.data(), model.lattice.size() * sizeof(float));
+    return d.hex();
 }
 
 /// The members with a non-black basis image (the others carry no information
@@ -622,9 +650,9 @@ bool solve_baselines(
 
 /// The weights of class j's candidate (all channels). False (with a warning
 /// in `warnings`) when a solve fails or gives non-finite weights.
-bool solve_class_candidate(const FitProblem& pb, const ClassModel& model, std::size_t j,
-    const EstimateOptions& options, Candidate& cand, std::vector<std::string>& fallbacks,
-    std::vector<std::string>& warnings)
+bool solve_class_candidate(const FitProblem& pb, const ClassModel& model,
+    const std::string& lattice_key, std::size_t j, const EstimateOptions& options, Candidate& cand,
+    std::vector<std::string>& fallbacks, std::vector<std::string>& warnings)
 {
     const std::size_t k3 = pb.brdfs;
     const MaterialClass& cl = model.classes[j];
@@ -641,12 +669,11 @@ bool solve_class_candidate(const FitProblem& pb, const ClassModel& model, std::s
     how.lambda = pb.lambda;
     how.lambda_auto = options.lambda_auto;
     how.noise2 = pb.sigma2;
-    // The lattice rows over the members, once for the three channels.
-    solver::Inequalities rows;
-    const bool is_signed = !options.nonnegative || options.signed_alternative;
-    if (options.plausible && is_signed && !model.lattice.empty()) {
-        rows = lattice_rows(model.lattice, k3, members);
-        how.lattice = &rows;
+    // The lattice rows over the members, shared by the three channels.
+    std::shared_ptr<const solver::Inequalities> rows;
+    if (!lattice_key.empty()) {
+        rows = class_lattice_rows(pb.gram.get(), lattice_key, model, k3, members);
+        how.lattice = rows.get();
     }
     how.own = &cl.members;
     how.signed_alternative = options.signed_alternative;
@@ -702,9 +729,15 @@ bool solve_classes(const FitProblem& pb, const ClassModel& model, const Estimate
 {
     int best = -1;
     std::vector<std::vector<std::string>> fallbacks(model.classes.size());
+    // Signed solves keep the mixture ≥ 0 at the lattice (none: no constraint).
+    const bool is_signed = !options.nonnegative || options.signed_alternative;
+    const std::string lattice_key = options.plausible && is_signed && !model.lattice.empty()
+        ? lattice_digest(model)
+        : std::string();
     for (std::size_t j = 0; j < model.classes.size(); ++j) {
         Candidate cand;
-        if (!solve_class_candidate(pb, model, j, options, cand, fallbacks[j], estimate.warnings))
+        if (!solve_class_candidate(
+                pb, model, lattice_key, j, options, cand, fallbacks[j], estimate.warnings))
             continue;
         score_candidate(pb, model, options, cand);
         if (!std::isfinite(cand.error)) {

@@ -22,6 +22,8 @@ constexpr std::size_t kPanel = 2048;
 // the vector FMAs they compile to, so that the loop runs at memory speed.
 constexpr std::size_t kLanes = 16;
 
+} // namespace
+
 double dot(const float* a, const double* b, std::size_t m)
 {
     double s[kLanes] = {};
@@ -36,8 +38,6 @@ double dot(const float* a, const double* b, std::size_t m)
             s[l] += s[l + w];
     return s[0];
 }
-
-} // namespace
 
 void gram_from_columns(
     const float* Y, std::size_t m, int k, std::vector<double>& gram, int nthreads)

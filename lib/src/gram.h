@@ -19,6 +19,9 @@ namespace solver {
 void gram_from_columns(
     const float* Y, std::size_t m, int k, std::vector<double>& gram, int nthreads = 0);
 
+/// aᵀb of m floats and m doubles (in lanes of partial sums, at memory speed).
+double dot(const float* a, const double* b, std::size_t m);
+
 /// b = Yᵀy (k entries).
 void rhs_from_columns(const float* Y, std::size_t m, int k, const double* y, std::vector<double>& b,
     int nthreads = 0);

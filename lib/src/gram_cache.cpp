@@ -14,23 +14,49 @@ namespace merlfit {
 
 namespace detail {
 
+namespace {
+
+// The entry of `key` in `map`, made by `make` (null on failure) when absent:
+// outside the lock, as making one is slow; of two threads making the same
+// entry, the first to finish wins.
+template <class T, class Make>
+std::shared_ptr<const T> memo(std::mutex& mutex,
+    std::unordered_map<std::string, std::shared_ptr<const T>>& map, const std::string& key,
+    Make make)
+{
+    {
+        std::lock_guard<std::mutex> lock(mutex);
+        auto it = map.find(key);
+        if (it != map.end())
+            return it->second;
+    }
+    std::shared_ptr<const T> made = make();
+    if (!made)
+        return made;
+    std::lock_guard<std::mutex> lock(mutex);
+    return map.emplace(key, std::move(made)).first->second;
+}
+
+} // namespace
+
 std::shared_ptr<const solver::Spectrum> GramSet::spectrum(
     int c, const std::vector<int>& idx, const solver::NormalSystem& sub, std::string& error)
 {
     std::string key(1, char('0' + c));
     key.append(reinterpret_cast<const char*>(idx.data()), idx.size() * sizeof(int));
-    {
-        std::lock_guard<std::mutex> lock(m_mutex);
-        auto it = m_spectra.find(key);
-        if (it != m_spectra.end())
-            return it->second;
-    }
-    auto s = std::make_shared<solver::Spectrum>();
-    if (!solver::spectrum(sub.gram, sub.k, *s, error))
-        return nullptr;
-    std::lock_guard<std::mutex> lock(m_mutex);
-    m_spectra[key] = s;
-    return s;
+    return memo(m_mutex, m_spectra, key, [&]() -> std::shared_ptr<const solver::Spectrum> {
+        auto s = std::make_shared<solver::Spectrum>();
+        if (!solver::spectrum(sub.gram, sub.k, *s, error))
+            return nullptr;
+        return s;
+    });
+}
+
+std::shared_ptr<const solver::Inequalities> GramSet::lattice_rows(
+    const std::string& key, const std::function<solver::Inequalities()>& make)
+{
+    return memo(m_mutex, m_rows, key,
+        [&]() { return std::make_shared<const solver::Inequalities>(make()); });
 }
 
 namespace {

@@ -7,6 +7,7 @@
 
 #include "solver.h"
 
+#include <functional>
 #include <list>
 #include <memory>
 #include <mutex>
@@ -18,8 +19,9 @@
 namespace merlfit {
 namespace detail {
 
-/// Gram matrices of one set of basis images, plus eigen-decompositions of
-/// member blocks computed on demand (for GCV).
+/// Gram matrices of one set of basis images, plus what every map of a batch
+/// fitted against them needs again, made on first use: eigen-decompositions
+/// of member blocks (for GCV) and a class model's lattice rows over a class.
 struct GramSet {
     std::size_t pixels = 0, brdfs = 0;
     std::vector<double> gram[3];
@@ -28,9 +30,15 @@ struct GramSet {
     std::shared_ptr<const solver::Spectrum> spectrum(
         int c, const std::vector<int>& idx, const solver::NormalSystem& sub, std::string& error);
 
+    /// The rows `make()` returns, made once per `key` (which must name the
+    /// lattice's values and the members).
+    std::shared_ptr<const solver::Inequalities> lattice_rows(
+        const std::string& key, const std::function<solver::Inequalities()>& make);
+
 private:
     std::mutex m_mutex;
     std::unordered_map<std::string, std::shared_ptr<const solver::Spectrum>> m_spectra;
+    std::unordered_map<std::string, std::shared_ptr<const solver::Inequalities>> m_rows;
 };
 
 /// What a GramCache holds: sets by key, most recently used first.

@@ -3,6 +3,8 @@
 
 #include "solver.h"
 
+#include "gram.h"
+
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <Eigen/Eigenvalues>
@@ -22,9 +24,9 @@ using Eigen::VectorXd;
 
 namespace {
 
-bool all_finite(const std::vector<double>& v)
+template <class T> bool all_finite(const std::vector<T>& v)
 {
-    for (double x : v)
+    for (T x : v)
         if (!std::isfinite(x))
             return false;
     return true;
@@ -133,6 +135,29 @@ VectorXd factor_solve(const MatrixXd& A, const VectorXd& r, SolveReport& report)
     report.condition = cond;
     report.rank = rank;
     return x;
+}
+
+/// v = A w for `rows` row-major float rows of k values: four rows at once in
+/// four lanes each, so that the loads of w are shared and the sums vectorise.
+void row_products(const float* A, int rows, std::size_t k, const double* w, double* v)
+{
+    int b = 0;
+    for (; b + 4 <= rows; b += 4) {
+        const float* r = A + std::size_t(b) * k;
+        double s[4][4] = {};
+        std::size_t a = 0;
+        for (; a + 4 <= k; a += 4)
+            for (std::size_t i = 0; i < 4; ++i)
+                for (std::size_t l = 0; l < 4; ++l)
+                    s[i][l] += double(r[i * k + a + l]) * w[a + l];
+        for (; a < k; ++a)
+            for (std::size_t i = 0; i < 4; ++i)
+                s[i][0] += double(r[i * k + a]) * w[a];
+        for (int i = 0; i < 4; ++i)
+            v[b + i] = (s[i][0] + s[i][1]) + (s[i][2] + s[i][3]);
+    }
+    for (; b < rows; ++b)
+        v[b] = dot(A + std::size_t(b) * k, w, k);
 }
 
 std::string fmt(double v)
@@ -386,19 +411,20 @@ bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const In
     if (!check_input("solve_constrained", sys, reg, error))
         return false;
     const int k = sys.k;
-    if (ineq.rows < 0 || ineq.values.size() != std::size_t(ineq.rows) * std::size_t(k)
-        || !all_finite(ineq.values)) {
+    auto bad_rows = [&]() {
         error = "solve_constrained: " + std::to_string(ineq.values.size())
             + " finite constraint values expected as " + std::to_string(ineq.rows) + " rows of "
             + std::to_string(k);
         return false;
-    }
+    };
+    if (ineq.rows < 0 || ineq.values.size() != std::size_t(ineq.rows) * std::size_t(k))
+        return bad_rows();
     Equilibrated e = equilibrate(sys, reg, report.excluded);
     const int n = int(e.keep.size());
     w.assign(std::size_t(k), 0.0);
     report.path = n == 0 ? "none" : "qp";
     if (n == 0)
-        return true;
+        return all_finite(ineq.values) || bad_rows();
     Eigen::LLT<MatrixXd> llt(e.A);
     double rc = llt.info() == Eigen::Success ? llt.rcond() : 0.0;
     if (!(rc * kMaxCondition >= 1)) {
@@ -421,13 +447,22 @@ bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const In
     // equilibrated units and unit norm (the feasible set is the same), to
     // rank it and to join the working set. Rows without a kept unknown hold
     // trivially.
-    const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>
-        A(ineq.values.data(), ineq.rows, k);
+    // A non-finite value makes its row's A w non-finite (w is finite, and
+    // NaN·0 is NaN): the first round's scan finds it without a pass of its own.
+    auto row = [&](int b) { return ineq.values.data() + std::size_t(b) * std::size_t(k); };
     auto scaled_row = [&](int b) {
         VectorXd r(n);
         for (int a = 0; a < n; ++a)
-            r[a] = A(b, e.keep[a]) * e.scale[a];
+            r[a] = row(b)[e.keep[a]] * e.scale[a];
         return r;
+    };
+    auto scaled_norm = [&](int b) { // of scaled_row(b), without a copy
+        double s = 0;
+        for (int a = 0; a < n; ++a) {
+            const double r = row(b)[e.keep[a]] * e.scale[a];
+            s += r * r;
+        }
+        return std::sqrt(s);
     };
     VectorXd x = xu, wk = VectorXd::Zero(k);
     MatrixXd Bs(0, n);
@@ -437,13 +472,16 @@ bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const In
     for (;;) {
         for (int a = 0; a < n; ++a)
             wk[e.keep[a]] = x[a] * e.scale[a];
-        const VectorXd v = A * wk;
+        VectorXd v(ineq.rows);
+        row_products(ineq.values.data(), ineq.rows, std::size_t(k), wk.data(), v.data());
+        if (report.iterations == 0 && !v.allFinite())
+            return bad_rows();
         const double tol = 1e-9 * x.norm();
         std::vector<std::pair<double, int>> violated;
         for (int b = 0; b < ineq.rows; ++b) {
             if (in_set[std::size_t(b)] || !(v[b] < 0))
                 continue;
-            const double norm = scaled_row(b).norm();
+            const double norm = scaled_norm(b);
             if (norm > 0 && v[b] < -tol * norm)
                 violated.emplace_back(v[b] / norm, b);
         }

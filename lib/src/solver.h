@@ -72,10 +72,11 @@ bool solve_nonnegative(const NormalSystem& sys, const Regulariser& reg, std::vec
 double ridge_dof(const NormalSystem& sys, const Regulariser& reg);
 
 /// Linear inequalities A w ≥ 0 on the unknowns: `rows` rows of k values,
-/// row-major (row b at values + b·k).
+/// row-major (row b at values + b·k). Float, as the lattice of basis BRDF
+/// values they come from: half the bytes to scan, with nothing rounded.
 struct Inequalities {
     int rows = 0;
-    std::vector<double> values;
+    std::vector<float> values;
 };
 
 /// Same objective subject to A w ≥ 0 (signed weights; e.g. the mixture BRDF

@@ -390,6 +390,41 @@ TEST(Estimate, SignedSolveKeepsTheBrdfNonNegative)
     EXPECT_LT(ep.rmse, 0.1);
 }
 
+TEST(Estimate, LatticeRowsKeptWithTheGramFollowTheLattice)
+{
+    // The rows of a class over the lattice are kept with the Gram matrices
+    // for the next map: a fit against a cache that holds another lattice's
+    // rows gives what a fresh cache gives, and the same lattice again the
+    // same weights.
+    const World& w = world();
+    std::size_t m = std::size_t(material_index(*w.basis, "synth-plastic-red-rough"));
+    ReflectanceMap map = map_of(*w.basis, w.sky, w.geo, m);
+    add_noise(map.rgb, 0.05, 7);
+    ClassModel fewer = w.model; // every other bin: other binding rows
+    const std::size_t n3 = w.basis->brdfs();
+    fewer.lattice.clear();
+    for (std::size_t i = 0; i < w.model.lattice.size(); i += 2 * n3)
+        fewer.lattice.insert(fewer.lattice.end(), w.model.lattice.begin() + std::ptrdiff_t(i),
+            w.model.lattice.begin() + std::ptrdiff_t(i + n3));
+    auto fit_with = [&](const ClassModel& model, GramCache& cache) {
+        EstimateOptions o;
+        o.nonnegative = false;
+        o.lambda = 1e-10;
+        o.gram_cache = &cache;
+        Estimate e;
+        Error err;
+        EXPECT_TRUE(estimate_brdf(w.sky, map, model, o, e, err)) << err;
+        EXPECT_EQ(e.channel[0].path, "qp");
+        return e;
+    };
+    GramCache shared, fresh;
+    const Estimate first = fit_with(w.model, shared);
+    const Estimate other = fit_with(fewer, shared);
+    EXPECT_EQ(other.weights, fit_with(fewer, fresh).weights);
+    EXPECT_GT(max_rel_weight_diff(other.weights, first.weights), 1e-3);
+    EXPECT_EQ(fit_with(w.model, shared).weights, first.weights);
+}
+
 TEST(Estimate, SignedSolveKeepsTheSpecularPeakNonNegativeAtEveryBin)
 {
     // The plausibility lattice holds every bin of the class lattice (every

@@ -511,6 +511,23 @@ TEST(Solver, ConstrainedRejectsBadRows)
     EXPECT_NE(err.find("2 rows of 3"), std::string::npos) << err;
     A.values = {1, 2, 3, 4, 5, NAN};
     EXPECT_FALSE(solve_constrained(pr.sys, Regulariser(), A, w, rep, err));
+    // Also where the value multiplies an unknown without data (excluded,
+    // fixed at 0), and where every unknown is excluded.
+    NormalSystem zero_first = pr.sys;
+    for (int j = 0; j < 3; ++j)
+        zero_first.gram[std::size_t(j)] = zero_first.gram[std::size_t(j) * 3] = 0;
+    zero_first.rhs[0] = 0;
+    A.values = {1, 2, 3, NAN, 5, 6};
+    EXPECT_FALSE(solve_constrained(zero_first, Regulariser(), A, w, rep, err));
+    EXPECT_NE(err.find("finite constraint values"), std::string::npos) << err;
+    A.values = {1, 2, 3, 4, 5, 6};
+    EXPECT_TRUE(solve_constrained(zero_first, Regulariser(), A, w, rep, err)) << err;
+    EXPECT_EQ(rep.excluded, 1);
+    NormalSystem none = pr.sys;
+    std::fill(none.gram.begin(), none.gram.end(), 0.0);
+    std::fill(none.rhs.begin(), none.rhs.end(), 0.0);
+    A.values = {1, 2, 3, 4, INFINITY, 6};
+    EXPECT_FALSE(solve_constrained(none, Regulariser(), A, w, rep, err));
 }
 
 TEST(Solver, NnlsMatchesBruteForceAndKkt)
