@@ -63,6 +63,7 @@
 #include "estimate_problem.h"
 #include "gram.h"
 #include "gram_cache.h"
+#include "parallel.h"
 #include "solver.h"
 
 #include <Eigen/Cholesky>
@@ -648,21 +649,21 @@ bool solve_baselines(
     return true;
 }
 
-/// The weights of class j's candidate (all channels). False (with a warning
-/// in `warnings`) when a solve fails or gives non-finite weights.
-bool solve_class_candidate(const FitProblem& pb, const ClassModel& model,
-    const std::string& lattice_key, std::size_t j, const EstimateOptions& options, Candidate& cand,
-    std::vector<std::string>& fallbacks, std::vector<std::string>& warnings)
+/// What the candidate of a class solves: its members, and how.
+struct ClassSetup {
+    std::vector<int> members;
+    SubsetSolve how;
+    std::shared_ptr<const solver::Inequalities> rows; ///< how.lattice points here
+};
+
+ClassSetup class_setup(const FitProblem& pb, const ClassModel& model,
+    const std::string& lattice_key, std::size_t j, const EstimateOptions& options)
 {
     const std::size_t k3 = pb.brdfs;
     const MaterialClass& cl = model.classes[j];
-    const std::vector<int> members
-        = options.whole_materials ? detail::material_closure(cl.members, k3) : cl.members;
-    cand.class_index = int(j);
-    cand.class_name = cl.name;
-    if (members.empty())
-        return false;
-    SubsetSolve how;
+    ClassSetup cs;
+    cs.members = options.whole_materials ? detail::material_closure(cl.members, k3) : cl.members;
+    SubsetSolve& how = cs.how;
     how.use_prior = true;
     how.nonnegative = options.nonnegative;
     how.stop = options.sparse_stop;
@@ -670,33 +671,52 @@ bool solve_class_candidate(const FitProblem& pb, const ClassModel& model,
     how.lambda_auto = options.lambda_auto;
     how.noise2 = pb.sigma2;
     // The lattice rows over the members, shared by the three channels.
-    std::shared_ptr<const solver::Inequalities> rows;
-    if (!lattice_key.empty()) {
-        rows = class_lattice_rows(pb.gram.get(), lattice_key, model, k3, members);
-        how.lattice = rows.get();
+    if (!lattice_key.empty() && !cs.members.empty()) {
+        cs.rows = class_lattice_rows(pb.gram.get(), lattice_key, model, k3, cs.members);
+        how.lattice = cs.rows.get();
     }
     how.own = &cl.members;
     how.signed_alternative = options.signed_alternative;
     how.signed_lambda = std::isnan(options.lambda) ? kSignedLambda : pb.lambda;
+    return cs;
+}
+
+/// One channel's solve of a class candidate.
+struct ChannelResult {
+    bool ok = true;
+    Solved s;
+    std::string error;
+};
+
+/// Class j's candidate from the solves of its channels. False (with a
+/// warning in `warnings`) when a solve failed or gave non-finite weights.
+bool class_candidate(const FitProblem& pb, const ClassModel& model, std::size_t j,
+    const ClassSetup& cs, const ChannelResult* solved, Candidate& cand,
+    std::vector<std::string>& fallbacks, std::vector<std::string>& warnings)
+{
+    const MaterialClass& cl = model.classes[j];
+    cand.class_index = int(j);
+    cand.class_name = cl.name;
+    if (cs.members.empty())
+        return false;
     for (int c = 0; c < 3; ++c) {
-        cand.weights[c].assign(k3, 0.0f);
+        cand.weights[c].assign(pb.brdfs, 0.0f);
         if (pb.sys[c].yy == 0)
             continue;
-        Solved s;
-        std::string e;
-        if (!solve_subset(pb.gram.get(), c, pb.sys[c], members, how, double(pb.pixels), s, e)) {
-            warnings.push_back("class " + cl.name + ": " + e);
+        const ChannelResult& r = solved[c];
+        if (!r.ok) {
+            warnings.push_back("class " + cl.name + ": " + r.error);
             return false;
         }
-        for (std::size_t a = 0; a < members.size(); ++a) {
-            float v = float(s.w[a]);
+        for (std::size_t a = 0; a < cs.members.size(); ++a) {
+            float v = float(r.s.w[a]);
             if (!std::isfinite(v))
                 return false;
-            cand.weights[c][members[a]] = v;
+            cand.weights[c][cs.members[a]] = v;
         }
-        if (s.fell_back)
-            fallbacks.push_back("class " + cl.name + ", " + fallback_warning(c, s));
-        cand.channel[c] = s.info;
+        if (r.s.fell_back)
+            fallbacks.push_back("class " + cl.name + ", " + fallback_warning(c, r.s));
+        cand.channel[c] = r.s.info;
     }
     return true;
 }
@@ -734,10 +754,26 @@ bool solve_classes(const FitProblem& pb, const ClassModel& model, const Estimate
     const std::string lattice_key = options.plausible && is_signed && !model.lattice.empty()
         ? lattice_digest(model)
         : std::string();
-    for (std::size_t j = 0; j < model.classes.size(); ++j) {
+    const std::size_t classes = model.classes.size();
+    std::vector<ClassSetup> setups;
+    for (std::size_t j = 0; j < classes; ++j)
+        setups.push_back(class_setup(pb, model, lattice_key, j, options));
+    // The channel solves of all classes are independent: they run on every
+    // worker, and are gathered in class order below (the same estimate on
+    // any number of threads).
+    std::vector<ChannelResult> solved(3 * classes);
+    detail::parallel_for_each(3 * classes, options.nthreads, [&](std::size_t t, int) {
+        const ClassSetup& cs = setups[t / 3];
+        const int c = int(t % 3);
+        ChannelResult& r = solved[t];
+        if (!cs.members.empty() && pb.sys[c].yy != 0)
+            r.ok = solve_subset(
+                pb.gram.get(), c, pb.sys[c], cs.members, cs.how, double(pb.pixels), r.s, r.error);
+    });
+    for (std::size_t j = 0; j < classes; ++j) {
         Candidate cand;
-        if (!solve_class_candidate(
-                pb, model, lattice_key, j, options, cand, fallbacks[j], estimate.warnings))
+        if (!class_candidate(
+                pb, model, j, setups[j], &solved[3 * j], cand, fallbacks[j], estimate.warnings))
             continue;
         score_candidate(pb, model, options, cand);
         if (!std::isfinite(cand.error)) {
@@ -765,7 +801,8 @@ bool solve_classes(const FitProblem& pb, const ClassModel& model, const Estimate
     estimate.lambda = lam_sum / 3;
     for (const std::string& w : fallbacks[std::size_t(win.class_index)])
         estimate.warnings.push_back(w);
-    estimate.class_probabilities = class_probabilities(estimate.candidates, 3.0 * double(pb.pixels));
+    estimate.class_probabilities
+        = class_probabilities(estimate.candidates, 3.0 * double(pb.pixels));
     std::string close = close_classes_warning(estimate);
     if (!close.empty())
         estimate.warnings.push_back(close);
@@ -782,23 +819,26 @@ bool validate_fit_inputs(const BasisImages& images, const ReflectanceMap& map,
 {
     const std::size_t P = images.pixels, k3 = images.brdfs;
     if (P == 0 || k3 == 0) {
-        error = {ErrorKind::NoSignal, "estimate_brdf: no signal: " + std::to_string(P) + " used pixels, "
-            + std::to_string(k3) + " basis BRDFs"};
+        error = {ErrorKind::NoSignal,
+            "estimate_brdf: no signal: " + std::to_string(P) + " used pixels, " + std::to_string(k3)
+                + " basis BRDFs"};
         return false;
     }
     if (map.size() != P || map.rgb.size() != 3 * P || images.values.size() != 3 * k3 * P) {
-        error = {ErrorKind::InvalidInput, "estimate_brdf: the map has " + std::to_string(map.size()) + " used pixels and "
-            + std::to_string(map.rgb.size()) + " values, the basis images " + std::to_string(P)
-            + " pixels × " + std::to_string(k3) + " BRDFs (" + std::to_string(images.values.size())
-            + " values)"};
+        error = {ErrorKind::InvalidInput,
+            "estimate_brdf: the map has " + std::to_string(map.size()) + " used pixels and "
+                + std::to_string(map.rgb.size()) + " values, the basis images " + std::to_string(P)
+                + " pixels × " + std::to_string(k3) + " BRDFs ("
+                + std::to_string(images.values.size()) + " values)"};
         return false;
     }
     if (options.method == EstimateMethod::Classes
         && (model.assignment.size() != k3 || model.classes.empty()
             || model.projection.size() != std::size_t(model.dims) * k3)) {
-        error = {ErrorKind::InvalidInput, "estimate_brdf: the class model covers " + std::to_string(model.assignment.size())
-            + " basis BRDFs with " + std::to_string(model.classes.size())
-            + " classes, the basis images " + std::to_string(k3)};
+        error = {ErrorKind::InvalidInput,
+            "estimate_brdf: the class model covers " + std::to_string(model.assignment.size())
+                + " basis BRDFs with " + std::to_string(model.classes.size())
+                + " classes, the basis images " + std::to_string(k3)};
         return false;
     }
     if (options.method == EstimateMethod::Classes && model.lattice.size() % k3 != 0) {
@@ -837,7 +877,8 @@ bool build_fit_problem(const BasisImages& images, const ReflectanceMap& map,
                 + " used pixels"};
         return false;
     }
-    pb.gram = gram_for(images, options.gram_cache, options.cache_dir, options.nthreads, seconds_gram);
+    pb.gram
+        = gram_for(images, options.gram_cache, options.cache_dir, options.nthreads, seconds_gram);
     bool any_light = false;
     for (int c = 0; c < 3; ++c) {
         solver::NormalSystem& s = pb.sys[c];

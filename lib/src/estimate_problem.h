@@ -7,8 +7,9 @@
 ///   validate_fit_inputs → build_fit_problem → solve_fit_problem → rmse
 ///
 /// solve_fit_problem: baselines solve all 3n BRDFs at once; the classes
-/// method solves one candidate per class (solve_class_candidate), scores it
-/// (selection error) and keeps the smallest.
+/// method solves one candidate per class (the channel solves of all classes
+/// at once, on every worker), scores it (selection error) and keeps the
+/// smallest.
 
 #include <merlfit/estimate.h>
 

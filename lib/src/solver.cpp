@@ -13,6 +13,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <sstream>
 
@@ -137,24 +138,38 @@ VectorXd factor_solve(const MatrixXd& A, const VectorXd& r, SolveReport& report)
     return x;
 }
 
-/// v = A w for `rows` row-major float rows of k values: four rows at once in
-/// four lanes each, so that the loads of w are shared and the sums vectorise.
+// Four doubles in one AVX register (GCC/Clang vector extension).
+typedef double Double4 __attribute__((vector_size(32)));
+typedef float Float4 __attribute__((vector_size(16)));
+
+Double4 load4(const float* p)
+{
+    Float4 f;
+    std::memcpy(&f, p, sizeof f);
+    return __builtin_convertvector(f, Double4);
+}
+
+/// v = A w for `rows` row-major float rows of k values: four rows at once,
+/// each summed in four lanes, so that every load of w serves four rows.
 void row_products(const float* A, int rows, std::size_t k, const double* w, double* v)
 {
     int b = 0;
     for (; b + 4 <= rows; b += 4) {
         const float* r = A + std::size_t(b) * k;
-        double s[4][4] = {};
+        Double4 s[4] = {};
         std::size_t a = 0;
-        for (; a + 4 <= k; a += 4)
+        for (; a + 4 <= k; a += 4) {
+            Double4 wa;
+            std::memcpy(&wa, w + a, sizeof wa);
             for (std::size_t i = 0; i < 4; ++i)
-                for (std::size_t l = 0; l < 4; ++l)
-                    s[i][l] += double(r[i * k + a + l]) * w[a + l];
-        for (; a < k; ++a)
-            for (std::size_t i = 0; i < 4; ++i)
-                s[i][0] += double(r[i * k + a]) * w[a];
-        for (int i = 0; i < 4; ++i)
-            v[b + i] = (s[i][0] + s[i][1]) + (s[i][2] + s[i][3]);
+                s[i] += load4(r + i * k + a) * wa;
+        }
+        for (std::size_t i = 0; i < 4; ++i) {
+            double t = (s[i][0] + s[i][1]) + (s[i][2] + s[i][3]);
+            for (std::size_t c = a; c < k; ++c)
+                t += double(r[i * k + c]) * w[c];
+            v[b + int(i)] = t;
+        }
     }
     for (; b < rows; ++b)
         v[b] = dot(A + std::size_t(b) * k, w, k);

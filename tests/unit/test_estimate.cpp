@@ -390,6 +390,29 @@ TEST(Estimate, SignedSolveKeepsTheBrdfNonNegative)
     EXPECT_LT(ep.rmse, 0.1);
 }
 
+TEST(Estimate, SameEstimateOnAnyThreadCount)
+{
+    // The class candidates' channel solves run on every worker: what each
+    // gives, and the class chosen, do not depend on how many there are.
+    const World& w = world();
+    std::size_t m = std::size_t(material_index(*w.basis, "synth-plastic-red-rough"));
+    ReflectanceMap map = map_of(*w.basis, w.sky, w.geo, m);
+    add_noise(map.rgb, 0.02, 9);
+    EstimateOptions one, three;
+    one.nthreads = 1;
+    three.nthreads = 3;
+    const Estimate a = fit(w.sky, map, one), b = fit(w.sky, map, three);
+    EXPECT_EQ(a.weights, b.weights);
+    EXPECT_EQ(a.class_index, b.class_index);
+    EXPECT_EQ(a.warnings, b.warnings);
+    ASSERT_EQ(a.candidates.size(), b.candidates.size());
+    ASSERT_GT(a.candidates.size(), 1u);
+    for (std::size_t j = 0; j < a.candidates.size(); ++j) {
+        EXPECT_EQ(a.candidates[j].weights, b.candidates[j].weights);
+        EXPECT_EQ(a.candidates[j].error, b.candidates[j].error);
+    }
+}
+
 TEST(Estimate, LatticeRowsKeptWithTheGramFollowTheLattice)
 {
     // The rows of a class over the lattice are kept with the Gram matrices
