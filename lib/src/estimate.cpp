@@ -755,9 +755,9 @@ bool solve_classes(const FitProblem& pb, const ClassModel& model, const Estimate
         ? lattice_digest(model)
         : std::string();
     const std::size_t classes = model.classes.size();
-    std::vector<ClassSetup> setups;
-    for (std::size_t j = 0; j < classes; ++j)
-        setups.push_back(class_setup(pb, model, lattice_key, j, options));
+    std::vector<ClassSetup> setups(classes); // on the first map: rows to copy
+    detail::parallel_for_each(classes, options.nthreads,
+        [&](std::size_t j, int) { setups[j] = class_setup(pb, model, lattice_key, j, options); });
     // The channel solves of all classes are independent: they run on every
     // worker, and are gathered in class order below (the same estimate on
     // any number of threads).

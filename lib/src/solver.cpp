@@ -151,28 +151,53 @@ Double4 load4(const float* p)
 
 /// v = A w for `rows` row-major float rows of k values: four rows at once,
 /// each summed in four lanes, so that every load of w serves four rows.
-void row_products(const float* A, int rows, std::size_t k, const double* w, double* v)
+/// With `norms`, also the norm of each row of A diag(scale) in the same pass
+/// (the rows are read once: their reads are the cost).
+void row_products(const float* A, int rows, std::size_t k, const double* w, double* v,
+    const double* scale = nullptr, double* norms = nullptr)
 {
+    auto dot_tail = [&](const float* r, std::size_t from, double& t, double& q) {
+        for (std::size_t c = from; c < k; ++c) {
+            t += double(r[c]) * w[c];
+            if (norms) {
+                const double x = double(r[c]) * scale[c];
+                q += x * x;
+            }
+        }
+    };
+    auto sum = [](Double4 s) { return (s[0] + s[1]) + (s[2] + s[3]); };
     int b = 0;
     for (; b + 4 <= rows; b += 4) {
         const float* r = A + std::size_t(b) * k;
-        Double4 s[4] = {};
+        Double4 s[4] = {}, q[4] = {};
         std::size_t a = 0;
         for (; a + 4 <= k; a += 4) {
-            Double4 wa;
+            Double4 wa, sa;
             std::memcpy(&wa, w + a, sizeof wa);
-            for (std::size_t i = 0; i < 4; ++i)
-                s[i] += load4(r + i * k + a) * wa;
+            if (norms)
+                std::memcpy(&sa, scale + a, sizeof sa);
+            for (std::size_t i = 0; i < 4; ++i) {
+                const Double4 x = load4(r + i * k + a);
+                s[i] += x * wa;
+                if (norms)
+                    q[i] += (x * sa) * (x * sa);
+            }
         }
         for (std::size_t i = 0; i < 4; ++i) {
-            double t = (s[i][0] + s[i][1]) + (s[i][2] + s[i][3]);
-            for (std::size_t c = a; c < k; ++c)
-                t += double(r[i * k + c]) * w[c];
+            double t = sum(s[i]), n = sum(q[i]);
+            dot_tail(r + i * k, a, t, n);
             v[b + int(i)] = t;
+            if (norms)
+                norms[b + int(i)] = std::sqrt(n);
         }
     }
-    for (; b < rows; ++b)
-        v[b] = dot(A + std::size_t(b) * k, w, k);
+    for (; b < rows; ++b) {
+        double t = 0, n = 0;
+        dot_tail(A + std::size_t(b) * k, 0, t, n);
+        v[b] = t;
+        if (norms)
+            norms[b] = std::sqrt(n);
+    }
 }
 
 std::string fmt(double v)
@@ -471,15 +496,10 @@ bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const In
             r[a] = row(b)[e.keep[a]] * e.scale[a];
         return r;
     };
-    auto scaled_norm = [&](int b) { // of scaled_row(b), without a copy
-        double s = 0;
-        for (int a = 0; a < n; ++a) {
-            const double r = row(b)[e.keep[a]] * e.scale[a];
-            s += r * r;
-        }
-        return std::sqrt(s);
-    };
-    VectorXd x = xu, wk = VectorXd::Zero(k);
+    VectorXd x = xu, wk = VectorXd::Zero(k), scale = VectorXd::Zero(k);
+    for (int a = 0; a < n; ++a)
+        scale[e.keep[a]] = e.scale[a];
+    std::vector<double> norms; // of the rows of scaled_row, from the first scan
     MatrixXd Bs(0, n);
     std::vector<char> in_set(std::size_t(ineq.rows), 0);
     std::vector<double> lambda;
@@ -488,7 +508,11 @@ bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const In
         for (int a = 0; a < n; ++a)
             wk[e.keep[a]] = x[a] * e.scale[a];
         VectorXd v(ineq.rows);
-        row_products(ineq.values.data(), ineq.rows, std::size_t(k), wk.data(), v.data());
+        const bool first = norms.empty();
+        if (first)
+            norms.resize(std::size_t(ineq.rows));
+        row_products(ineq.values.data(), ineq.rows, std::size_t(k), wk.data(), v.data(),
+            scale.data(), first ? norms.data() : nullptr);
         if (report.iterations == 0 && !v.allFinite())
             return bad_rows();
         const double tol = 1e-9 * x.norm();
@@ -496,7 +520,7 @@ bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const In
         for (int b = 0; b < ineq.rows; ++b) {
             if (in_set[std::size_t(b)] || !(v[b] < 0))
                 continue;
-            const double norm = scaled_norm(b);
+            const double norm = norms[std::size_t(b)];
             if (norm > 0 && v[b] < -tol * norm)
                 violated.emplace_back(v[b] / norm, b);
         }
