@@ -500,7 +500,8 @@ bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const In
     for (int a = 0; a < n; ++a)
         scale[e.keep[a]] = e.scale[a];
     std::vector<double> norms; // of the rows of scaled_row, from the first scan
-    MatrixXd Bs(0, n);
+    MatrixXd V(n, 0), Q(0, 0); // over the working set (below)
+    VectorXd c(0);
     std::vector<char> in_set(std::size_t(ineq.rows), 0);
     std::vector<double> lambda;
     const std::size_t add_per_round = std::size_t(std::max(8, n / 4));
@@ -528,21 +529,25 @@ bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const In
             break;
         const std::size_t add = std::min(add_per_round, violated.size());
         std::partial_sort(violated.begin(), violated.begin() + std::ptrdiff_t(add), violated.end());
-        const Eigen::Index s0 = Bs.rows();
-        Bs.conservativeResize(s0 + Eigen::Index(add), n);
+        const Eigen::Index s0 = V.cols(), na = Eigen::Index(add);
+        MatrixXd B(na, n); // the rows joining the set
         for (std::size_t i = 0; i < add; ++i) {
             const int b = violated[i].second;
             in_set[std::size_t(b)] = 1;
             const VectorXd r = scaled_row(b);
-            Bs.row(s0 + Eigen::Index(i)) = r.transpose() / r.norm();
+            B.row(Eigen::Index(i)) = r.transpose() / r.norm();
         }
         // Dual of the QP over the set: x = xu + Ã⁻¹B_Sᵀλ with λ ≥ 0 minimising
         // ½λᵀ(B_S Ã⁻¹ B_Sᵀ)λ + λᵀB_S xu; with Ã = LLᵀ and V = L⁻¹B_Sᵀ the
-        // Gram of the dual is VᵀV.
-        const int s = int(Bs.rows());
-        const MatrixXd V = llt.matrixL().solve(Bs.transpose());
-        const MatrixXd Q = V.transpose() * V;
-        const VectorXd c = Bs * xu;
+        // Gram of the dual is VᵀV. V, VᵀV and B_S xu grow by the new rows alone.
+        const int s = int(s0 + na);
+        V.conservativeResize(n, s);
+        V.rightCols(na) = llt.matrixL().solve(B.transpose());
+        Q.conservativeResize(s, s);
+        Q.rightCols(na) = V.transpose() * V.rightCols(na);
+        Q.bottomLeftCorner(na, s0) = Q.topRightCorner(s0, na).transpose();
+        c.conservativeResize(s);
+        c.tail(na) = B * xu;
         NormalSystem dual;
         dual.k = s;
         dual.gram.resize(std::size_t(s) * s);
