@@ -180,15 +180,22 @@ std::shared_ptr<const solver::Inequalities> class_lattice_rows(GramSet* gs,
     return gs->lattice_rows(key, make);
 }
 
-/// Names a class model's lattice by its values: hashing them costs a small
-/// part of one copy of the rows.
-std::string lattice_digest(const ClassModel& model)
+/// Names a class model's lattice by its values, hashed in pieces on every
+/// worker (reading the lattice is the cost of each map's look-up).
+std::string lattice_digest(const ClassModel& model, int nthreads)
 {
-    Digest d;
-    d.update(std::string("merlfit-class-lattice"));
-    d.update_int(int64_t(model.assignment.size()));
-    d.update(model.lattice.data(), model.lattice.size() * sizeof(float));
-    return d.hex();
+    constexpr std::size_t kPieces = 4;
+    const std::size_t n = model.lattice.size(), per = (n + kPieces - 1) / kPieces;
+    std::string hex[kPieces];
+    detail::parallel_for_each(kPieces, nthreads, [&](std::size_t i, int) {
+        const std::size_t b = std::min(n, i * per), e = std::min(n, b + per);
+        Digest d;
+        d.update(std::string("merlfit-class-lattice"));
+        d.update_values(model.assignment.size(), i, b, e);
+        d.update(model.lattice.data() + b, (e - b) * sizeof(float));
+        hex[i] = d.hex();
+    });
+    return hex[0] + hex[1] + hex[2] + hex[3];
 }
 
 /// The members with a non-black basis image (the others carry no information
@@ -752,7 +759,7 @@ bool solve_classes(const FitProblem& pb, const ClassModel& model, const Estimate
     // Signed solves keep the mixture ≥ 0 at the lattice (none: no constraint).
     const bool is_signed = !options.nonnegative || options.signed_alternative;
     const std::string lattice_key = options.plausible && is_signed && !model.lattice.empty()
-        ? lattice_digest(model)
+        ? lattice_digest(model, options.nthreads)
         : std::string();
     const std::size_t classes = model.classes.size();
     std::vector<ClassSetup> setups(classes); // on the first map: rows to copy
