@@ -2,15 +2,15 @@
 //
 // Materials go in blocks of kBlock: the block's values at the used bins are
 // gathered (in parallel over chunks of bins) into one bin-major float table of
-// 3·kBlock values per bin, filled and used one range of kRangeBins bins at a
-// time (so its memory is bounded at any quality). The pairs come in tiles of up to 2048 positions
-// sorted by bin, so each tile reads its rows of the table forward and
-// accumulates into ≤ 2048 × 72 floats (590 KB) that stay in L2: per pair, nine 8-wide FMAs
-// (3 light channels × 24 values). Neighbouring pixels share few bins (2.3
-// pairs per row read at 1024 positions, 1.3 at 64), so smaller tiles would
-// read the table more often than their L1 accumulators save. Float partial
-// sums are flushed into double every kFlushEntries pairs, so the error does
-// not grow with the pair count.
+// 3·kBlock values per bin, filled and used one range of 2^16 MERL bins at a
+// time: the range's rows (≤ 6 MB) stay in cache and the memory does not grow
+// with the bins. The pairs come in tiles of positions, sorted by (range,
+// position, bin): each pixel's pairs of a range read the rows forward and are
+// summed in registers, nine 8-wide FMAs per pair (3 light channels × 24
+// values), then added into double per pixel. Summing per bin into
+// accumulators in L2 instead (one row read serving the tile's pixels) moves
+// 9 vectors in and out of L2 per pair; measured side by side it is about a
+// third slower.
 
 #include "cache.h"
 #include "memory.h"
@@ -57,57 +57,33 @@ AlignedFloats aligned_floats(std::size_t n)
 
 namespace {
 
-// Float partial sums of a tile are flushed into double every kFlushEntries
-// pairs, so the error does not grow with the pair count.
-constexpr std::size_t kFlushEntries = 65536;
 constexpr std::size_t kAccWidth = 3 * kRow; // light channels × row
 constexpr std::size_t kPrefetch = 24; // pairs ahead whose table row is fetched
-// Bins per range of the table (24 MB of rows): the table of a block is filled
-// and used one range at a time, so its memory does not grow with the bins.
-constexpr std::size_t kRangeBins = std::size_t(1) << 18;
-
 using Entry = detail::PairSet::Entry;
 
-/// One tile's running sums over the ranges of a block.
+/// One tile's sums over the ranges of a block: total[slot][c·kRow + k].
 struct TileSums {
-    AlignedFloats acc; ///< float partial sums: acc[slot][c·kRow + k]
-    std::vector<double> total; ///< where acc is flushed every kFlushEntries pairs
-    std::size_t unflushed = 0; ///< pairs added to acc since the last flush
-    std::size_t next = 0; ///< first entry not added yet (entries are sorted by bin)
-
-    void reset(std::size_t n)
-    {
-        std::fill_n(acc.get(), n, 0.0f);
-        total.assign(n, 0.0);
-        unflushed = next = 0;
-    }
-    void flush(std::size_t n)
-    {
-        for (std::size_t k = 0; k < n; ++k) {
-            total[k] += acc[k];
-            acc[k] = 0.0f;
-        }
-        unflushed = 0;
-    }
+    std::vector<double> total;
+    std::size_t next = 0; ///< first entry not added yet (entries are sorted by range)
 };
 
-// Adds the tile's pairs of bins below `end` to its sums; `table` holds the
-// rows of bins from `first` on. Per pair (read forward in bin order), nine
-// 8-wide FMAs into accumulators that stay in L2.
+// Adds the tile's pairs of bins below `end` (sorted by range, slot, bin) to
+// its sums; `table` holds the rows of bins from `first` on. Each pixel's pairs
+// of the range are summed in registers (nine 8-wide FMAs per pair: 3 light
+// channels × 24 values), then added in double, so the error does not grow
+// with the pair count.
 void tile_product(const std::vector<Entry>& entries, uint32_t first, uint32_t end,
-    const float* table, std::size_t slots, TileSums& sums)
+    const float* table, TileSums& sums)
 {
-    const std::size_t n = slots * kAccWidth;
-    float* acc = sums.acc.get();
     const std::size_t stop = std::size_t(
         std::partition_point(entries.begin() + std::ptrdiff_t(sums.next), entries.end(),
             [end](const Entry& en) { return en.bin() < end; })
         - entries.begin());
     std::size_t e = sums.next;
     while (e < stop) {
-        const std::size_t e1 = std::min(stop, e + (kFlushEntries - sums.unflushed));
-        sums.unflushed += e1 - e;
-        for (; e < e1; ++e) {
+        const uint32_t slot = entries[e].slot();
+        v8f a[9] = {};
+        for (; e < stop && entries[e].slot() == slot; ++e) {
             // The rows are read forward but sparsely: the hardware does not
             // foresee them (without this the loop waits on the row loads).
             if (e + kPrefetch < stop) {
@@ -121,7 +97,6 @@ void tile_product(const std::vector<Entry>& entries, uint32_t first, uint32_t en
             const v8f v0 = *reinterpret_cast<const v8f*>(row);
             const v8f v1 = *reinterpret_cast<const v8f*>(row + 8);
             const v8f v2 = *reinterpret_cast<const v8f*>(row + 16);
-            v8f* a = reinterpret_cast<v8f*>(acc + std::size_t(en.slot()) * kAccWidth);
             for (int c = 0; c < 3; ++c) {
                 const float w = en.w[c];
                 const v8f wc = {w, w, w, w, w, w, w, w};
@@ -130,8 +105,10 @@ void tile_product(const std::vector<Entry>& entries, uint32_t first, uint32_t en
                 a[3 * c + 2] += wc * v2;
             }
         }
-        if (sums.unflushed == kFlushEntries)
-            sums.flush(n);
+        double* t = sums.total.data() + std::size_t(slot) * kAccWidth;
+        const float* af = reinterpret_cast<const float*>(a);
+        for (std::size_t k = 0; k < kAccWidth; ++k)
+            t[k] += af[k];
     }
     sums.next = e;
 }
@@ -198,15 +175,13 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
     images.values.assign(3 * brdfs * npix, 0.0f);
     images.digest = key;
 
-    const std::size_t nbins = pairs.bins.size(), ntiles = pairs.tiles.size();
+    const std::size_t ntiles = pairs.tiles.size();
     const int threads = thread_count(options.nthreads);
-    const std::size_t range_bins = std::min(std::max<std::size_t>(nbins, 1), kRangeBins);
+    std::size_t range_bins = 1;
+    for (std::size_t r = 0; r + 1 < pairs.range_start.size(); ++r)
+        range_bins = std::max<std::size_t>(range_bins, pairs.range_start[r + 1] - pairs.range_start[r]);
     AlignedFloats table = aligned_floats(range_bins * kRow);
     std::vector<TileSums> sums(ntiles);
-    for (TileSums& t : sums) {
-        t.acc = aligned_floats(pairs.tile_size * kAccWidth);
-        t.total.resize(pairs.tile_size * kAccWidth);
-    }
     auto tile_slots = [&](std::size_t tile) {
         const std::size_t p0 = std::min(npix, tile * pairs.tile_size);
         return std::min(npix, p0 + pairs.tile_size) - p0;
@@ -217,9 +192,11 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
     for (std::size_t blk = 0; blk < nblocks; ++blk) {
         const std::size_t m0 = blk * kBlock, mcount = std::min<std::size_t>(kBlock, nmat - m0);
         for (std::size_t tile = 0; tile < ntiles; ++tile)
-            sums[tile].reset(tile_slots(tile) * kAccWidth);
-        for (std::size_t r0 = 0; r0 < nbins; r0 += range_bins) {
-            const std::size_t r1 = std::min(nbins, r0 + range_bins);
+            sums[tile] = {std::vector<double>(tile_slots(tile) * kAccWidth, 0.0), 0};
+        for (std::size_t r = 0; r + 1 < pairs.range_start.size(); ++r) {
+            const std::size_t r0 = pairs.range_start[r], r1 = pairs.range_start[r + 1];
+            if (r0 == r1)
+                continue;
             // Per chunk of bins: the block's materials are gathered into the
             // worker's scratch, then interleaved into the table's rows while
             // both are in L2 (no whole-material copy).
@@ -252,14 +229,12 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
             st.seconds_gather += timer.lap();
             // Product: tiles in parallel, each walking its pairs of the range in bin order.
             detail::parallel_for_each(ntiles, threads, [&](std::size_t tile, int) {
-                tile_product(pairs.tiles[tile], uint32_t(r0), uint32_t(r1), table.get(),
-                    tile_slots(tile), sums[tile]);
+                tile_product(pairs.tiles[tile], uint32_t(r0), uint32_t(r1), table.get(), sums[tile]);
             });
             st.seconds_product += timer.lap();
         }
         detail::parallel_for_each(ntiles, threads, [&](std::size_t tile, int) {
-            TileSums& t = sums[tile];
-            t.flush(tile_slots(tile) * kAccWidth);
+            const TileSums& t = sums[tile];
             const std::size_t p0 = tile * pairs.tile_size;
             for (std::size_t pos = p0; pos < p0 + tile_slots(tile); ++pos) {
                 const double* v = t.total.data() + (pos - p0) * kAccWidth;

@@ -611,10 +611,6 @@ namespace {
 using Entry = PairSet::Entry;
 constexpr int kBits = PairSet::kTileBits;
 
-// Fine grids give a pixel many leaves per bin: merging them at once keeps a
-// tile's buffer at pairs rather than leaves.
-constexpr std::size_t kMergeLeaves = 4096;
-
 // Sorts leaves by bin and sums those of one bin; returns how many remain.
 std::size_t merge_leaves(std::vector<Leaf>& leaves)
 {
@@ -633,22 +629,21 @@ std::size_t merge_leaves(std::vector<Leaf>& leaves)
     return m;
 }
 
-// Stable LSD radix sort of a tile's entries by bin (the slots are already in
-// order), in two passes of 11 bits over the 21-bit MERL bin; tmp is scratch.
-void sort_by_bin(std::vector<Entry>& raw, std::vector<Entry>& tmp)
+// Stable counting sort of a tile's entries (each pixel's in bin order) by
+// range of MERL bins: afterwards by (range, position, bin).
+void sort_by_range(std::vector<Entry>& raw, std::vector<Entry>& tmp)
 {
+    constexpr int kShift = kBits + PairSet::kRangeBits;
+    constexpr std::size_t kRanges = (kMerlBins >> PairSet::kRangeBits) + 1;
+    std::size_t start[kRanges + 1] = {};
+    for (const Entry& e : raw)
+        ++start[(e.key >> kShift) + 1];
+    for (std::size_t k = 1; k <= kRanges; ++k)
+        start[k] += start[k - 1];
     tmp.resize(raw.size());
-    for (int pass = 0; pass < 2; ++pass) {
-        const int shift = kBits + 11 * pass;
-        uint32_t count[2049] = {};
-        for (const Entry& e : raw)
-            ++count[((e.key >> shift) & 2047) + 1];
-        for (int k = 0; k < 2048; ++k)
-            count[k + 1] += count[k];
-        for (const Entry& e : raw)
-            tmp[count[(e.key >> shift) & 2047]++] = e;
-        raw.swap(tmp);
-    }
+    for (const Entry& e : raw)
+        tmp[start[e.key >> kShift]++] = e;
+    raw.swap(tmp);
 }
 
 } // namespace
@@ -692,28 +687,16 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
             const Vec3& nrm = geometry.normals[pairs.order[pos]];
             leaves.clear();
             lights.leaves(nrm, leaves, stack);
+            tile_leaves[tile] += leaves.size();
+            merge_leaves(leaves);
             const uint32_t slot = uint32_t(pos - p0);
-            if (leaves.size() > kMergeLeaves) {
-                tile_leaves[tile] += leaves.size();
-                tile_leaves[tile] -= merge_leaves(leaves); // counted again below
-            }
-            for (const Leaf& l : leaves)
+            for (const Leaf& l : leaves) {
                 raw.push_back({(l.bin << kBits) | slot, {l.w[0], l.w[1], l.w[2]}});
-        }
-        tile_leaves[tile] += raw.size();
-        sort_by_bin(raw, tmp);
-        // Merge the leaves of one pixel in one bin, and mark the bins used.
-        std::size_t m = 0;
-        for (std::size_t k = 0; k < raw.size(); ++k) {
-            if (m > 0 && raw[m - 1].key == raw[k].key) {
-                for (int ch = 0; ch < 3; ++ch)
-                    raw[m - 1].w[ch] += raw[k].w[ch];
-            } else {
-                raw[m++] = raw[k];
-                used[raw[k].key >> kBits].store(1, std::memory_order_relaxed);
+                used[l.bin].store(1, std::memory_order_relaxed);
             }
         }
-        pairs.tiles[tile].assign(raw.begin(), raw.begin() + m);
+        sort_by_range(raw, tmp);
+        pairs.tiles[tile].assign(raw.begin(), raw.end());
     });
     // Compact bins in increasing MERL order, so the tiles stay sorted.
     std::vector<uint32_t> compact(kMerlBins, 0);
@@ -728,6 +711,10 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
         for (Entry& e : pairs.tiles[tile])
             e.key = (compact[e.key >> kBits] << kBits) | (e.key & (PairSet::kMaxTile - 1));
     });
+    for (uint32_t r = 0; r <= (kMerlBins >> PairSet::kRangeBits) + 1; ++r)
+        pairs.range_start.push_back(uint32_t(
+            std::lower_bound(pairs.bins.begin(), pairs.bins.end(), r << PairSet::kRangeBits)
+            - pairs.bins.begin()));
     for (std::size_t k = 0; k < ntiles; ++k) {
         pairs.pairs += pairs.tiles[k].size();
         pairs.leaves += tile_leaves[k];

@@ -123,12 +123,13 @@ std::vector<uint32_t> tile_order(const ReflectanceMap& geometry);
 
 /// Pairs of every used pixel, merged per (pixel, bin), in tiles of up to
 /// kMaxTile consecutive positions (as many per worker, balanced); positions visit the map in 8×8
-/// tiles so that neighbouring pixels share bins. Inside a tile the pairs are sorted by bin, so a
-/// product walks the value table forward with the tile's accumulators in cache; there is no
-/// pixel-major copy to transpose.
+/// tiles so that neighbouring pixels share bins. Inside a tile the pairs are sorted by range of
+/// 2^kRangeBits MERL bins, then position, then bin: a product holds one range of the value table
+/// in cache and sums each pixel's pairs of the range in registers.
 struct PairSet {
     static constexpr int kTileBits = 11; ///< 21 bits are left for a MERL bin
     static constexpr std::size_t kMaxTile = std::size_t(1) << kTileBits;
+    static constexpr int kRangeBits = 16; ///< MERL bins per range: 2^16
     struct Entry {
         uint32_t key; ///< compact bin << kTileBits | position within the tile
         float w[3]; ///< Σ L_c Δω max(0, n·d) of the pair
@@ -140,6 +141,8 @@ struct PairSet {
     std::size_t tile_size = 0; ///< positions per tile (≤ kMaxTile)
     std::vector<std::vector<Entry>> tiles; ///< tile k: positions [k·tile_size, (k+1)·tile_size)
     std::vector<uint32_t> bins; ///< MERL bin of each compact index, increasing
+    /// Compact index of the first bin of each range (and bins.size() at the end)
+    std::vector<uint32_t> range_start;
     std::size_t pairs = 0; ///< entries over all tiles
     std::size_t leaves = 0; ///< (pixel, cell) leaves before merging
     std::size_t cells = 0; ///< cells of the finest grid holding light
