@@ -42,6 +42,18 @@ namespace merlfit {
 
 namespace {
 
+/// A double of a MERL file (little-endian) as this machine's double.
+inline double file_double(double v)
+{
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__
+    uint64_t u;
+    std::memcpy(&u, &v, sizeof u);
+    u = __builtin_bswap64(u);
+    std::memcpy(&v, &u, sizeof v);
+#endif
+    return v;
+}
+
 std::string file_stem(const std::string& path)
 {
     std::string s = path;
@@ -232,19 +244,24 @@ public:
                 if (!pread_exact(fd, window.data(), span * sizeof(double),
                         plane + uint64_t(b0) * sizeof(double), path, "Basis::gather", error))
                     return false;
-                for (; i <= j; ++i) {
-                    const uint32_t b = bins[at(i)];
-                    double v = window[b - b0];
-#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__
-                    v = __builtin_bswap64(v);
-#endif
+                // Branch-free conversion (it vectorises); a bad value is
+                // looked for again only when the run has one.
+                bool bad = false;
+                for (std::size_t q = i; q <= j; ++q) {
+                    const double v = file_double(window[bins[at(q)] - b0]);
                     const double p = v * k;
-                    if (!(v < 0 ? v > -HUGE_VAL : p <= FLT_MAX)) { // NaN, Inf or beyond float
+                    bad |= !(v < 0 ? v > -HUGE_VAL : p <= FLT_MAX); // NaN, Inf or beyond float
+                    dst[at(q)] = v < 0 ? -1.0f : float(p);
+                }
+                for (; bad && i <= j; ++i) {
+                    const uint32_t b = bins[at(i)];
+                    const double v = file_double(window[b - b0]);
+                    if (!(v < 0 ? v > -HUGE_VAL : v * k <= FLT_MAX)) {
                         error = "Basis::gather \"" + path + "\": " + merl_check_value(c, b, v);
                         return false;
                     }
-                    dst[at(i)] = v < 0 ? -1.0f : float(p);
                 }
+                i = j + 1;
             }
         }
         return true;

@@ -4,9 +4,9 @@
 // gathered (in parallel over chunks of bins) into one bin-major float table of
 // 3·kBlock values per bin, filled and used one range of 2^16 MERL bins at a
 // time: the range's rows (≤ 6 MB) stay in cache and the memory does not grow
-// with the bins. The pairs come in tiles of positions, sorted by (range,
-// position, bin): each pixel's pairs of a range read the rows forward and are
-// summed in registers, nine 8-wide FMAs per pair (3 light channels × 24
+// with the bins. The pairs come in tiles of positions, sorted by range and
+// position: each pixel's pairs of a range read the range's rows (prefetched
+// ahead, in cache) and are summed in registers, nine 8-wide FMAs per pair (3 light channels × 24
 // values), then added into double per pixel. Summing per bin into
 // accumulators in L2 instead (one row read serving the tile's pixels) moves
 // 9 vectors in and out of L2 per pair; measured side by side it is about a
@@ -67,7 +67,7 @@ struct TileSums {
     std::size_t next = 0; ///< first entry not added yet (entries are sorted by range)
 };
 
-// Adds the tile's pairs of bins below `end` (sorted by range, slot, bin) to
+// Adds the tile's pairs of bins below `end` (sorted by range, then slot) to
 // its sums; `table` holds the rows of bins from `first` on. Each pixel's pairs
 // of the range are summed in registers (nine 8-wide FMAs per pair: 3 light
 // channels × 24 values), then added in double, so the error does not grow
@@ -84,8 +84,8 @@ void tile_product(const std::vector<Entry>& entries, uint32_t first, uint32_t en
         const uint32_t slot = entries[e].slot();
         v8f a[9] = {};
         for (; e < stop && entries[e].slot() == slot; ++e) {
-            // The rows are read forward but sparsely: the hardware does not
-            // foresee them (without this the loop waits on the row loads).
+            // The hardware cannot foresee the rows (without this the loop
+            // waits on the row loads).
             if (e + kPrefetch < stop) {
                 const float* ahead
                     = table + std::size_t(entries[e + kPrefetch].bin() - first) * kRow;

@@ -611,6 +611,11 @@ namespace {
 using Entry = PairSet::Entry;
 constexpr int kBits = PairSet::kTileBits;
 
+// Fine grids give a pixel many leaves per bin: merging them keeps the tile's
+// pairs near the pixel's bins (at the default quality 2–4% of the leaves
+// share a bin with another of their pixel, not worth a sort).
+constexpr std::size_t kMergeLeaves = 4096;
+
 // Sorts leaves by bin and sums those of one bin; returns how many remain.
 std::size_t merge_leaves(std::vector<Leaf>& leaves)
 {
@@ -629,8 +634,8 @@ std::size_t merge_leaves(std::vector<Leaf>& leaves)
     return m;
 }
 
-// Stable counting sort of a tile's entries (each pixel's in bin order) by
-// range of MERL bins: afterwards by (range, position, bin).
+// Stable counting sort of a tile's entries (in position order) by range of
+// MERL bins: afterwards by (range, position).
 void sort_by_range(std::vector<Entry>& raw, std::vector<Entry>& tmp)
 {
     constexpr int kShift = kBits + PairSet::kRangeBits;
@@ -688,7 +693,8 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
             leaves.clear();
             lights.leaves(nrm, leaves, stack);
             tile_leaves[tile] += leaves.size();
-            merge_leaves(leaves);
+            if (leaves.size() > kMergeLeaves)
+                merge_leaves(leaves);
             const uint32_t slot = uint32_t(pos - p0);
             for (const Leaf& l : leaves) {
                 raw.push_back({(l.bin << kBits) | slot, {l.w[0], l.w[1], l.w[2]}});

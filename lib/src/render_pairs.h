@@ -121,11 +121,11 @@ bool check_geometry(const ReflectanceMap& geometry, std::string& error);
 /// each, so that neighbouring positions share bins.
 std::vector<uint32_t> tile_order(const ReflectanceMap& geometry);
 
-/// Pairs of every used pixel, merged per (pixel, bin), in tiles of up to
-/// kMaxTile consecutive positions (as many per worker, balanced); positions visit the map in 8×8
-/// tiles so that neighbouring pixels share bins. Inside a tile the pairs are sorted by range of
-/// 2^kRangeBits MERL bins, then position, then bin: a product holds one range of the value table
-/// in cache and sums each pixel's pairs of the range in registers.
+/// Pairs of every used pixel in tiles of up to kMaxTile consecutive positions (as many per
+/// worker, balanced); positions visit the map in 8×8 tiles of the map. Inside a tile the pairs
+/// are sorted by range of 2^kRangeBits MERL bins, then position (a pixel's pairs of one range in
+/// the order of its walk; pixels with very many leaves have theirs merged per bin): a product
+/// holds one range of the value table in cache and sums each pixel's pairs of it in registers.
 struct PairSet {
     static constexpr int kTileBits = 11; ///< 21 bits are left for a MERL bin
     static constexpr std::size_t kMaxTile = std::size_t(1) << kTileBits;
