@@ -635,8 +635,8 @@ std::size_t merge_leaves(std::vector<Leaf>& leaves)
 }
 
 // Stable counting sort of a tile's entries (in position order) by range of
-// MERL bins: afterwards by (range, position).
-void sort_by_range(std::vector<Entry>& raw, std::vector<Entry>& tmp)
+// MERL bins into `out`: afterwards by (range, position).
+void sort_by_range(const std::vector<Entry>& raw, std::vector<Entry>& out)
 {
     constexpr int kShift = kBits + PairSet::kRangeBits;
     constexpr std::size_t kRanges = (kMerlBins >> PairSet::kRangeBits) + 1;
@@ -645,10 +645,9 @@ void sort_by_range(std::vector<Entry>& raw, std::vector<Entry>& tmp)
         ++start[(e.key >> kShift) + 1];
     for (std::size_t k = 1; k <= kRanges; ++k)
         start[k] += start[k - 1];
-    tmp.resize(raw.size());
+    out.resize(raw.size());
     for (const Entry& e : raw)
-        tmp[start[e.key >> kShift]++] = e;
-    raw.swap(tmp);
+        out[start[e.key >> kShift]++] = e;
 }
 
 } // namespace
@@ -681,11 +680,11 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
     struct Scratch {
         std::vector<Leaf> leaves;
         std::vector<uint32_t> stack;
-        std::vector<Entry> raw, tmp;
+        std::vector<Entry> raw;
     };
     std::vector<Scratch> scratch(threads);
     parallel_for_each(ntiles, threads, [&](std::size_t tile, int worker) {
-        auto& [leaves, stack, raw, tmp] = scratch[worker];
+        auto& [leaves, stack, raw] = scratch[worker];
         raw.clear();
         const std::size_t p0 = std::min(n, tile * tile_size), p1 = std::min(n, p0 + tile_size);
         for (std::size_t pos = p0; pos < p1; ++pos) {
@@ -701,8 +700,7 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
                 used[l.bin].store(1, std::memory_order_relaxed);
             }
         }
-        sort_by_range(raw, tmp);
-        pairs.tiles[tile].assign(raw.begin(), raw.end());
+        sort_by_range(raw, pairs.tiles[tile]);
     });
     // Compact bins in increasing MERL order, so the tiles stay sorted.
     std::vector<uint32_t> compact(kMerlBins, 0);
