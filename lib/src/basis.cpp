@@ -33,8 +33,8 @@
 #include <cstring>
 #include <dirent.h>
 #include <fcntl.h>
-#include <sstream>
 #include <set>
+#include <sstream>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -212,18 +212,27 @@ public:
         if (fd < 0)
             return false;
         FdCloser closer(fd);
-        // Bins in increasing order (callers usually pass them so).
-        std::vector<uint32_t> order;
+        // Bins in increasing order (callers usually pass them so): others are
+        // read in sorted order into a scratch copy, then put in place.
+        const uint32_t* sorted = bins;
+        float* dst = out;
+        std::vector<uint32_t> order, sorted_bins;
+        std::vector<float> scratch;
         if (!std::is_sorted(bins, bins + nbins)) {
             order.resize(nbins);
             for (std::size_t k = 0; k < nbins; ++k)
                 order[k] = uint32_t(k);
             std::sort(order.begin(), order.end(),
                 [&](uint32_t a, uint32_t b) { return bins[a] < bins[b]; });
+            sorted_bins.resize(nbins);
+            for (std::size_t k = 0; k < nbins; ++k)
+                sorted_bins[k] = bins[order[k]];
+            scratch.resize(3 * nbins);
+            sorted = sorted_bins.data();
+            dst = scratch.data();
         }
-        auto at = [&](std::size_t k) { return order.empty() ? k : std::size_t(order[k]); };
-        if (nbins && bins[at(nbins - 1)] >= kMerlBins) {
-            error = "Basis::gather: bin " + std::to_string(bins[at(nbins - 1)]) + " out of range";
+        if (nbins && sorted[nbins - 1] >= kMerlBins) {
+            error = "Basis::gather: bin " + std::to_string(sorted[nbins - 1]) + " out of range";
             return false;
         }
         // One read covers a run of bins less than 4 KiB apart (reading a
@@ -233,37 +242,39 @@ public:
         for (int c = 0; c < 3; ++c) {
             const uint64_t plane = 12 + uint64_t(c) * kMerlBins * sizeof(double);
             const double k = kMerlScale[c];
-            float* dst = out + std::size_t(c) * nbins;
+            float* plane_out = dst + std::size_t(c) * nbins;
             for (std::size_t i = 0; i < nbins;) {
-                const uint32_t b0 = bins[at(i)];
-                std::size_t j = i;
-                while (j + 1 < nbins && bins[at(j + 1)] < b0 + kWindow
-                    && bins[at(j + 1)] - bins[at(j)] <= kGap)
+                const uint32_t b0 = sorted[i];
+                std::size_t j = i + 1; // one past the run
+                while (j < nbins && sorted[j] < b0 + kWindow && sorted[j] - sorted[j - 1] <= kGap)
                     ++j;
-                const std::size_t span = bins[at(j)] - b0 + 1;
+                const std::size_t span = sorted[j - 1] - b0 + 1;
                 if (!pread_exact(fd, window.data(), span * sizeof(double),
                         plane + uint64_t(b0) * sizeof(double), path, "Basis::gather", error))
                     return false;
-                // Branch-free conversion (it vectorises); a bad value is
-                // looked for again only when the run has one.
+                // Branch-free conversion; a bad value is looked for again
+                // only when the run has one.
                 bool bad = false;
-                for (std::size_t q = i; q <= j; ++q) {
-                    const double v = file_double(window[bins[at(q)] - b0]);
+                for (std::size_t q = i; q < j; ++q) {
+                    const double v = file_double(window[sorted[q] - b0]);
                     const double p = v * k;
                     bad |= !(v < 0 ? v > -HUGE_VAL : p <= FLT_MAX); // NaN, Inf or beyond float
-                    dst[at(q)] = v < 0 ? -1.0f : float(p);
+                    plane_out[q] = v < 0 ? -1.0f : float(p);
                 }
-                for (; bad && i <= j; ++i) {
-                    const uint32_t b = bins[at(i)];
-                    const double v = file_double(window[b - b0]);
+                for (std::size_t q = i; bad && q < j; ++q) {
+                    const double v = file_double(window[sorted[q] - b0]);
                     if (!(v < 0 ? v > -HUGE_VAL : v * k <= FLT_MAX)) {
-                        error = "Basis::gather \"" + path + "\": " + merl_check_value(c, b, v);
+                        error = "Basis::gather \"" + path
+                            + "\": " + merl_check_value(c, sorted[q], v);
                         return false;
                     }
                 }
-                i = j + 1;
+                i = j;
             }
         }
+        for (int c = 0; c < 3 && !order.empty(); ++c)
+            for (std::size_t q = 0; q < nbins; ++q)
+                out[std::size_t(c) * nbins + order[q]] = scratch[std::size_t(c) * nbins + q];
         return true;
     }
 

@@ -75,10 +75,10 @@ struct TileSums {
 void tile_product(const std::vector<Entry>& entries, uint32_t first, uint32_t end,
     const float* table, TileSums& sums)
 {
-    const std::size_t stop = std::size_t(
-        std::partition_point(entries.begin() + std::ptrdiff_t(sums.next), entries.end(),
-            [end](const Entry& en) { return en.bin() < end; })
-        - entries.begin());
+    const std::size_t stop
+        = std::size_t(std::partition_point(entries.begin() + std::ptrdiff_t(sums.next),
+                          entries.end(), [end](const Entry& en) { return en.bin() < end; })
+            - entries.begin());
     std::size_t e = sums.next;
     while (e < stop) {
         const uint32_t slot = entries[e].slot();
@@ -179,7 +179,8 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
     const int threads = thread_count(options.nthreads);
     std::size_t range_bins = 1;
     for (std::size_t r = 0; r + 1 < pairs.range_start.size(); ++r)
-        range_bins = std::max<std::size_t>(range_bins, pairs.range_start[r + 1] - pairs.range_start[r]);
+        range_bins
+            = std::max<std::size_t>(range_bins, pairs.range_start[r + 1] - pairs.range_start[r]);
     AlignedFloats table = aligned_floats(range_bins * kRow);
     std::vector<TileSums> sums(ntiles);
     auto tile_slots = [&](std::size_t tile) {
@@ -204,7 +205,8 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
             std::atomic<bool> failed{false};
             const std::size_t nchunks = (r1 - r0 + kGatherChunk - 1) / kGatherChunk;
             detail::parallel_for_each(nchunks, threads, [&](std::size_t chunk, int worker) {
-                const std::size_t b0 = r0 + chunk * kGatherChunk, n = std::min(kGatherChunk, r1 - b0);
+                const std::size_t b0 = r0 + chunk * kGatherChunk,
+                                  n = std::min(kGatherChunk, r1 - b0);
                 float* vals = scratch[std::size_t(worker)].data();
                 for (std::size_t mi = 0; mi < mcount && !failed; ++mi) {
                     std::string err;
@@ -229,7 +231,8 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
             st.seconds_gather += timer.lap();
             // Product: tiles in parallel, each walking its pairs of the range in bin order.
             detail::parallel_for_each(ntiles, threads, [&](std::size_t tile, int) {
-                tile_product(pairs.tiles[tile], uint32_t(r0), uint32_t(r1), table.get(), sums[tile]);
+                tile_product(
+                    pairs.tiles[tile], uint32_t(r0), uint32_t(r1), table.get(), sums[tile]);
             });
             st.seconds_product += timer.lap();
         }

@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -92,6 +93,21 @@ TEST_F(BasisTest, DirectoryIsSortedAndGatherMatchesReadMerl)
                 ASSERT_EQ(out[c * n + k], v < 0 ? -1.0f : float(v)) << m << " " << c << " " << k;
             }
         EXPECT_EQ(out[n - 1], -1.0f);
+        // Bins in increasing order take the direct path: the same values.
+        std::vector<uint32_t> order(n);
+        for (std::size_t k = 0; k < n; ++k)
+            order[k] = uint32_t(k);
+        std::sort(
+            order.begin(), order.end(), [&](uint32_t x, uint32_t y) { return bins[x] < bins[y]; });
+        std::vector<uint32_t> sorted(n);
+        for (std::size_t k = 0; k < n; ++k)
+            sorted[k] = bins[order[k]];
+        std::vector<float> out_sorted(3 * n);
+        ASSERT_TRUE(b->gather(m, sorted.data(), n, out_sorted.data(), err)) << err;
+        for (int c = 0; c < 3; ++c)
+            for (std::size_t k = 0; k < n; ++k)
+                ASSERT_EQ(out_sorted[c * n + k], out[c * n + order[k]])
+                    << m << " " << c << " " << k;
     }
     EXPECT_FALSE(b->gather(3, bins.data(), n, out.data(), err));
     uint32_t bad = uint32_t(kMerlBins);
