@@ -231,8 +231,22 @@ struct Gaussian {
     }
     double log_pdf(const Eigen::VectorXd& x) const
     {
-        Eigen::VectorXd d = chol.triangularView<Eigen::Lower>().solve(x - mean);
-        return log_norm - 0.5 * d.squaredNorm();
+        // Forward substitution L d = x − mean with no temporaries: EM calls
+        // this for every point, component and iteration of every restart.
+        constexpr int kStack = 16;
+        const int N = int(mean.size());
+        double stack[kStack];
+        std::vector<double> heap(N > kStack ? std::size_t(N) : 0);
+        double* d = N > kStack ? heap.data() : stack;
+        double q = 0;
+        for (int i = 0; i < N; ++i) {
+            double r = x[i] - mean[i];
+            for (int k = 0; k < i; ++k)
+                r -= chol(i, k) * d[k];
+            d[i] = r / chol(i, i);
+            q += d[i] * d[i];
+        }
+        return log_norm - 0.5 * q;
     }
 };
 
@@ -656,7 +670,7 @@ struct FittedMixture {
     std::vector<int> assign;
 };
 
-FittedMixture fit_mixture(const std::vector<double>& projection, int N, int n3, int K)
+FittedMixture fit_mixture(const std::vector<double>& projection, int N, int n3, int K, int nthreads)
 {
     FittedMixture f;
     std::vector<Eigen::VectorXd> pts(n3, Eigen::VectorXd(N));
@@ -677,11 +691,14 @@ FittedMixture fit_mixture(const std::vector<double>& projection, int N, int n3, 
     for (int k = 0; k < n3; ++k)
         u[k] = (pts[k] - f.mu).cwiseQuotient(f.sd);
     const int Keff = std::min(K, n3);
-    for (int r = 0; r < kRestarts; ++r) {
-        Mixture m = fit_gmm(u, Keff, 0x6d65726cull + 7919ull * uint64_t(r));
+    // The restarts are independent: fitted in parallel, chosen in order.
+    std::vector<Mixture> fits(kRestarts);
+    detail::parallel_for_each(std::size_t(kRestarts), nthreads, [&](std::size_t r, int) {
+        fits[r] = fit_gmm(u, Keff, 0x6d65726cull + 7919ull * uint64_t(r));
+    });
+    for (Mixture& m : fits)
         if (m.loglik > f.mix.loglik + 1e-9 * std::abs(f.mix.loglik) || f.mix.comp.empty())
             f.mix = std::move(m);
-    }
     f.assign.assign(n3, 0);
     for (int k = 0; k < n3; ++k) {
         int arg = 0;
@@ -838,7 +855,8 @@ bool build_class_model(
     out.lattice = plausibility_lattice(raw, lat, kept);
     raw.clear();
     raw.shrink_to_fit();
-    named_classes(fit_mixture(out.projection, N, n3, options.components), stats, N, out);
+    named_classes(
+        fit_mixture(out.projection, N, n3, options.components, options.nthreads), stats, N, out);
     if (!options.cache_dir.empty()) {
         std::string e;
         cache_write(options.cache_dir, "classes", key, serialise(out), e); // best effort
