@@ -559,7 +559,7 @@ std::vector<std::size_t> measured_everywhere(const std::vector<float>& raw, std:
 /// Naming statistics of every basis BRDF (see BrdfStats), and the mean of
 /// all basis BRDFs at each kept bin.
 void brdf_statistics(const std::vector<float>& raw, const BinSet& lat,
-    const std::vector<std::size_t>& kept, std::vector<BrdfStats>& stats,
+    const std::vector<std::size_t>& kept, int nthreads, std::vector<BrdfStats>& stats,
     std::vector<double>& mean_bin)
 {
     const std::size_t nb = lat.bins.size(), nk = kept.size(), n3 = raw.size() / nb;
@@ -568,14 +568,20 @@ void brdf_statistics(const std::vector<float>& raw, const BinSet& lat,
     double norm = 0;
     for (std::size_t a = 0; a < nk; ++a)
         norm += lat.cosw[kept[a]] / kPi;
-    for (std::size_t k = 0; k < n3; ++k) {
+    detail::parallel_for_chunks(nk, 4096, nthreads, [&](std::size_t a0, std::size_t a1) {
+        for (std::size_t k = 0; k < n3; ++k) {
+            const float* col = raw.data() + k * nb;
+            for (std::size_t a = a0; a < a1; ++a)
+                mean_bin[a] += col[kept[a]] / double(n3);
+        }
+    });
+    detail::parallel_for_each(n3, nthreads, [&](std::size_t k, int) {
         const float* col = raw.data() + k * nb;
         double alb = 0, dsum = 0, psum = 0, pcos = 0, gsum = 0, gcos = 0;
         int dn = 0, pn = 0, gn = 0;
         for (std::size_t a = 0; a < nk; ++a) {
             const std::size_t b = kept[a];
             const double v = col[b], cc = lat.cosines[b];
-            mean_bin[a] += v / double(n3);
             alb += v * lat.cosw[b];
             if (lat.theta_h[b] >= 60 && lat.theta_d[b] < kPi / 3) { // θh > 40°
                 dsum += v;
@@ -600,13 +606,13 @@ void brdf_statistics(const std::vector<float>& raw, const BinSet& lat,
         s.peak_cos = pn ? pcos / pn : 1;
         s.grazing = gn ? gsum / gn : 0;
         s.grazing_cos = gn ? gcos / gn : 1;
-    }
+    });
 }
 
 /// Uncentred SVD of the weighted columns: the N×3n projection (largest N
 /// eigenpairs of the Gram XᵀX, deterministic orientation).
 bool reduced_projection(const std::vector<float>& raw, const BinSet& lat,
-    const std::vector<std::size_t>& kept, const std::vector<double>& mean_bin, int N,
+    const std::vector<std::size_t>& kept, const std::vector<double>& mean_bin, int N, int nthreads,
     std::vector<double>& projection, std::string& error)
 {
     const std::size_t nb = lat.bins.size(), nk = kept.size();
@@ -620,12 +626,12 @@ bool reduced_projection(const std::vector<float>& raw, const BinSet& lat,
     for (std::size_t a = 0; a < nk; ++a)
         scale[a] = lat.geo[kept[a]] / std::pow(mean_bin[a] + eps, kCompression);
     std::vector<float> X(std::size_t(n3) * nk);
-    for (int k = 0; k < n3; ++k) {
-        const float* col = raw.data() + std::size_t(k) * nb;
-        float* dst = X.data() + std::size_t(k) * nk;
+    detail::parallel_for_each(std::size_t(n3), nthreads, [&](std::size_t k, int) {
+        const float* col = raw.data() + k * nb;
+        float* dst = X.data() + k * nk;
         for (std::size_t a = 0; a < nk; ++a)
             dst[a] = float(col[kept[a]] * scale[a]);
-    }
+    });
     std::vector<double> gram;
     solver::gram_from_columns(X.data(), nk, n3, gram);
     solver::Spectrum spec;
@@ -845,12 +851,12 @@ bool build_class_model(
     }
     std::vector<BrdfStats> stats;
     std::vector<double> mean_bin;
-    brdf_statistics(raw, lat, kept, stats, mean_bin);
+    brdf_statistics(raw, lat, kept, options.nthreads, stats, mean_bin);
     ClassModel out;
     out.dims = N;
     out.basis_digest = basis.digest();
     out.offset.assign(N, 0.0);
-    if (!reduced_projection(raw, lat, kept, mean_bin, N, out.projection, error))
+    if (!reduced_projection(raw, lat, kept, mean_bin, N, options.nthreads, out.projection, error))
         return false;
     out.lattice = plausibility_lattice(raw, lat, kept);
     raw.clear();
