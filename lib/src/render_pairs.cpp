@@ -29,6 +29,7 @@
 #include <OpenImageIO/strutil.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <memory>
 
@@ -615,9 +616,11 @@ using Entry = PairSet::Entry;
 constexpr int kBits = PairSet::kTileBits;
 
 // Fine grids give a pixel many leaves per bin: merging them keeps the tile's
-// pairs near the pixel's bins (at the default quality 2–4% of the leaves
-// share a bin with another of their pixel, not worth a sort).
+// pairs near the pixel's bins. Below kMergeLeaves (at the default quality
+// 2–6% of the leaves share a bin with another of their pixel, not worth a
+// sort) a small hash of recent pairs catches most of them.
 constexpr std::size_t kMergeLeaves = 4096;
+constexpr int kRecentBits = 8;
 
 // Sorts leaves by bin and sums those of one bin; returns how many remain.
 std::size_t merge_leaves(std::vector<Leaf>& leaves)
@@ -689,6 +692,12 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
     parallel_for_each(ntiles, threads, [&](std::size_t tile, int worker) {
         auto& [leaves, stack, raw] = scratch[worker];
         raw.clear();
+        // The last pair of each hash of (bin, position) in this tile.
+        struct Recent {
+            uint32_t key, at;
+        };
+        std::array<Recent, std::size_t(1) << kRecentBits> recent;
+        recent.fill({~0u, 0});
         const std::size_t p0 = std::min(n, tile * tile_size), p1 = std::min(n, p0 + tile_size);
         for (std::size_t pos = p0; pos < p1; ++pos) {
             const Vec3& nrm = geometry.normals[pairs.order[pos]];
@@ -699,7 +708,16 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
                 merge_leaves(leaves);
             const uint32_t slot = uint32_t(pos - p0);
             for (const Leaf& l : leaves) {
-                raw.push_back({(l.bin << kBits) | slot, {l.w[0], l.w[1], l.w[2]}});
+                // A leaf in a bin its pixel has reached recently joins that pair.
+                const uint32_t key = (l.bin << kBits) | slot;
+                Recent& r = recent[(l.bin * 2654435761u) >> (32 - kRecentBits)];
+                if (r.key == key) {
+                    for (int ch = 0; ch < 3; ++ch)
+                        raw[r.at].w[ch] += l.w[ch];
+                    continue;
+                }
+                r = {key, uint32_t(raw.size())};
+                raw.push_back({key, {l.w[0], l.w[1], l.w[2]}});
                 used[l.bin].store(1, std::memory_order_relaxed);
             }
         }
