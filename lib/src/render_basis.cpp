@@ -3,13 +3,13 @@
 // Materials go in blocks of kBlock: the block's values at the used bins are
 // gathered (in parallel over chunks of bins) into one bin-major float table of
 // 3·kBlock values per bin, filled and used one range of 2^16 MERL bins at a
-// time: the range's rows (≤ 6 MB) stay in cache and the memory does not grow
+// time: the range's rows (≤ 6 MB) stay in cache, and the memory does not grow
 // with the bins. The pairs come in tiles of positions, sorted by range and
 // position: each pixel's pairs of a range read the range's rows (prefetched
-// ahead, in cache) and are summed in registers, nine 8-wide FMAs per pair (3 light channels × 24
-// values), then added into double per pixel. Summing per bin into
-// accumulators in L2 instead (one row read serving the tile's pixels) moves
-// 9 vectors in and out of L2 per pair; measured side by side it is about a
+// ahead) and are summed in registers, nine 8-wide FMAs per pair (3 light
+// channels × 24 values), then added into double per pixel. Summing per bin
+// into accumulators in L2 instead (one row read serving the tile's pixels)
+// moves 9 vectors in and out of L2 per pair: measured side by side, about a
 // third slower.
 
 #include "cache.h"
@@ -113,6 +113,41 @@ void tile_product(const std::vector<Entry>& entries, uint32_t first, uint32_t en
     sums.next = e;
 }
 
+// Fills the table's rows [0, r1 − r0) with the values of materials
+// [m0, m0 + mcount) at the compact bins [r0, r1): per chunk of bins (in
+// parallel), the block's materials are gathered into the worker's scratch,
+// then interleaved into the rows while both are in L2.
+bool fill_range(const Basis& basis, const std::vector<uint32_t>& bins, std::size_t r0,
+    std::size_t r1, std::size_t m0, std::size_t mcount, std::vector<std::vector<float>>& scratch,
+    float* table, std::string& error)
+{
+    std::string gather_error;
+    std::atomic<bool> failed{false};
+    const std::size_t nchunks = (r1 - r0 + kGatherChunk - 1) / kGatherChunk;
+    detail::parallel_for_each(nchunks, int(scratch.size()), [&](std::size_t chunk, int worker) {
+        const std::size_t b0 = r0 + chunk * kGatherChunk, n = std::min(kGatherChunk, r1 - b0);
+        float* vals = scratch[std::size_t(worker)].data();
+        for (std::size_t mi = 0; mi < mcount && !failed; ++mi) {
+            std::string err;
+            if (!basis.gather(m0 + mi, bins.data() + b0, n, vals + mi * 3 * n, err)
+                && !failed.exchange(true))
+                gather_error = err;
+        }
+        if (failed)
+            return;
+        for (std::size_t k = 0; k < n; ++k) {
+            float* row = table + (b0 - r0 + k) * kRow;
+            for (std::size_t mi = 0; mi < std::size_t(kBlock); ++mi)
+                for (std::size_t ch = 0; ch < 3; ++ch) // missing (< 0) and padding → 0
+                    row[mi * 3 + ch]
+                        = mi < mcount ? std::max(0.0f, vals[(mi * 3 + ch) * n + k]) : 0.0f;
+        }
+    });
+    if (failed)
+        error = "render_basis_images: " + gather_error;
+    return !failed;
+}
+
 } // namespace
 
 bool render_basis_images(const Basis& basis, const Probe& probe, const ReflectanceMap& geometry,
@@ -198,38 +233,10 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
             const std::size_t r0 = pairs.range_start[r], r1 = pairs.range_start[r + 1];
             if (r0 == r1)
                 continue;
-            // Per chunk of bins: the block's materials are gathered into the
-            // worker's scratch, then interleaved into the table's rows while
-            // both are in L2 (no whole-material copy).
-            std::string gather_error;
-            std::atomic<bool> failed{false};
-            const std::size_t nchunks = (r1 - r0 + kGatherChunk - 1) / kGatherChunk;
-            detail::parallel_for_each(nchunks, threads, [&](std::size_t chunk, int worker) {
-                const std::size_t b0 = r0 + chunk * kGatherChunk,
-                                  n = std::min(kGatherChunk, r1 - b0);
-                float* vals = scratch[std::size_t(worker)].data();
-                for (std::size_t mi = 0; mi < mcount && !failed; ++mi) {
-                    std::string err;
-                    if (!basis.gather(m0 + mi, pairs.bins.data() + b0, n, vals + mi * 3 * n, err)
-                        && !failed.exchange(true))
-                        gather_error = err;
-                }
-                if (failed)
-                    return;
-                for (std::size_t k = 0; k < n; ++k) {
-                    float* row = table.get() + (b0 - r0 + k) * kRow;
-                    for (std::size_t mi = 0; mi < std::size_t(kBlock); ++mi)
-                        for (std::size_t ch = 0; ch < 3; ++ch) // missing (< 0) and padding → 0
-                            row[mi * 3 + ch]
-                                = mi < mcount ? std::max(0.0f, vals[(mi * 3 + ch) * n + k]) : 0.0f;
-                }
-            });
-            if (failed) {
-                error = "render_basis_images: " + gather_error;
+            if (!fill_range(basis, pairs.bins, r0, r1, m0, mcount, scratch, table.get(), error))
                 return false;
-            }
             st.seconds_gather += timer.lap();
-            // Product: tiles in parallel, each walking its pairs of the range in bin order.
+            // Product: tiles in parallel, each walking its pairs of the range pixel by pixel.
             detail::parallel_for_each(ntiles, threads, [&](std::size_t tile, int) {
                 tile_product(
                     pairs.tiles[tile], uint32_t(r0), uint32_t(r1), table.get(), sums[tile]);
