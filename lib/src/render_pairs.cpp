@@ -29,6 +29,7 @@
 #include <OpenImageIO/strutil.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <memory>
 
@@ -514,8 +515,11 @@ void PixelLights::leaves(const Vec3& n, std::vector<Leaf>& out, std::vector<uint
             for (int dy = 0; dy < 2; ++dy)
                 for (int dx = 0; dx < 2; ++dx) {
                     int i = 2 * a + dx, j = 2 * bb + dy;
-                    if (i < F.width && j < F.height)
+                    if (i < F.width && j < F.height) {
+                        // The walk waits on node loads: start them now.
+                        __builtin_prefetch(&F.nodes[std::size_t(j) * F.width + i]);
                         stack.push_back((uint32_t(level - 1) << 27) | uint32_t(j * F.width + i));
+                    }
                 }
             continue;
         }
@@ -611,9 +615,12 @@ namespace {
 using Entry = PairSet::Entry;
 constexpr int kBits = PairSet::kTileBits;
 
-// Fine grids give a pixel many leaves per bin: merging them at once keeps a
-// tile's buffer at pairs rather than leaves.
+// Fine grids give a pixel many leaves per bin: merging them keeps the tile's
+// pairs near the pixel's bins. Below kMergeLeaves (at the default quality
+// 2–6% of the leaves share a bin with another of their pixel, not worth a
+// sort) a small hash of recent pairs catches most of them.
 constexpr std::size_t kMergeLeaves = 4096;
+constexpr int kRecentBits = 8;
 
 // Sorts leaves by bin and sums those of one bin; returns how many remain.
 std::size_t merge_leaves(std::vector<Leaf>& leaves)
@@ -633,22 +640,20 @@ std::size_t merge_leaves(std::vector<Leaf>& leaves)
     return m;
 }
 
-// Stable LSD radix sort of a tile's entries by bin (the slots are already in
-// order), in two passes of 11 bits over the 21-bit MERL bin; tmp is scratch.
-void sort_by_bin(std::vector<Entry>& raw, std::vector<Entry>& tmp)
+// Stable counting sort of a tile's entries (in position order) by range of
+// MERL bins into `out`: afterwards by (range, position).
+void sort_by_range(const std::vector<Entry>& raw, std::vector<Entry>& out)
 {
-    tmp.resize(raw.size());
-    for (int pass = 0; pass < 2; ++pass) {
-        const int shift = kBits + 11 * pass;
-        uint32_t count[2049] = {};
-        for (const Entry& e : raw)
-            ++count[((e.key >> shift) & 2047) + 1];
-        for (int k = 0; k < 2048; ++k)
-            count[k + 1] += count[k];
-        for (const Entry& e : raw)
-            tmp[count[(e.key >> shift) & 2047]++] = e;
-        raw.swap(tmp);
-    }
+    constexpr int kShift = kBits + PairSet::kRangeBits;
+    constexpr std::size_t kRanges = (kMerlBins >> PairSet::kRangeBits) + 1;
+    std::size_t start[kRanges + 1] = {};
+    for (const Entry& e : raw)
+        ++start[(e.key >> kShift) + 1];
+    for (std::size_t k = 1; k <= kRanges; ++k)
+        start[k] += start[k - 1];
+    out.resize(raw.size());
+    for (const Entry& e : raw)
+        out[start[e.key >> kShift]++] = e;
 }
 
 } // namespace
@@ -681,39 +686,42 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
     struct Scratch {
         std::vector<Leaf> leaves;
         std::vector<uint32_t> stack;
-        std::vector<Entry> raw, tmp;
+        std::vector<Entry> raw;
     };
     std::vector<Scratch> scratch(threads);
     parallel_for_each(ntiles, threads, [&](std::size_t tile, int worker) {
-        auto& [leaves, stack, raw, tmp] = scratch[worker];
+        auto& [leaves, stack, raw] = scratch[worker];
         raw.clear();
+        // The last pair of each hash of (bin, position) in this tile.
+        struct Recent {
+            uint32_t key, at;
+        };
+        std::array<Recent, std::size_t(1) << kRecentBits> recent;
+        recent.fill({~0u, 0});
         const std::size_t p0 = std::min(n, tile * tile_size), p1 = std::min(n, p0 + tile_size);
         for (std::size_t pos = p0; pos < p1; ++pos) {
             const Vec3& nrm = geometry.normals[pairs.order[pos]];
             leaves.clear();
             lights.leaves(nrm, leaves, stack);
+            tile_leaves[tile] += leaves.size();
+            if (leaves.size() > kMergeLeaves)
+                merge_leaves(leaves);
             const uint32_t slot = uint32_t(pos - p0);
-            if (leaves.size() > kMergeLeaves) {
-                tile_leaves[tile] += leaves.size();
-                tile_leaves[tile] -= merge_leaves(leaves); // counted again below
-            }
-            for (const Leaf& l : leaves)
-                raw.push_back({(l.bin << kBits) | slot, {l.w[0], l.w[1], l.w[2]}});
-        }
-        tile_leaves[tile] += raw.size();
-        sort_by_bin(raw, tmp);
-        // Merge the leaves of one pixel in one bin, and mark the bins used.
-        std::size_t m = 0;
-        for (std::size_t k = 0; k < raw.size(); ++k) {
-            if (m > 0 && raw[m - 1].key == raw[k].key) {
-                for (int ch = 0; ch < 3; ++ch)
-                    raw[m - 1].w[ch] += raw[k].w[ch];
-            } else {
-                raw[m++] = raw[k];
-                used[raw[k].key >> kBits].store(1, std::memory_order_relaxed);
+            for (const Leaf& l : leaves) {
+                // A leaf in a bin its pixel has reached recently joins that pair.
+                const uint32_t key = (l.bin << kBits) | slot;
+                Recent& r = recent[(l.bin * 2654435761u) >> (32 - kRecentBits)];
+                if (r.key == key) {
+                    for (int ch = 0; ch < 3; ++ch)
+                        raw[r.at].w[ch] += l.w[ch];
+                    continue;
+                }
+                r = {key, uint32_t(raw.size())};
+                raw.push_back({key, {l.w[0], l.w[1], l.w[2]}});
+                used[l.bin].store(1, std::memory_order_relaxed);
             }
         }
-        pairs.tiles[tile].assign(raw.begin(), raw.begin() + m);
+        sort_by_range(raw, pairs.tiles[tile]);
     });
     // Compact bins in increasing MERL order, so the tiles stay sorted.
     std::vector<uint32_t> compact(kMerlBins, 0);
@@ -728,6 +736,10 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
         for (Entry& e : pairs.tiles[tile])
             e.key = (compact[e.key >> kBits] << kBits) | (e.key & (PairSet::kMaxTile - 1));
     });
+    for (uint32_t r = 0; r <= (kMerlBins >> PairSet::kRangeBits) + 1; ++r)
+        pairs.range_start.push_back(uint32_t(
+            std::lower_bound(pairs.bins.begin(), pairs.bins.end(), r << PairSet::kRangeBits)
+            - pairs.bins.begin()));
     for (std::size_t k = 0; k < ntiles; ++k) {
         pairs.pairs += pairs.tiles[k].size();
         pairs.leaves += tile_leaves[k];
