@@ -515,11 +515,8 @@ void PixelLights::leaves(const Vec3& n, std::vector<Leaf>& out, std::vector<uint
             for (int dy = 0; dy < 2; ++dy)
                 for (int dx = 0; dx < 2; ++dx) {
                     int i = 2 * a + dx, j = 2 * bb + dy;
-                    if (i < F.width && j < F.height) {
-                        // The walk waits on node loads: start them now.
-                        __builtin_prefetch(&F.nodes[std::size_t(j) * F.width + i]);
+                    if (i < F.width && j < F.height)
                         stack.push_back((uint32_t(level - 1) << 27) | uint32_t(j * F.width + i));
-                    }
                 }
             continue;
         }
