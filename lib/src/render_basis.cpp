@@ -24,6 +24,7 @@
 #include <atomic>
 #include <cstdlib>
 #include <cstring>
+#include <functional>
 #include <memory>
 
 namespace merlfit {
@@ -38,6 +39,7 @@ namespace {
 constexpr int kBlock = 8; // materials per block
 constexpr int kRow = 3 * kBlock; // floats per bin row (24 = three 8-wide vectors)
 constexpr std::size_t kGatherChunk = 4096; // bins per gather task (its scratch and rows stay in L2)
+constexpr uint64_t kGroupBytes = uint64_t(1) << 30; // estimated memory of one band of pixels
 
 typedef float v8f __attribute__((vector_size(32)));
 
@@ -148,7 +150,109 @@ bool fill_range(const Basis& basis, const std::vector<uint32_t>& bins, std::size
     return !failed;
 }
 
+// The basis images of the used pixels [g0, g0 + part.size()) of a map, `part`
+// being those pixels: their pairs, then per block of materials and range of
+// bins the table and the product.
+bool render_part(const Basis& basis, const Probe& probe, const ReflectanceMap& part, std::size_t g0,
+    const RenderOptions& options, const std::function<void(double)>& progress, BasisImages& images,
+    RenderStats& st, OIIO::Timer& timer, std::string& error)
+{
+    const std::size_t nmat = basis.materials(), npix = part.size();
+    detail::PairSet pairs;
+    if (!detail::build_pairs(probe, part, options, pairs, error))
+        return false;
+    // The images are allocated once the first band's pairs are built (their
+    // build needs scratch memory that is freed by now).
+    if (images.values.empty())
+        images.values.assign(3 * images.brdfs * images.pixels, 0.0f);
+    st.seconds_pairs += timer.lap();
+    st.texels = pairs.cells;
+    st.pairs += pairs.pairs;
+    st.bins += pairs.bins.size();
+    st.env_width = pairs.env_width;
+
+    const std::size_t ntiles = pairs.tiles.size();
+    const int threads = thread_count(options.nthreads);
+    std::size_t range_bins = 1;
+    for (std::size_t r = 0; r + 1 < pairs.range_start.size(); ++r)
+        range_bins
+            = std::max<std::size_t>(range_bins, pairs.range_start[r + 1] - pairs.range_start[r]);
+    AlignedFloats table = aligned_floats(range_bins * kRow);
+    std::vector<TileSums> sums(ntiles);
+    auto tile_slots = [&](std::size_t tile) {
+        const std::size_t p0 = std::min(npix, tile * pairs.tile_size);
+        return std::min(npix, p0 + pairs.tile_size) - p0;
+    };
+    // Per worker: one chunk's values of every material of a block (channel-planar).
+    std::vector<std::vector<float>> scratch(threads, std::vector<float>(kBlock * 3 * kGatherChunk));
+    const std::size_t nblocks = (nmat + kBlock - 1) / kBlock;
+    for (std::size_t blk = 0; blk < nblocks; ++blk) {
+        const std::size_t m0 = blk * kBlock, mcount = std::min<std::size_t>(kBlock, nmat - m0);
+        for (std::size_t tile = 0; tile < ntiles; ++tile)
+            sums[tile] = {std::vector<double>(tile_slots(tile) * kAccWidth, 0.0), 0};
+        for (std::size_t r = 0; r + 1 < pairs.range_start.size(); ++r) {
+            const std::size_t r0 = pairs.range_start[r], r1 = pairs.range_start[r + 1];
+            if (r0 == r1)
+                continue;
+            if (!fill_range(basis, pairs.bins, r0, r1, m0, mcount, scratch, table.get(), error))
+                return false;
+            st.seconds_gather += timer.lap();
+            // Product: tiles in parallel, each walking its pairs of the range pixel by pixel.
+            detail::parallel_for_each(ntiles, threads, [&](std::size_t tile, int) {
+                tile_product(
+                    pairs.tiles[tile], uint32_t(r0), uint32_t(r1), table.get(), sums[tile]);
+            });
+            st.seconds_product += timer.lap();
+        }
+        detail::parallel_for_each(ntiles, threads, [&](std::size_t tile, int) {
+            const TileSums& t = sums[tile];
+            const std::size_t p0 = tile * pairs.tile_size;
+            for (std::size_t pos = p0; pos < p0 + tile_slots(tile); ++pos) {
+                const double* v = t.total.data() + (pos - p0) * kAccWidth;
+                const uint32_t p = pairs.order[pos];
+                for (int c = 0; c < 3; ++c)
+                    for (std::size_t k = 0; k < 3 * mcount; ++k)
+                        images.column(c, 3 * m0 + k)[g0 + p] = float(v[c * kRow + k]);
+            }
+        });
+        st.seconds_product += timer.lap();
+        if (progress)
+            progress(double(blk + 1) / nblocks);
+    }
+
+    return true;
+}
+
 } // namespace
+
+namespace detail {
+
+bool render_basis_groups(const Basis& basis, const Probe& probe, const ReflectanceMap& geometry,
+    const RenderOptions& options, std::size_t group, BasisImages& images, RenderStats& st,
+    std::string& error)
+{
+    OIIO::Timer timer;
+    const std::size_t npix = geometry.size(), ngroups = (npix + group - 1) / group;
+    for (std::size_t g = 0; g < ngroups; ++g) {
+        const std::size_t g0 = g * group, g1 = std::min(npix, g0 + group);
+        ReflectanceMap part;
+        part.width = geometry.width;
+        part.pixels.assign(geometry.pixels.begin() + std::ptrdiff_t(g0),
+            geometry.pixels.begin() + std::ptrdiff_t(g1));
+        part.normals.assign(geometry.normals.begin() + std::ptrdiff_t(g0),
+            geometry.normals.begin() + std::ptrdiff_t(g1));
+        std::function<void(double)> progress;
+        if (options.progress)
+            progress = [&](double f) {
+                options.progress("basis images", (double(g) + f) / double(ngroups));
+            };
+        if (!render_part(basis, probe, part, g0, options, progress, images, st, timer, error))
+            return false;
+    }
+    return true;
+}
+
+} // namespace detail
 
 bool render_basis_images(const Basis& basis, const Probe& probe, const ReflectanceMap& geometry,
     const RenderOptions& options, BasisImages& images, std::string& error, RenderStats* stats)
@@ -192,72 +296,21 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
         }
     }
 
-    detail::PairSet pairs;
-    if (!detail::build_pairs(probe, geometry, options, pairs, error))
-        return false;
-    st.seconds_pairs = timer.lap();
-    st.pixels = npix;
-    st.texels = pairs.cells;
-    st.pairs = pairs.pairs;
-    st.bins = pairs.bins.size();
-    st.env_width = pairs.env_width;
-    if (options.progress)
-        options.progress("basis images", 0.0);
-
     images = BasisImages();
     images.pixels = npix;
     images.brdfs = brdfs;
-    images.values.assign(3 * brdfs * npix, 0.0f);
     images.digest = key;
-
-    const std::size_t ntiles = pairs.tiles.size();
-    const int threads = thread_count(options.nthreads);
-    std::size_t range_bins = 1;
-    for (std::size_t r = 0; r + 1 < pairs.range_start.size(); ++r)
-        range_bins
-            = std::max<std::size_t>(range_bins, pairs.range_start[r + 1] - pairs.range_start[r]);
-    AlignedFloats table = aligned_floats(range_bins * kRow);
-    std::vector<TileSums> sums(ntiles);
-    auto tile_slots = [&](std::size_t tile) {
-        const std::size_t p0 = std::min(npix, tile * pairs.tile_size);
-        return std::min(npix, p0 + pairs.tile_size) - p0;
-    };
-    // Per worker: one chunk's values of every material of a block (channel-planar).
-    std::vector<std::vector<float>> scratch(threads, std::vector<float>(kBlock * 3 * kGatherChunk));
-    const std::size_t nblocks = (nmat + kBlock - 1) / kBlock;
-    for (std::size_t blk = 0; blk < nblocks; ++blk) {
-        const std::size_t m0 = blk * kBlock, mcount = std::min<std::size_t>(kBlock, nmat - m0);
-        for (std::size_t tile = 0; tile < ntiles; ++tile)
-            sums[tile] = {std::vector<double>(tile_slots(tile) * kAccWidth, 0.0), 0};
-        for (std::size_t r = 0; r + 1 < pairs.range_start.size(); ++r) {
-            const std::size_t r0 = pairs.range_start[r], r1 = pairs.range_start[r + 1];
-            if (r0 == r1)
-                continue;
-            if (!fill_range(basis, pairs.bins, r0, r1, m0, mcount, scratch, table.get(), error))
-                return false;
-            st.seconds_gather += timer.lap();
-            // Product: tiles in parallel, each walking its pairs of the range pixel by pixel.
-            detail::parallel_for_each(ntiles, threads, [&](std::size_t tile, int) {
-                tile_product(
-                    pairs.tiles[tile], uint32_t(r0), uint32_t(r1), table.get(), sums[tile]);
-            });
-            st.seconds_product += timer.lap();
-        }
-        detail::parallel_for_each(ntiles, threads, [&](std::size_t tile, int) {
-            const TileSums& t = sums[tile];
-            const std::size_t p0 = tile * pairs.tile_size;
-            for (std::size_t pos = p0; pos < p0 + tile_slots(tile); ++pos) {
-                const double* v = t.total.data() + (pos - p0) * kAccWidth;
-                const uint32_t p = pairs.order[pos];
-                for (int c = 0; c < 3; ++c)
-                    for (std::size_t k = 0; k < 3 * mcount; ++k)
-                        images.column(c, 3 * m0 + k)[p] = float(v[c * kRow + k]);
-            }
-        });
-        st.seconds_product += timer.lap();
-        if (options.progress)
-            options.progress("basis images", double(blk + 1) / nblocks);
-    }
+    st.pixels = npix;
+    if (options.progress)
+        options.progress("basis images", 0.0);
+    // Pixels go in bands of rows small enough that their pairs stay within
+    // kGroupBytes, so memory is bounded at any quality and map size (a band
+    // gathers its own bins again: the default 128² map is one band).
+    const std::size_t group = std::max<std::size_t>(
+        1, kGroupBytes / std::max<uint64_t>(1, render_memory_bytes(1, options.quality, 0)));
+    if (!detail::render_basis_groups(basis, probe, geometry, options, group, images, st, error))
+        return false;
+    timer.lap();
 
     if (!options.cache_dir.empty()) {
         std::string err;

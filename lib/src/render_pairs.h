@@ -149,6 +149,15 @@ struct PairSet {
     int env_width = 0;
 };
 
+/// render_basis_images past its checks and cache: the used pixels in bands
+/// of `group` (consecutive in the map's order), each band's pairs, table and
+/// product end to end, into `images` (its pixels and brdfs set for the whole
+/// map; values allocated here when empty); the stages' times and counts are
+/// added to `st`.
+bool render_basis_groups(const Basis& basis, const Probe& probe, const ReflectanceMap& geometry,
+    const RenderOptions& options, std::size_t group, BasisImages& images, RenderStats& st,
+    std::string& error);
+
 /// Computes the pairs of `geometry` under `probe`. Fails only on bad input.
 bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const RenderOptions& options,
     PairSet& pairs, std::string& error);

@@ -415,6 +415,30 @@ TEST(RenderPaths, CacheHitsAndMisses)
 
 // The digest keys the estimator's caches: set with or without a cache
 // directory, equal to the cached rendering's, different for another probe.
+// Bands of pixels (each with its own pairs and table) give the images of one
+// band: the same lights per pixel, summed in another order at most.
+TEST(RenderPaths, PixelBandsMatchOneBand)
+{
+    auto [basis, map, probe] = two_table_scene(40, builtin_spec("sky:width=256"));
+    std::string err;
+    RenderOptions opt;
+    BasisImages one, bands;
+    RenderStats st_one, st_bands;
+    one.pixels = bands.pixels = map.size();
+    one.brdfs = bands.brdfs = basis->brdfs();
+    ASSERT_TRUE(detail::render_basis_groups(*basis, probe, map, opt, map.size(), one, st_one, err))
+        << err;
+    ASSERT_TRUE(detail::render_basis_groups(*basis, probe, map, opt, 97, bands, st_bands, err))
+        << err;
+    EXPECT_GT(st_bands.bins, st_one.bins); // each band gathers its own bins
+    double peak = 0;
+    for (float v : one.values)
+        peak = std::max(peak, double(v));
+    ASSERT_GT(peak, 0.0);
+    for (std::size_t k = 0; k < one.values.size(); ++k)
+        ASSERT_NEAR(bands.values[k], one.values[k], 1e-5 * peak) << k;
+}
+
 TEST(RenderPaths, DigestWithoutCache)
 {
     auto [basis, map, probe] = two_table_scene(12, constant_probe(32, ProbeLayout::LatLong));
