@@ -10,7 +10,9 @@
 // channels × 24 values), then added into double per pixel. Summing per bin
 // into accumulators in L2 instead (one row read serving the tile's pixels)
 // moves 9 vectors in and out of L2 per pair: measured side by side, about a
-// third slower.
+// third slower. All of this runs per band of pixels (render_basis_groups),
+// the bands small enough that their estimated memory stays within
+// kGroupBytes.
 
 #include "cache.h"
 #include "memory.h"
