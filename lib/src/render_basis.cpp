@@ -57,10 +57,6 @@ AlignedFloats aligned_floats(std::size_t n)
         static_cast<float*>(std::aligned_alloc(64, std::max<std::size_t>(bytes, 64))));
 }
 
-} // namespace
-
-namespace {
-
 constexpr std::size_t kAccWidth = 3 * kRow; // light channels × row
 constexpr std::size_t kPrefetch = 24; // pairs ahead whose table row is fetched
 using Entry = detail::PairSet::Entry;
@@ -267,8 +263,16 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
         error = "render_basis_images: the basis \"" + basis.source() + "\" has no material";
         return false;
     }
-    // Refused up front with the figures rather than failing mid-way.
-    if (!check_memory(render_memory_bytes(npix, options.quality, brdfs),
+    // Pixels go in bands of rows small enough that their pairs stay within
+    // kGroupBytes, so memory is bounded at any quality and map size (a band
+    // gathers its own bins again: the default 128² map is one band).
+    const std::size_t group = std::max<std::size_t>(
+        1, kGroupBytes / std::max<uint64_t>(1, render_memory_bytes(1, options.quality, 0)));
+    // Refused up front with the figures rather than failing mid-way: one
+    // band's pairs and the whole map's images.
+    const uint64_t need = render_memory_bytes(std::min(npix, group), options.quality, 0)
+        + uint64_t(npix) * 3 * brdfs * sizeof(float);
+    if (!check_memory(need,
             "render_basis_images: a map of " + std::to_string(npix) + " used pixels at quality "
                 + std::to_string(options.quality) + " with " + std::to_string(brdfs)
                 + " basis BRDFs",
@@ -305,11 +309,6 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
     st.pixels = npix;
     if (options.progress)
         options.progress("basis images", 0.0);
-    // Pixels go in bands of rows small enough that their pairs stay within
-    // kGroupBytes, so memory is bounded at any quality and map size (a band
-    // gathers its own bins again: the default 128² map is one band).
-    const std::size_t group = std::max<std::size_t>(
-        1, kGroupBytes / std::max<uint64_t>(1, render_memory_bytes(1, options.quality, 0)));
     if (!detail::render_basis_groups(basis, probe, geometry, options, group, images, st, error))
         return false;
     timer.lap();
