@@ -166,9 +166,11 @@ namespace {
 
 // Pixels per chunk: leaves of one chunk are held at once (≈ 300 per pixel
 // at the default quality, 16 bytes each), so memory stays bounded at every
-// quality; the chunk shrinks when its pixels hold more.
+// quality; the chunk shrinks when its pixels hold more. 2^18 leaves (4 MB)
+// stay in cache from the walk to the sums.
 constexpr std::size_t kChunkPixels = 1024;
-constexpr std::size_t kChunkLeaves = std::size_t(1) << 22;
+constexpr std::size_t kFirstChunkPixels = 64;
+constexpr std::size_t kChunkLeaves = std::size_t(1) << 18;
 
 } // namespace
 
@@ -221,44 +223,67 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     std::unique_ptr<std::atomic<uint8_t>[]> filled(new std::atomic<uint8_t>[kMerlBins]());
     const std::vector<uint32_t> order = detail::tile_order(geometry);
     const int threads = thread_count(options.nthreads);
-    std::vector<std::vector<detail::Leaf>> leaves(std::min(n, kChunkPixels));
-    std::vector<std::vector<uint32_t>> stacks(threads);
-    struct Counts {
-        std::size_t held = 0, marked = 0;
+    // Each worker appends its pixels' leaves to one buffer of its own, kept
+    // from chunk to chunk (per-pixel vectors reallocated and faulted in new
+    // pages all the time), and small enough to stay in cache for the sums.
+    struct Worker {
+        std::vector<detail::Leaf> leaves;
+        std::vector<uint32_t> marked; ///< bins this worker marked first
+        detail::WalkScratch walk;
     };
-    std::vector<Counts> counts(threads);
+    std::vector<Worker> workers(threads);
+    struct Span {
+        std::size_t offset;
+        uint32_t count;
+        int worker;
+    };
+    std::vector<Span> spans(std::min(n, kChunkPixels));
     std::vector<uint32_t> fresh;
     rgb.assign(3 * n, 0.0f);
-    std::size_t chunk = std::min(n, kChunkPixels);
+    // A small first chunk measures the density of leaves before a buffer
+    // grows (at quality 4 a pixel holds thousands).
+    std::size_t chunk = std::min(n, kFirstChunkPixels);
     for (std::size_t p0 = 0, count = 0; p0 < n; p0 += count) {
         count = std::min(chunk, n - p0);
         // Leaves of each pixel; bins not seen before are marked 2 on the way
         // (by whichever worker reaches them first).
-        std::fill(counts.begin(), counts.end(), Counts());
-        detail::parallel_for_each(count, threads, [&](std::size_t k, int worker) {
-            leaves[k].clear();
-            lights.leaves(geometry.normals[order[p0 + k]], leaves[k], stacks[worker]);
-            Counts& cn = counts[worker];
-            cn.held += leaves[k].size();
-            for (const detail::Leaf& l : leaves[k])
-                if (filled[l.bin].load(std::memory_order_relaxed) == 0
-                    && filled[l.bin].exchange(2, std::memory_order_relaxed) == 0)
-                    ++cn.marked;
-        });
-        // The marks are collected in increasing order by one sweep (cheaper
-        // than sorting them).
-        fresh.clear();
-        std::size_t held = 0, marked = 0;
-        for (const Counts& cn : counts) {
-            held += cn.held;
-            marked += cn.marked;
+        for (Worker& w : workers) {
+            w.leaves.clear();
+            w.marked.clear();
         }
-        fresh.reserve(marked);
-        for (uint32_t bin = 0; bin < kMerlBins && fresh.size() < marked; ++bin)
-            if (filled[bin].load(std::memory_order_relaxed) == 2) {
-                filled[bin].store(1, std::memory_order_relaxed);
-                fresh.push_back(bin);
+        detail::parallel_for_each(count, threads, [&](std::size_t k, int worker) {
+            Worker& w = workers[worker];
+            const std::size_t at = w.leaves.size();
+            lights.leaves(geometry.normals[order[p0 + k]], w.leaves, w.walk);
+            spans[k] = {at, uint32_t(w.leaves.size() - at), worker};
+            for (std::size_t i = at; i < w.leaves.size(); ++i) {
+                const uint32_t bin = w.leaves[i].bin;
+                if (filled[bin].load(std::memory_order_relaxed) == 0
+                    && filled[bin].exchange(2, std::memory_order_relaxed) == 0)
+                    w.marked.push_back(bin);
             }
+        });
+        // The marks in increasing order: sorted when few (later chunks reach
+        // few new bins), else collected by one sweep over all bins.
+        fresh.clear();
+        std::size_t held = 0;
+        for (const Worker& w : workers) {
+            held += w.leaves.size();
+            fresh.insert(fresh.end(), w.marked.begin(), w.marked.end());
+        }
+        if (fresh.size() < kMerlBins / 64) {
+            std::sort(fresh.begin(), fresh.end());
+            for (uint32_t bin : fresh)
+                filled[bin].store(1, std::memory_order_relaxed);
+        } else {
+            const std::size_t marked = fresh.size();
+            fresh.clear();
+            for (uint32_t bin = 0; bin < kMerlBins && fresh.size() < marked; ++bin)
+                if (filled[bin].load(std::memory_order_relaxed) == 2) {
+                    filled[bin].store(1, std::memory_order_relaxed);
+                    fresh.push_back(bin);
+                }
+        }
         st.pairs += held;
         st.seconds_pairs += timer.lap();
         if (!fresh.empty()) {
@@ -272,10 +297,12 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
         st.seconds_gather += timer.lap();
         detail::parallel_for_each(count, threads, [&](std::size_t k, int) {
             double acc[3] = {0, 0, 0};
-            for (const detail::Leaf& l : leaves[k]) {
-                const float* row = &table[std::size_t(l.bin) * 3];
+            const Span& sp = spans[k];
+            const detail::Leaf* first = workers[sp.worker].leaves.data() + sp.offset;
+            for (const detail::Leaf* l = first; l != first + sp.count; ++l) {
+                const float* row = &table[std::size_t(l->bin) * 3];
                 for (int c = 0; c < 3; ++c)
-                    acc[c] += double(l.w[c]) * row[c];
+                    acc[c] += double(l->w[c]) * row[c];
             }
             const std::size_t p = order[p0 + k];
             for (int c = 0; c < 3; ++c)
@@ -286,7 +313,7 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
         // Next chunk: about kChunkLeaves leaves at this chunk's density.
         const std::size_t per_pixel
             = std::max<std::size_t>(1, held / std::max<std::size_t>(1, count));
-        chunk = std::clamp<std::size_t>(kChunkLeaves / per_pixel, 16, leaves.size());
+        chunk = std::clamp<std::size_t>(kChunkLeaves / per_pixel, 16, spans.size());
     }
     return true;
 }

@@ -65,14 +65,6 @@ namespace {
 
 constexpr double kLumWeights[3] = {0.2126, 0.7152, 0.0722};
 
-inline void store(float* dst, const Vec3& v)
-{
-    dst[0] = float(v.x);
-    dst[1] = float(v.y);
-    dst[2] = float(v.z);
-}
-inline Vec3 load(const float* s) { return {s[0], s[1], s[2]}; }
-
 Vec3 latlong_dir(double u, double v)
 {
     double phi = 2.0 * kPi * (u - 0.5), theta = kPi * v;
@@ -161,8 +153,8 @@ void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& t
                         lum += kLumWeights[ch] * px[ch] * sa;
                     }
                     c.lum = float(lum);
-                    store(c.mean, d);
-                    store(c.centre, d);
+                    store3(c.mean, d);
+                    store3(c.centre, d);
                     c.sin_radius = sin_half_diag;
                     c.focus_cos = 2; // leaves are never refined
                     c.reach = 0;
@@ -202,12 +194,12 @@ void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& t
                             for (int ch = 0; ch < 3; ++ch)
                                 power[ch] += k.power[ch];
                             lum += k.lum;
-                            mean = mean + double(k.lum) * load(k.mean);
+                            mean = mean + double(k.lum) * load3(k.mean);
                         }
                     for (int ch = 0; ch < 3; ++ch)
                         c.power[ch] = float(power[ch]);
                     c.lum = float(lum);
-                    store(c.mean, lum > 0 ? (1.0 / lum) * mean : Vec3{});
+                    store3(c.mean, lum > 0 ? (1.0 / lum) * mean : Vec3{});
                     // Geometry of the covered texel rectangle, in (u, v).
                     double u0 = double(a * span) / w0,
                            u1 = double(std::min((a + 1) * span, w0)) / w0;
@@ -220,7 +212,7 @@ void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& t
                     double& radius = last ? row_radius_last : row_radius;
                     if (radius < 0)
                         radius = cone_radius(u1 - u0, v0, v1);
-                    store(c.centre, world(centre));
+                    store3(c.centre, world(centre));
                     c.sin_radius = radius >= kPi / 2 ? 1.0f : float(std::sin(radius));
                     // Mirror focus: refine while the cell is large compared with its
                     // distance to the mirror direction (see Traversal).
@@ -262,7 +254,7 @@ void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& t
                 nd.sin_radius = lit ? c.sin_radius : -2.0f;
                 nd.focus_cos = c.focus_cos;
                 nd.reach = c.reach;
-                const Vec3 m = l == 0 ? load(c.centre) : load(c.mean);
+                const Vec3 m = l == 0 ? load3(c.centre) : load3(c.mean);
                 const double len = length(m);
                 make_light(len > 0 ? (1.0 / len) * m : Vec3{0, 0, 1}, nd.light);
                 if (!(len > 0))
@@ -272,175 +264,6 @@ void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& t
             }
         });
     }
-}
-
-namespace {
-
-// Bin edges of the reference index formulas as comparisons, so a bin needs
-// only a close polynomial guess and exact comparisons: θh edge k is (k/90)²·π/2 (compared through
-// cos), θd edge k is k° (through tan of the half-vector ratio |wi−wo|/|wi+wo|), φd edge k is k°
-// (through the sign of a cross product).
-struct BinEdges {
-    double cos_h[kMerlThetaH + 1];
-    double tan_d[kMerlThetaD + 1];
-    double cs_p[kMerlPhiD + 1][2];
-    BinEdges()
-    {
-        for (int k = 0; k <= kMerlThetaH; ++k) {
-            double u = double(k) / kMerlThetaH;
-            cos_h[k] = std::cos(u * u * kPi / 2);
-        }
-        for (int k = 0; k <= kMerlThetaD; ++k)
-            tan_d[k] = k == kMerlThetaD ? HUGE_VAL : std::tan(k * (kPi / 2) / kMerlThetaD);
-        for (int k = 0; k <= kMerlPhiD; ++k) {
-            cs_p[k][0] = std::cos(k * kPi / kMerlPhiD);
-            cs_p[k][1] = std::sin(k * kPi / kMerlPhiD);
-        }
-    }
-};
-const BinEdges kEdges;
-
-// acos on [0, 1], |error| ≤ 2e-8 (Abramowitz & Stegun 4.4.46).
-inline double acos01(double x)
-{
-    double p = -0.0012624911;
-    for (double a : {0.0066700901, -0.0170881256, 0.0308918810, -0.0501743046, 0.0889789874,
-             -0.2145988016, 1.5707963050})
-        p = p * x + a;
-    return std::sqrt(1.0 - x) * p;
-}
-
-// atan on [0, 1], |error| ≤ 2e-8 (Abramowitz & Stegun 4.4.49).
-inline double atan01(double t)
-{
-    double t2 = t * t, p = 0.0028662257;
-    for (double a : {-0.0161657367, 0.0429096138, -0.0752896400, 0.1065626393, -0.1420889944,
-             0.1999355085, -0.3333314528, 1.0})
-        p = p * t2 + a;
-    return t * p;
-}
-
-// atan2(y, x) for y ≥ 0 (an angle in [0, π]).
-inline double atan_upper(double y, double x)
-{
-    double ax = std::abs(x);
-    double a = y <= ax ? (ax > 0 ? atan01(y / ax) : 0.0) : kPi / 2 - atan01(ax / y);
-    return x < 0 ? kPi - a : a;
-}
-
-// θd index from |wi + wo| and |wi − wo| (θd = atan(ld / ls)): largest k
-// with tan(k°)·ls ≤ ld.
-inline int theta_d_bin(double ls, double ld)
-{
-    double td = ls > 0 ? atan_upper(ld, ls) : kPi / 2;
-    int kd = std::clamp(int(td * (kMerlThetaD / (kPi / 2))), 0, kMerlThetaD - 1);
-    while (kd + 1 < kMerlThetaD && kEdges.tan_d[kd + 1] * ls <= ld)
-        ++kd;
-    while (kd > 0 && kEdges.tan_d[kd] * ls > ld)
-        --kd;
-    return kd;
-}
-
-// φd index of the half-frame coordinates (x, y) of wi − wo, folded into [0, π).
-inline int phi_d_bin(double x, double y)
-{
-    if (y < 0 || (y == 0 && x < 0)) {
-        x = -x;
-        y = -y;
-    }
-    if (x == 0 && y == 0)
-        return 0; // wi = wo: φd = atan2(0, 0) = 0
-    // Largest k with angle(x, y) ≥ k°: cross(edge k, (x, y)) ≥ 0.
-    int kp = std::clamp(int(atan_upper(y, x) * (kMerlPhiD / kPi)), 0, kMerlPhiD - 1);
-    auto above = [&](int k) { return kEdges.cs_p[k][0] * y - kEdges.cs_p[k][1] * x >= 0; };
-    while (kp + 1 < kMerlPhiD && above(kp + 1))
-        ++kp;
-    while (kp > 0 && !above(kp))
-        --kp;
-    return kp;
-}
-
-// θh edges as squared chord lengths |n − h|² = 4 sin²(θ/2), increasing.
-struct ChordEdges {
-    double s2[kMerlThetaH + 1];
-    ChordEdges()
-    {
-        for (int k = 0; k <= kMerlThetaH; ++k) {
-            double u = double(k) / kMerlThetaH, s = std::sin(u * u * kPi / 4);
-            s2[k] = 4 * s * s;
-        }
-    }
-};
-const ChordEdges kChords;
-
-// Below this |n − h|² (θh < 1e-3) the float half frame of a light is too
-// coarse for φd: such pairs take fast_bin.
-constexpr double kExactChord2 = 1e-6;
-
-} // namespace
-
-void make_light(const Vec3& dir, CellLight& li)
-{
-    // Everything from the float direction the walk reads, so the light's
-    // bins are those of that direction.
-    store(li.d, dir);
-    const Vec3 d = normalize(load(li.d));
-    Vec3 sum = d + kViewDirection, dif = d - kViewDirection;
-    double ls = length(sum), ld = length(dif);
-    Vec3 h = ls > 0 ? (1.0 / ls) * sum : Vec3{0, 0, 1};
-    store(li.h, h);
-    li.kd = theta_d_bin(ls, ld);
-}
-
-uint32_t light_bin(
-    const CellLight& li, const Vec3& n, const Vec3& t, const Vec3& b, const Vec3& wo_local)
-{
-    const Vec3 h = load(li.h), d = load(li.d);
-    const Vec3 dh = n - h;
-    const double s2 = dot(dh, dh);
-    if (s2 < kExactChord2)
-        return fast_bin(normalize(Vec3{dot(d, t), dot(d, b), dot(d, n)}), wo_local);
-    // θh = 2 asin(s/2): a series guess, then exact comparisons of s².
-    double q = 0.25 * s2, a = std::sqrt(q);
-    double th = 2 * a * (1 + q * (1.0 / 6 + q * (3.0 / 40 + q * (5.0 / 112))));
-    int kh = std::clamp(int(std::sqrt(th * (2 / kPi)) * kMerlThetaH), 0, kMerlThetaH - 1);
-    while (kh + 1 < kMerlThetaH && kChords.s2[kh + 1] <= s2)
-        ++kh;
-    while (kh > 0 && kChords.s2[kh] > s2)
-        --kh;
-    // n·e and n·c from h and d (fewer bytes per light than storing e and c).
-    const double x = dot(h, d) * dot(n, h) - dot(n, d);
-    const double y = dot(n, cross(h, d));
-    return merl_bin_index(kh, li.kd, phi_d_bin(x, y));
-}
-
-// MERL bin of a pair of unit local directions, as merl_bin computes it (the
-// half frame is built algebraically; results agree up to rounding at edges).
-uint32_t fast_bin(const Vec3& wi, const Vec3& wo)
-{
-    Vec3 sum = wi + wo, dif = wi - wo;
-    double ls = length(sum), ld = length(dif);
-    Vec3 h = ls > 0 ? (1.0 / ls) * sum : Vec3{0, 0, 1};
-    // θh: largest k with cos(edge k) ≥ h.z, i.e. θh ≥ edge k; a close guess
-    // from a polynomial acos, then exact comparisons (rarely more than one).
-    double th = h.z >= 0 ? acos01(h.z) : std::acos(std::max(-1.0, h.z));
-    int kh = std::clamp(int(std::sqrt(th / (kPi / 2)) * kMerlThetaH), 0, kMerlThetaH - 1);
-    while (kh + 1 < kMerlThetaH && kEdges.cos_h[kh + 1] >= h.z)
-        ++kh;
-    while (kh > 0 && kEdges.cos_h[kh] < h.z)
-        --kh;
-    int kd = theta_d_bin(ls, ld);
-    // φd: angle of (x, y) of wi − wo in the half frame, folded into [0, π].
-    double s = std::sqrt(h.x * h.x + h.y * h.y);
-    double cp = 1, sp = 0;
-    if (s > 0) {
-        cp = h.x / s;
-        sp = h.y / s;
-    }
-    double x1 = cp * dif.x + sp * dif.y;
-    double y = -sp * dif.x + cp * dif.y;
-    double x = h.z * x1 - s * dif.z; // cos θh = h.z, sin θh = s
-    return merl_bin_index(kh, kd, phi_d_bin(x, y));
 }
 
 // Σ P_c·max(0, n·m) and Σ lum·m over the parts of cell (level, idx) above
@@ -453,12 +276,12 @@ void PixelLights::clip(int level, uint32_t idx, const Vec3& n, double w[3], Vec3
     const EnvCell& c = L.cells[idx];
     if (!(c.lum > 0))
         return;
-    Vec3 centre = load(c.centre);
+    Vec3 centre = load3(c.centre);
     double cd = dot(n, centre);
     if (cd < -double(c.sin_radius))
         return;
     if (level == 0 || cd >= double(c.sin_radius) || double(c.sin_radius) <= sin_horizon) {
-        Vec3 m = level == 0 ? centre : load(c.mean);
+        Vec3 m = level == 0 ? centre : load3(c.mean);
         double cosv = dot(n, m);
         if (!(cosv > 0))
             return;
@@ -477,8 +300,9 @@ void PixelLights::clip(int level, uint32_t idx, const Vec3& n, double w[3], Vec3
         }
 }
 
-void PixelLights::leaves(const Vec3& n, std::vector<Leaf>& out, std::vector<uint32_t>& stack) const
+void PixelLights::leaves(const Vec3& n, std::vector<Leaf>& out, WalkScratch& scratch) const
 {
+    auto& [stack, pending] = scratch;
     const EnvTree& tree = m_tree;
     const double sin_horizon = m_sin_horizon;
     Vec3 t, b;
@@ -493,6 +317,7 @@ void PixelLights::leaves(const Vec3& n, std::vector<Leaf>& out, std::vector<uint
             0, kMerlThetaD - 1)];
     const auto& base = tree.levels[tree.base];
     stack.clear();
+    pending.clear();
     // Stack entries: level in the top 5 bits, cell index below.
     for (uint32_t k = 0; k < base.cells.size(); ++k)
         stack.push_back((uint32_t(tree.base) << 27) | k);
@@ -503,7 +328,7 @@ void PixelLights::leaves(const Vec3& n, std::vector<Leaf>& out, std::vector<uint
         uint32_t idx = e & ((1u << 27) - 1);
         const auto& L = tree.levels[level];
         const EnvNode& c = L.nodes[idx];
-        Vec3 centre = load(c.centre);
+        Vec3 centre = load3(c.centre);
         double cd = dot(n, centre);
         if (cd < -double(c.sin_radius))
             continue; // wholly below the horizon, or no light
@@ -545,11 +370,12 @@ void PixelLights::leaves(const Vec3& n, std::vector<Leaf>& out, std::vector<uint
             continue;
         // Written in place: a Leaf assembled on the stack and copied stalls
         // on store forwarding.
+        pending.emplace_back(uint32_t(out.size()), &li);
         Leaf& leaf = out.emplace_back();
-        leaf.bin = light_bin(li, n, t, b, wo_local);
         for (int ch = 0; ch < 3; ++ch)
             leaf.w[ch] = float(c.weight[ch] * nd);
     }
+    light_bins(pending, n, t, b, wo_local, out.data());
 }
 
 bool PixelLights::init(const Probe& probe, const RenderOptions& options, std::string& error)
@@ -682,12 +508,12 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
     std::unique_ptr<std::atomic<uint8_t>[]> used(new std::atomic<uint8_t>[kMerlBins]());
     struct Scratch {
         std::vector<Leaf> leaves;
-        std::vector<uint32_t> stack;
+        WalkScratch walk;
         std::vector<Entry> raw;
     };
     std::vector<Scratch> scratch(threads);
     parallel_for_each(ntiles, threads, [&](std::size_t tile, int worker) {
-        auto& [leaves, stack, raw] = scratch[worker];
+        auto& [leaves, walk, raw] = scratch[worker];
         raw.clear();
         // The last pair of each hash of (bin, position) in this tile.
         struct Recent {
@@ -699,7 +525,7 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
         for (std::size_t pos = p0; pos < p1; ++pos) {
             const Vec3& nrm = geometry.normals[pairs.order[pos]];
             leaves.clear();
-            lights.leaves(nrm, leaves, stack);
+            lights.leaves(nrm, leaves, walk);
             tile_leaves[tile] += leaves.size();
             if (leaves.size() > kMergeLeaves)
                 merge_leaves(leaves);

@@ -13,6 +13,7 @@
 #include <cstdlib>
 #include <new>
 #include <string>
+#include <utility>
 #include <sys/mman.h>
 #include <vector>
 
@@ -30,6 +31,14 @@ struct QualityParams {
     double dim_kappa; ///< …and are kept when radius ≤ dim_kappa · distance
 };
 QualityParams quality_params(int quality);
+
+inline void store3(float* dst, const Vec3& v)
+{
+    dst[0] = float(v.x);
+    dst[1] = float(v.y);
+    dst[2] = float(v.z);
+}
+inline Vec3 load3(const float* s) { return {s[0], s[1], s[2]}; }
 
 /// One node of the lat-long hierarchy: a rectangle of finest-grid texels.
 struct EnvCell {
@@ -121,6 +130,15 @@ struct Leaf {
     float w[3];
 };
 
+/// Scratch of one walk (PixelLights::leaves), reused from pixel to pixel.
+struct WalkScratch {
+    std::vector<uint32_t> stack; ///< cells still to visit
+    /// Leaves whose bin is still to be found, with their light: the walk
+    /// only collects them, and one tight loop afterwards finds the bins, so
+    /// the long chains of arithmetic of several lights overlap.
+    std::vector<std::pair<uint32_t, const CellLight*>> pending;
+};
+
 /// The lights of any pixel under one probe: the environment hierarchy and
 /// the per-pixel walk that keeps a cell as one light when it is small against
 /// its distance to the mirror direction, refining bright and horizon cells.
@@ -136,8 +154,8 @@ public:
     /// bound alone, as the basis images use).
     void set_flat_distances(std::vector<float> flat) { m_flat = std::move(flat); }
     /// Appends the leaves of the pixel of unit normal n to `out` (several may
-    /// share a bin); `stack` is the caller's scratch.
-    void leaves(const Vec3& n, std::vector<Leaf>& out, std::vector<uint32_t>& stack) const;
+    /// share a bin); `scratch` is the caller's.
+    void leaves(const Vec3& n, std::vector<Leaf>& out, WalkScratch& scratch) const;
     /// Width of the finest grid.
     int env_width() const { return m_tree.finest_width; }
     /// Cells of the finest grid holding light.
@@ -208,6 +226,12 @@ uint32_t fast_bin(const Vec3& wi, const Vec3& wo);
 /// rounding at edges (near-mirror pairs take fast_bin itself).
 uint32_t light_bin(
     const CellLight& li, const Vec3& n, const Vec3& t, const Vec3& b, const Vec3& wo_local);
+
+/// out[at].bin = light_bin(*light, n, t, b, wo_local) for every (at, light)
+/// of `pending`, four at a time where the CPU has AVX2 (up to rounding
+/// exactly at bin edges, the same bins).
+void light_bins(const std::vector<std::pair<uint32_t, const CellLight*>>& pending, const Vec3& n,
+    const Vec3& t, const Vec3& b, const Vec3& wo_local, Leaf* out);
 
 /// Fills li for unit light direction d (world).
 void make_light(const Vec3& d, CellLight& li);

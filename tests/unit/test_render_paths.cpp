@@ -150,6 +150,56 @@ TEST(RenderPaths, LightBinMatchesReference)
     std::printf("light_bin: %d of %d pairs in another bin than merl_bin\n", mismatches, tried);
 }
 
+// The batch of one pixel's lights (four at a time where the CPU has AVX2)
+// against light_bin one by one and against merl_bin: groups of 1–7 lights
+// (a last group of 1–3 is padded), a third near the mirror direction, some
+// within 1e-3 rad of it (those take fast_bin).
+TEST(RenderPaths, LightBinsMatchOneByOne)
+{
+    std::mt19937_64 rng(12);
+    std::uniform_real_distribution<double> u(0, 1);
+    auto sphere = [&]() {
+        double z = 2 * u(rng) - 1, phi = 2 * kPi * u(rng), r = std::sqrt(std::max(0.0, 1 - z * z));
+        return Vec3{r * std::cos(phi), r * std::sin(phi), z};
+    };
+    int tried = 0, vs_one = 0, vs_reference = 0;
+    for (int k = 0; k < 40000; ++k) {
+        Vec3 nrm = sphere();
+        nrm.z = std::abs(nrm.z) + 0.01;
+        nrm = normalize(nrm);
+        Vec3 t, b;
+        detail::local_frame(nrm, t, b);
+        const Vec3 wo = {dot(kViewDirection, t), dot(kViewDirection, b), dot(kViewDirection, nrm)};
+        const Vec3 r = (2 * nrm.z) * nrm - kViewDirection;
+        std::vector<detail::CellLight> lights(1 + k % 7);
+        std::vector<std::pair<uint32_t, const detail::CellLight*>> pending;
+        for (auto& li : lights) {
+            Vec3 d = sphere();
+            if (u(rng) < 0.33)
+                d = normalize(r + std::pow(10.0, -5 + 4 * u(rng)) * sphere());
+            detail::make_light(d, li);
+            if (dot(nrm, Vec3{li.d[0], li.d[1], li.d[2]}) > 0)
+                pending.emplace_back(uint32_t(pending.size()), &li);
+        }
+        std::vector<detail::Leaf> out(pending.size());
+        detail::light_bins(pending, nrm, t, b, wo, out.data());
+        for (const auto& [at, li] : pending) {
+            const Vec3 d = {li->d[0], li->d[1], li->d[2]};
+            const Vec3 wi = {dot(d, t), dot(d, b), dot(d, nrm)};
+            ++tried;
+            vs_one += out[at].bin != detail::light_bin(*li, nrm, t, b, wo);
+            vs_reference += out[at].bin != merl_bin(wi, wo);
+        }
+    }
+    EXPECT_GT(tried, 60000);
+    EXPECT_LE(vs_one, tried / 20000) << "of " << tried;
+    // Float half vectors shift pairs within rounding of an edge (more of
+    // them near the mirror direction, a third of these lights).
+    EXPECT_LE(vs_reference, tried / 5000) << "of " << tried;
+    std::printf("light_bins: %d of %d lights in another bin than light_bin, %d than merl_bin\n",
+        vs_one, tried, vs_reference);
+}
+
 // At the converged setting (no adaptivity, the probe's own grid) the fast
 // renderer is the SPEC sum: only float storage and summation order differ.
 TEST(RenderPaths, FastMatchesNaive)
