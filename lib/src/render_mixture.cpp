@@ -219,7 +219,7 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     // Pixel chunks end to end: leaves of the chunk, the mixture at the bins
     // not seen before (one 3-channel table over all MERL bins, filled as the
     // chunks reach new bins), then each pixel's sum.
-    std::vector<float> table(3 * kMerlBins, 0.0f);
+    detail::HugeVector<float> table(3 * kMerlBins, 0.0f);
     std::unique_ptr<std::atomic<uint8_t>[]> filled(new std::atomic<uint8_t>[kMerlBins]());
     const std::vector<uint32_t> order = detail::tile_order(geometry);
     const int threads = thread_count(options.nthreads);
@@ -227,7 +227,7 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     // from chunk to chunk (per-pixel vectors reallocated and faulted in new
     // pages all the time), and small enough to stay in cache for the sums.
     struct Worker {
-        std::vector<detail::Leaf> leaves;
+        detail::HugeVector<detail::Leaf> leaves;
         std::vector<uint32_t> marked; ///< bins this worker marked first
         detail::WalkScratch walk;
     };

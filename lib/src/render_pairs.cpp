@@ -300,7 +300,7 @@ void PixelLights::clip(int level, uint32_t idx, const Vec3& n, double w[3], Vec3
         }
 }
 
-void PixelLights::leaves(const Vec3& n, std::vector<Leaf>& out, WalkScratch& scratch) const
+void PixelLights::leaves(const Vec3& n, HugeVector<Leaf>& out, WalkScratch& scratch) const
 {
     auto& [stack, pending] = scratch;
     const EnvTree& tree = m_tree;
@@ -446,7 +446,7 @@ constexpr std::size_t kMergeLeaves = 4096;
 constexpr int kRecentBits = 8;
 
 // Sorts leaves by bin and sums those of one bin; returns how many remain.
-std::size_t merge_leaves(std::vector<Leaf>& leaves)
+std::size_t merge_leaves(HugeVector<Leaf>& leaves)
 {
     std::sort(
         leaves.begin(), leaves.end(), [](const Leaf& x, const Leaf& y) { return x.bin < y.bin; });
@@ -507,7 +507,7 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
     std::vector<std::size_t> tile_leaves(ntiles, 0);
     std::unique_ptr<std::atomic<uint8_t>[]> used(new std::atomic<uint8_t>[kMerlBins]());
     struct Scratch {
-        std::vector<Leaf> leaves;
+        HugeVector<Leaf> leaves;
         WalkScratch walk;
         std::vector<Entry> raw;
     };

@@ -5,6 +5,7 @@
 
 #include <merlfit/render.h>
 
+#include "huge_pages.h"
 #include "parallel.h"
 
 #include <algorithm>
@@ -14,7 +15,6 @@
 #include <new>
 #include <string>
 #include <utility>
-#include <sys/mman.h>
 #include <vector>
 
 namespace merlfit {
@@ -73,26 +73,13 @@ struct alignas(64) EnvNode {
 };
 static_assert(sizeof(EnvNode) == 64, "one cache line per node");
 
-/// Allocates in 2 MB-aligned blocks the kernel is asked to back with huge
-/// pages: the walk reads nodes all over the hierarchy, one per visited cell,
-/// and with 4 KB pages nearly every read also misses the TLB.
-template <class T> struct HugePageAllocator {
-    using value_type = T;
-    HugePageAllocator() = default;
-    template <class U> HugePageAllocator(const HugePageAllocator<U>&) { }
-    T* allocate(std::size_t n);
-    void deallocate(T* p, std::size_t) { std::free(p); }
-    template <class U> bool operator==(const HugePageAllocator<U>&) const { return true; }
-    template <class U> bool operator!=(const HugePageAllocator<U>&) const { return false; }
-};
-
 /// Mip hierarchy of a probe: level 0 is the finest grid, each coarser level
 /// halves both axes (the last cell of a row or column may cover fewer texels).
 struct EnvTree {
     struct Level {
         int width = 0, height = 0;
-        std::vector<EnvCell> cells;
-        std::vector<EnvNode, HugePageAllocator<EnvNode>> nodes; ///< per cell, what the walk reads
+        HugeVector<EnvCell> cells;
+        HugeVector<EnvNode> nodes; ///< per cell, what the walk reads
     };
     std::vector<Level> levels;
     int base = 0; ///< level the traversal starts from
@@ -100,26 +87,6 @@ struct EnvTree {
     bool uniform = false; ///< every leaf at level 0 (forced env_width: no adaptivity)
     int finest_width = 0;
 };
-
-template <class T> T* HugePageAllocator<T>::allocate(std::size_t n)
-{
-    constexpr std::size_t kHuge = std::size_t(2) << 20;
-    const std::size_t bytes = n * sizeof(T);
-    if (bytes < kHuge) { // small levels: not worth a whole huge page
-        void* p = std::malloc(std::max<std::size_t>(bytes, 1));
-        if (!p)
-            throw std::bad_alloc();
-        return static_cast<T*>(p);
-    }
-    const std::size_t rounded = (bytes + kHuge - 1) / kHuge * kHuge;
-    void* p = std::aligned_alloc(kHuge, rounded);
-    if (!p)
-        throw std::bad_alloc();
-#ifdef MADV_HUGEPAGE
-    madvise(p, rounded, MADV_HUGEPAGE); // a hint: without it, plain pages
-#endif
-    return static_cast<T*>(p);
-}
 
 /// Builds the hierarchy for `options` (quality level or forced env_width).
 void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& tree);
@@ -155,7 +122,7 @@ public:
     void set_flat_distances(std::vector<float> flat) { m_flat = std::move(flat); }
     /// Appends the leaves of the pixel of unit normal n to `out` (several may
     /// share a bin); `scratch` is the caller's.
-    void leaves(const Vec3& n, std::vector<Leaf>& out, WalkScratch& scratch) const;
+    void leaves(const Vec3& n, HugeVector<Leaf>& out, WalkScratch& scratch) const;
     /// Width of the finest grid.
     int env_width() const { return m_tree.finest_width; }
     /// Cells of the finest grid holding light.
