@@ -72,7 +72,7 @@ struct TileSums {
 // of the range are summed in registers (nine 8-wide FMAs per pair: 3 light
 // channels × 24 values), then added in double, so the error does not grow
 // with the pair count.
-void tile_product(const std::vector<Entry>& entries, uint32_t first, uint32_t end,
+void tile_product(const detail::PairSet::Tile& entries, uint32_t first, uint32_t end,
     const float* table, TileSums& sums)
 {
     const std::size_t stop

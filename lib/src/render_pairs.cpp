@@ -465,7 +465,7 @@ std::size_t merge_leaves(HugeVector<Leaf>& leaves)
 
 // Stable counting sort of a tile's entries (in position order) by range of
 // MERL bins into `out`: afterwards by (range, position).
-void sort_by_range(const std::vector<Entry>& raw, std::vector<Entry>& out)
+void sort_by_range(const std::vector<Entry>& raw, PairSet::Tile& out)
 {
     constexpr int kShift = kBits + PairSet::kRangeBits;
     constexpr std::size_t kRanges = (kMerlBins >> PairSet::kRangeBits) + 1;

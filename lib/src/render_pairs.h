@@ -142,6 +142,22 @@ bool check_geometry(const ReflectanceMap& geometry, std::string& error);
 /// each, so that neighbouring positions share bins.
 std::vector<uint32_t> tile_order(const ReflectanceMap& geometry);
 
+/// std::allocator whose resize leaves new elements of trivial types
+/// uninitialised: the sort writes every pair of a tile once, and zeroing
+/// them first was as costly as the walk that makes them.
+template <class T> struct UninitialisedAllocator : std::allocator<T> {
+    template <class U> struct rebind {
+        using other = UninitialisedAllocator<U>;
+    };
+    UninitialisedAllocator() = default;
+    template <class U> UninitialisedAllocator(const UninitialisedAllocator<U>&) { }
+    template <class U> void construct(U* p) { ::new (static_cast<void*>(p)) U; }
+    template <class U, class... Args> void construct(U* p, Args&&... args)
+    {
+        ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+    }
+};
+
 /// Pairs of every used pixel in tiles of up to kMaxTile consecutive positions (as many per
 /// worker, balanced); positions visit the map in 8×8 tiles of the map. Inside a tile the pairs
 /// are sorted by range of 2^kRangeBits MERL bins, then position (a pixel's pairs of one range in
@@ -160,7 +176,8 @@ struct PairSet {
     std::size_t pixels = 0;
     std::vector<uint32_t> order; ///< pixel (index into the map's arrays) of each position
     std::size_t tile_size = 0; ///< positions per tile (≤ kMaxTile)
-    std::vector<std::vector<Entry>> tiles; ///< tile k: positions [k·tile_size, (k+1)·tile_size)
+    using Tile = std::vector<Entry, UninitialisedAllocator<Entry>>;
+    std::vector<Tile> tiles; ///< tile k: positions [k·tile_size, (k+1)·tile_size)
     std::vector<uint32_t> bins; ///< MERL bin of each compact index, increasing
     /// Compact index of the first bin of each range (and bins.size() at the end)
     std::vector<uint32_t> range_start;
