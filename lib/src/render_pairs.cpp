@@ -546,6 +546,10 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
         }
         sort_by_range(raw, pairs.tiles[tile]);
     });
+    // The walk's memory goes before the tiles are remapped (the peak of the
+    // basis images is here, the pairs and the hierarchy at once).
+    std::vector<Scratch>().swap(scratch);
+    lights = PixelLights();
     // Compact bins in increasing MERL order, so the tiles stay sorted.
     std::vector<uint32_t> compact(kMerlBins, 0);
     for (uint32_t bin = 0; bin < kMerlBins; ++bin)
@@ -554,7 +558,6 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
             pairs.bins.push_back(bin);
         }
     used.reset();
-    std::vector<Scratch>().swap(scratch);
     parallel_for_each(ntiles, threads, [&](std::size_t tile, int) {
         for (Entry& e : pairs.tiles[tile])
             e.key = (compact[e.key >> kBits] << kBits) | (e.key & (PairSet::kMaxTile - 1));
