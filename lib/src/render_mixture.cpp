@@ -226,7 +226,7 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     // Each worker appends its pixels' leaves to one buffer of its own, kept
     // from chunk to chunk (per-pixel vectors reallocated and faulted in new
     // pages all the time), and small enough to stay in cache for the sums.
-    struct Worker {
+    struct alignas(64) Worker { // a cache line of its own: the walk grows its vectors all the time
         detail::HugeVector<detail::Leaf> leaves;
         std::vector<uint32_t> marked; ///< bins this worker marked first
         detail::WalkScratch walk;
@@ -246,7 +246,7 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     for (std::size_t p0 = 0, count = 0; p0 < n; p0 += count) {
         count = std::min(chunk, n - p0);
         // Leaves of each pixel; bins not seen before are marked 2 on the way
-        // (by whichever worker reaches them first).
+        // and listed by the worker that marks them.
         for (Worker& w : workers) {
             w.leaves.clear();
             w.marked.clear();
@@ -258,13 +258,17 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
             spans[k] = {at, uint32_t(w.leaves.size() - at), worker};
             for (std::size_t i = at; i < w.leaves.size(); ++i) {
                 const uint32_t bin = w.leaves[i].bin;
-                if (filled[bin].load(std::memory_order_relaxed) == 0
-                    && filled[bin].exchange(2, std::memory_order_relaxed) == 0)
+                // A plain store, not an exchange (a locked instruction per
+                // new bin, and both cores fight over the lines): a bin that
+                // both workers mark at once is listed twice, once kept.
+                if (filled[bin].load(std::memory_order_relaxed) == 0) {
+                    filled[bin].store(2, std::memory_order_relaxed);
                     w.marked.push_back(bin);
+                }
             }
         });
-        // The marks in increasing order: sorted when few (later chunks reach
-        // few new bins), else collected by one sweep over all bins.
+        // The marks in increasing order, once each: sorted when few (later
+        // chunks reach few new bins), else collected by one sweep over all bins.
         fresh.clear();
         std::size_t held = 0;
         for (const Worker& w : workers) {
@@ -273,6 +277,7 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
         }
         if (fresh.size() < kMerlBins / 64) {
             std::sort(fresh.begin(), fresh.end());
+            fresh.erase(std::unique(fresh.begin(), fresh.end()), fresh.end());
             for (uint32_t bin : fresh)
                 filled[bin].store(1, std::memory_order_relaxed);
         } else {

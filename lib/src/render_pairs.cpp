@@ -506,7 +506,7 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
     pairs.tiles.resize(ntiles);
     std::vector<std::size_t> tile_leaves(ntiles, 0);
     std::unique_ptr<std::atomic<uint8_t>[]> used(new std::atomic<uint8_t>[kMerlBins]());
-    struct Scratch {
+    struct alignas(64) Scratch { // a cache line of its own (see render_mixture.cpp)
         HugeVector<Leaf> leaves;
         WalkScratch walk;
         std::vector<Entry> raw;
