@@ -105,6 +105,18 @@ TEST(RenderPaths, FastBinMatchesReference)
     EXPECT_EQ(detail::fast_bin(a, b), detail::fast_bin(b, a)); // reciprocity
 }
 
+namespace {
+
+// A direction uniform over the unit sphere.
+Vec3 uniform_direction(std::mt19937_64& rng)
+{
+    std::uniform_real_distribution<double> u(0, 1);
+    double z = 2 * u(rng) - 1, phi = 2 * kPi * u(rng), r = std::sqrt(std::max(0.0, 1 - z * z));
+    return Vec3{r * std::cos(phi), r * std::sin(phi), z};
+}
+
+} // namespace
+
 // The per-light bin (half vector and θd of the light, three dot products per
 // normal) against merl_bin of the local directions: random pairs, and pairs
 // close to the mirror direction, where θh bins are smallest.
@@ -112,10 +124,7 @@ TEST(RenderPaths, LightBinMatchesReference)
 {
     std::mt19937_64 rng(11);
     std::uniform_real_distribution<double> u(0, 1);
-    auto sphere = [&]() {
-        double z = 2 * u(rng) - 1, phi = 2 * kPi * u(rng), r = std::sqrt(std::max(0.0, 1 - z * z));
-        return Vec3{r * std::cos(phi), r * std::sin(phi), z};
-    };
+    auto sphere = [&]() { return uniform_direction(rng); };
     int mismatches = 0, tried = 0;
     const int n = 300000;
     for (int k = 0; k < n; ++k) {
@@ -158,10 +167,7 @@ TEST(RenderPaths, LightBinsMatchOneByOne)
 {
     std::mt19937_64 rng(12);
     std::uniform_real_distribution<double> u(0, 1);
-    auto sphere = [&]() {
-        double z = 2 * u(rng) - 1, phi = 2 * kPi * u(rng), r = std::sqrt(std::max(0.0, 1 - z * z));
-        return Vec3{r * std::cos(phi), r * std::sin(phi), z};
-    };
+    auto sphere = [&]() { return uniform_direction(rng); };
     int tried = 0, vs_one = 0, vs_reference = 0;
     for (int k = 0; k < 40000; ++k) {
         Vec3 nrm = sphere();
