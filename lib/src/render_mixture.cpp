@@ -228,7 +228,7 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     // pages all the time), and small enough to stay in cache for the sums.
     struct alignas(64) Worker { // a cache line of its own: the walk grows its vectors all the time
         detail::HugeVector<detail::Leaf> leaves;
-        std::vector<uint32_t> marked; ///< bins this worker marked first
+        std::vector<uint32_t> marked; ///< bins this worker marked new
         detail::WalkScratch walk;
     };
     std::vector<Worker> workers(threads);

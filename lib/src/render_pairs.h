@@ -32,6 +32,7 @@ struct QualityParams {
 };
 QualityParams quality_params(int quality);
 
+/// A Vec3 into and out of three floats.
 inline void store3(float* dst, const Vec3& v)
 {
     dst[0] = float(v.x);
