@@ -886,14 +886,35 @@ bool build_fit_problem(const BasisImages& images, const ReflectanceMap& map,
     }
     pb.gram
         = gram_for(images, options.gram_cache, options.cache_dir, options.nthreads, seconds_gram);
+    // One parallel pass: the map's noise estimate (one serial task, first),
+    // the copies of the Gram matrices, and b_c = Y_cᵀy_c of the three channels
+    // in chunks of columns (reading the basis images is the cost; each b_j is
+    // summed alone, so its bits do not depend on the chunks or the workers).
+    const bool noise_from_map = std::isnan(options.noise_sigma);
+    double map_noise = 0;
+    constexpr std::size_t kRhsChunk = 12;
+    const std::size_t chunks = (k3 + kRhsChunk - 1) / kRhsChunk;
+    for (int c = 0; c < 3; ++c) {
+        pb.sys[c].k = int(k3);
+        pb.sys[c].yy = yy[c];
+        pb.sys[c].rhs.resize(k3);
+    }
+    detail::parallel_for_each(4 + 3 * chunks, options.nthreads, [&](std::size_t t, int) {
+        if (t == 0) {
+            if (noise_from_map)
+                map_noise = estimate_map_noise(map);
+        } else if (t < 4) {
+            pb.sys[t - 1].gram = pb.gram->gram[t - 1];
+        } else {
+            const int c = int((t - 4) / chunks);
+            const std::size_t j0 = (t - 4) % chunks * kRhsChunk, j1 = std::min(k3, j0 + kRhsChunk);
+            solver::rhs_range(
+                images.column(c, 0), P, j0, j1, y[c].data(), pb.sys[c].rhs.data());
+        }
+    });
     bool any_light = false;
     for (int c = 0; c < 3; ++c) {
         solver::NormalSystem& s = pb.sys[c];
-        s.k = int(k3);
-        s.gram = pb.gram->gram[c];
-        s.yy = yy[c];
-        solver::rhs_from_columns(
-            images.column(c, 0), P, int(k3), y[c].data(), s.rhs, options.nthreads);
         double tr = 0;
         bool finite = true;
         for (std::size_t i = 0; i < k3; ++i) {
@@ -920,8 +941,7 @@ bool build_fit_problem(const BasisImages& images, const ReflectanceMap& map,
         return false;
     }
     pb.lambda = std::isnan(options.lambda) ? kDefaultLambda : options.lambda;
-    pb.noise = std::isnan(options.noise_sigma) ? std::max(estimate_map_noise(map), kMinNoise)
-                                               : std::max(options.noise_sigma, 1e-6);
+    pb.noise = noise_from_map ? std::max(map_noise, kMinNoise) : std::max(options.noise_sigma, 1e-6);
     pb.sigma2 = pb.noise * pb.noise * pb.yy_all / (3.0 * double(P));
     return true;
 }

@@ -7,6 +7,7 @@
 #include <Eigen/Core>
 
 #include <algorithm>
+#include <cstring>
 
 namespace merlfit {
 namespace solver {
@@ -37,6 +38,59 @@ double dot(const float* a, const double* b, std::size_t m)
         for (std::size_t l = 0; l < w; ++l)
             s[l] += s[l + w];
     return s[0];
+}
+
+namespace {
+
+// Four doubles in one AVX register (GCC/Clang vector extension).
+typedef double Double4 __attribute__((vector_size(32)));
+typedef float Float4 __attribute__((vector_size(16)));
+
+/// dot() of `C` columns at once: each load of b serves C columns (b is
+/// larger than the L1 cache, so reading it again per column was the cost),
+/// with every column summed in dot()'s lanes and order, so the bits are dot()'s.
+template <int C> void dots(const float* const* a, const double* b, std::size_t m, double* out)
+{
+    static_assert(kLanes == 16, "four registers of four lanes per column");
+    Double4 s[C][4] = {};
+    std::size_t i = 0;
+    for (; i + kLanes <= m; i += kLanes)
+        for (int q = 0; q < 4; ++q) {
+            Double4 bq;
+            std::memcpy(&bq, b + i + 4 * q, sizeof bq);
+            for (int c = 0; c < C; ++c) {
+                Float4 f;
+                std::memcpy(&f, a[c] + i + 4 * q, sizeof f);
+                s[c][q] += __builtin_convertvector(f, Double4) * bq;
+            }
+        }
+    for (int c = 0; c < C; ++c) {
+        double lane[kLanes];
+        std::memcpy(lane, s[c], sizeof lane);
+        for (std::size_t j = i, l = 0; j < m; ++j, ++l)
+            lane[l] += double(a[c][j]) * b[j];
+        for (std::size_t w = kLanes / 2; w > 0; w /= 2) // pairwise
+            for (std::size_t l = 0; l < w; ++l)
+                lane[l] += lane[l + w];
+        out[c] = lane[0];
+    }
+}
+
+} // namespace
+
+void rhs_range(const float* Y, std::size_t m, std::size_t j0, std::size_t j1, const double* y,
+    double* b)
+{
+    constexpr int kColumns = 3; // 12 accumulators, one register of b and one of Y
+    std::size_t j = j0;
+    for (; j + kColumns <= j1; j += kColumns) {
+        const float* a[kColumns];
+        for (int c = 0; c < kColumns; ++c)
+            a[c] = Y + (j + std::size_t(c)) * m;
+        dots<kColumns>(a, y, m, b + j);
+    }
+    for (; j < j1; ++j)
+        b[j] = dot(Y + j * m, y, m);
 }
 
 void gram_from_columns(
@@ -85,8 +139,7 @@ void rhs_from_columns(
     // Reading Y (m·k floats, far larger than the caches) is the cost: the
     // columns are split over the workers so both cores stream.
     detail::parallel_for_chunks(std::size_t(k), 8, nthreads, [&](std::size_t j0, std::size_t j1) {
-        for (std::size_t j = j0; j < j1; ++j)
-            b[j] = dot(Y + j * m, y, m);
+        rhs_range(Y, m, j0, j1, y, b.data());
     });
 }
 
