@@ -150,54 +150,61 @@ Double4 load4(const float* p)
 }
 
 /// v = A w for `rows` row-major float rows of k values: four rows at once,
-/// each summed in four lanes, so that every load of w serves four rows.
-/// With `norms`, also the norm of each row of A diag(scale) in the same pass
-/// (the rows are read once: their reads are the cost).
-void row_products(const float* A, int rows, std::size_t k, const double* w, double* v,
-    const double* scale = nullptr, double* norms = nullptr)
+/// each summed in four lanes, so that every load of w serves four rows; the
+/// last rows % 4 rows one by one.
+void row_products(const float* A, int rows, std::size_t k, const double* w, double* v)
 {
-    auto dot_tail = [&](const float* r, std::size_t from, double& t, double& q) {
-        for (std::size_t c = from; c < k; ++c) {
-            t += double(r[c]) * w[c];
-            if (norms) {
-                const double x = double(r[c]) * scale[c];
-                q += x * x;
-            }
-        }
-    };
     auto sum = [](Double4 s) { return (s[0] + s[1]) + (s[2] + s[3]); };
     int b = 0;
     for (; b + 4 <= rows; b += 4) {
         const float* r = A + std::size_t(b) * k;
-        Double4 s[4] = {}, q[4] = {};
+        Double4 s[4] = {};
         std::size_t a = 0;
         for (; a + 4 <= k; a += 4) {
-            Double4 wa, sa;
+            Double4 wa;
             std::memcpy(&wa, w + a, sizeof wa);
-            if (norms)
-                std::memcpy(&sa, scale + a, sizeof sa);
-            for (std::size_t i = 0; i < 4; ++i) {
-                const Double4 x = load4(r + i * k + a);
-                s[i] += x * wa;
-                if (norms)
-                    q[i] += (x * sa) * (x * sa);
-            }
+            for (std::size_t i = 0; i < 4; ++i)
+                s[i] += load4(r + i * k + a) * wa;
         }
         for (std::size_t i = 0; i < 4; ++i) {
-            double t = sum(s[i]), n = sum(q[i]);
-            dot_tail(r + i * k, a, t, n);
+            double t = sum(s[i]);
+            for (std::size_t c = a; c < k; ++c)
+                t += double(r[i * k + c]) * w[c];
             v[b + int(i)] = t;
-            if (norms)
-                norms[b + int(i)] = std::sqrt(n);
         }
     }
     for (; b < rows; ++b) {
-        double t = 0, n = 0;
-        dot_tail(A + std::size_t(b) * k, 0, t, n);
+        const float* r = A + std::size_t(b) * k;
+        double t = 0;
+        for (std::size_t c = 0; c < k; ++c)
+            t += double(r[c]) * w[c];
         v[b] = t;
-        if (norms)
-            norms[b] = std::sqrt(n);
     }
+}
+
+/// Norm of row b of A diag(scale) (row_products' layout), summed in four
+/// lanes where row_products takes b in a block of four rows, else in order.
+/// Only a violated row needs its norm: most rows never do.
+double row_norm(const float* A, int rows, std::size_t k, int b, const double* scale)
+{
+    const float* r = A + std::size_t(b) * k;
+    double n = 0;
+    std::size_t a = 0;
+    if (b < rows / 4 * 4) {
+        Double4 q = {};
+        for (; a + 4 <= k; a += 4) {
+            Double4 sa;
+            std::memcpy(&sa, scale + a, sizeof sa);
+            const Double4 x = load4(r + a);
+            q += (x * sa) * (x * sa);
+        }
+        n = (q[0] + q[1]) + (q[2] + q[3]);
+    }
+    for (; a < k; ++a) {
+        const double x = double(r[a]) * scale[a];
+        n += x * x;
+    }
+    return std::sqrt(n);
 }
 
 std::string fmt(double v)
@@ -254,13 +261,17 @@ NormalSystem restrict_system(const NormalSystem& sys, const std::vector<int>& in
 double residual(const NormalSystem& sys, const std::vector<double>& w)
 {
     const int k = sys.k;
+    // Only the nonzero weights (a sparse path iterate has few): a zero
+    // weight adds exactly 0 to every sum, so the value is that of the full sums.
+    std::vector<int> nz;
+    for (int i = 0; i < k; ++i)
+        if (w[i] != 0)
+            nz.push_back(i);
     double wgw = 0, bw = 0;
-    for (int i = 0; i < k; ++i) {
-        if (w[i] == 0)
-            continue;
+    for (int i : nz) {
         double gi = 0;
         const double* row = sys.gram.data() + std::size_t(i) * k;
-        for (int j = 0; j < k; ++j)
+        for (int j : nz)
             gi += row[j] * w[j];
         wgw += w[i] * gi;
         bw += sys.rhs[i] * w[i];
@@ -499,7 +510,8 @@ bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const In
     VectorXd x = xu, wk = VectorXd::Zero(k), scale = VectorXd::Zero(k);
     for (int a = 0; a < n; ++a)
         scale[e.keep[a]] = e.scale[a];
-    std::vector<double> norms; // of the rows of scaled_row, from the first scan
+    // Norms of the rows of scaled_row, made when a row is first violated (< 0: not yet).
+    std::vector<double> norms(std::size_t(ineq.rows), -1.0);
     MatrixXd V(n, 0), Q(0, 0); // over the working set (below)
     VectorXd c(0);
     std::vector<char> in_set(std::size_t(ineq.rows), 0);
@@ -509,11 +521,7 @@ bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const In
         for (int a = 0; a < n; ++a)
             wk[e.keep[a]] = x[a] * e.scale[a];
         VectorXd v(ineq.rows);
-        const bool first = norms.empty();
-        if (first)
-            norms.resize(std::size_t(ineq.rows));
-        row_products(ineq.values.data(), ineq.rows, std::size_t(k), wk.data(), v.data(),
-            scale.data(), first ? norms.data() : nullptr);
+        row_products(ineq.values.data(), ineq.rows, std::size_t(k), wk.data(), v.data());
         if (report.iterations == 0 && !v.allFinite())
             return bad_rows();
         const double tol = 1e-9 * x.norm();
@@ -521,7 +529,9 @@ bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const In
         for (int b = 0; b < ineq.rows; ++b) {
             if (in_set[std::size_t(b)] || !(v[b] < 0))
                 continue;
-            const double norm = norms[std::size_t(b)];
+            double& norm = norms[std::size_t(b)];
+            if (norm < 0)
+                norm = row_norm(ineq.values.data(), ineq.rows, std::size_t(k), b, scale.data());
             if (norm > 0 && v[b] < -tol * norm)
                 violated.emplace_back(v[b] / norm, b);
         }
