@@ -11,10 +11,15 @@
 #include <Eigen/QR>
 #include <Eigen/SVD>
 
+#ifdef __AVX__
+#include <immintrin.h>
+#endif
+
 #include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <memory>
 #include <sstream>
 
 namespace merlfit {
@@ -142,11 +147,17 @@ VectorXd factor_solve(const MatrixXd& A, const VectorXd& r, SolveReport& report)
 typedef double Double4 __attribute__((vector_size(32)));
 typedef float Float4 __attribute__((vector_size(16)));
 
+/// Four floats as four doubles: one vcvtps2pd from memory (GCC 12 splits
+/// __builtin_convertvector of four floats into halves and inserts).
 Double4 load4(const float* p)
 {
+#ifdef __AVX__
+    return Double4(_mm256_cvtps_pd(_mm_loadu_ps(p)));
+#else
     Float4 f;
     std::memcpy(&f, p, sizeof f);
     return __builtin_convertvector(f, Double4);
+#endif
 }
 
 /// v = A w for `rows` row-major float rows of k values: four rows at once,
@@ -455,13 +466,69 @@ double ridge_dof(const NormalSystem& sys, const Regulariser& reg)
     return std::isfinite(dof) ? std::min(std::max(dof, 0.0), double(k)) : double(k);
 }
 
+struct RidgeFactor::Impl {
+    const NormalSystem& sys;
+    const Regulariser& reg;
+    bool valid = false; // check_input passed
+    std::string error; // its message otherwise
+    int excluded = 0;
+    Equilibrated e;
+    Eigen::LLT<MatrixXd> llt; // of e.A (when e keeps an unknown)
+
+    Impl(const NormalSystem& s, const Regulariser& r)
+        : sys(s)
+        , reg(r)
+    {
+        valid = check_input("solve_constrained", sys, reg, error);
+        if (!valid)
+            return;
+        e = equilibrate(sys, reg, excluded);
+        if (!e.keep.empty())
+            llt.compute(e.A);
+    }
+};
+
+RidgeFactor::RidgeFactor(const NormalSystem& sys, const Regulariser& reg)
+    : m_impl(std::make_unique<Impl>(sys, reg))
+{
+}
+
+RidgeFactor::~RidgeFactor() = default;
+
+double RidgeFactor::dof() const
+{
+    const Impl& m = *m_impl;
+    const int k = m.sys.k;
+    if (m.reg.diag.empty())
+        return double(k);
+    // ridge_dof's matrix is the equilibrated one when no unknown is excluded
+    // (its scale is 1/sqrt(H_ii) too): then its factor is this one, bit for bit.
+    if (!m.valid || int(m.e.keep.size()) != k || m.llt.info() != Eigen::Success)
+        return ridge_dof(m.sys, m.reg);
+    const MatrixXd Linv = m.llt.matrixL().solve(MatrixXd::Identity(k, k));
+    double dof = double(k);
+    for (int i = 0; i < k; ++i)
+        dof -= m.reg.diag[std::size_t(i)] * m.e.scale[i] * m.e.scale[i] * Linv.col(i).squaredNorm();
+    return std::isfinite(dof) ? std::min(std::max(dof, 0.0), double(k)) : double(k);
+}
+
 bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const Inequalities& ineq,
     std::vector<double>& w, SolveReport& report, std::string& error)
 {
+    return RidgeFactor(sys, reg).solve_constrained(ineq, w, report, error);
+}
+
+bool RidgeFactor::solve_constrained(const Inequalities& ineq, std::vector<double>& w,
+    SolveReport& report, std::string& error) const
+{
+    const Impl& m = *m_impl;
+    const Equilibrated& e = m.e;
     report = SolveReport();
-    if (!check_input("solve_constrained", sys, reg, error))
+    if (!m.valid) {
+        error = m.error;
         return false;
-    const int k = sys.k;
+    }
+    const int k = m.sys.k;
     auto bad_rows = [&]() {
         error = "solve_constrained: " + std::to_string(ineq.values.size())
             + " finite constraint values expected as " + std::to_string(ineq.rows) + " rows of "
@@ -470,27 +537,30 @@ bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const In
     };
     if (ineq.rows < 0 || ineq.values.size() != std::size_t(ineq.rows) * std::size_t(k))
         return bad_rows();
-    Equilibrated e = equilibrate(sys, reg, report.excluded);
+    report.excluded = m.excluded;
     const int n = int(e.keep.size());
     w.assign(std::size_t(k), 0.0);
     report.path = n == 0 ? "none" : "qp";
     if (n == 0)
         return all_finite(ineq.values) || bad_rows();
-    Eigen::LLT<MatrixXd> llt(e.A);
-    double rc = llt.info() == Eigen::Success ? llt.rcond() : 0.0;
+    const Eigen::LLT<MatrixXd>* factor = &m.llt;
+    Eigen::LLT<MatrixXd> ridged;
+    double rc = m.llt.info() == Eigen::Success ? m.llt.rcond() : 0.0;
     if (!(rc * kMaxCondition >= 1)) {
         // Singular or nearly (no ridge): the smallest ridge that makes the
         // problem strictly convex, so its optimum is unique.
         MatrixXd A = e.A;
         A.diagonal().array() += 1e-10;
-        llt.compute(A);
+        ridged.compute(A);
+        factor = &ridged;
         report.fell_back = true;
-        if (llt.info() != Eigen::Success) {
+        if (ridged.info() != Eigen::Success) {
             error = "solve_constrained: the system is not positive semi-definite";
             return false;
         }
-        rc = llt.rcond();
+        rc = ridged.rcond();
     }
+    const Eigen::LLT<MatrixXd>& llt = *factor;
     report.condition = rc > 0 ? 1.0 / rc : std::numeric_limits<double>::infinity();
     const VectorXd xu = llt.solve(e.r);
     // The rows stay as given (no copy: a lattice has thousands): a round
@@ -517,6 +587,13 @@ bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const In
     std::vector<char> in_set(std::size_t(ineq.rows), 0);
     std::vector<double> lambda;
     const std::size_t add_per_round = std::size_t(std::max(8, n / 4));
+    // Each round's dual grows with the working set: rounds enough for a set
+    // of 8n + 64 rows, far beyond what any optimum of n unknowns needs (at
+    // most n rows bind; the lattices of real fits end within 11 rounds and
+    // 2n rows). A degenerate problem (e.g. rows and their negations, whose
+    // only point is w = 0, violated by round-off on and on) ends there
+    // instead of entering every row.
+    const int max_rounds = 8 + (8 * n + 64) / int(add_per_round);
     for (;;) {
         for (int a = 0; a < n; ++a)
             wk[e.keep[a]] = x[a] * e.scale[a];
@@ -537,6 +614,13 @@ bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const In
         }
         if (violated.empty())
             break;
+        if (report.iterations >= max_rounds) {
+            error = "solve_constrained: no optimum after " + std::to_string(report.iterations)
+                + " rounds: " + std::to_string(V.cols()) + " of " + std::to_string(ineq.rows)
+                + " rows in the working set, " + std::to_string(violated.size())
+                + " still violated, " + std::to_string(n) + " unknowns";
+            return false;
+        }
         const std::size_t add = std::min(add_per_round, violated.size());
         std::partial_sort(violated.begin(), violated.begin() + std::ptrdiff_t(add), violated.end());
         const Eigen::Index s0 = V.cols(), na = Eigen::Index(add);

@@ -9,6 +9,7 @@
 /// G = YᵀY (k×k), b = Yᵀy and yy = yᵀy, a prior mean μ and a diagonal D ≥ 0.
 
 #include <cstddef>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -87,9 +88,34 @@ struct Inequalities {
 /// violated (relative 1e-9): that optimum is the full problem's. G + D must be
 /// positive definite after equilibration; a singular one gets a ridge of 1e-10
 /// of its equilibrated diagonal (fell_back). `iterations` counts the rounds,
-/// `rank` the rows with a positive multiplier.
+/// `rank` the rows with a positive multiplier. False, with the counts, when
+/// 8 + (8n + 64)/max(8, n/4) rounds (n unknowns; the rows a round adds) leave
+/// rows violated: a degenerate set of rows, not a real fit's lattice.
 bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const Inequalities& ineq,
     std::vector<double>& w, SolveReport& report, std::string& error);
+
+/// G + D of one system and regulariser, equilibrated and Cholesky-factored
+/// once for the two questions a signed class solve asks of it: its ridge_dof,
+/// then its solve_constrained (the free function is one of these), dof()
+/// with the bits of ridge_dof, which factors the same matrix on its own.
+/// Refers to `sys` and `reg`, which must outlive it.
+class RidgeFactor {
+public:
+    RidgeFactor(const NormalSystem& sys, const Regulariser& reg);
+    ~RidgeFactor();
+    RidgeFactor(const RidgeFactor&) = delete;
+    RidgeFactor& operator=(const RidgeFactor&) = delete;
+
+    /// ridge_dof(sys, reg).
+    double dof() const;
+    /// solve_constrained(sys, reg, ineq, w, report, error).
+    bool solve_constrained(const Inequalities& ineq, std::vector<double>& w,
+        SolveReport& report, std::string& error) const;
+
+private:
+    struct Impl;
+    std::unique_ptr<Impl> m_impl;
+};
 
 /// Minimum-norm least squares (no regulariser): the pseudo-inverse solution of
 /// G w = b by complete orthogonal decomposition of G (relative threshold

@@ -498,6 +498,68 @@ TEST(Solver, ConstrainedOverManyRowsIsTheOptimumOfItsBindingRows)
     }
 }
 
+TEST(Solver, ConstrainedEndsOnDegenerateRows)
+{
+    // Half the rows negated: A_b w ≥ 0 and −A_b w ≥ 0 leave only w = 0,
+    // which round-off keeps violating by ~1e-16; the rounds are bounded
+    // (8 + (8n + 64)/8 = 28 here, far from the 2000/8 rounds that entering
+    // every row takes, each with a larger dual), and the error names them.
+    Problem pr = random_problem(36, 12, 70, 1.0);
+    Inequalities A = random_rows(2000, pr.k, 71, 1.0, 0.9);
+    for (int b = 0; b < A.rows; b += 2)
+        for (int j = 0; j < pr.k; ++j)
+            A.values[std::size_t(b) * pr.k + j] *= -1;
+    Regulariser reg = ridge(pr.k, 1e-3, 0.05);
+    std::vector<double> w;
+    SolveReport rep;
+    std::string err;
+    const bool ok = solve_constrained(pr.sys, reg, A, w, rep, err);
+    if (ok) {
+        EXPECT_LT(norm(w), 1e-9) << "the only feasible point is 0";
+    } else {
+        EXPECT_EQ(rep.iterations, 28);
+        EXPECT_NE(err.find("no optimum after 28 rounds"), std::string::npos) << err;
+        EXPECT_NE(err.find("of 2000 rows in the working set"), std::string::npos) << err;
+        EXPECT_NE(err.find("12 unknowns"), std::string::npos) << err;
+    }
+}
+
+TEST(Solver, RidgeFactorGivesTheBitsOfTheFreeFunctions)
+{
+    // One factor for ridge_dof and solve_constrained (the signed class
+    // solve's two uses): the bits of ridge_dof, which factors on its own, and
+    // a solve after dof() that is the free function's; also where an unknown
+    // is excluded (a zero column without prior) or the ridge is 0.
+    for (uint64_t seed = 80; seed < 86; ++seed) {
+        Problem pr = random_problem(50, 10, seed, 1.0);
+        if (seed == 84)
+            for (int j = 0; j < pr.k; ++j) {
+                pr.sys.gram[std::size_t(j)] = pr.sys.gram[std::size_t(j) * pr.k] = 0;
+                pr.sys.rhs[0] = 0;
+            }
+        Inequalities A = random_rows(500, pr.k, seed * 3 + 1, 0.4, 1.0);
+        for (double t : {0.0, 1e-3, 0.5}) {
+            Regulariser reg;
+            if (t > 0) {
+                reg = ridge(pr.k, t, 0.05);
+                if (seed == 84)
+                    reg.diag[0] = 0;
+            }
+            const RidgeFactor f(pr.sys, reg);
+            EXPECT_EQ(f.dof(), ridge_dof(pr.sys, reg)) << "seed " << seed << " t " << t;
+            std::vector<double> wf, w;
+            SolveReport rf, r;
+            std::string ef, e;
+            const bool okf = f.solve_constrained(A, wf, rf, ef);
+            ASSERT_EQ(okf, solve_constrained(pr.sys, reg, A, w, r, e)) << ef << " / " << e;
+            EXPECT_EQ(wf, w) << "seed " << seed << " t " << t;
+            EXPECT_EQ(rf.iterations, r.iterations);
+            EXPECT_EQ(rf.excluded, r.excluded);
+            EXPECT_EQ(rf.fell_back, r.fell_back);
+        }
+    }
+}
+
 TEST(Solver, ConstrainedRejectsBadRows)
 {
     Problem pr = random_problem(20, 3, 5);
