@@ -6,6 +6,10 @@
 
 #include <Eigen/Core>
 
+#ifdef __AVX__
+#include <immintrin.h>
+#endif
+
 #include <algorithm>
 #include <cstring>
 
@@ -46,6 +50,19 @@ namespace {
 typedef double Double4 __attribute__((vector_size(32)));
 typedef float Float4 __attribute__((vector_size(16)));
 
+/// Four floats as four doubles: one vcvtps2pd from memory (GCC 12 splits
+/// __builtin_convertvector of four floats into halves and inserts).
+Double4 load4(const float* p)
+{
+#ifdef __AVX__
+    return Double4(_mm256_cvtps_pd(_mm_loadu_ps(p)));
+#else
+    Float4 f;
+    std::memcpy(&f, p, sizeof f);
+    return __builtin_convertvector(f, Double4);
+#endif
+}
+
 /// dot() of `C` columns at once: each load of b serves C columns (b is
 /// larger than the L1 cache, so reading it again per column was the cost),
 /// with every column summed in dot()'s lanes and order, so the bits are dot()'s.
@@ -58,11 +75,8 @@ template <int C> void dots(const float* const* a, const double* b, std::size_t m
         for (int q = 0; q < 4; ++q) {
             Double4 bq;
             std::memcpy(&bq, b + i + 4 * q, sizeof bq);
-            for (int c = 0; c < C; ++c) {
-                Float4 f;
-                std::memcpy(&f, a[c] + i + 4 * q, sizeof f);
-                s[c][q] += __builtin_convertvector(f, Double4) * bq;
-            }
+            for (int c = 0; c < C; ++c)
+                s[c][q] += load4(a[c] + i + 4 * q) * bq;
         }
     for (int c = 0; c < C; ++c) {
         double lane[kLanes];
