@@ -70,12 +70,15 @@
 #include <Eigen/Core>
 
 #include <algorithm>
+#include <atomic>
 #include <cfloat>
 #include <chrono>
 #include <cmath>
 #include <cstring>
 #include <memory>
+#include <mutex>
 #include <sstream>
+#include <thread>
 
 namespace merlfit {
 
@@ -180,22 +183,21 @@ std::shared_ptr<const solver::Inequalities> class_lattice_rows(GramSet* gs,
     return gs->lattice_rows(key, make);
 }
 
-/// Names a class model's lattice by its values, hashed in pieces on every
-/// worker (reading the lattice is the cost of each map's look-up).
-std::string lattice_digest(const ClassModel& model, int nthreads)
+/// A class model's lattice is named by its values, hashed in kLatticePieces
+/// pieces on every worker (reading the lattice is the cost of each map's
+/// look-up): lattice_piece(i) for each i, the hex digests joined in order.
+constexpr std::size_t kLatticePieces = 4;
+
+std::string lattice_piece(const ClassModel& model, std::size_t i)
 {
-    constexpr std::size_t kPieces = 4;
-    const std::size_t n = model.lattice.size(), per = (n + kPieces - 1) / kPieces;
-    std::string hex[kPieces];
-    detail::parallel_for_each(kPieces, nthreads, [&](std::size_t i, int) {
-        const std::size_t b = std::min(n, i * per), e = std::min(n, b + per);
-        Digest d;
-        d.update(std::string("merlfit-class-lattice"));
-        d.update_values(model.assignment.size(), i, b, e);
-        d.update(model.lattice.data() + b, (e - b) * sizeof(float));
-        hex[i] = d.hex();
-    });
-    return hex[0] + hex[1] + hex[2] + hex[3];
+    const std::size_t n = model.lattice.size(),
+                      per = (n + kLatticePieces - 1) / kLatticePieces;
+    const std::size_t b = std::min(n, i * per), e = std::min(n, b + per);
+    Digest d;
+    d.update(std::string("merlfit-class-lattice"));
+    d.update_values(model.assignment.size(), i, b, e);
+    d.update(model.lattice.data() + b, (e - b) * sizeof(float));
+    return d.hex();
 }
 
 /// The members with a non-black basis image (the others carry no information
@@ -420,94 +422,151 @@ solver::Regulariser ridge_for(const Informative& in, const solver::Regulariser& 
     return reg;
 }
 
-/// One regularised (or non-negative) solve of the member subset `members` of
-/// channel c: informative members → prior → λ → solve → early stop.
-bool solve_subset(GramSet* gs, int c, const solver::NormalSystem& full,
-    const std::vector<int>& members, const SubsetSolve& how, double pixels, Solved& out,
+/// What the solves of one member subset of one channel share: the
+/// informative members, the class prior and λ (prepare_subset).
+struct SubsetPrep {
+    Informative in;
+    solver::Regulariser prior;
+    double sigma2 = 1; ///< Σ_j² of the prior (1 without)
+    double lam = 0; ///< relative λ (GCV's when lambda_auto)
+    std::vector<char> foreign; ///< per informative member (see ridge_for)
+};
+
+bool prepare_subset(GramSet* gs, int c, const solver::NormalSystem& full,
+    const std::vector<int>& members, const SubsetSolve& how, double pixels, SubsetPrep& p,
     std::string& error)
 {
-    out.w.assign(members.size(), 0.0);
-    out.k = int(members.size());
-    const Informative in = informative_members(full, members);
-    if (in.idx.empty()) {
-        out.info.path = "none";
-        out.info.residual = full.yy > 0 ? 1.0 : 0.0;
-        out.info.lambda = std::isfinite(how.lambda) ? how.lambda : 0.0;
+    p.in = informative_members(full, members);
+    if (p.in.idx.empty())
         return true;
-    }
-    const solver::NormalSystem& sub = in.sub;
-    const int k = sub.k;
-    solver::Regulariser prior;
-    const double sigma2 = how.use_prior ? class_prior(sub, prior) : 1.0;
-    double lam = how.lambda;
-    if (how.lambda_auto && in.scale > 0
-        && !gcv_lambda(gs, c, in, prior, sigma2, pixels, lam, error))
+    const int k = p.in.sub.k;
+    p.sigma2 = how.use_prior ? class_prior(p.in.sub, p.prior) : 1.0;
+    p.lam = how.lambda;
+    if (how.lambda_auto && p.in.scale > 0
+        && !gcv_lambda(gs, c, p.in, p.prior, p.sigma2, pixels, p.lam, error))
         return false;
-    std::vector<char> foreign(std::size_t(k), 0);
+    p.foreign.assign(std::size_t(k), 0);
     if (how.own)
         for (int a = 0; a < k; ++a)
-            foreign[std::size_t(a)]
-                = !std::binary_search(how.own->begin(), how.own->end(), in.idx[std::size_t(a)]);
-    // The lattice rows over the informative members (all of them, unless a
-    // basis image is black in this channel).
-    solver::Inequalities own_rows;
-    const solver::Inequalities* rows = how.lattice;
-    if (rows && in.idx.size() != members.size()) {
-        std::vector<int> pos(in.pos.begin(), in.pos.end());
-        own_rows = lattice_rows(rows->values, members.size(), pos);
-        rows = &own_rows;
+            p.foreign[std::size_t(a)]
+                = !std::binary_search(how.own->begin(), how.own->end(), p.in.idx[std::size_t(a)]);
+    return true;
+}
+
+/// The lattice rows over the informative members of `p` (all of them, unless
+/// a basis image is black in this channel: then a copy over those, in `own`).
+const solver::Inequalities* subset_rows(const SubsetPrep& p, const solver::Inequalities* rows,
+    std::size_t members, solver::Inequalities& own)
+{
+    if (rows && p.in.idx.size() != members) {
+        std::vector<int> pos(p.in.pos.begin(), p.in.pos.end());
+        own = lattice_rows(rows->values, members, pos);
+        return &own;
     }
-    const bool lattice = rows && rows->rows > 0;
-    auto run = [&](bool nonneg, double l, Attempt& t) {
-        t.lambda = l;
-        t.nonneg = nonneg;
-        t.reg = ridge_for(in, prior, sigma2, l, nonneg ? std::vector<char>() : foreign);
-        t.plausible = !nonneg && lattice;
-        const bool early = nonneg && how.stop != SparseStop::None;
-        std::vector<std::vector<double>> path;
-        bool ok = nonneg
-            ? solver::solve_nonnegative(sub, t.reg, t.w, t.rep, error, early ? &path : nullptr)
-            : t.plausible ? solver::solve_constrained(sub, t.reg, *rows, t.w, t.rep, error)
-                          : solver::solve_regularised(sub, t.reg, t.w, t.rep, error);
-        if (!ok)
-            return false;
-        if (early && !path.empty()) {
-            t.w = early_stop(sub, t.reg, path, how.stop, pixels, how.noise2);
-            t.rep.rank = 0;
-            for (double v : t.w)
-                t.rep.rank += v > 0 ? 1 : 0;
-            t.rep.path += how.stop == SparseStop::Bic ? "+bic" : "+aic";
-        }
-        if (!t.plausible) // the constrained optimum is unique (strictly convex)
-            split_parallel_members(sub, t.reg, nonneg, t.w);
-        return true;
-    };
-    Attempt best;
-    if (!run(how.nonnegative, lam, best))
+    return rows;
+}
+
+/// One solve of a prepared subset at relative λ `l`: non-negative (with the
+/// early stop on its path), or signed (kept ≥ 0 at `rows` when there are
+/// any; then `factor`, of the same system and regulariser, when given).
+bool attempt_subset(const SubsetPrep& p, const SubsetSolve& how, bool nonneg, double l,
+    const solver::Inequalities* rows, double pixels, Attempt& t, std::string& error,
+    const solver::RidgeFactor* factor = nullptr)
+{
+    const solver::NormalSystem& sub = p.in.sub;
+    t.lambda = l;
+    t.nonneg = nonneg;
+    t.reg = ridge_for(p.in, p.prior, p.sigma2, l, nonneg ? std::vector<char>() : p.foreign);
+    t.plausible = !nonneg && rows && rows->rows > 0;
+    const bool early = nonneg && how.stop != SparseStop::None;
+    std::vector<std::vector<double>> path;
+    bool ok = nonneg
+        ? solver::solve_nonnegative(sub, t.reg, t.w, t.rep, error, early ? &path : nullptr)
+        : t.plausible
+        ? (factor ? factor->solve_constrained(*rows, t.w, t.rep, error)
+                  : solver::solve_constrained(sub, t.reg, *rows, t.w, t.rep, error))
+        : solver::solve_regularised(sub, t.reg, t.w, t.rep, error);
+    if (!ok)
         return false;
-    if (how.nonnegative && how.signed_alternative) {
-        // Akaike's criterion RSS/σ² + 2·dof (the expected prediction error)
-        // decides between the sparse non-negative and the signed solve. The
-        // signed one's dof is known before its solve, and RSS ≥ 0: where
-        // 2·dof alone reaches the non-negative criterion (e.g. a noise-free
-        // map fitted exactly) it cannot win and is not solved.
-        const double s2 = std::max(how.noise2, kRssFloor * sub.yy / pixels);
-        const double positive
-            = double(std::count_if(best.w.begin(), best.w.end(), [](double v) { return v > 0; }));
-        const double aic_nonneg = solver::residual(sub, best.w) / s2 + 2 * positive;
-        const double signed_lambda = how.lambda_auto ? lam : how.signed_lambda;
-        const double dof
-            = solver::ridge_dof(sub, ridge_for(in, prior, sigma2, signed_lambda, foreign));
-        Attempt alt;
-        if (2 * dof < aic_nonneg) {
-            if (!run(false, signed_lambda, alt))
+    if (early && !path.empty()) {
+        t.w = early_stop(sub, t.reg, path, how.stop, pixels, how.noise2);
+        t.rep.rank = 0;
+        for (double v : t.w)
+            t.rep.rank += v > 0 ? 1 : 0;
+        t.rep.path += how.stop == SparseStop::Bic ? "+bic" : "+aic";
+    }
+    if (!t.plausible) // the constrained optimum is unique (strictly convex)
+        split_parallel_members(sub, t.reg, nonneg, t.w);
+    return true;
+}
+
+/// The signed alternative of a non-negative subset solve (how.signed_alternative).
+struct SignedAlternative {
+    double dof = 0; ///< tr((G + D)⁻¹G) of its ridge
+    bool solved = false; ///< false: skipped (it could not have won)
+    bool ok = true;
+    Attempt t;
+    std::string error;
+};
+
+/// The λ of the signed alternative.
+double signed_lambda_of(const SubsetPrep& p, const SubsetSolve& how)
+{
+    return how.lambda_auto ? p.lam : how.signed_lambda;
+}
+
+/// Akaike's criterion RSS/σ² + 2·dof of the non-negative solve (the
+/// expected prediction error), against which the signed alternative is
+/// judged; `s2` receives σ².
+double aic_of_nonnegative(
+    const SubsetPrep& p, const SubsetSolve& how, double pixels, const Attempt& best, double& s2)
+{
+    const solver::NormalSystem& sub = p.in.sub;
+    s2 = std::max(how.noise2, kRssFloor * sub.yy / pixels);
+    const double positive
+        = double(std::count_if(best.w.begin(), best.w.end(), [](double v) { return v > 0; }));
+    return solver::residual(sub, best.w) / s2 + 2 * positive;
+}
+
+/// The signed alternative: its dof (known before its solve), then, unless
+/// the non-negative solve's criterion is given (`aic_nonneg`) and 2·dof alone
+/// reaches it (RSS ≥ 0: e.g. a noise-free map fitted exactly), the solve.
+void signed_alternative(const SubsetPrep& p, const SubsetSolve& how,
+    const solver::Inequalities* rows, double pixels, const double* aic_nonneg, SignedAlternative& s)
+{
+    const double l = signed_lambda_of(p, how);
+    const solver::Regulariser reg = ridge_for(p.in, p.prior, p.sigma2, l, p.foreign);
+    // One factor of G + D for the dof and the solve.
+    const solver::RidgeFactor factor(p.in.sub, reg);
+    s.dof = factor.dof();
+    s.solved = !aic_nonneg || 2 * s.dof < *aic_nonneg;
+    if (s.solved)
+        s.ok = attempt_subset(p, how, false, l, rows, pixels, s.t, s.error, &factor);
+}
+
+/// The subset's result: the non-negative (or only) solve `best`, or the
+/// signed alternative where its criterion is smaller. False (with `error`)
+/// when the alternative had to be solved and failed.
+bool finish_subset(const solver::NormalSystem& full, const std::vector<int>& members,
+    const SubsetPrep& p, const SubsetSolve& how, double pixels, Attempt& best,
+    SignedAlternative* alt, Solved& out, std::string& error)
+{
+    const solver::NormalSystem& sub = p.in.sub;
+    if (alt) {
+        double s2 = 0;
+        const double aic_nonneg = aic_of_nonnegative(p, how, pixels, best, s2);
+        if (2 * alt->dof < aic_nonneg) {
+            if (!alt->solved || !alt->ok) {
+                error = alt->error;
                 return false;
-            if (solver::residual(sub, alt.w) / s2 + 2 * dof < aic_nonneg)
-                best = std::move(alt);
+            }
+            if (solver::residual(sub, alt->t.w) / s2 + 2 * alt->dof < aic_nonneg)
+                best = std::move(alt->t);
         }
     }
-    for (std::size_t a = 0; a < in.pos.size(); ++a)
-        out.w[in.pos[a]] = best.w[a];
+    out.w.assign(members.size(), 0.0);
+    for (std::size_t a = 0; a < p.in.pos.size(); ++a)
+        out.w[p.in.pos[a]] = best.w[a];
     out.info.lambda = best.lambda;
     out.info.ridge = best.reg.diag.empty() ? 0.0 : best.reg.diag[0];
     out.info.condition = best.rep.condition;
@@ -515,8 +574,49 @@ bool solve_subset(GramSet* gs, int c, const solver::NormalSystem& full,
     out.info.residual = full.yy > 0 ? solver::residual(sub, best.w) / full.yy : 0.0;
     out.fell_back = best.rep.fell_back;
     out.rank = best.rep.rank;
-    out.k = k;
+    out.k = sub.k;
     return true;
+}
+
+/// A subset without informative members: weights 0.
+void empty_subset(const solver::NormalSystem& full, const std::vector<int>& members,
+    const SubsetSolve& how, Solved& out)
+{
+    out.w.assign(members.size(), 0.0);
+    out.k = int(members.size());
+    out.info.path = "none";
+    out.info.residual = full.yy > 0 ? 1.0 : 0.0;
+    out.info.lambda = std::isfinite(how.lambda) ? how.lambda : 0.0;
+}
+
+/// One regularised (or non-negative) solve of the member subset `members` of
+/// channel c: informative members → prior → λ → solve → early stop, and the
+/// signed alternative (how.signed_alternative). solve_classes runs the same
+/// steps as separate tasks.
+bool solve_subset(GramSet* gs, int c, const solver::NormalSystem& full,
+    const std::vector<int>& members, const SubsetSolve& how, double pixels, Solved& out,
+    std::string& error)
+{
+    SubsetPrep p;
+    if (!prepare_subset(gs, c, full, members, how, pixels, p, error))
+        return false;
+    if (p.in.idx.empty()) {
+        empty_subset(full, members, how, out);
+        return true;
+    }
+    solver::Inequalities own;
+    const solver::Inequalities* rows = subset_rows(p, how.lattice, members.size(), own);
+    Attempt best;
+    if (!attempt_subset(p, how, how.nonnegative, p.lam, rows, pixels, best, error))
+        return false;
+    SignedAlternative alt;
+    const bool with_alt = how.nonnegative && how.signed_alternative;
+    if (with_alt) {
+        double s2 = 0;
+        const double aic_nonneg = aic_of_nonnegative(p, how, pixels, best, s2);
+        signed_alternative(p, how, rows, pixels, &aic_nonneg, alt);
+    }
+    return finish_subset(full, members, p, how, pixels, best, with_alt ? &alt : nullptr, out, error);
 }
 
 std::string fallback_warning(int c, const Solved& s)
@@ -663,8 +763,10 @@ struct ClassSetup {
     std::shared_ptr<const solver::Inequalities> rows; ///< how.lattice points here
 };
 
-ClassSetup class_setup(const FitProblem& pb, const ClassModel& model,
-    const std::string& lattice_key, std::size_t j, const EstimateOptions& options)
+/// Class j's members and how they are solved; the lattice rows are looked up
+/// later (class_setup_rows), once the lattice's digest is known.
+ClassSetup class_setup(
+    const FitProblem& pb, const ClassModel& model, std::size_t j, const EstimateOptions& options)
 {
     const std::size_t k3 = pb.brdfs;
     const MaterialClass& cl = model.classes[j];
@@ -677,15 +779,20 @@ ClassSetup class_setup(const FitProblem& pb, const ClassModel& model,
     how.lambda = pb.lambda;
     how.lambda_auto = options.lambda_auto;
     how.noise2 = pb.sigma2;
-    // The lattice rows over the members, shared by the three channels.
-    if (!lattice_key.empty() && !cs.members.empty()) {
-        cs.rows = class_lattice_rows(pb.gram.get(), lattice_key, model, k3, cs.members);
-        how.lattice = cs.rows.get();
-    }
     how.own = &cl.members;
     how.signed_alternative = options.signed_alternative;
     how.signed_lambda = std::isnan(options.lambda) ? kSignedLambda : pb.lambda;
     return cs;
+}
+
+/// The lattice rows over the members, shared by the three channels.
+void class_setup_rows(const FitProblem& pb, const ClassModel& model,
+    const std::string& lattice_key, ClassSetup& cs)
+{
+    if (lattice_key.empty() || cs.members.empty())
+        return;
+    cs.rows = class_lattice_rows(pb.gram.get(), lattice_key, model, pb.brdfs, cs.members);
+    cs.how.lattice = cs.rows.get();
 }
 
 /// One channel's solve of a class candidate.
@@ -758,25 +865,144 @@ bool solve_classes(const FitProblem& pb, const ClassModel& model, const Estimate
     std::vector<std::vector<std::string>> fallbacks(model.classes.size());
     // Signed solves keep the mixture ≥ 0 at the lattice (none: no constraint).
     const bool is_signed = !options.nonnegative || options.signed_alternative;
-    const std::string lattice_key = options.plausible && is_signed && !model.lattice.empty()
-        ? lattice_digest(model, options.nthreads)
-        : std::string();
+    const bool use_lattice = options.plausible && is_signed && !model.lattice.empty();
     const std::size_t classes = model.classes.size();
-    std::vector<ClassSetup> setups(classes); // on the first map: rows to copy
-    detail::parallel_for_each(classes, options.nthreads,
-        [&](std::size_t j, int) { setups[j] = class_setup(pb, model, lattice_key, j, options); });
-    // The channel solves of all classes are independent: they run on every
-    // worker, and are gathered in class order below (the same estimate on
-    // any number of threads).
+    std::vector<ClassSetup> setups(classes);
+    for (std::size_t j = 0; j < classes; ++j)
+        setups[j] = class_setup(pb, model, j, options);
+    // The solves of all classes are independent tasks on every worker: for
+    // each channel its subset's preparation, then the non-negative (or only)
+    // solve, and the signed alternative as a task of its own, which reads
+    // the lattice rows of its class, named by the lattice digest (hashed by
+    // the first tasks). Everything is gathered in class order below (the
+    // same estimate on any number of threads). The largest classes go first,
+    // so that the small ones fill in at the end.
+    const bool with_alt = options.nonnegative && options.signed_alternative;
+    struct ChannelWork {
+        std::once_flag prepared;
+        bool prep_ok = true;
+        std::string prep_error;
+        SubsetPrep prep;
+        solver::Inequalities own_rows;
+        const solver::Inequalities* rows = nullptr;
+        std::atomic<bool> primary_done{false};
+        bool primary_ok = true;
+        std::string primary_error;
+        Attempt primary;
+        SignedAlternative alt;
+    };
+    std::vector<ChannelWork> work(3 * classes);
+    std::vector<std::once_flag> rows_made(classes);
+    std::string pieces[kLatticePieces];
+    std::atomic<std::size_t> pieces_done{0};
+    std::string lattice_key;
+    std::once_flag key_made;
+    std::vector<std::size_t> order(classes);
+    for (std::size_t j = 0; j < classes; ++j)
+        order[j] = j;
+    std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+        return setups[a].members.size() > setups[b].members.size();
+    });
+    enum class Step { Piece, Primary, Signed };
+    struct Task {
+        Step step;
+        std::size_t index; // piece, or 3·class + channel
+    };
+    std::vector<Task> tasks;
+    if (use_lattice)
+        for (std::size_t i = 0; i < kLatticePieces; ++i)
+            tasks.push_back({Step::Piece, i});
+    for (std::size_t j : order) {
+        if (setups[j].members.empty())
+            continue;
+        for (int c = 0; c < 3; ++c)
+            if (pb.sys[c].yy != 0)
+                tasks.push_back({Step::Primary, 3 * j + std::size_t(c)});
+        for (int c = 0; c < 3 && with_alt; ++c)
+            if (pb.sys[c].yy != 0)
+                tasks.push_back({Step::Signed, 3 * j + std::size_t(c)});
+    }
+    // The lattice rows a solve of class j needs: after the digest's pieces
+    // (tasks before this one, so already taken by a worker), looked up once.
+    auto class_rows = [&](std::size_t j) {
+        if (!use_lattice)
+            return;
+        while (pieces_done.load(std::memory_order_acquire) < kLatticePieces)
+            std::this_thread::yield();
+        std::call_once(key_made, [&]() {
+            for (const std::string& h : pieces)
+                lattice_key += h;
+        });
+        std::call_once(
+            rows_made[j], [&]() { class_setup_rows(pb, model, lattice_key, setups[j]); });
+    };
+    const double pixels = double(pb.pixels);
+    auto prepare = [&](std::size_t t) {
+        ChannelWork& cw = work[t];
+        std::call_once(cw.prepared, [&]() {
+            const ClassSetup& cs = setups[t / 3];
+            const int c = int(t % 3);
+            cw.prep_ok = prepare_subset(pb.gram.get(), c, pb.sys[c], cs.members, cs.how, pixels,
+                cw.prep, cw.prep_error);
+        });
+    };
+    detail::parallel_for_each(tasks.size(), options.nthreads, [&](std::size_t i, int) {
+        const Task& task = tasks[i];
+        if (task.step == Step::Piece) {
+            pieces[task.index] = lattice_piece(model, task.index);
+            pieces_done.fetch_add(1, std::memory_order_release);
+            return;
+        }
+        const std::size_t t = task.index, j = t / 3;
+        ChannelWork& cw = work[t];
+        const ClassSetup& cs = setups[j];
+        prepare(t);
+        if (!cw.prep_ok || cw.prep.in.idx.empty())
+            return;
+        // Rows for a signed solve: the primary one when it is signed, else the alternative.
+        const bool needs_rows = task.step == Step::Signed || !cs.how.nonnegative;
+        const solver::Inequalities* rows = nullptr;
+        solver::Inequalities own;
+        if (needs_rows) {
+            class_rows(j);
+            rows = subset_rows(cw.prep, cs.how.lattice, cs.members.size(), own);
+        }
+        if (task.step == Step::Primary) {
+            cw.primary_ok = attempt_subset(cw.prep, cs.how, cs.how.nonnegative, cw.prep.lam, rows,
+                pixels, cw.primary, cw.primary_error);
+            cw.primary_done.store(true, std::memory_order_release);
+        } else {
+            // The non-negative solve's criterion, when it is done (always on
+            // one worker): then the alternative is skipped where it cannot win.
+            double s2 = 0, aic = 0;
+            const bool known = cw.primary_done.load(std::memory_order_acquire);
+            if (known && cw.primary_ok)
+                aic = aic_of_nonnegative(cw.prep, cs.how, pixels, cw.primary, s2);
+            if (!known || cw.primary_ok)
+                signed_alternative(cw.prep, cs.how, rows, pixels, known ? &aic : nullptr, cw.alt);
+        }
+    });
     std::vector<ChannelResult> solved(3 * classes);
-    detail::parallel_for_each(3 * classes, options.nthreads, [&](std::size_t t, int) {
+    for (std::size_t t = 0; t < 3 * classes; ++t) {
         const ClassSetup& cs = setups[t / 3];
         const int c = int(t % 3);
+        ChannelWork& cw = work[t];
         ChannelResult& r = solved[t];
-        if (!cs.members.empty() && pb.sys[c].yy != 0)
-            r.ok = solve_subset(
-                pb.gram.get(), c, pb.sys[c], cs.members, cs.how, double(pb.pixels), r.s, r.error);
-    });
+        if (cs.members.empty() || pb.sys[c].yy == 0)
+            continue;
+        if (!cw.prep_ok) {
+            r.ok = false;
+            r.error = cw.prep_error;
+        } else if (cw.prep.in.idx.empty()) {
+            empty_subset(pb.sys[c], cs.members, cs.how, r.s);
+        } else if (!cw.primary_ok) {
+            r.ok = false;
+            r.error = cw.primary_error;
+        } else {
+            r.ok = finish_subset(pb.sys[c], cs.members, cw.prep, cs.how, pixels, cw.primary,
+                with_alt ? &cw.alt : nullptr, r.s, r.error);
+        }
+    }
     for (std::size_t j = 0; j < classes; ++j) {
         Candidate cand;
         if (!class_candidate(
