@@ -163,20 +163,26 @@ Double4 load4(const float* p)
 /// v = A w for `rows` row-major float rows of k values: four rows at once,
 /// each summed in four lanes, so that every load of w serves four rows; the
 /// last rows % 4 rows one by one.
-void row_products(const float* A, int rows, std::size_t k, const double* w, double* v)
+/// (Four named sums: kept in an array inside the solve, they went through
+/// the stack on every step.)
+__attribute__((noinline)) void row_products(
+    const float* A, int rows, std::size_t k, const double* w, double* v)
 {
     auto sum = [](Double4 s) { return (s[0] + s[1]) + (s[2] + s[3]); };
     int b = 0;
     for (; b + 4 <= rows; b += 4) {
         const float* r = A + std::size_t(b) * k;
-        Double4 s[4] = {};
+        Double4 s0 = {}, s1 = {}, s2 = {}, s3 = {};
         std::size_t a = 0;
         for (; a + 4 <= k; a += 4) {
             Double4 wa;
             std::memcpy(&wa, w + a, sizeof wa);
-            for (std::size_t i = 0; i < 4; ++i)
-                s[i] += load4(r + i * k + a) * wa;
+            s0 += load4(r + a) * wa;
+            s1 += load4(r + k + a) * wa;
+            s2 += load4(r + 2 * k + a) * wa;
+            s3 += load4(r + 3 * k + a) * wa;
         }
+        const Double4 s[4] = {s0, s1, s2, s3};
         for (std::size_t i = 0; i < 4; ++i) {
             double t = sum(s[i]);
             for (std::size_t c = a; c < k; ++c)
