@@ -77,14 +77,22 @@ Equilibrated equilibrate(const NormalSystem& sys, const Regulariser& reg, int& e
         double d = reg.diag.empty() ? 0.0 : reg.diag[i];
         double mu = reg.mean.empty() ? 0.0 : reg.mean[i];
         e.r[a] = (sys.rhs[i] + d * mu) * e.scale[a];
-        for (int c = 0; c < n; ++c) {
-            int j = e.keep[c];
-            double v = sys.gram[std::size_t(i) * k + j];
-            if (i == j)
-                v += d;
-            e.A(a, c) = v * e.scale[a] * e.scale[c];
-        }
     }
+    // In tiles: G is read by rows and Ã (column-major) written by columns,
+    // each a few cache lines per tile instead of one per value.
+    constexpr int kTile = 16;
+    for (int a0 = 0; a0 < n; a0 += kTile)
+        for (int c0 = 0; c0 < n; c0 += kTile)
+            for (int c = c0; c < std::min(n, c0 + kTile); ++c) {
+                const int j = e.keep[c];
+                for (int a = a0; a < std::min(n, a0 + kTile); ++a) {
+                    const int i = e.keep[a];
+                    double v = sys.gram[std::size_t(i) * k + j];
+                    if (i == j)
+                        v += reg.diag.empty() ? 0.0 : reg.diag[i];
+                    e.A(a, c) = v * e.scale[a] * e.scale[c];
+                }
+            }
     return e;
 }
 
