@@ -164,6 +164,9 @@ solver::Inequalities lattice_rows(
     for (std::size_t b = 0; b < std::size_t(q.rows); ++b)
         for (std::size_t a = 0; a < idx.size(); ++a)
             q.values[b * idx.size() + a] = values[b * columns + std::size_t(idx[a])];
+    // Bounds of blocks of rows: a scan skips the blocks that hold (most of
+    // them: the mixture is well inside the lattice's cone).
+    solver::bound_blocks(q);
     return q;
 }
 

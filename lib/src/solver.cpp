@@ -173,12 +173,61 @@ Double4 load4(const float* p)
 /// last rows % 4 rows one by one.
 /// (Four named sums: kept in an array inside the solve, they went through
 /// the stack on every step.)
-__attribute__((noinline)) void row_products(
-    const float* A, int rows, std::size_t k, const double* w, double* v)
+/// With the block bounds of Inequalities (lo, hi, abs_max), a block of
+/// kBoundRows rows whose lower bound Σ_j (w_j > 0 ? lo_j : hi_j)·w_j exceeds
+/// 1e-10·max|A|·Σ_j |w_j| (far above the round-off of either sum) is not
+/// scanned: each of its v is set to that bound, > 0 like the exact value.
+/// The rows that are scanned get the bits of the scan without bounds.
+__attribute__((noinline)) void row_products(const float* A, int rows, std::size_t k,
+    const double* w, double* v, const float* lo = nullptr, const float* hi = nullptr,
+    float abs_max = 0)
 {
     auto sum = [](Double4 s) { return (s[0] + s[1]) + (s[2] + s[3]); };
+    std::vector<double> wp, wn;
+    double margin = 0;
+    if (lo) {
+        wp.resize(k);
+        wn.resize(k);
+        double l1 = 0;
+        for (std::size_t j = 0; j < k; ++j) {
+            wp[j] = std::max(w[j], 0.0);
+            wn[j] = std::min(w[j], 0.0);
+            l1 += std::abs(w[j]);
+        }
+        // Above the round-off of either sum: Σ_j |A_bj w_j| ≤ max|A| · Σ_j |w_j|.
+        margin = 1e-10 * double(abs_max) * l1;
+    }
+    const int bounded = lo ? rows / kBoundRows * kBoundRows : 0;
     int b = 0;
     for (; b + 4 <= rows; b += 4) {
+        if (b < bounded && b % kBoundRows == 0) {
+            const float* l = lo + std::size_t(b / kBoundRows) * k;
+            const float* h = hi + std::size_t(b / kBoundRows) * k;
+            // In four independent lanes of sums (any order bounds the same
+            // way; one chain of adds was as slow as scanning the rows).
+            Double4 q0 = {}, q1 = {}, q2 = {}, q3 = {};
+            std::size_t j = 0;
+            for (; j + 8 <= k; j += 8) {
+                Double4 p0, n0, p1, n1;
+                std::memcpy(&p0, wp.data() + j, sizeof p0);
+                std::memcpy(&n0, wn.data() + j, sizeof n0);
+                std::memcpy(&p1, wp.data() + j + 4, sizeof p1);
+                std::memcpy(&n1, wn.data() + j + 4, sizeof n1);
+                q0 += load4(l + j) * p0;
+                q1 += load4(h + j) * n0;
+                q2 += load4(l + j + 4) * p1;
+                q3 += load4(h + j + 4) * n1;
+            }
+            double lb = sum((q0 + q1) + (q2 + q3));
+            for (; j < k; ++j)
+                lb += double(l[j]) * wp[j] + double(h[j]) * wn[j];
+            if (lb > margin) {
+                for (int i = 0; i < kBoundRows; ++i)
+                    v[b + i] = lb;
+                b += kBoundRows - 4;
+                continue;
+            }
+        }
         const float* r = A + std::size_t(b) * k;
         Double4 s0 = {}, s1 = {}, s2 = {}, s3 = {};
         std::size_t a = 0;
@@ -206,6 +255,38 @@ __attribute__((noinline)) void row_products(
         v[b] = t;
     }
 }
+
+} // namespace
+
+void bound_blocks(Inequalities& ineq)
+{
+    ineq.block_lo.clear();
+    ineq.block_hi.clear();
+    ineq.abs_max = 0;
+    for (float x : ineq.values)
+        ineq.abs_max = std::isfinite(x) ? std::max(ineq.abs_max, std::abs(x))
+                                        : std::numeric_limits<float>::infinity();
+    if (ineq.rows <= 0 || ineq.values.size() % std::size_t(ineq.rows) != 0)
+        return;
+    const std::size_t k = ineq.values.size() / std::size_t(ineq.rows);
+    const std::size_t blocks = std::size_t(ineq.rows / kBoundRows);
+    ineq.block_lo.assign(blocks * k, std::numeric_limits<float>::infinity());
+    ineq.block_hi.assign(blocks * k, -std::numeric_limits<float>::infinity());
+    for (std::size_t g = 0; g < blocks; ++g) {
+        float* lo = ineq.block_lo.data() + g * k;
+        float* hi = ineq.block_hi.data() + g * k;
+        for (std::size_t b = g * kBoundRows; b < (g + 1) * kBoundRows; ++b) {
+            const float* r = ineq.values.data() + b * k;
+            for (std::size_t j = 0; j < k; ++j) {
+                const float x = r[j];
+                lo[j] = std::isfinite(x) ? std::min(lo[j], x) : -std::numeric_limits<float>::infinity();
+                hi[j] = std::isfinite(x) ? std::max(hi[j], x) : std::numeric_limits<float>::infinity();
+            }
+        }
+    }
+}
+
+namespace {
 
 /// Norm of row b of A diag(scale) (row_products' layout), summed in four
 /// lanes where row_products takes b in a block of four rows, else in order.
@@ -604,18 +685,25 @@ bool RidgeFactor::solve_constrained(const Inequalities& ineq, std::vector<double
     // Each round's dual grows with the working set: rounds enough for a set
     // of 8n + 64 rows, far beyond what any optimum of n unknowns needs (at
     // most n rows bind; the lattices of real fits end within 11 rounds and
-    // 2n rows). A degenerate problem (e.g. rows and their negations, whose
-    // only point is w = 0, violated by round-off on and on) ends there
-    // instead of entering every row.
+    // 2n rows). A degenerate set of rows ends there with an error instead of
+    // entering every row.
     const int max_rounds = 8 + (8 * n + 64) / int(add_per_round);
+    const std::size_t bound_values = std::size_t(ineq.rows / kBoundRows) * std::size_t(k);
+    const bool bounds = ineq.block_lo.size() == bound_values && ineq.block_hi.size() == bound_values
+        && bound_values > 0 && std::isfinite(ineq.abs_max);
     for (;;) {
         for (int a = 0; a < n; ++a)
             wk[e.keep[a]] = x[a] * e.scale[a];
         VectorXd v(ineq.rows);
-        row_products(ineq.values.data(), ineq.rows, std::size_t(k), wk.data(), v.data());
+        row_products(ineq.values.data(), ineq.rows, std::size_t(k), wk.data(), v.data(),
+            bounds ? ineq.block_lo.data() : nullptr, bounds ? ineq.block_hi.data() : nullptr,
+            ineq.abs_max);
         if (report.iterations == 0 && !v.allFinite())
             return bad_rows();
-        const double tol = 1e-9 * x.norm();
+        // Relative to the iterate, but not below 1e-15 of the free optimum:
+        // where the rows leave only w ≈ 0, x shrinks to round-off, and so
+        // would a tolerance relative to it alone.
+        const double tol = 1e-9 * std::max(x.norm(), 1e-6 * xu.norm());
         std::vector<std::pair<double, int>> violated;
         for (int b = 0; b < ineq.rows; ++b) {
             if (in_set[std::size_t(b)] || !(v[b] < 0))

@@ -78,14 +78,29 @@ double ridge_dof(const NormalSystem& sys, const Regulariser& reg);
 struct Inequalities {
     int rows = 0;
     std::vector<float> values;
+    /// Optional (bound_blocks): for each block of kBoundRows rows (the last
+    /// rows % kBoundRows rows have none), each column's smallest and largest
+    /// value (−∞ and +∞ where the block holds a non-finite value), block b's
+    /// at b·k. A scan of A w skips a block whose rows all provably hold with
+    /// a margin; nothing else changes. Made again whenever `values` change.
+    std::vector<float> block_lo, block_hi;
+    float abs_max = 0; ///< with the bounds: the largest |value| (+∞ if one is not finite)
 };
+
+/// Rows per block of Inequalities::block_lo / block_hi.
+constexpr int kBoundRows = 8;
+
+/// Fills ineq.block_lo and block_hi from its values (k = values / rows).
+void bound_blocks(Inequalities& ineq);
 
 /// Same objective subject to A w ≥ 0 (signed weights; e.g. the mixture BRDF
 /// non-negative at lattice bins). A strictly convex problem by constraint
 /// generation: the QP over a working set of rows is solved through its dual
 /// (λ ≥ 0 on the Gram of the rows in the metric of (G + D)⁻¹, by
 /// solve_nonnegative), then the most violated rows join the set, until none is
-/// violated (relative 1e-9): that optimum is the full problem's. G + D must be
+/// violated (by 1e-9 of the norm of the iterate, or of 1e-6 of the free
+/// optimum's where the iterate is smaller: a cone that holds only w = 0 ends
+/// instead of chasing round-off): that optimum is the full problem's. G + D must be
 /// positive definite after equilibration; a singular one gets a ridge of 1e-10
 /// of its equilibrated diagonal (fell_back). `iterations` counts the rounds,
 /// `rank` the rows with a positive multiplier. False, with the counts, when

@@ -500,10 +500,11 @@ TEST(Solver, ConstrainedOverManyRowsIsTheOptimumOfItsBindingRows)
 
 TEST(Solver, ConstrainedEndsOnDegenerateRows)
 {
-    // Half the rows negated: A_b w ≥ 0 and −A_b w ≥ 0 leave only w = 0,
-    // which round-off keeps violating by ~1e-16; the rounds are bounded
-    // (8 + (8n + 64)/8 = 28 here, far from the 2000/8 rounds that entering
-    // every row takes, each with a larger dual), and the error names them.
+    // Half the rows negated: A_b w ≥ 0 and −A_b w ≥ 0 leave only w = 0.
+    // A tolerance relative to the shrinking iterate alone kept finding
+    // round-off violations until every row had entered (2000/8 rounds, each
+    // dual larger: 17 s); the tolerance has a floor now, and the rounds a
+    // bound (8 + (8n + 64)/8 = 28 here) whose error names the counts.
     Problem pr = random_problem(36, 12, 70, 1.0);
     Inequalities A = random_rows(2000, pr.k, 71, 1.0, 0.9);
     for (int b = 0; b < A.rows; b += 2)
@@ -522,6 +523,39 @@ TEST(Solver, ConstrainedEndsOnDegenerateRows)
         EXPECT_NE(err.find("of 2000 rows in the working set"), std::string::npos) << err;
         EXPECT_NE(err.find("12 unknowns"), std::string::npos) << err;
     }
+}
+
+TEST(Solver, ConstrainedBlockBoundsChangeNoBit)
+{
+    // Blocks of rows that provably hold are skipped by the scan (bounds of
+    // bound_blocks); the solve is the same to the bit, also when the rows
+    // bind and with a row count that is not a multiple of the block, and a
+    // non-finite value is still found.
+    for (uint64_t seed = 90; seed < 94; ++seed) {
+        Problem pr = random_problem(60, 14, seed, 1.0);
+        Inequalities A = random_rows(1003, pr.k, seed * 11 + 1, seed % 2 ? 1.0 : 0.3, 0.9);
+        Regulariser reg = ridge(pr.k, 1e-3, 0.05);
+        Inequalities B = A;
+        bound_blocks(B);
+        EXPECT_EQ(B.block_lo.size(), std::size_t(1003 / kBoundRows) * std::size_t(pr.k));
+        std::vector<double> wa, wb;
+        SolveReport ra, rb;
+        std::string ea, eb;
+        ASSERT_TRUE(solve_constrained(pr.sys, reg, A, wa, ra, ea)) << ea;
+        ASSERT_TRUE(solve_constrained(pr.sys, reg, B, wb, rb, eb)) << eb;
+        EXPECT_EQ(wa, wb) << "seed " << seed;
+        EXPECT_EQ(ra.iterations, rb.iterations);
+        EXPECT_EQ(ra.rank, rb.rank);
+    }
+    Problem pr = random_problem(40, 6, 95, 1.0);
+    Inequalities A = random_rows(64, pr.k, 96, 1.0, 0.5);
+    A.values[std::size_t(13) * pr.k + 2] = NAN;
+    bound_blocks(A);
+    std::vector<double> w;
+    SolveReport rep;
+    std::string err;
+    EXPECT_FALSE(solve_constrained(pr.sys, Regulariser(), A, w, rep, err));
+    EXPECT_NE(err.find("finite constraint values"), std::string::npos) << err;
 }
 
 TEST(Solver, RidgeFactorGivesTheBitsOfTheFreeFunctions)
