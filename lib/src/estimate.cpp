@@ -520,15 +520,18 @@ double signed_lambda_of(const SubsetPrep& p, const SubsetSolve& how)
 
 /// Akaike's criterion RSS/σ² + 2·dof of the non-negative solve (the
 /// expected prediction error), against which the signed alternative is
-/// judged; `s2` receives σ².
-double aic_of_nonnegative(
-    const SubsetPrep& p, const SubsetSolve& how, double pixels, const Attempt& best, double& s2)
+/// judged; `s2` receives σ², `rss` (when given) the RSS.
+double aic_of_nonnegative(const SubsetPrep& p, const SubsetSolve& how, double pixels,
+    const Attempt& best, double& s2, double* rss = nullptr)
 {
     const solver::NormalSystem& sub = p.in.sub;
     s2 = std::max(how.noise2, kRssFloor * sub.yy / pixels);
     const double positive
         = double(std::count_if(best.w.begin(), best.w.end(), [](double v) { return v > 0; }));
-    return solver::residual(sub, best.w) / s2 + 2 * positive;
+    const double r = solver::residual(sub, best.w);
+    if (rss)
+        *rss = r;
+    return r / s2 + 2 * positive;
 }
 
 /// The signed alternative: its dof (known before its solve), then, unless
@@ -555,18 +558,24 @@ bool finish_subset(const solver::NormalSystem& full, const std::vector<int>& mem
     SignedAlternative* alt, Solved& out, std::string& error)
 {
     const solver::NormalSystem& sub = p.in.sub;
+    double rss = -1; // of `best`, once known
     if (alt) {
         double s2 = 0;
-        const double aic_nonneg = aic_of_nonnegative(p, how, pixels, best, s2);
+        const double aic_nonneg = aic_of_nonnegative(p, how, pixels, best, s2, &rss);
         if (2 * alt->dof < aic_nonneg) {
             if (!alt->solved || !alt->ok) {
                 error = alt->error;
                 return false;
             }
-            if (solver::residual(sub, alt->t.w) / s2 + 2 * alt->dof < aic_nonneg)
+            const double rss_alt = solver::residual(sub, alt->t.w);
+            if (rss_alt / s2 + 2 * alt->dof < aic_nonneg) {
                 best = std::move(alt->t);
+                rss = rss_alt;
+            }
         }
     }
+    if (rss < 0)
+        rss = solver::residual(sub, best.w);
     out.w.assign(members.size(), 0.0);
     for (std::size_t a = 0; a < p.in.pos.size(); ++a)
         out.w[p.in.pos[a]] = best.w[a];
@@ -574,7 +583,7 @@ bool finish_subset(const solver::NormalSystem& full, const std::vector<int>& mem
     out.info.ridge = best.reg.diag.empty() ? 0.0 : best.reg.diag[0];
     out.info.condition = best.rep.condition;
     out.info.path = best.rep.path;
-    out.info.residual = full.yy > 0 ? solver::residual(sub, best.w) / full.yy : 0.0;
+    out.info.residual = full.yy > 0 ? rss / full.yy : 0.0;
     out.fell_back = best.rep.fell_back;
     out.rank = best.rep.rank;
     out.k = sub.k;

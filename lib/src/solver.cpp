@@ -373,13 +373,37 @@ double residual(const NormalSystem& sys, const std::vector<double>& w)
     for (int i = 0; i < k; ++i)
         if (w[i] != 0)
             nz.push_back(i);
-    double wgw = 0, bw = 0;
-    for (int i : nz) {
+    // (Gw)_i of four rows at once: each its own sum in the order of j, four
+    // chains of adds in flight instead of one.
+    const std::size_t p = nz.size();
+    std::vector<double> g(p);
+    auto row = [&](std::size_t t) { return sys.gram.data() + std::size_t(nz[t]) * k; };
+    std::size_t t = 0;
+    for (; t + 4 <= p; t += 4) {
+        const double *r0 = row(t), *r1 = row(t + 1), *r2 = row(t + 2), *r3 = row(t + 3);
+        double g0 = 0, g1 = 0, g2 = 0, g3 = 0;
+        for (int j : nz) {
+            const double wj = w[j];
+            g0 += r0[j] * wj;
+            g1 += r1[j] * wj;
+            g2 += r2[j] * wj;
+            g3 += r3[j] * wj;
+        }
+        g[t] = g0;
+        g[t + 1] = g1;
+        g[t + 2] = g2;
+        g[t + 3] = g3;
+    }
+    for (; t < p; ++t) {
         double gi = 0;
-        const double* row = sys.gram.data() + std::size_t(i) * k;
         for (int j : nz)
-            gi += row[j] * w[j];
-        wgw += w[i] * gi;
+            gi += row(t)[j] * w[j];
+        g[t] = gi;
+    }
+    double wgw = 0, bw = 0;
+    for (t = 0; t < p; ++t) {
+        const int i = nz[t];
+        wgw += w[i] * g[t];
         bw += sys.rhs[i] * w[i];
     }
     return std::max(0.0, wgw - 2 * bw + sys.yy);
