@@ -193,8 +193,7 @@ constexpr std::size_t kLatticePieces = 4;
 
 std::string lattice_piece(const ClassModel& model, std::size_t i)
 {
-    const std::size_t n = model.lattice.size(),
-                      per = (n + kLatticePieces - 1) / kLatticePieces;
+    const std::size_t n = model.lattice.size(), per = (n + kLatticePieces - 1) / kLatticePieces;
     const std::size_t b = std::min(n, i * per), e = std::min(n, b + per);
     Digest d;
     d.update(std::string("merlfit-class-lattice"));
@@ -485,10 +484,9 @@ bool attempt_subset(const SubsetPrep& p, const SubsetSolve& how, bool nonneg, do
     std::vector<std::vector<double>> path;
     bool ok = nonneg
         ? solver::solve_nonnegative(sub, t.reg, t.w, t.rep, error, early ? &path : nullptr)
-        : t.plausible
-        ? (factor ? factor->solve_constrained(*rows, t.w, t.rep, error)
-                  : solver::solve_constrained(sub, t.reg, *rows, t.w, t.rep, error))
-        : solver::solve_regularised(sub, t.reg, t.w, t.rep, error);
+        : t.plausible ? (factor ? factor->solve_constrained(*rows, t.w, t.rep, error)
+                                : solver::solve_constrained(sub, t.reg, *rows, t.w, t.rep, error))
+                      : solver::solve_regularised(sub, t.reg, t.w, t.rep, error);
     if (!ok)
         return false;
     if (early && !path.empty()) {
@@ -628,7 +626,8 @@ bool solve_subset(GramSet* gs, int c, const solver::NormalSystem& full,
         const double aic_nonneg = aic_of_nonnegative(p, how, pixels, best, s2);
         signed_alternative(p, how, rows, pixels, &aic_nonneg, alt);
     }
-    return finish_subset(full, members, p, how, pixels, best, with_alt ? &alt : nullptr, out, error);
+    return finish_subset(
+        full, members, p, how, pixels, best, with_alt ? &alt : nullptr, out, error);
 }
 
 std::string fallback_warning(int c, const Solved& s)
@@ -798,8 +797,8 @@ ClassSetup class_setup(
 }
 
 /// The lattice rows over the members, shared by the three channels.
-void class_setup_rows(const FitProblem& pb, const ClassModel& model,
-    const std::string& lattice_key, ClassSetup& cs)
+void class_setup_rows(
+    const FitProblem& pb, const ClassModel& model, const std::string& lattice_key, ClassSetup& cs)
 {
     if (lattice_key.empty() || cs.members.empty())
         return;
@@ -954,8 +953,8 @@ bool solve_classes(const FitProblem& pb, const ClassModel& model, const Estimate
         std::call_once(cw.prepared, [&]() {
             const ClassSetup& cs = setups[t / 3];
             const int c = int(t % 3);
-            cw.prep_ok = prepare_subset(pb.gram.get(), c, pb.sys[c], cs.members, cs.how, pixels,
-                cw.prep, cw.prep_error);
+            cw.prep_ok = prepare_subset(
+                pb.gram.get(), c, pb.sys[c], cs.members, cs.how, pixels, cw.prep, cw.prep_error);
         });
     };
     detail::parallel_for_each(tasks.size(), options.nthreads, [&](std::size_t i, int) {
@@ -1146,8 +1145,7 @@ bool build_fit_problem(const BasisImages& images, const ReflectanceMap& map,
         } else {
             const int c = int((t - 4) / chunks);
             const std::size_t j0 = (t - 4) % chunks * kRhsChunk, j1 = std::min(k3, j0 + kRhsChunk);
-            solver::rhs_range(
-                images.column(c, 0), P, j0, j1, y[c].data(), pb.sys[c].rhs.data());
+            solver::rhs_range(images.column(c, 0), P, j0, j1, y[c].data(), pb.sys[c].rhs.data());
         }
     });
     bool any_light = false;
@@ -1179,7 +1177,8 @@ bool build_fit_problem(const BasisImages& images, const ReflectanceMap& map,
         return false;
     }
     pb.lambda = std::isnan(options.lambda) ? kDefaultLambda : options.lambda;
-    pb.noise = noise_from_map ? std::max(map_noise, kMinNoise) : std::max(options.noise_sigma, 1e-6);
+    pb.noise
+        = noise_from_map ? std::max(map_noise, kMinNoise) : std::max(options.noise_sigma, 1e-6);
     pb.sigma2 = pb.noise * pb.noise * pb.yy_all / (3.0 * double(P));
     return true;
 }

@@ -92,8 +92,8 @@ template <int C> void dots(const float* const* a, const double* b, std::size_t m
 
 } // namespace
 
-void rhs_range(const float* Y, std::size_t m, std::size_t j0, std::size_t j1, const double* y,
-    double* b)
+void rhs_range(
+    const float* Y, std::size_t m, std::size_t j0, std::size_t j1, const double* y, double* b)
 {
     constexpr int kColumns = 3; // 12 accumulators, one register of b and one of Y
     std::size_t j = j0;
@@ -152,9 +152,8 @@ void rhs_from_columns(
     b.assign(std::size_t(k), 0.0);
     // Reading Y (m·k floats, far larger than the caches) is the cost: the
     // columns are split over the workers so both cores stream.
-    detail::parallel_for_chunks(std::size_t(k), 8, nthreads, [&](std::size_t j0, std::size_t j1) {
-        rhs_range(Y, m, j0, j1, y, b.data());
-    });
+    detail::parallel_for_chunks(std::size_t(k), 8, nthreads,
+        [&](std::size_t j0, std::size_t j1) { rhs_range(Y, m, j0, j1, y, b.data()); });
 }
 
 } // namespace solver

@@ -24,8 +24,8 @@ double dot(const float* a, const double* b, std::size_t m);
 
 /// b[j] = Y_jᵀy for the columns j in [j0, j1), on the calling thread, each
 /// the bits of dot(); several columns share each read of y.
-void rhs_range(const float* Y, std::size_t m, std::size_t j0, std::size_t j1, const double* y,
-    double* b);
+void rhs_range(
+    const float* Y, std::size_t m, std::size_t j0, std::size_t j1, const double* y, double* b);
 
 /// b = Yᵀy (k entries).
 void rhs_from_columns(const float* Y, std::size_t m, int k, const double* y, std::vector<double>& b,

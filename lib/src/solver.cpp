@@ -279,8 +279,10 @@ void bound_blocks(Inequalities& ineq)
             const float* r = ineq.values.data() + b * k;
             for (std::size_t j = 0; j < k; ++j) {
                 const float x = r[j];
-                lo[j] = std::isfinite(x) ? std::min(lo[j], x) : -std::numeric_limits<float>::infinity();
-                hi[j] = std::isfinite(x) ? std::max(hi[j], x) : std::numeric_limits<float>::infinity();
+                lo[j] = std::isfinite(x) ? std::min(lo[j], x)
+                                         : -std::numeric_limits<float>::infinity();
+                hi[j] = std::isfinite(x) ? std::max(hi[j], x)
+                                         : std::numeric_limits<float>::infinity();
             }
         }
     }
@@ -637,8 +639,8 @@ bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const In
     return RidgeFactor(sys, reg).solve_constrained(ineq, w, report, error);
 }
 
-bool RidgeFactor::solve_constrained(const Inequalities& ineq, std::vector<double>& w,
-    SolveReport& report, std::string& error) const
+bool RidgeFactor::solve_constrained(
+    const Inequalities& ineq, std::vector<double>& w, SolveReport& report, std::string& error) const
 {
     const Impl& m = *m_impl;
     const Equilibrated& e = m.e;

@@ -124,8 +124,8 @@ public:
     /// ridge_dof(sys, reg).
     double dof() const;
     /// solve_constrained(sys, reg, ineq, w, report, error).
-    bool solve_constrained(const Inequalities& ineq, std::vector<double>& w,
-        SolveReport& report, std::string& error) const;
+    bool solve_constrained(const Inequalities& ineq, std::vector<double>& w, SolveReport& report,
+        std::string& error) const;
 
 private:
     struct Impl;
