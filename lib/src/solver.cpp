@@ -11,10 +11,15 @@
 #include <Eigen/QR>
 #include <Eigen/SVD>
 
+#ifdef __AVX__
+#include <immintrin.h>
+#endif
+
 #include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <memory>
 #include <sstream>
 
 namespace merlfit {
@@ -72,14 +77,22 @@ Equilibrated equilibrate(const NormalSystem& sys, const Regulariser& reg, int& e
         double d = reg.diag.empty() ? 0.0 : reg.diag[i];
         double mu = reg.mean.empty() ? 0.0 : reg.mean[i];
         e.r[a] = (sys.rhs[i] + d * mu) * e.scale[a];
-        for (int c = 0; c < n; ++c) {
-            int j = e.keep[c];
-            double v = sys.gram[std::size_t(i) * k + j];
-            if (i == j)
-                v += d;
-            e.A(a, c) = v * e.scale[a] * e.scale[c];
-        }
     }
+    // In tiles: G is read by rows and Ã (column-major) written by columns,
+    // each a few cache lines per tile instead of one per value.
+    constexpr int kTile = 16;
+    for (int a0 = 0; a0 < n; a0 += kTile)
+        for (int c0 = 0; c0 < n; c0 += kTile)
+            for (int c = c0; c < std::min(n, c0 + kTile); ++c) {
+                const int j = e.keep[c];
+                for (int a = a0; a < std::min(n, a0 + kTile); ++a) {
+                    const int i = e.keep[a];
+                    double v = sys.gram[std::size_t(i) * k + j];
+                    if (i == j)
+                        v += reg.diag.empty() ? 0.0 : reg.diag[i];
+                    e.A(a, c) = v * e.scale[a] * e.scale[c];
+                }
+            }
     return e;
 }
 
@@ -142,62 +155,164 @@ VectorXd factor_solve(const MatrixXd& A, const VectorXd& r, SolveReport& report)
 typedef double Double4 __attribute__((vector_size(32)));
 typedef float Float4 __attribute__((vector_size(16)));
 
+/// Four floats as four doubles: one vcvtps2pd from memory (GCC 12 splits
+/// __builtin_convertvector of four floats into halves and inserts).
 Double4 load4(const float* p)
 {
+#ifdef __AVX__
+    return Double4(_mm256_cvtps_pd(_mm_loadu_ps(p)));
+#else
     Float4 f;
     std::memcpy(&f, p, sizeof f);
     return __builtin_convertvector(f, Double4);
+#endif
 }
 
 /// v = A w for `rows` row-major float rows of k values: four rows at once,
-/// each summed in four lanes, so that every load of w serves four rows.
-/// With `norms`, also the norm of each row of A diag(scale) in the same pass
-/// (the rows are read once: their reads are the cost).
-void row_products(const float* A, int rows, std::size_t k, const double* w, double* v,
-    const double* scale = nullptr, double* norms = nullptr)
+/// each summed in four lanes, so that every load of w serves four rows; the
+/// last rows % 4 rows one by one.
+/// (Four named sums: kept in an array inside the solve, they went through
+/// the stack on every step.)
+/// With the block bounds of Inequalities (lo, hi, abs_max), a block of
+/// kBoundRows rows whose lower bound Σ_j (w_j > 0 ? lo_j : hi_j)·w_j exceeds
+/// 1e-10·max|A|·Σ_j |w_j| (far above the round-off of either sum) is not
+/// scanned: each of its v is set to that bound, > 0 like the exact value.
+/// The rows that are scanned get the bits of the scan without bounds.
+__attribute__((noinline)) void row_products(const float* A, int rows, std::size_t k,
+    const double* w, double* v, const float* lo = nullptr, const float* hi = nullptr,
+    float abs_max = 0)
 {
-    auto dot_tail = [&](const float* r, std::size_t from, double& t, double& q) {
-        for (std::size_t c = from; c < k; ++c) {
-            t += double(r[c]) * w[c];
-            if (norms) {
-                const double x = double(r[c]) * scale[c];
-                q += x * x;
-            }
-        }
-    };
     auto sum = [](Double4 s) { return (s[0] + s[1]) + (s[2] + s[3]); };
+    std::vector<double> wp, wn;
+    double margin = 0;
+    if (lo) {
+        wp.resize(k);
+        wn.resize(k);
+        double l1 = 0;
+        for (std::size_t j = 0; j < k; ++j) {
+            wp[j] = std::max(w[j], 0.0);
+            wn[j] = std::min(w[j], 0.0);
+            l1 += std::abs(w[j]);
+        }
+        // Above the round-off of either sum: Σ_j |A_bj w_j| ≤ max|A| · Σ_j |w_j|.
+        margin = 1e-10 * double(abs_max) * l1;
+    }
+    const int bounded = lo ? rows / kBoundRows * kBoundRows : 0;
     int b = 0;
     for (; b + 4 <= rows; b += 4) {
-        const float* r = A + std::size_t(b) * k;
-        Double4 s[4] = {}, q[4] = {};
-        std::size_t a = 0;
-        for (; a + 4 <= k; a += 4) {
-            Double4 wa, sa;
-            std::memcpy(&wa, w + a, sizeof wa);
-            if (norms)
-                std::memcpy(&sa, scale + a, sizeof sa);
-            for (std::size_t i = 0; i < 4; ++i) {
-                const Double4 x = load4(r + i * k + a);
-                s[i] += x * wa;
-                if (norms)
-                    q[i] += (x * sa) * (x * sa);
+        if (b < bounded && b % kBoundRows == 0) {
+            const float* l = lo + std::size_t(b / kBoundRows) * k;
+            const float* h = hi + std::size_t(b / kBoundRows) * k;
+            // In four independent lanes of sums (any order bounds the same
+            // way; one chain of adds was as slow as scanning the rows).
+            Double4 q0 = {}, q1 = {}, q2 = {}, q3 = {};
+            std::size_t j = 0;
+            for (; j + 8 <= k; j += 8) {
+                Double4 p0, n0, p1, n1;
+                std::memcpy(&p0, wp.data() + j, sizeof p0);
+                std::memcpy(&n0, wn.data() + j, sizeof n0);
+                std::memcpy(&p1, wp.data() + j + 4, sizeof p1);
+                std::memcpy(&n1, wn.data() + j + 4, sizeof n1);
+                q0 += load4(l + j) * p0;
+                q1 += load4(h + j) * n0;
+                q2 += load4(l + j + 4) * p1;
+                q3 += load4(h + j + 4) * n1;
+            }
+            double lb = sum((q0 + q1) + (q2 + q3));
+            for (; j < k; ++j)
+                lb += double(l[j]) * wp[j] + double(h[j]) * wn[j];
+            if (lb > margin) {
+                for (int i = 0; i < kBoundRows; ++i)
+                    v[b + i] = lb;
+                b += kBoundRows - 4;
+                continue;
             }
         }
+        const float* r = A + std::size_t(b) * k;
+        Double4 s0 = {}, s1 = {}, s2 = {}, s3 = {};
+        std::size_t a = 0;
+        for (; a + 4 <= k; a += 4) {
+            Double4 wa;
+            std::memcpy(&wa, w + a, sizeof wa);
+            s0 += load4(r + a) * wa;
+            s1 += load4(r + k + a) * wa;
+            s2 += load4(r + 2 * k + a) * wa;
+            s3 += load4(r + 3 * k + a) * wa;
+        }
+        const Double4 s[4] = {s0, s1, s2, s3};
         for (std::size_t i = 0; i < 4; ++i) {
-            double t = sum(s[i]), n = sum(q[i]);
-            dot_tail(r + i * k, a, t, n);
+            double t = sum(s[i]);
+            for (std::size_t c = a; c < k; ++c)
+                t += double(r[i * k + c]) * w[c];
             v[b + int(i)] = t;
-            if (norms)
-                norms[b + int(i)] = std::sqrt(n);
         }
     }
     for (; b < rows; ++b) {
-        double t = 0, n = 0;
-        dot_tail(A + std::size_t(b) * k, 0, t, n);
+        const float* r = A + std::size_t(b) * k;
+        double t = 0;
+        for (std::size_t c = 0; c < k; ++c)
+            t += double(r[c]) * w[c];
         v[b] = t;
-        if (norms)
-            norms[b] = std::sqrt(n);
     }
+}
+
+} // namespace
+
+void bound_blocks(Inequalities& ineq)
+{
+    ineq.block_lo.clear();
+    ineq.block_hi.clear();
+    ineq.abs_max = 0;
+    for (float x : ineq.values)
+        ineq.abs_max = std::isfinite(x) ? std::max(ineq.abs_max, std::abs(x))
+                                        : std::numeric_limits<float>::infinity();
+    if (ineq.rows <= 0 || ineq.values.size() % std::size_t(ineq.rows) != 0)
+        return;
+    const std::size_t k = ineq.values.size() / std::size_t(ineq.rows);
+    const std::size_t blocks = std::size_t(ineq.rows / kBoundRows);
+    ineq.block_lo.assign(blocks * k, std::numeric_limits<float>::infinity());
+    ineq.block_hi.assign(blocks * k, -std::numeric_limits<float>::infinity());
+    for (std::size_t g = 0; g < blocks; ++g) {
+        float* lo = ineq.block_lo.data() + g * k;
+        float* hi = ineq.block_hi.data() + g * k;
+        for (std::size_t b = g * kBoundRows; b < (g + 1) * kBoundRows; ++b) {
+            const float* r = ineq.values.data() + b * k;
+            for (std::size_t j = 0; j < k; ++j) {
+                const float x = r[j];
+                lo[j] = std::isfinite(x) ? std::min(lo[j], x)
+                                         : -std::numeric_limits<float>::infinity();
+                hi[j] = std::isfinite(x) ? std::max(hi[j], x)
+                                         : std::numeric_limits<float>::infinity();
+            }
+        }
+    }
+}
+
+namespace {
+
+/// Norm of row b of A diag(scale) (row_products' layout), summed in four
+/// lanes where row_products takes b in a block of four rows, else in order.
+/// Only a violated row needs its norm: most rows never do.
+double row_norm(const float* A, int rows, std::size_t k, int b, const double* scale)
+{
+    const float* r = A + std::size_t(b) * k;
+    double n = 0;
+    std::size_t a = 0;
+    if (b < rows / 4 * 4) {
+        Double4 q = {};
+        for (; a + 4 <= k; a += 4) {
+            Double4 sa;
+            std::memcpy(&sa, scale + a, sizeof sa);
+            const Double4 x = load4(r + a);
+            q += (x * sa) * (x * sa);
+        }
+        n = (q[0] + q[1]) + (q[2] + q[3]);
+    }
+    for (; a < k; ++a) {
+        const double x = double(r[a]) * scale[a];
+        n += x * x;
+    }
+    return std::sqrt(n);
 }
 
 std::string fmt(double v)
@@ -254,15 +369,43 @@ NormalSystem restrict_system(const NormalSystem& sys, const std::vector<int>& in
 double residual(const NormalSystem& sys, const std::vector<double>& w)
 {
     const int k = sys.k;
-    double wgw = 0, bw = 0;
-    for (int i = 0; i < k; ++i) {
-        if (w[i] == 0)
-            continue;
+    // Only the nonzero weights (a sparse path iterate has few): a zero
+    // weight adds exactly 0 to every sum, so the value is that of the full sums.
+    std::vector<int> nz;
+    for (int i = 0; i < k; ++i)
+        if (w[i] != 0)
+            nz.push_back(i);
+    // (Gw)_i of four rows at once: each its own sum in the order of j, four
+    // chains of adds in flight instead of one.
+    const std::size_t p = nz.size();
+    std::vector<double> g(p);
+    auto row = [&](std::size_t t) { return sys.gram.data() + std::size_t(nz[t]) * k; };
+    std::size_t t = 0;
+    for (; t + 4 <= p; t += 4) {
+        const double *r0 = row(t), *r1 = row(t + 1), *r2 = row(t + 2), *r3 = row(t + 3);
+        double g0 = 0, g1 = 0, g2 = 0, g3 = 0;
+        for (int j : nz) {
+            const double wj = w[j];
+            g0 += r0[j] * wj;
+            g1 += r1[j] * wj;
+            g2 += r2[j] * wj;
+            g3 += r3[j] * wj;
+        }
+        g[t] = g0;
+        g[t + 1] = g1;
+        g[t + 2] = g2;
+        g[t + 3] = g3;
+    }
+    for (; t < p; ++t) {
         double gi = 0;
-        const double* row = sys.gram.data() + std::size_t(i) * k;
-        for (int j = 0; j < k; ++j)
-            gi += row[j] * w[j];
-        wgw += w[i] * gi;
+        for (int j : nz)
+            gi += row(t)[j] * w[j];
+        g[t] = gi;
+    }
+    double wgw = 0, bw = 0;
+    for (t = 0; t < p; ++t) {
+        const int i = nz[t];
+        wgw += w[i] * g[t];
         bw += sys.rhs[i] * w[i];
     }
     return std::max(0.0, wgw - 2 * bw + sys.yy);
@@ -444,13 +587,69 @@ double ridge_dof(const NormalSystem& sys, const Regulariser& reg)
     return std::isfinite(dof) ? std::min(std::max(dof, 0.0), double(k)) : double(k);
 }
 
+struct RidgeFactor::Impl {
+    const NormalSystem& sys;
+    const Regulariser& reg;
+    bool valid = false; // check_input passed
+    std::string error; // its message otherwise
+    int excluded = 0;
+    Equilibrated e;
+    Eigen::LLT<MatrixXd> llt; // of e.A (when e keeps an unknown)
+
+    Impl(const NormalSystem& s, const Regulariser& r)
+        : sys(s)
+        , reg(r)
+    {
+        valid = check_input("solve_constrained", sys, reg, error);
+        if (!valid)
+            return;
+        e = equilibrate(sys, reg, excluded);
+        if (!e.keep.empty())
+            llt.compute(e.A);
+    }
+};
+
+RidgeFactor::RidgeFactor(const NormalSystem& sys, const Regulariser& reg)
+    : m_impl(std::make_unique<Impl>(sys, reg))
+{
+}
+
+RidgeFactor::~RidgeFactor() = default;
+
+double RidgeFactor::dof() const
+{
+    const Impl& m = *m_impl;
+    const int k = m.sys.k;
+    if (m.reg.diag.empty())
+        return double(k);
+    // ridge_dof's matrix is the equilibrated one when no unknown is excluded
+    // (its scale is 1/sqrt(H_ii) too): then its factor is this one, bit for bit.
+    if (!m.valid || int(m.e.keep.size()) != k || m.llt.info() != Eigen::Success)
+        return ridge_dof(m.sys, m.reg);
+    const MatrixXd Linv = m.llt.matrixL().solve(MatrixXd::Identity(k, k));
+    double dof = double(k);
+    for (int i = 0; i < k; ++i)
+        dof -= m.reg.diag[std::size_t(i)] * m.e.scale[i] * m.e.scale[i] * Linv.col(i).squaredNorm();
+    return std::isfinite(dof) ? std::min(std::max(dof, 0.0), double(k)) : double(k);
+}
+
 bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const Inequalities& ineq,
     std::vector<double>& w, SolveReport& report, std::string& error)
 {
+    return RidgeFactor(sys, reg).solve_constrained(ineq, w, report, error);
+}
+
+bool RidgeFactor::solve_constrained(
+    const Inequalities& ineq, std::vector<double>& w, SolveReport& report, std::string& error) const
+{
+    const Impl& m = *m_impl;
+    const Equilibrated& e = m.e;
     report = SolveReport();
-    if (!check_input("solve_constrained", sys, reg, error))
+    if (!m.valid) {
+        error = m.error;
         return false;
-    const int k = sys.k;
+    }
+    const int k = m.sys.k;
     auto bad_rows = [&]() {
         error = "solve_constrained: " + std::to_string(ineq.values.size())
             + " finite constraint values expected as " + std::to_string(ineq.rows) + " rows of "
@@ -459,27 +658,30 @@ bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const In
     };
     if (ineq.rows < 0 || ineq.values.size() != std::size_t(ineq.rows) * std::size_t(k))
         return bad_rows();
-    Equilibrated e = equilibrate(sys, reg, report.excluded);
+    report.excluded = m.excluded;
     const int n = int(e.keep.size());
     w.assign(std::size_t(k), 0.0);
     report.path = n == 0 ? "none" : "qp";
     if (n == 0)
         return all_finite(ineq.values) || bad_rows();
-    Eigen::LLT<MatrixXd> llt(e.A);
-    double rc = llt.info() == Eigen::Success ? llt.rcond() : 0.0;
+    const Eigen::LLT<MatrixXd>* factor = &m.llt;
+    Eigen::LLT<MatrixXd> ridged;
+    double rc = m.llt.info() == Eigen::Success ? m.llt.rcond() : 0.0;
     if (!(rc * kMaxCondition >= 1)) {
         // Singular or nearly (no ridge): the smallest ridge that makes the
         // problem strictly convex, so its optimum is unique.
         MatrixXd A = e.A;
         A.diagonal().array() += 1e-10;
-        llt.compute(A);
+        ridged.compute(A);
+        factor = &ridged;
         report.fell_back = true;
-        if (llt.info() != Eigen::Success) {
+        if (ridged.info() != Eigen::Success) {
             error = "solve_constrained: the system is not positive semi-definite";
             return false;
         }
-        rc = llt.rcond();
+        rc = ridged.rcond();
     }
+    const Eigen::LLT<MatrixXd>& llt = *factor;
     report.condition = rc > 0 ? 1.0 / rc : std::numeric_limits<double>::infinity();
     const VectorXd xu = llt.solve(e.r);
     // The rows stay as given (no copy: a lattice has thousands): a round
@@ -499,34 +701,54 @@ bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const In
     VectorXd x = xu, wk = VectorXd::Zero(k), scale = VectorXd::Zero(k);
     for (int a = 0; a < n; ++a)
         scale[e.keep[a]] = e.scale[a];
-    std::vector<double> norms; // of the rows of scaled_row, from the first scan
+    // Norms of the rows of scaled_row, made when a row is first violated (< 0: not yet).
+    std::vector<double> norms(std::size_t(ineq.rows), -1.0);
     MatrixXd V(n, 0), Q(0, 0); // over the working set (below)
     VectorXd c(0);
     std::vector<char> in_set(std::size_t(ineq.rows), 0);
     std::vector<double> lambda;
     const std::size_t add_per_round = std::size_t(std::max(8, n / 4));
+    // Each round's dual grows with the working set: rounds enough for a set
+    // of 8n + 64 rows, far beyond what any optimum of n unknowns needs (at
+    // most n rows bind; the lattices of real fits end within 11 rounds and
+    // 2n rows). A degenerate set of rows ends there with an error instead of
+    // entering every row.
+    const int max_rounds = 8 + (8 * n + 64) / int(add_per_round);
+    const std::size_t bound_values = std::size_t(ineq.rows / kBoundRows) * std::size_t(k);
+    const bool bounds = ineq.block_lo.size() == bound_values && ineq.block_hi.size() == bound_values
+        && bound_values > 0 && std::isfinite(ineq.abs_max);
     for (;;) {
         for (int a = 0; a < n; ++a)
             wk[e.keep[a]] = x[a] * e.scale[a];
         VectorXd v(ineq.rows);
-        const bool first = norms.empty();
-        if (first)
-            norms.resize(std::size_t(ineq.rows));
         row_products(ineq.values.data(), ineq.rows, std::size_t(k), wk.data(), v.data(),
-            scale.data(), first ? norms.data() : nullptr);
+            bounds ? ineq.block_lo.data() : nullptr, bounds ? ineq.block_hi.data() : nullptr,
+            ineq.abs_max);
         if (report.iterations == 0 && !v.allFinite())
             return bad_rows();
-        const double tol = 1e-9 * x.norm();
+        // Relative to the iterate, but not below 1e-15 of the free optimum:
+        // where the rows leave only w ≈ 0, x shrinks to round-off, and so
+        // would a tolerance relative to it alone.
+        const double tol = 1e-9 * std::max(x.norm(), 1e-6 * xu.norm());
         std::vector<std::pair<double, int>> violated;
         for (int b = 0; b < ineq.rows; ++b) {
             if (in_set[std::size_t(b)] || !(v[b] < 0))
                 continue;
-            const double norm = norms[std::size_t(b)];
+            double& norm = norms[std::size_t(b)];
+            if (norm < 0)
+                norm = row_norm(ineq.values.data(), ineq.rows, std::size_t(k), b, scale.data());
             if (norm > 0 && v[b] < -tol * norm)
                 violated.emplace_back(v[b] / norm, b);
         }
         if (violated.empty())
             break;
+        if (report.iterations >= max_rounds) {
+            error = "solve_constrained: no optimum after " + std::to_string(report.iterations)
+                + " rounds: " + std::to_string(V.cols()) + " of " + std::to_string(ineq.rows)
+                + " rows in the working set, " + std::to_string(violated.size())
+                + " still violated, " + std::to_string(n) + " unknowns";
+            return false;
+        }
         const std::size_t add = std::min(add_per_round, violated.size());
         std::partial_sort(violated.begin(), violated.begin() + std::ptrdiff_t(add), violated.end());
         const Eigen::Index s0 = V.cols(), na = Eigen::Index(add);

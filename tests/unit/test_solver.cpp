@@ -498,6 +498,102 @@ TEST(Solver, ConstrainedOverManyRowsIsTheOptimumOfItsBindingRows)
     }
 }
 
+TEST(Solver, ConstrainedEndsOnDegenerateRows)
+{
+    // Half the rows negated: A_b w ≥ 0 and −A_b w ≥ 0 leave only w = 0.
+    // A tolerance relative to the shrinking iterate alone kept finding
+    // round-off violations until every row had entered (2000/8 rounds, each
+    // dual larger: 17 s); the tolerance has a floor now, and the rounds a
+    // bound (8 + (8n + 64)/8 = 28 here) whose error names the counts.
+    Problem pr = random_problem(36, 12, 70, 1.0);
+    Inequalities A = random_rows(2000, pr.k, 71, 1.0, 0.9);
+    for (int b = 0; b < A.rows; b += 2)
+        for (int j = 0; j < pr.k; ++j)
+            A.values[std::size_t(b) * pr.k + j] *= -1;
+    Regulariser reg = ridge(pr.k, 1e-3, 0.05);
+    std::vector<double> w;
+    SolveReport rep;
+    std::string err;
+    const bool ok = solve_constrained(pr.sys, reg, A, w, rep, err);
+    if (ok) {
+        EXPECT_LT(norm(w), 1e-9) << "the only feasible point is 0";
+    } else {
+        EXPECT_EQ(rep.iterations, 28);
+        EXPECT_NE(err.find("no optimum after 28 rounds"), std::string::npos) << err;
+        EXPECT_NE(err.find("of 2000 rows in the working set"), std::string::npos) << err;
+        EXPECT_NE(err.find("12 unknowns"), std::string::npos) << err;
+    }
+}
+
+TEST(Solver, ConstrainedBlockBoundsChangeNoBit)
+{
+    // Blocks of rows that provably hold are skipped by the scan (bounds of
+    // bound_blocks); the solve is the same to the bit, also when the rows
+    // bind and with a row count that is not a multiple of the block, and a
+    // non-finite value is still found.
+    for (uint64_t seed = 90; seed < 94; ++seed) {
+        Problem pr = random_problem(60, 14, seed, 1.0);
+        Inequalities A = random_rows(1003, pr.k, seed * 11 + 1, seed % 2 ? 1.0 : 0.3, 0.9);
+        Regulariser reg = ridge(pr.k, 1e-3, 0.05);
+        Inequalities B = A;
+        bound_blocks(B);
+        EXPECT_EQ(B.block_lo.size(), std::size_t(1003 / kBoundRows) * std::size_t(pr.k));
+        std::vector<double> wa, wb;
+        SolveReport ra, rb;
+        std::string ea, eb;
+        ASSERT_TRUE(solve_constrained(pr.sys, reg, A, wa, ra, ea)) << ea;
+        ASSERT_TRUE(solve_constrained(pr.sys, reg, B, wb, rb, eb)) << eb;
+        EXPECT_EQ(wa, wb) << "seed " << seed;
+        EXPECT_EQ(ra.iterations, rb.iterations);
+        EXPECT_EQ(ra.rank, rb.rank);
+    }
+    Problem pr = random_problem(40, 6, 95, 1.0);
+    Inequalities A = random_rows(64, pr.k, 96, 1.0, 0.5);
+    A.values[std::size_t(13) * pr.k + 2] = NAN;
+    bound_blocks(A);
+    std::vector<double> w;
+    SolveReport rep;
+    std::string err;
+    EXPECT_FALSE(solve_constrained(pr.sys, Regulariser(), A, w, rep, err));
+    EXPECT_NE(err.find("finite constraint values"), std::string::npos) << err;
+}
+
+TEST(Solver, RidgeFactorGivesTheBitsOfTheFreeFunctions)
+{
+    // One factor for ridge_dof and solve_constrained (the signed class
+    // solve's two uses): the bits of ridge_dof, which factors on its own, and
+    // a solve after dof() that is the free function's; also where an unknown
+    // is excluded (a zero column without prior) or the ridge is 0.
+    for (uint64_t seed = 80; seed < 86; ++seed) {
+        Problem pr = random_problem(50, 10, seed, 1.0);
+        if (seed == 84)
+            for (int j = 0; j < pr.k; ++j) {
+                pr.sys.gram[std::size_t(j)] = pr.sys.gram[std::size_t(j) * pr.k] = 0;
+                pr.sys.rhs[0] = 0;
+            }
+        Inequalities A = random_rows(500, pr.k, seed * 3 + 1, 0.4, 1.0);
+        for (double t : {0.0, 1e-3, 0.5}) {
+            Regulariser reg;
+            if (t > 0) {
+                reg = ridge(pr.k, t, 0.05);
+                if (seed == 84)
+                    reg.diag[0] = 0;
+            }
+            const RidgeFactor f(pr.sys, reg);
+            EXPECT_EQ(f.dof(), ridge_dof(pr.sys, reg)) << "seed " << seed << " t " << t;
+            std::vector<double> wf, w;
+            SolveReport rf, r;
+            std::string ef, e;
+            const bool okf = f.solve_constrained(A, wf, rf, ef);
+            ASSERT_EQ(okf, solve_constrained(pr.sys, reg, A, w, r, e)) << ef << " / " << e;
+            EXPECT_EQ(wf, w) << "seed " << seed << " t " << t;
+            EXPECT_EQ(rf.iterations, r.iterations);
+            EXPECT_EQ(rf.excluded, r.excluded);
+            EXPECT_EQ(rf.fell_back, r.fell_back);
+        }
+    }
+}
+
 TEST(Solver, ConstrainedRejectsBadRows)
 {
     Problem pr = random_problem(20, 3, 5);
