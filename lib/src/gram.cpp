@@ -3,12 +3,9 @@
 #include "gram.h"
 
 #include "parallel.h"
+#include "simd4.h"
 
 #include <Eigen/Core>
-
-#ifdef __AVX__
-#include <immintrin.h>
-#endif
 
 #include <algorithm>
 #include <cstring>
@@ -46,22 +43,8 @@ double dot(const float* a, const double* b, std::size_t m)
 
 namespace {
 
-// Four doubles in one AVX register (GCC/Clang vector extension).
-typedef double Double4 __attribute__((vector_size(32)));
-typedef float Float4 __attribute__((vector_size(16)));
-
-/// Four floats as four doubles: one vcvtps2pd from memory (GCC 12 splits
-/// __builtin_convertvector of four floats into halves and inserts).
-Double4 load4(const float* p)
-{
-#ifdef __AVX__
-    return Double4(_mm256_cvtps_pd(_mm_loadu_ps(p)));
-#else
-    Float4 f;
-    std::memcpy(&f, p, sizeof f);
-    return __builtin_convertvector(f, Double4);
-#endif
-}
+using detail::Double4;
+using detail::load4;
 
 /// dot() of `C` columns at once: each load of b serves C columns (b is
 /// larger than the L1 cache, so reading it again per column was the cost),

@@ -4,16 +4,13 @@
 #include "solver.h"
 
 #include "gram.h"
+#include "simd4.h"
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <Eigen/Eigenvalues>
 #include <Eigen/QR>
 #include <Eigen/SVD>
-
-#ifdef __AVX__
-#include <immintrin.h>
-#endif
 
 #include <algorithm>
 #include <cmath>
@@ -151,22 +148,8 @@ VectorXd factor_solve(const MatrixXd& A, const VectorXd& r, SolveReport& report)
     return x;
 }
 
-// Four doubles in one AVX register (GCC/Clang vector extension).
-typedef double Double4 __attribute__((vector_size(32)));
-typedef float Float4 __attribute__((vector_size(16)));
-
-/// Four floats as four doubles: one vcvtps2pd from memory (GCC 12 splits
-/// __builtin_convertvector of four floats into halves and inserts).
-Double4 load4(const float* p)
-{
-#ifdef __AVX__
-    return Double4(_mm256_cvtps_pd(_mm_loadu_ps(p)));
-#else
-    Float4 f;
-    std::memcpy(&f, p, sizeof f);
-    return __builtin_convertvector(f, Double4);
-#endif
-}
+using detail::Double4;
+using detail::load4;
 
 /// v = A w for `rows` row-major float rows of k values: four rows at once,
 /// each summed in four lanes, so that every load of w serves four rows; the
