@@ -33,6 +33,8 @@
 #include <cstring>
 #include <dirent.h>
 #include <fcntl.h>
+#include <memory>
+#include <mutex>
 #include <set>
 #include <sstream>
 #include <sys/stat.h>
@@ -52,6 +54,23 @@ inline double file_double(double v)
     std::memcpy(&v, &u, sizeof v);
 #endif
     return v;
+}
+
+/// The values of n increasing bins from a window of file doubles that starts
+/// at bin b0, scaled by k into floats (missing values, < 0, become −1),
+/// branch-free; true when one is NaN, infinite or beyond float. Apart from
+/// the gather so that its loop keeps everything in registers.
+bool convert_run(const double* __restrict window, uint32_t b0, const uint32_t* __restrict bins,
+    std::size_t n, double k, float* __restrict out)
+{
+    int bad = 0;
+    for (std::size_t q = 0; q < n; ++q) {
+        const double v = file_double(window[bins[q] - b0]);
+        const double p = v * k;
+        bad |= !(v < 0 ? v > -HUGE_VAL : p <= FLT_MAX);
+        out[q] = v < 0 ? -1.0f : float(p);
+    }
+    return bad != 0;
 }
 
 std::string file_stem(const std::string& path)
@@ -195,6 +214,9 @@ public:
             }
         }
         m_digest = d.hex();
+        m_open.resize(std::min(m_paths.size(), kKeptOpen));
+        for (std::unique_ptr<OpenFile>& f : m_open)
+            f = std::make_unique<OpenFile>();
         return true;
     }
 
@@ -204,14 +226,10 @@ public:
         if (!check_material(m, error))
             return false;
         const std::string& path = m_paths[m];
-        // The file may have changed since open: check it again, and read
-        // through pread (a file truncated meanwhile is an error, where a
-        // memory map would fault).
-        struct stat st;
-        int fd = open_merl_file(path, "Basis::gather", st, error);
+        const int fd = material_fd(m, error);
         if (fd < 0)
             return false;
-        FdCloser closer(fd);
+        FdCloser closer(m < m_open.size() ? -1 : fd); // closes a file not kept open
         // Bins in increasing order (callers usually pass them so): others are
         // read in sorted order into a scratch copy, then put in place.
         const uint32_t* sorted = bins;
@@ -236,39 +254,40 @@ public:
             return false;
         }
         // One read covers a run of bins less than 4 KiB apart (reading a
-        // page costs about a system call), within a 64 KiB window.
+        // page costs about a system call), within a 64 KiB window. The runs
+        // are the same in the three channels' planes.
         constexpr std::size_t kWindow = 8192, kGap = 512;
+        std::vector<std::size_t> run_end; // one past each run's last bin
+        for (std::size_t i = 0; i < nbins;) {
+            const uint32_t b0 = sorted[i];
+            std::size_t j = i + 1;
+            while (j < nbins && sorted[j] < b0 + kWindow && sorted[j] - sorted[j - 1] <= kGap)
+                ++j;
+            run_end.push_back(j);
+            i = j;
+        }
         std::vector<double> window(kWindow);
         for (int c = 0; c < 3; ++c) {
             const uint64_t plane = 12 + uint64_t(c) * kMerlBins * sizeof(double);
             const double k = kMerlScale[c];
             float* plane_out = dst + std::size_t(c) * nbins;
-            for (std::size_t i = 0; i < nbins;) {
+            std::size_t i = 0;
+            for (const std::size_t j : run_end) {
                 const uint32_t b0 = sorted[i];
-                std::size_t j = i + 1; // one past the run
-                while (j < nbins && sorted[j] < b0 + kWindow && sorted[j] - sorted[j - 1] <= kGap)
-                    ++j;
                 const std::size_t span = sorted[j - 1] - b0 + 1;
                 if (!pread_exact(fd, window.data(), span * sizeof(double),
                         plane + uint64_t(b0) * sizeof(double), path, "Basis::gather", error))
                     return false;
-                // Branch-free conversion; a bad value is looked for again
-                // only when the run has one.
-                bool bad = false;
-                for (std::size_t q = i; q < j; ++q) {
-                    const double v = file_double(window[sorted[q] - b0]);
-                    const double p = v * k;
-                    bad |= !(v < 0 ? v > -HUGE_VAL : p <= FLT_MAX); // NaN, Inf or beyond float
-                    plane_out[q] = v < 0 ? -1.0f : float(p);
-                }
-                for (std::size_t q = i; bad && q < j; ++q) {
-                    const double v = file_double(window[sorted[q] - b0]);
-                    if (!(v < 0 ? v > -HUGE_VAL : v * k <= FLT_MAX)) {
-                        error = "Basis::gather \"" + path
-                            + "\": " + merl_check_value(c, sorted[q], v);
-                        return false;
+                // A bad value is looked for again only when the run has one.
+                if (convert_run(window.data(), b0, sorted + i, j - i, k, plane_out + i))
+                    for (std::size_t q = i; q < j; ++q) {
+                        const double v = file_double(window[sorted[q] - b0]);
+                        if (!(v < 0 ? v > -HUGE_VAL : v * k <= FLT_MAX)) {
+                            error = "Basis::gather \"" + path
+                                + "\": " + merl_check_value(c, sorted[q], v);
+                            return false;
+                        }
                     }
-                }
                 i = j;
             }
         }
@@ -278,8 +297,43 @@ public:
         return true;
     }
 
+    ~FileBasis() override
+    {
+        for (const std::unique_ptr<OpenFile>& f : m_open)
+            if (f->fd >= 0)
+                ::close(f->fd);
+    }
+
 private:
+    /// A material's file, opened and checked (regular, MERL header, size) at
+    /// its first gather and kept open: a render gathers each material
+    /// thousands of times, and opening, checking and closing it every time
+    /// cost more system calls than the reads. Reads go through pread, so a
+    /// file truncated meanwhile is an error, where a memory map would fault;
+    /// a file replaced meanwhile is still read whole from the one opened.
+    struct OpenFile {
+        std::mutex mu;
+        int fd = -1;
+    };
+
+    /// At most this many files are kept open (a process has about a thousand
+    /// descriptors); materials past it are opened at each gather.
+    static constexpr std::size_t kKeptOpen = 256;
+
+    int material_fd(std::size_t m, std::string& error) const
+    {
+        struct stat st;
+        if (m >= m_open.size())
+            return open_merl_file(m_paths[m], "Basis::gather", st, error);
+        OpenFile& f = *m_open[m];
+        std::lock_guard<std::mutex> lock(f.mu);
+        if (f.fd < 0)
+            f.fd = open_merl_file(m_paths[m], "Basis::gather", st, error);
+        return f.fd;
+    }
+
     std::vector<std::string> m_paths;
+    std::vector<std::unique_ptr<OpenFile>> m_open;
 };
 
 // ---------------------------------------------------------------------------

@@ -95,12 +95,15 @@ bool plausibility_bin(int i, int j, int k)
     return i < kPeak || (i % 6 == 0 && j % 6 == 0 && k % 24 == 0);
 }
 
+static int env_int(const char* n, int d) { const char* v = getenv(n); return v ? atoi(v) : d; }
 BinSet lattice()
 {
     BinSet s;
-    for (int i = 0; i < kMerlThetaH; ++i)
-        for (int j = 0; j < kMerlThetaD; j += kThetaDStep)
+    const int dense = env_int("XL_DENSE", 90), hstep = env_int("XL_HSTEP", 3), dstep = env_int("XL_DSTEP", 3);
+    for (int i = 0; i < kMerlThetaH; i += (i < dense ? 1 : hstep))
+        for (int j = 0; j < kMerlThetaD; j += (i < 8 ? 3 : dstep))
             for (int k = 0; k < kMerlPhiD; k += kPhiDStep) {
+                if (i >= 8 && plausibility_bin(i, j, k) == false && false) continue;
                 uint32_t bin = merl_bin_index(i, j, k);
                 double th, td, pd;
                 merl_bin_center(bin, th, td, pd);
@@ -109,8 +112,12 @@ BinSet lattice()
                 if (ci <= 1e-3 || co <= 1e-3)
                     continue;
                 // dθh of the square-root spaced θh index: θh = (u)² π/2.
-                double u = (i + 0.5) / kMerlThetaH;
-                double dth = 2 * u * (0.5 * kPi) / kMerlThetaH;
+                double dth = 0;
+                for (int q = i; q < std::min(kMerlThetaH, i + (i < dense ? 1 : hstep)); ++q) {
+                    double u = (q + 0.5) / kMerlThetaH;
+                    dth += 2 * u * (0.5 * kPi) / kMerlThetaH;
+                }
+                dth *= double(i < 8 ? 3 : dstep) / 3;
                 double J = std::cos(td) * std::sin(th) * std::sin(td) * dth;
                 s.bins.push_back(bin);
                 s.cosw.push_back(ci * co * J);
@@ -349,7 +356,7 @@ Mixture fit_gmm(const std::vector<Eigen::VectorXd>& x, int K, uint64_t seed)
     Eigen::MatrixXd R = Eigen::MatrixXd::Zero(n, K);
     for (int i = 0; i < n; ++i)
         R(i, lab[i]) = 1;
-    std::vector<double> lp(K);
+    std::vector<double> lp(K), log_prior(K);
     double prev = -std::numeric_limits<double>::infinity();
     for (int it = 0; it < 300; ++it) {
         // M step.
@@ -375,17 +382,26 @@ Mixture fit_gmm(const std::vector<Eigen::VectorXd>& x, int K, uint64_t seed)
                 gj.cov = 0.1 * Eigen::MatrixXd::Identity(N, N) + floor;
                 gj.prior = 1.0 / n;
             } else {
-                Eigen::VectorXd m = Eigen::VectorXd::Zero(N);
+                // In place, without a temporary per point (this loop runs for
+                // every point, component and iteration of every restart).
+                Eigen::VectorXd& m = gj.mean;
+                m.setZero(N);
                 for (int i = 0; i < n; ++i)
                     m += R(i, j) * x[i];
                 m /= nj;
-                Eigen::MatrixXd C = Eigen::MatrixXd::Zero(N, N);
+                Eigen::MatrixXd& C = gj.cov;
+                C.setZero(N, N);
                 for (int i = 0; i < n; ++i) {
-                    Eigen::VectorXd d = x[i] - m;
-                    C += R(i, j) * d * d.transpose();
+                    const double r = R(i, j);
+                    for (int a = 0; a < N; ++a) {
+                        const double da = r * (x[i][a] - m[a]);
+                        for (int b = 0; b <= a; ++b)
+                            C(a, b) += da * (x[i][b] - m[b]);
+                    }
                 }
-                gj.mean = m;
-                gj.cov = C / nj + floor;
+                for (int a = 0; a < N; ++a)
+                    for (int b = 0; b <= a; ++b)
+                        C(b, a) = C(a, b) = C(a, b) / nj + floor(a, b);
                 gj.prior = nj / n;
             }
             if (!gj.factor()) {
@@ -400,9 +416,11 @@ Mixture fit_gmm(const std::vector<Eigen::VectorXd>& x, int K, uint64_t seed)
             gj.prior /= ps;
         // E step.
         double ll = 0;
+        for (int j = 0; j < K; ++j)
+            log_prior[j] = std::log(mix.comp[j].prior);
         for (int i = 0; i < n; ++i) {
             for (int j = 0; j < K; ++j)
-                lp[j] = std::log(mix.comp[j].prior) + mix.comp[j].log_pdf(x[i]);
+                lp[j] = log_prior[j] + mix.comp[j].log_pdf(x[i]);
             double l = log_sum_exp(lp);
             ll += l;
             for (int j = 0; j < K; ++j)

@@ -17,6 +17,7 @@
 #include <fstream>
 #include <random>
 #include <string>
+#include <fcntl.h>
 #include <unistd.h>
 #include <vector>
 
@@ -475,6 +476,47 @@ TEST_F(MerlFile, BasisGatherReadsRequestedBinsInAnyOrder)
     ASSERT_EQ(truncate(path("g.binary").c_str(), 1000), 0);
     EXPECT_FALSE(basis->gather(0, bins.data(), bins.size(), out.data(), err));
     EXPECT_NE(err.find("g.binary"), std::string::npos) << err;
+}
+
+/// Descriptors this process has open.
+std::size_t open_descriptors()
+{
+    std::size_t n = 0;
+    for (int fd = 0; fd < 4096; ++fd)
+        n += fcntl(fd, F_GETFD) != -1;
+    return n;
+}
+
+// A file basis keeps the files of its first 256 materials open after their
+// first gather (a render gathers each thousands of times), opens the others
+// at each gather, and closes everything when it goes.
+TEST_F(MerlFile, BasisKeepsAtMost256FilesOpen)
+{
+    const int32_t dims[3] = {90, 90, 180};
+    const std::size_t count = 260;
+    for (std::size_t m = 0; m < count; ++m) {
+        // Sparse files of the full size: every value reads as 0.
+        const std::string p = path("s" + std::to_string(1000 + m) + ".binary");
+        std::ofstream(p, std::ios::binary).write(reinterpret_cast<const char*>(dims), sizeof dims);
+        ASSERT_EQ(truncate(p.c_str(), off_t(12 + 3 * kMerlBins * sizeof(double))), 0);
+    }
+    const std::size_t before = open_descriptors();
+    {
+        std::string err;
+        auto basis = Basis::open(m_dir, {}, err);
+        ASSERT_TRUE(basis) << err;
+        ASSERT_EQ(basis->materials(), count);
+        const uint32_t bins[] = {5, 700000, 1457999};
+        for (int pass = 0; pass < 2; ++pass)
+            for (std::size_t m = 0; m < count; ++m) {
+                std::vector<float> out(9, 1.0f);
+                ASSERT_TRUE(basis->gather(m, bins, 3, out.data(), err)) << m << ": " << err;
+                for (float v : out)
+                    EXPECT_EQ(v, 0.0f) << m;
+            }
+        EXPECT_EQ(open_descriptors(), before + 256);
+    }
+    EXPECT_EQ(open_descriptors(), before);
 }
 
 TEST_F(MerlFile, WriteIsWholeOrNothing)
