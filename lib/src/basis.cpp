@@ -297,6 +297,9 @@ public:
         return true;
     }
 
+    /// 2 KB of a channel's plane: measured in render_mixture.cpp.
+    uint32_t bins_per_read(std::size_t) const override { return 256; }
+
     ~FileBasis() override
     {
         for (const std::unique_ptr<OpenFile>& f : m_open)
@@ -364,6 +367,11 @@ public:
         return m_inner->gather(m_keep[m], bins, nbins, out, error);
     }
 
+    uint32_t bins_per_read(std::size_t m) const override
+    {
+        return m < m_keep.size() ? m_inner->bins_per_read(m_keep[m]) : 1;
+    }
+
 private:
     std::shared_ptr<Basis> m_inner;
     std::vector<std::size_t> m_keep;
@@ -401,6 +409,11 @@ public:
     {
         return check_material(m, error)
             && m_entries[m].first->gather(m_entries[m].second, bins, nbins, out, error);
+    }
+
+    uint32_t bins_per_read(std::size_t m) const override
+    {
+        return m < m_entries.size() ? m_entries[m].first->bins_per_read(m_entries[m].second) : 1;
     }
 
 private:

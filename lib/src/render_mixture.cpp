@@ -172,6 +172,46 @@ constexpr std::size_t kChunkPixels = 1024;
 constexpr std::size_t kFirstChunkPixels = 64;
 constexpr std::size_t kChunkLeaves = std::size_t(1) << 18;
 
+// Bins of a basis read by the page (MERL files: Basis::bins_per_read) are
+// gathered in whole aligned runs. Each chunk's new bins lie scattered over
+// the whole table: reading only them cost every chunk thousands of small
+// reads (m_paper_blue at 128²: 18 chunks of 1.4–3.6 ms of reads, 50 ms in
+// all). The table keeps every bin of a run read, so later chunks find theirs
+// there. Measured (bench_transport, single render of a file): runs of 128 or
+// 256 bins 33 ms, 512 36 ms, 2048 43 ms, 8192 56 ms; bins one by one 59 ms.
+
+/// The run of bins gathered together for the used materials (the longest
+/// any of them reads at once).
+uint32_t read_run(const Basis& basis, const MixtureWeights& weights)
+{
+    uint32_t run = 1;
+    for (std::size_t m = 0; m < basis.materials(); ++m)
+        for (int c = 0; c < 3; ++c)
+            for (int ch = 0; ch < 3; ++ch)
+                if (weights[c][3 * m + ch] != 0.0f)
+                    run = std::max(run, basis.bins_per_read(m));
+    return std::clamp<uint32_t>(run, 1, 1u << 16);
+}
+
+/// `fresh` (increasing, each bin once, none marked 1 in `filled` yet) becomes
+/// every bin of the runs of `run` bins it touches, all marked 1. The runs are
+/// new: every bin reached before was filled with its whole run.
+void whole_runs(std::vector<uint32_t>& fresh, uint32_t run, std::atomic<uint8_t>* filled)
+{
+    if (run <= 1)
+        return;
+    std::vector<uint32_t> runs;
+    for (uint32_t bin : fresh)
+        if (runs.empty() || runs.back() != bin / run)
+            runs.push_back(bin / run);
+    fresh.clear();
+    for (uint32_t r : runs)
+        for (uint32_t bin = r * run; bin < std::min(uint32_t(kMerlBins), (r + 1) * run); ++bin) {
+            filled[bin].store(1, std::memory_order_relaxed);
+            fresh.push_back(bin);
+        }
+}
+
 } // namespace
 
 bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Probe& probe,
@@ -239,6 +279,7 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     };
     std::vector<Span> spans(std::min(n, kChunkPixels));
     std::vector<uint32_t> fresh;
+    const uint32_t run = read_run(basis, weights);
     rgb.assign(3 * n, 0.0f);
     // A small first chunk measures the density of leaves before a buffer
     // grows (at quality 4 a pixel holds thousands).
@@ -291,6 +332,7 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
         }
         st.pairs += held;
         st.seconds_pairs += timer.lap();
+        whole_runs(fresh, run, filled.get());
         if (!fresh.empty()) {
             if (!detail::mixture_table(basis, weights, fresh, options.nthreads, values, error))
                 return false;

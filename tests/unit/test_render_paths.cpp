@@ -71,6 +71,7 @@ public:
             m_bins[m] += nbins;
         return m_inner->gather(m, bins, nbins, out, error);
     }
+    uint32_t bins_per_read(std::size_t m) const override { return m_inner->bins_per_read(m); }
     std::size_t gathered(std::size_t m) const { return m_bins[m].load(); }
 
 private:
@@ -358,6 +359,40 @@ TEST(RenderPaths, MixtureReadsOnlyItsMaterial)
         for (int c = 0; c < 3; ++c)
             expect[p * 3 + c] = images.column(c, 12 + c)[p];
     EXPECT_LT(rel_rms(rgb, expect), 5e-3);
+}
+
+// MERL files are read by the page: a mixture over files gathers whole runs
+// of Basis::bins_per_read bins (more bins than its pixels reach) and renders
+// the same image, bit for bit, as over the same tables in memory.
+TEST(RenderPaths, MixtureOfFilesReadsWholeRuns)
+{
+    const std::string dir = scratch_dir("runs");
+    std::filesystem::create_directories(dir);
+    std::vector<MerlTable> tables = two_tables();
+    std::string err;
+    for (const MerlTable& t : tables)
+        ASSERT_TRUE(write_merl(dir + "/" + t.name + ".binary", t, err)) << err;
+    auto files = Basis::open(dir, {}, err);
+    ASSERT_TRUE(files) << err;
+    ASSERT_EQ(files->names(), (std::vector<std::string>{"ggx", "lambert"}));
+    EXPECT_EQ(files->bins_per_read(0), 256u);
+    auto memory = Basis::from_tables({tables[1], tables[0]}); // the files' order
+    EXPECT_EQ(memory->bins_per_read(0), 1u);
+    ReflectanceMap map = sphere_geometry(48); // several chunks
+    Probe probe = builtin_spec("sky:width=256");
+    MixtureWeights w;
+    for (int c = 0; c < 3; ++c)
+        w[c] = {0.3f, 0.2f, 0.1f, 0.5f, 0.6f, 0.7f};
+    CountingBasis counted_files(files), counted_memory(memory);
+    std::vector<float> from_files, from_memory;
+    RenderStats sf, sm;
+    RenderOptions opt;
+    ASSERT_TRUE(render_mixture(counted_files, w, probe, map, opt, from_files, err, &sf)) << err;
+    ASSERT_TRUE(render_mixture(counted_memory, w, probe, map, opt, from_memory, err, &sm)) << err;
+    EXPECT_EQ(from_files, from_memory);
+    EXPECT_GT(counted_files.gathered(0), counted_memory.gathered(0));
+    EXPECT_GT(sf.bins, sm.bins);
+    std::filesystem::remove_all(dir);
 }
 
 // One lit texel of radiance L and solid angle Δω is a directional light of

@@ -43,10 +43,22 @@ public:
     /// channel c of bins[k]; missing measurements as -1. Thread-safe; keeps
     /// no per-call state beyond `out`. File bases read just those bins through
     /// bounded preads (no double table; the page cache is shared; a file
-    /// truncated meanwhile is an error), so n threads gathering at once hold no whole material; the
-    /// builtin basis evaluates the analytic materials at the bin centres.
+    /// truncated meanwhile is an error), so n threads gathering at once hold
+    /// no whole material; they keep a material's file open after its first
+    /// gather. The builtin basis evaluates the analytic materials at the bin
+    /// centres.
     virtual bool gather(std::size_t m, const uint32_t* bins, std::size_t nbins, float* out,
         std::string& error) const = 0;
+
+    /// Bins of material m that cost about as much to gather together as one
+    /// of them alone: aligned runs of this many (1 when each bin has its own
+    /// cost, as for computed materials; 256 for MERL files, read by the page).
+    /// A caller that will need scattered bins over time gathers whole runs.
+    virtual uint32_t bins_per_read(std::size_t m) const
+    {
+        (void)m;
+        return 1;
+    }
 
 protected:
     /// False with a message naming m and the material count when m is out of range.
