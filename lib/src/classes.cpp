@@ -95,15 +95,12 @@ bool plausibility_bin(int i, int j, int k)
     return i < kPeak || (i % 6 == 0 && j % 6 == 0 && k % 24 == 0);
 }
 
-static int env_int(const char* n, int d) { const char* v = getenv(n); return v ? atoi(v) : d; }
 BinSet lattice()
 {
     BinSet s;
-    const int dense = env_int("XL_DENSE", 90), hstep = env_int("XL_HSTEP", 3), dstep = env_int("XL_DSTEP", 3);
-    for (int i = 0; i < kMerlThetaH; i += (i < dense ? 1 : hstep))
-        for (int j = 0; j < kMerlThetaD; j += (i < 8 ? 3 : dstep))
+    for (int i = 0; i < kMerlThetaH; ++i)
+        for (int j = 0; j < kMerlThetaD; j += kThetaDStep)
             for (int k = 0; k < kMerlPhiD; k += kPhiDStep) {
-                if (i >= 8 && plausibility_bin(i, j, k) == false && false) continue;
                 uint32_t bin = merl_bin_index(i, j, k);
                 double th, td, pd;
                 merl_bin_center(bin, th, td, pd);
@@ -112,12 +109,8 @@ BinSet lattice()
                 if (ci <= 1e-3 || co <= 1e-3)
                     continue;
                 // dθh of the square-root spaced θh index: θh = (u)² π/2.
-                double dth = 0;
-                for (int q = i; q < std::min(kMerlThetaH, i + (i < dense ? 1 : hstep)); ++q) {
-                    double u = (q + 0.5) / kMerlThetaH;
-                    dth += 2 * u * (0.5 * kPi) / kMerlThetaH;
-                }
-                dth *= double(i < 8 ? 3 : dstep) / 3;
+                double u = (i + 0.5) / kMerlThetaH;
+                double dth = 2 * u * (0.5 * kPi) / kMerlThetaH;
                 double J = std::cos(td) * std::sin(th) * std::sin(td) * dth;
                 s.bins.push_back(bin);
                 s.cosw.push_back(ci * co * J);
