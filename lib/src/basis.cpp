@@ -309,9 +309,9 @@ public:
 
 private:
     /// A material's file, opened and checked (regular, MERL header, size) at
-    /// its first gather and kept open: a render gathers each material
-    /// thousands of times, and opening, checking and closing it every time
-    /// cost more system calls than the reads. Reads go through pread, so a
+    /// its first gather and kept open: the basis images gather each material
+    /// about 200 times (chunks of 4096 bins), and opening, checking and
+    /// closing it every time cost more system calls than the reads. Reads go through pread, so a
     /// file truncated meanwhile is an error, where a memory map would fault;
     /// a file replaced meanwhile is still read whole from the one opened.
     struct OpenFile {
