@@ -27,6 +27,7 @@
 #include "cache.h"
 #include "merl_file.h"
 #include "parallel.h"
+#include "simd4.h"
 #include "synth.h"
 
 #include <algorithm>
@@ -72,20 +73,68 @@ struct SynthMaterial {
 };
 
 // ---------------------------------------------------------------------------
+// Lanes
+//
+// The per-bin arithmetic below is written once, as templates over T = double
+// (one bin) or T = Double4 (four bins, one AVX2 register), so that both paths
+// execute the same operations in the same order and round alike (GCC contracts
+// a*b + c into one FMA in both). A comparison gives a bool or a lane mask and
+// `c ? a : b` selects per lane in both (GCC vector extension); per-material
+// choices stay ordinary branches, the same for every lane.
+
+using detail::Double4;
+using detail::Int4;
+
+template <class T> inline T splat(double v) { return T{} + v; }
+template <> inline double splat<double>(double v) { return v; }
+
+inline double lane_sqrt(double x) { return std::sqrt(x); }
+inline Double4 lane_sqrt(Double4 x) { return detail::sqrt4(x); }
+
+/// std::max(a, b) and std::clamp(v, 0, 1) as selects, with the same results
+/// (NaN included) as the std functions.
+template <class T> inline T lane_max(T a, T b) { return a < b ? b : a; }
+template <class T> inline T lane_clamp01(T v)
+{
+    return v < 0.0 ? splat<T>(0.0) : (1.0 < v ? splat<T>(1.0) : v);
+}
+
+/// Table entries for one bin (an int index) or four: one index per lane
+/// (Int4), one index for all lanes (Same4: a broadcast) or four consecutive
+/// indices (Run4: one load).
+struct Same4 {
+    int i;
+};
+struct Run4 {
+    int first;
+};
+inline double lane_at(const double* a, int i) { return a[i]; }
+inline Double4 lane_at(const double* a, Int4 i)
+{
+    return Double4{a[i[0]], a[i[1]], a[i[2]], a[i[3]]};
+}
+inline Double4 lane_at(const double* a, Same4 i) { return splat<Double4>(a[i.i]); }
+inline Double4 lane_at(const double* a, Run4 i)
+{
+    Double4 v;
+    std::memcpy(&v, a + i.first, sizeof v);
+    return v;
+}
+
+// ---------------------------------------------------------------------------
 // Physics
 
-double fresnel_dielectric(double cos_i, double eta)
+template <class T> T fresnel_dielectric(T cos_i, double eta)
 {
-    double c = std::clamp(cos_i, 0.0, 1.0);
-    double g2 = eta * eta - 1.0 + c * c;
-    if (g2 <= 0)
-        return 1.0;
+    T c = lane_clamp01(cos_i);
+    T g2 = eta * eta - 1.0 + c * c;
     // F = ½ a² (1 + b²) with a = (g-c)/(g+c), b = (c(g+c)-1)/(c(g-c)+1),
     // over one common denominator (one division instead of two).
-    double g = std::sqrt(g2);
-    double gm = g - c, gp = g + c;
-    double bn = c * gp - 1.0, bd = c * gm + 1.0;
-    return 0.5 * gm * gm * (bd * bd + bn * bn) / (gp * gp * bd * bd);
+    T g = lane_sqrt(g2);
+    T gm = g - c, gp = g + c;
+    T bn = c * gp - 1.0, bd = c * gm + 1.0;
+    T f = 0.5 * gm * gm * (bd * bd + bn * bn) / (gp * gp * bd * bd);
+    return g2 <= 0 ? splat<T>(1.0) : f; // total internal reflection
 }
 
 /// Unpolarised reflectance of a conductor with complex index n + ik.
@@ -110,9 +159,9 @@ double ggx_d(double alpha, double cos_h)
 }
 
 /// Smith Λ of GGX for a direction with tan²θ = tan2.
-double smith_lambda(double alpha, double tan2)
+template <class T> T smith_lambda(double alpha, T tan2)
 {
-    return 0.5 * (std::sqrt(1.0 + alpha * alpha * tan2) - 1.0);
+    return 0.5 * (lane_sqrt(1.0 + alpha * alpha * tan2) - 1.0);
 }
 
 /// Fresnel of a lobe at cosθd, for each channel.
@@ -127,36 +176,41 @@ void lobe_fresnel(const Lobe& l, double cos_d, double f[3])
     }
 }
 
-/// Angle-derived quantities of a direction pair in the local frame.
-struct Geometry {
-    double cos_i, cos_o; ///< cosθi, cosθo (> 0 above the horizon)
-    double on; ///< max(0, cos(φi - φo)) sin(max θ) tan(min θ), for Oren–Nayar
-    double tan2_i, tan2_o; ///< tan²θi, tan²θo
+/// A direction in the local frame (z = normal), per lane.
+template <class T> struct Dir {
+    T x, y, z;
 };
 
-inline Geometry make_geometry(const Vec3& wi, const Vec3& wo)
+/// Angle-derived quantities of a direction pair in the local frame.
+template <class T> struct Geometry {
+    T cos_i, cos_o; ///< cosθi, cosθo (> 0 above the horizon)
+    T on; ///< max(0, cos(φi - φo)) sin(max θ) tan(min θ), for Oren–Nayar
+    T tan2_i, tan2_o; ///< tan²θi, tan²θo
+};
+
+template <class T> inline Geometry<T> make_geometry(const Dir<T>& wi, const Dir<T>& wo)
 {
-    Geometry g;
+    Geometry<T> g;
     g.cos_i = wi.z;
     g.cos_o = wo.z;
     // cos(φi - φo) sin(max θ) tan(min θ) = (wi.xy · wo.xy) / (sinθi sinθo) ·
     // sinθo sinθi / cosθi when θi ≤ θo: the sines cancel and the larger
     // cosine remains, so no square root is needed.
-    double dxy = wi.x * wo.x + wi.y * wo.y;
-    g.on = dxy > 0 ? dxy / std::max(wi.z, wo.z) : 0.0;
-    double ci2 = wi.z * wi.z, co2 = wo.z * wo.z;
-    double inv = 1.0 / (ci2 * co2);
-    g.tan2_i = std::max(0.0, 1.0 - ci2) * co2 * inv;
-    g.tan2_o = std::max(0.0, 1.0 - co2) * ci2 * inv;
+    T dxy = wi.x * wo.x + wi.y * wo.y;
+    g.on = dxy > 0 ? dxy / lane_max(wi.z, wo.z) : splat<T>(0.0);
+    T ci2 = wi.z * wi.z, co2 = wo.z * wo.z;
+    T inv = 1.0 / (ci2 * co2);
+    g.tan2_i = lane_max(splat<T>(0.0), 1.0 - ci2) * co2 * inv;
+    g.tan2_o = lane_max(splat<T>(0.0), 1.0 - co2) * ci2 * inv;
     return g;
 }
 
 /// wi and wo of Rusinkiewicz angles (φh = 0): wi = Ry(θh) d, wo = Ry(θh) d', with
 /// d = (sinθd cosφd, sinθd sinφd, cosθd) and d' = (-dx, -dy, dz).
-inline void dirs_from_trig(
-    double sth, double cth, double std_, double ctd, double spd, double cpd, Vec3& wi, Vec3& wo)
+template <class T>
+inline void dirs_from_trig(T sth, T cth, T std_, T ctd, T spd, T cpd, Dir<T>& wi, Dir<T>& wo)
 {
-    double dx = std_ * cpd, dy = std_ * spd, dz = ctd;
+    T dx = std_ * cpd, dy = std_ * spd, dz = ctd;
     wi = {cth * dx + sth * dz, dy, -sth * dx + cth * dz};
     wo = {-cth * dx + sth * dz, -dy, sth * dx + cth * dz};
 }
@@ -180,15 +234,16 @@ inline void extra_terms(const SynthMaterial& m, double cos_d, double out[3])
 }
 
 /// The BRDF of `m` (1/sr) given the geometry, per lobe F (per channel) and D,
-/// and the sheen + retro terms.
-inline void eval_material(const SynthMaterial& m, const Geometry& g, const double* const fres[2],
-    const double dist[2], const double extra[3], double rgb[3])
+/// and the sheen + retro terms; entries of absent lobes are not read.
+template <class T>
+inline void eval_material(const SynthMaterial& m, const Geometry<T>& g, const T fres[2][3],
+    const T dist[2], const T extra[3], T rgb[3])
 {
-    double t_coat = 1.0;
+    T t_coat = splat<T>(1.0);
     if (m.coated)
         t_coat = (1.0 - fresnel_dielectric(g.cos_i, m.coat_eta))
             * (1.0 - fresnel_dielectric(g.cos_o, m.coat_eta));
-    double diff = kInvPi * (m.on_a + m.on_b * g.on) * t_coat;
+    T diff = kInvPi * (m.on_a + m.on_b * g.on) * t_coat;
     for (int c = 0; c < 3; ++c)
         rgb[c] = m.diffuse[c] * diff;
     for (int l = 0; l < 2; ++l) {
@@ -196,8 +251,8 @@ inline void eval_material(const SynthMaterial& m, const Geometry& g, const doubl
         if (lobe.kind == LobeKind::None)
             continue;
         // D G2 / (4 cosθi cosθo), G2 = 1 / (1 + Λi + Λo) height-correlated.
-        double lam = smith_lambda(lobe.alpha, g.tan2_i) + smith_lambda(lobe.alpha, g.tan2_o);
-        double s = dist[l] / ((1.0 + lam) * 4.0 * g.cos_i * g.cos_o);
+        T lam = smith_lambda(lobe.alpha, g.tan2_i) + smith_lambda(lobe.alpha, g.tan2_o);
+        T s = dist[l] / ((1.0 + lam) * 4.0 * g.cos_i * g.cos_o);
         if (lobe.coated)
             s *= t_coat;
         for (int c = 0; c < 3; ++c)
@@ -208,8 +263,8 @@ inline void eval_material(const SynthMaterial& m, const Geometry& g, const doubl
 }
 
 /// Full evaluation at a direction pair with F and D computed in place.
-inline void eval_direct(const SynthMaterial& m, const Vec3& wi, const Vec3& wo, double cos_h,
-    double cos_d, double rgb[3])
+inline void eval_direct(const SynthMaterial& m, const Dir<double>& wi, const Dir<double>& wo,
+    double cos_h, double cos_d, double rgb[3])
 {
     double fres[2][3] = {{0, 0, 0}, {0, 0, 0}}, dist[2] = {0, 0};
     for (int l = 0; l < 2; ++l) {
@@ -220,8 +275,7 @@ inline void eval_direct(const SynthMaterial& m, const Vec3& wi, const Vec3& wo, 
     }
     double extra[3];
     extra_terms(m, cos_d, extra);
-    const double* fp[2] = {fres[0], fres[1]};
-    eval_material(m, make_geometry(wi, wo), fp, dist, extra, rgb);
+    eval_material(m, make_geometry(wi, wo), fres, dist, extra, rgb);
 }
 
 // ---------------------------------------------------------------------------
@@ -458,9 +512,9 @@ const std::vector<SynthMaterial>& catalogue()
 /// Per-material tables at the bin centres: F(θd) and D(θh) of each lobe, and
 /// the sheen + retro-reflection terms, which depend on θd only.
 struct MaterialTables {
-    double fres[2][kMerlThetaD][3];
-    double dist[2][kMerlThetaH];
-    double extra[kMerlThetaD][3];
+    double fres[2][3][kMerlThetaD]; ///< lobe, channel, θd
+    double dist[2][kMerlThetaH]; ///< lobe, θh
+    double extra[3][kMerlThetaD]; ///< channel, θd
 };
 
 void build_tables(const SynthMaterial& m, MaterialTables& t)
@@ -470,41 +524,91 @@ void build_tables(const SynthMaterial& m, MaterialTables& t)
     for (int l = 0; l < 2; ++l) {
         if (m.lobe[l].kind == LobeKind::None)
             continue;
-        for (int j = 0; j < kMerlThetaD; ++j)
-            lobe_fresnel(m.lobe[l], trig.ctd[j], t.fres[l][j]);
+        for (int j = 0; j < kMerlThetaD; ++j) {
+            double f[3];
+            lobe_fresnel(m.lobe[l], trig.ctd[j], f);
+            for (int c = 0; c < 3; ++c)
+                t.fres[l][c][j] = f[c];
+        }
         for (int i = 0; i < kMerlThetaH; ++i)
             t.dist[l][i] = ggx_d(m.lobe[l].alpha, trig.cth[i]);
     }
-    for (int j = 0; j < kMerlThetaD; ++j)
-        extra_terms(m, trig.ctd[j], t.extra[j]);
+    for (int j = 0; j < kMerlThetaD; ++j) {
+        double e[3];
+        extra_terms(m, trig.ctd[j], e);
+        for (int c = 0; c < 3; ++c)
+            t.extra[c][j] = e[c];
+    }
+}
+
+/// Values of material m (1/sr) at the bins whose indices (θh, θd, φd) are
+/// i, j, k: one bin (T = double, int indices) or four (T = Double4, indices as
+/// lane_at takes them); -1 below the horizon. The same arithmetic as
+/// synth_value, with the angle functions and the θh- and θd-only factors
+/// looked up instead of recomputed.
+template <class T, class I, class K>
+inline void bin_values(const SynthMaterial& m, const MaterialTables& t, I i, I j, K k, T rgb[3])
+{
+    const detail::BinTrig<double>& trig = detail::bin_trig<double>();
+    Dir<T> wi, wo;
+    dirs_from_trig(lane_at(trig.sth, i), lane_at(trig.cth, i), lane_at(trig.std_, j),
+        lane_at(trig.ctd, j), lane_at(trig.spd, k), lane_at(trig.cpd, k), wi, wo);
+    T fres[2][3], dist[2];
+    for (int l = 0; l < 2; ++l) {
+        if (m.lobe[l].kind == LobeKind::None)
+            continue;
+        dist[l] = lane_at(t.dist[l], i);
+        for (int c = 0; c < 3; ++c)
+            fres[l][c] = lane_at(t.fres[l][c], j);
+    }
+    T extra[3];
+    for (int c = 0; c < 3; ++c)
+        extra[c] = lane_at(t.extra[c], j);
+    eval_material(m, make_geometry(wi, wo), fres, dist, extra, rgb);
+    // Below the horizon the arithmetic above may divide by zero; the lanes
+    // are replaced here.
+    auto below = (wi.z <= 0) | (wo.z <= 0);
+    for (int c = 0; c < 3; ++c)
+        rgb[c] = below ? splat<T>(-1.0) : rgb[c];
 }
 
 /// Values of material m at bins[0..n): out[c·n + k], -1 below the horizon.
-/// The same arithmetic as synth_value, with the angle functions and the
-/// θh- and θd-only factors looked up instead of recomputed.
+/// Four bins at a time in AVX2 lanes, the last n % 4 one by one; both give
+/// the same values (tests/unit/test_synth.cpp compares them bit for bit).
 void gather_bins(const SynthMaterial& m, const MaterialTables& t, const uint32_t* bins,
     std::size_t n, float* out)
 {
-    const detail::BinTrig<double>& trig = detail::bin_trig<double>();
-    for (std::size_t q = 0; q < n; ++q) {
-        uint32_t b = bins[q];
-        int k = int(b % kMerlPhiD);
-        int j = int((b / kMerlPhiD) % kMerlThetaD);
-        int i = int(b / (kMerlPhiD * kMerlThetaD));
-        Vec3 wi, wo;
-        dirs_from_trig(
-            trig.sth[i], trig.cth[i], trig.std_[j], trig.ctd[j], trig.spd[k], trig.cpd[k], wi, wo);
-        if (wi.z <= 0 || wo.z <= 0) {
-            out[q] = out[n + q] = out[2 * n + q] = -1.0f;
-            continue;
+    constexpr uint32_t kThetaDPhiD = kMerlThetaD * kMerlPhiD;
+    std::size_t q = 0;
+    for (; q + 4 <= n; q += 4) {
+        detail::Uint4 b = detail::load4(bins + q);
+        Double4 rgb[3];
+        uint32_t b0 = b[0], k0 = b0 % kMerlPhiD;
+        bool run = k0 + 3 < kMerlPhiD;
+        for (int e = 1; e < 4; ++e)
+            run &= b[e] == b0 + uint32_t(e);
+        if (run) {
+            // Four neighbours along φd (the common case of sorted bin lists):
+            // θh and θd are the same in every lane.
+            uint32_t row = b0 / kMerlPhiD;
+            Same4 i{int(row / kMerlThetaD)}, j{int(row % kMerlThetaD)};
+            bin_values(m, t, i, j, Run4{int(k0)}, rgb);
+        } else {
+            Int4 k = Int4(b % kMerlPhiD), j = Int4(b / kMerlPhiD % kMerlThetaD);
+            Int4 i = Int4(b / kThetaDPhiD);
+            bin_values(m, t, i, j, k, rgb);
         }
-        const double dist[2] = {t.dist[0][i], t.dist[1][i]};
-        const double* fres[2] = {t.fres[0][j], t.fres[1][j]};
+        for (int c = 0; c < 3; ++c)
+            detail::store4(out + std::size_t(c) * n + q, rgb[c]);
+    }
+    for (; q < n; ++q) {
+        uint32_t b = bins[q];
+        int k = int(b % kMerlPhiD), j = int(b / kMerlPhiD % kMerlThetaD);
+        int i = int(b / kThetaDPhiD);
         double rgb[3];
-        eval_material(m, make_geometry(wi, wo), fres, dist, t.extra[j], rgb);
-        out[q] = float(rgb[0]);
-        out[n + q] = float(rgb[1]);
-        out[2 * n + q] = float(rgb[2]);
+        bin_values(m, t, i, j, k, rgb);
+        for (int c = 0; c < 3; ++c)
+            out[std::size_t(c) * n + q] = float(rgb[c]);
     }
 }
 
@@ -590,7 +694,7 @@ double synth_value(int index, int count, int c, double theta_h, double theta_d, 
 {
     if (!valid_index(index, count) || c < 0 || c > 2)
         return -1.0;
-    Vec3 wi, wo;
+    Dir<double> wi, wo;
     dirs_from_trig(std::sin(theta_h), std::cos(theta_h), std::sin(theta_d), std::cos(theta_d),
         std::sin(phi_d), std::cos(phi_d), wi, wo);
     if (wi.z <= 0 || wo.z <= 0)
@@ -609,8 +713,8 @@ bool synth_eval(int index, int count, const Vec3& wi_in, const Vec3& wo_in, doub
     if (wi.z <= 0 || wo.z <= 0)
         return false;
     Vec3 h = normalize(wi + wo);
-    eval_direct(
-        catalogue()[std::size_t(index)], wi, wo, h.z, std::clamp(dot(wi, h), 0.0, 1.0), rgb);
+    eval_direct(catalogue()[std::size_t(index)], {wi.x, wi.y, wi.z}, {wo.x, wo.y, wo.z}, h.z,
+        std::clamp(dot(wi, h), 0.0, 1.0), rgb);
     return true;
 }
 

@@ -1,8 +1,9 @@
 // The synthetic database: physical plausibility measured by quadrature
 // (directional albedo ≤ 1 at many incident angles), reciprocity, the
 // below-horizon mask against an independent rotation, determinism, family
-// coverage of small counts, and the written files agreeing with the
-// procedural basis bin for bin.
+// coverage of small counts, the written files agreeing with the procedural
+// basis bin for bin, and the four-lane gather agreeing with the scalar
+// evaluation in every lane.
 
 #include <merlfit/basis.h>
 
@@ -12,8 +13,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <map>
 #include <random>
 #include <set>
@@ -387,4 +390,85 @@ TEST(Synth, GatherFromManyThreads)
     for (auto& t : pool)
         t.join();
     EXPECT_EQ(bad, std::vector<int>(4, 0));
+}
+
+TEST(Synth, GatherLanesEqualScalarEvaluation)
+{
+    // The builtin basis evaluates four bins per AVX2 register (four neighbours
+    // along φd with shared θh/θd look-ups, or any four) and the last n % 4 bins
+    // of each call one by one. Both are one template in the operation order of
+    // synth_value, so GCC contracts the same products into FMAs and the values
+    // must be bit-identical to float(synth_value), below-horizon -1 included.
+    // Every bin of materials of each kind (conductors: gold, silver and the
+    // metallic paint's flakes; coated: plastic, gloss paint, phenolic, metallic
+    // paint; Lambertian; Oren–Nayar at 20° and 40°; sheen and retro-reflection:
+    // velvet, cloth) is gathered in sorted and in shuffled order, each order
+    // rotated by 0..3 places in one call (so each bin sits once in each lane)
+    // and in calls of 3 bins (so each bin goes once through the scalar tail).
+    std::string err;
+    auto basis = Basis::open("builtin:synth", {}, err);
+    ASSERT_TRUE(basis) << err;
+    const std::vector<int> materials = {0, 1, 2, 3, 4, 5, 6, 9, 10, 11, 15};
+    std::set<std::string> fams;
+    for (int m : materials)
+        fams.insert(family(basis->names()[std::size_t(m)]));
+    EXPECT_EQ(fams.size(), 6u);
+    EXPECT_EQ(basis->names()[15].rfind("synth-metallic-paint-", 0), 0u);
+
+    const std::size_t nb = kMerlBins;
+    std::vector<uint32_t> sorted(nb);
+    for (uint32_t b = 0; b < nb; ++b)
+        sorted[b] = b;
+    std::vector<uint32_t> shuffled = sorted;
+    std::shuffle(shuffled.begin(), shuffled.end(), std::mt19937(3));
+    std::vector<double> th(nb), td(nb), pd(nb);
+    for (uint32_t b = 0; b < nb; ++b)
+        merl_bin_center(b, th[b], td[b], pd[b]);
+
+    static_assert(kMerlBins % 4 == 0 && kMerlBins % 3 == 0, "whole calls");
+    const struct {
+        std::size_t shift, call;
+    } layouts[] = {{0, nb}, {1, nb}, {2, nb}, {3, nb}, {0, 3}};
+    std::vector<float> want(3 * nb), want_in_order(3 * nb), got(3 * nb);
+    std::vector<uint32_t> rotated(nb);
+    std::vector<uint8_t> seen(nb); // bit p: bin seen in lane p (4 = the tail)
+    for (int m : materials) {
+        const std::string& name = basis->names()[std::size_t(m)];
+        for (uint32_t b = 0; b < nb; ++b)
+            for (int c = 0; c < 3; ++c) {
+                double v = synth_value(m, kAll, c, th[b], td[b], pd[b]);
+                want[c * nb + b] = v < 0 ? -1.0f : float(v);
+            }
+        std::size_t mismatch = 0;
+        for (const std::vector<uint32_t>* order : {&sorted, &shuffled}) {
+            for (int c = 0; c < 3; ++c)
+                for (std::size_t p = 0; p < nb; ++p)
+                    want_in_order[c * nb + p] = want[c * nb + (*order)[p]];
+            std::fill(seen.begin(), seen.end(), 0);
+            for (const auto& lay : layouts) {
+                std::rotate_copy(order->begin(), order->begin() + long(lay.shift), order->end(),
+                    rotated.begin());
+                for (std::size_t q0 = 0; q0 < nb; q0 += lay.call) {
+                    const std::size_t n = lay.call;
+                    const uint32_t* bins = rotated.data() + q0;
+                    ASSERT_TRUE(basis->gather(std::size_t(m), bins, n, got.data(), err)) << err;
+                    for (std::size_t q = 0; q < n; ++q) {
+                        seen[bins[q]] |= uint8_t(1u << (q < n / 4 * 4 ? q % 4 : 4));
+                        const std::size_t p = (q0 + q + lay.shift) % nb; // index in *order
+                        for (int c = 0; c < 3; ++c) {
+                            float a = got[c * n + q], e = want_in_order[c * nb + p];
+                            if (std::memcmp(&a, &e, sizeof a) != 0 && mismatch++ < 5)
+                                ADD_FAILURE() << name << " bin " << bins[q] << " channel " << c
+                                              << ": gathered " << a << ", synth_value " << e;
+                        }
+                    }
+                }
+            }
+            std::size_t partial = 0;
+            for (uint8_t s : seen)
+                partial += s != 0x1f;
+            EXPECT_EQ(partial, 0u) << name << ": bins not in every lane and the tail";
+        }
+        EXPECT_EQ(mismatch, 0u) << name;
+    }
 }
