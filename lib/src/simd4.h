@@ -42,6 +42,16 @@ inline Uint4 load4(const uint32_t* p)
     return v;
 }
 
+/// True when every lane of the comparison result c is true.
+inline bool all4(Int4 c)
+{
+#ifdef __AVX__
+    return _mm_movemask_ps(_mm_castsi128_ps(__m128i(c))) == 0xf;
+#else
+    return c[0] && c[1] && c[2] && c[3];
+#endif
+}
+
 /// The four doubles of v rounded to float (to nearest, as float(double)) and
 /// stored at p (no alignment needed).
 inline void store4(float* p, Double4 v)

@@ -85,7 +85,7 @@ struct SynthMaterial {
 using detail::Double4;
 using detail::Int4;
 
-template <class T> inline T splat(double v) { return T{} + v; }
+template <class T> inline T splat(double v) { return T{v, v, v, v}; }
 template <> inline double splat<double>(double v) { return v; }
 
 inline double lane_sqrt(double x) { return std::sqrt(x); }
@@ -188,20 +188,29 @@ template <class T> struct Geometry {
     T tan2_i, tan2_o; ///< tan²θi, tan²θo
 };
 
-template <class T> inline Geometry<T> make_geometry(const Dir<T>& wi, const Dir<T>& wo)
+/// The geometry of material m: the Oren–Nayar factor only for a rough diffuse
+/// term (with on_b = 0 it adds an exact 0 above the horizon) and tan² only
+/// for a material with a microfacet lobe (they stay 0 otherwise).
+template <class T>
+inline Geometry<T> make_geometry(const SynthMaterial& m, const Dir<T>& wi, const Dir<T>& wo)
 {
     Geometry<T> g;
     g.cos_i = wi.z;
     g.cos_o = wo.z;
-    // cos(φi - φo) sin(max θ) tan(min θ) = (wi.xy · wo.xy) / (sinθi sinθo) ·
-    // sinθo sinθi / cosθi when θi ≤ θo: the sines cancel and the larger
-    // cosine remains, so no square root is needed.
-    T dxy = wi.x * wo.x + wi.y * wo.y;
-    g.on = dxy > 0 ? dxy / lane_max(wi.z, wo.z) : splat<T>(0.0);
-    T ci2 = wi.z * wi.z, co2 = wo.z * wo.z;
-    T inv = 1.0 / (ci2 * co2);
-    g.tan2_i = lane_max(splat<T>(0.0), 1.0 - ci2) * co2 * inv;
-    g.tan2_o = lane_max(splat<T>(0.0), 1.0 - co2) * ci2 * inv;
+    g.on = g.tan2_i = g.tan2_o = splat<T>(0.0);
+    if (m.on_b != 0) {
+        // cos(φi - φo) sin(max θ) tan(min θ) = (wi.xy · wo.xy) / (sinθi sinθo) ·
+        // sinθo sinθi / cosθi when θi ≤ θo: the sines cancel and the larger
+        // cosine remains, so no square root is needed.
+        T dxy = wi.x * wo.x + wi.y * wo.y;
+        g.on = dxy > 0 ? dxy / lane_max(wi.z, wo.z) : splat<T>(0.0);
+    }
+    if (m.lobe[0].kind != LobeKind::None || m.lobe[1].kind != LobeKind::None) {
+        T ci2 = wi.z * wi.z, co2 = wo.z * wo.z;
+        T inv = 1.0 / (ci2 * co2);
+        g.tan2_i = lane_max(splat<T>(0.0), 1.0 - ci2) * co2 * inv;
+        g.tan2_o = lane_max(splat<T>(0.0), 1.0 - co2) * ci2 * inv;
+    }
     return g;
 }
 
@@ -275,7 +284,7 @@ inline void eval_direct(const SynthMaterial& m, const Dir<double>& wi, const Dir
     }
     double extra[3];
     extra_terms(m, cos_d, extra);
-    eval_material(m, make_geometry(wi, wo), fres, dist, extra, rgb);
+    eval_material(m, make_geometry(m, wi, wo), fres, dist, extra, rgb);
 }
 
 // ---------------------------------------------------------------------------
@@ -547,9 +556,9 @@ void build_tables(const SynthMaterial& m, MaterialTables& t)
 /// synth_value, with the angle functions and the θh- and θd-only factors
 /// looked up instead of recomputed.
 template <class T, class I, class K>
-inline void bin_values(const SynthMaterial& m, const MaterialTables& t, I i, I j, K k, T rgb[3])
+inline void bin_values(const SynthMaterial& m, const MaterialTables& t,
+    const detail::BinTrig<double>& trig, I i, I j, K k, T rgb[3])
 {
-    const detail::BinTrig<double>& trig = detail::bin_trig<double>();
     Dir<T> wi, wo;
     dirs_from_trig(lane_at(trig.sth, i), lane_at(trig.cth, i), lane_at(trig.std_, j),
         lane_at(trig.ctd, j), lane_at(trig.spd, k), lane_at(trig.cpd, k), wi, wo);
@@ -564,7 +573,7 @@ inline void bin_values(const SynthMaterial& m, const MaterialTables& t, I i, I j
     T extra[3];
     for (int c = 0; c < 3; ++c)
         extra[c] = lane_at(t.extra[c], j);
-    eval_material(m, make_geometry(wi, wo), fres, dist, extra, rgb);
+    eval_material(m, make_geometry(m, wi, wo), fres, dist, extra, rgb);
     // Below the horizon the arithmetic above may divide by zero; the lanes
     // are replaced here.
     auto below = (wi.z <= 0) | (wo.z <= 0);
@@ -579,24 +588,23 @@ void gather_bins(const SynthMaterial& m, const MaterialTables& t, const uint32_t
     std::size_t n, float* out)
 {
     constexpr uint32_t kThetaDPhiD = kMerlThetaD * kMerlPhiD;
+    const detail::BinTrig<double>& trig = detail::bin_trig<double>();
     std::size_t q = 0;
     for (; q + 4 <= n; q += 4) {
         detail::Uint4 b = detail::load4(bins + q);
         Double4 rgb[3];
         uint32_t b0 = b[0], k0 = b0 % kMerlPhiD;
-        bool run = k0 + 3 < kMerlPhiD;
-        for (int e = 1; e < 4; ++e)
-            run &= b[e] == b0 + uint32_t(e);
-        if (run) {
+        const detail::Uint4 step = {0, 1, 2, 3};
+        if (detail::all4(b == b0 + step) && k0 + 3 < kMerlPhiD) {
             // Four neighbours along φd (the common case of sorted bin lists):
             // θh and θd are the same in every lane.
             uint32_t row = b0 / kMerlPhiD;
             Same4 i{int(row / kMerlThetaD)}, j{int(row % kMerlThetaD)};
-            bin_values(m, t, i, j, Run4{int(k0)}, rgb);
+            bin_values(m, t, trig, i, j, Run4{int(k0)}, rgb);
         } else {
             Int4 k = Int4(b % kMerlPhiD), j = Int4(b / kMerlPhiD % kMerlThetaD);
             Int4 i = Int4(b / kThetaDPhiD);
-            bin_values(m, t, i, j, k, rgb);
+            bin_values(m, t, trig, i, j, k, rgb);
         }
         for (int c = 0; c < 3; ++c)
             detail::store4(out + std::size_t(c) * n + q, rgb[c]);
@@ -606,7 +614,7 @@ void gather_bins(const SynthMaterial& m, const MaterialTables& t, const uint32_t
         int k = int(b % kMerlPhiD), j = int(b / kMerlPhiD % kMerlThetaD);
         int i = int(b / kThetaDPhiD);
         double rgb[3];
-        bin_values(m, t, i, j, k, rgb);
+        bin_values(m, t, trig, i, j, k, rgb);
         for (int c = 0; c < 3; ++c)
             out[std::size_t(c) * n + q] = float(rgb[c]);
     }
