@@ -81,12 +81,15 @@ struct SynthMaterial {
 // a*b + c into one FMA in both). A comparison gives a bool or a lane mask and
 // `c ? a : b` selects per lane in both (GCC vector extension); per-material
 // choices stay ordinary branches, the same for every lane.
+// Synth.GatherLanesEqualScalarEvaluation checks the lanes against synth_value.
 
 using detail::Double4;
 using detail::Int4;
 
-template <class T> inline T splat(double v) { return T{v, v, v, v}; }
+/// v in every lane.
+template <class T> T splat(double v);
 template <> inline double splat<double>(double v) { return v; }
+template <> inline Double4 splat<Double4>(double v) { return Double4{v, v, v, v}; }
 
 inline double lane_sqrt(double x) { return std::sqrt(x); }
 inline Double4 lane_sqrt(Double4 x) { return detail::sqrt4(x); }
