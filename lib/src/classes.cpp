@@ -30,6 +30,7 @@
 #include "blob.h"
 #include "cache.h"
 #include "gram.h"
+#include "huge_pages.h"
 #include "parallel.h"
 #include "solver.h"
 
@@ -532,6 +533,7 @@ bool gather_lattice(const Basis& basis, const BinSet& lat, int nthreads, std::ve
     std::string& error)
 {
     const std::size_t nb = lat.bins.size(), nm = basis.materials();
+    detail::reserve_huge(raw, nm * 3 * nb); // filled once: fewer page faults
     raw.assign(nm * 3 * nb, 0.0f);
     std::mutex mu;
     std::string first_error;
@@ -636,7 +638,9 @@ bool reduced_projection(const std::vector<float>& raw, const BinSet& lat,
     std::vector<double> scale(nk);
     for (std::size_t a = 0; a < nk; ++a)
         scale[a] = lat.geo[kept[a]] / std::pow(mean_bin[a] + eps, kCompression);
-    std::vector<float> X(std::size_t(n3) * nk);
+    std::vector<float> X;
+    detail::reserve_huge(X, std::size_t(n3) * nk);
+    X.resize(std::size_t(n3) * nk);
     detail::parallel_for_each(std::size_t(n3), nthreads, [&](std::size_t k, int) {
         const float* col = raw.data() + k * nb;
         float* dst = X.data() + k * nk;

@@ -161,8 +161,10 @@ bool render_part(const Basis& basis, const Probe& probe, const ReflectanceMap& p
         return false;
     // The images are allocated once the first band's pairs are built (their
     // build needs scratch memory that is freed by now).
-    if (images.values.empty())
+    if (images.values.empty()) {
+        detail::reserve_huge(images.values, 3 * images.brdfs * images.pixels);
         images.values.assign(3 * images.brdfs * images.pixels, 0.0f);
+    }
     st.seconds_pairs += timer.lap();
     st.texels = pairs.cells;
     st.pairs += pairs.pairs;

@@ -465,7 +465,7 @@ std::size_t merge_leaves(HugeVector<Leaf>& leaves)
 
 // Stable counting sort of a tile's entries (in position order) by range of
 // MERL bins into `out`: afterwards by (range, position).
-void sort_by_range(const std::vector<Entry>& raw, PairSet::Tile& out)
+void sort_by_range(const HugeVector<Entry>& raw, PairSet::Tile& out)
 {
     constexpr int kShift = kBits + PairSet::kRangeBits;
     constexpr std::size_t kRanges = (kMerlBins >> PairSet::kRangeBits) + 1;
@@ -509,7 +509,7 @@ bool build_pairs(const Probe& probe, const ReflectanceMap& geometry, const Rende
     struct alignas(64) Scratch { // a cache line of its own (see render_mixture.cpp)
         HugeVector<Leaf> leaves;
         WalkScratch walk;
-        std::vector<Entry> raw;
+        HugeVector<Entry> raw; ///< the tile's pairs in position order
     };
     std::vector<Scratch> scratch(threads);
     parallel_for_each(ntiles, threads, [&](std::size_t tile, int worker) {

@@ -143,10 +143,10 @@ bool check_geometry(const ReflectanceMap& geometry, std::string& error);
 /// each, so that neighbouring positions share bins.
 std::vector<uint32_t> tile_order(const ReflectanceMap& geometry);
 
-/// std::allocator whose resize leaves new elements of trivial types
+/// HugePageAllocator whose resize leaves new elements of trivial types
 /// uninitialised: the sort writes every pair of a tile once, and zeroing
 /// them first was as costly as the walk that makes them.
-template <class T> struct UninitialisedAllocator : std::allocator<T> {
+template <class T> struct UninitialisedAllocator : HugePageAllocator<T> {
     template <class U> struct rebind {
         using other = UninitialisedAllocator<U>;
     };

@@ -5,7 +5,8 @@
 // faults, and 40k with this (2.13 → 1.73 s, peak 298 → 300 MB). glibc's
 // glibc.malloc.hugetlb=1 tunable does the same, but only the environment
 // can set it, before a process starts. The library itself leaves the
-// process's allocator alone (Python, host applications).
+// process's allocator alone (Python, host applications): its largest arrays
+// advise their own blocks (lib/src/huge_pages.h), this catches the rest.
 //
 // Only operator new is replaced: the default operator delete calls free(),
 // which is what releases malloc()'s blocks. Not in sanitizer builds (their

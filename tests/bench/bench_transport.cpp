@@ -282,7 +282,7 @@ void scaling_table(const std::string& self, const std::string& which, int count,
 int main(int argc, char** argv)
 {
     bool quick = false, levels = true, naive = true, scaling = false, one = false, stages = true;
-    std::string probe_spec = "builtin:sky:width=1024", which = "synth";
+    std::string probe_spec = "builtin:sky:width=1024", which = "synth", single;
     int count = 100, map_width = 128, reps = 3, threads = 0, worst = 0, only_level = -1;
     for (int a = 1; a < argc; ++a) {
         std::string s = argv[a];
@@ -319,10 +319,14 @@ int main(int argc, char** argv)
             scaling = true;
         else if (s == "--one")
             one = true;
+        else if (s == "--single") { // that material's single render alone
+            single = next();
+            stages = levels = naive = false;
+        }
         else {
             std::printf("usage: bench_transport [--quick] [--probe P] [--count N] [--map W] "
                         "[--basis synth|files|SPEC] [--reps R] [--threads T] [--no-levels] "
-                        "[--no-naive] [--scaling]\n");
+                        "[--no-naive] [--scaling] [--single MATERIAL]\n");
             return s == "--help" ? 0 : 1;
         }
     }
@@ -447,11 +451,18 @@ int main(int argc, char** argv)
             std::filesystem::remove_all(cache_dir);
         }
     }
-    if (stages) {
+    if (stages || !single.empty()) {
         // One material through render_mixture, as --render and --relight do.
         RenderOptions o;
         o.nthreads = threads;
-        const MixtureWeights w = material_weights(*basis, 0);
+        std::size_t m = 0;
+        if (!single.empty()) {
+            const auto& names = basis->names();
+            m = std::size_t(std::find(names.begin(), names.end(), single) - names.begin());
+            if (m == names.size())
+                fail("--single", "no material \"" + single + "\" in " + basis->source());
+        }
+        const MixtureWeights w = material_weights(*basis, m);
         std::vector<double> sp, sg, sx, stt;
         RenderStats s;
         std::vector<float> rgb;
@@ -476,9 +487,12 @@ int main(int argc, char** argv)
         std::printf("single render of %s (render_mixture, median of %d): %.3f s = pairs %.3f "
                     "(environment %.3f) + gather %.3f + product %.3f; %zu leaves (%.0f per "
                     "pixel), %zu bins\n",
-            basis->names()[0].c_str(), int(stt.size()), median(stt), median(sp), median(se),
+            basis->names()[m].c_str(), int(stt.size()), median(stt), median(sp), median(se),
             median(sg), median(sx), s.pairs, double(s.pairs) / std::max<std::size_t>(1, s.pixels),
             s.bins);
+        // The first call pays what a one-shot --render pays: pages of fresh buffers, thread start.
+        std::printf("  first call %.3f s = pairs %.3f + gather %.3f + product %.3f\n", stt[0], sp[0],
+            sg[0], sx[0]);
     }
     std::printf("  peak RSS        %8.1f MB\n\n", peak_rss_mb());
     if (scaling)
