@@ -24,6 +24,7 @@
 #include "cache.h"
 #include "file_util.h"
 #include "merl_file.h"
+#include "simd4.h"
 #include "synth.h"
 
 #include <algorithm>
@@ -56,20 +57,49 @@ inline double file_double(double v)
     return v;
 }
 
+/// The value of one bin, scaled by k into a float (missing values, < 0,
+/// become −1); `bad` gains 1 when it is NaN, infinite or beyond float.
+inline float convert_value(double v, double k, int& bad)
+{
+    const double p = v * k;
+    bad |= !(v < 0 ? v > -HUGE_VAL : p <= FLT_MAX);
+    return v < 0 ? -1.0f : float(p);
+}
+
 /// The values of n increasing bins from a window of file doubles that starts
 /// at bin b0, scaled by k into floats (missing values, < 0, become −1),
-/// branch-free; true when one is NaN, infinite or beyond float. Apart from
-/// the gather so that its loop keeps everything in registers.
-bool convert_run(const double* __restrict window, uint32_t b0, const uint32_t* __restrict bins,
-    std::size_t n, double k, float* __restrict out)
+/// branch-free; true when one is NaN, infinite or beyond float. Four bins at
+/// a time, loaded at once where they are consecutive (most runs of a render
+/// are), with convert_value's floats. Not inlined into the gather, so that
+/// its loop keeps everything in registers (inlined, it reloaded its
+/// pointers from the stack every bin).
+__attribute__((noinline)) bool convert_run(const double* __restrict window, uint32_t b0,
+    const uint32_t* __restrict bins, std::size_t n, double k, float* __restrict out)
 {
-    int bad = 0;
-    for (std::size_t q = 0; q < n; ++q) {
-        const double v = file_double(window[bins[q] - b0]);
-        const double p = v * k;
-        bad |= !(v < 0 ? v > -HUGE_VAL : p <= FLT_MAX);
-        out[q] = v < 0 ? -1.0f : float(p);
+    using detail::Double4;
+    typedef int64_t Long4 __attribute__((vector_size(32)));
+    const Double4 scale = {k, k, k, k}, zero = {};
+    const Double4 lowest = zero - HUGE_VAL, highest = zero + FLT_MAX, missing = zero - 1.0;
+    Long4 bad4 = {};
+    std::size_t q = 0;
+#if !defined(__BYTE_ORDER__) || __BYTE_ORDER__ != __ORDER_BIG_ENDIAN__
+    for (; q + 4 <= n; q += 4) {
+        const double* at = window + (bins[q] - b0);
+        Double4 v;
+        if (bins[q + 3] - bins[q] == 3) // increasing and distinct: consecutive
+            std::memcpy(&v, at, sizeof v);
+        else
+            v = Double4{
+                *at, window[bins[q + 1] - b0], window[bins[q + 2] - b0], window[bins[q + 3] - b0]};
+        const Double4 p = v * scale;
+        const Long4 negative = v < zero;
+        bad4 |= (negative & ~(v > lowest)) | (~negative & ~(p <= highest));
+        detail::store4(out + q, negative ? missing : p);
     }
+#endif
+    int bad = (bad4[0] | bad4[1] | bad4[2] | bad4[3]) != 0;
+    for (; q < n; ++q)
+        out[q] = convert_value(file_double(window[bins[q] - b0]), k, bad);
     return bad != 0;
 }
 
@@ -254,19 +284,23 @@ public:
             return false;
         }
         // One read covers a run of bins less than 4 KiB apart (reading a
-        // page costs about a system call), within a 64 KiB window. The runs
-        // are the same in the three channels' planes.
-        constexpr std::size_t kWindow = 8192, kGap = 512;
+        // page costs about a system call), within a 256 KiB window: the class
+        // model's lattice reads whole planes, 6% faster than in 64 KiB
+        // windows (system calls in a virtual machine cost microseconds). The
+        // runs are the same in the three channels' planes.
+        constexpr std::size_t kWindow = 32768, kGap = 512;
         std::vector<std::size_t> run_end; // one past each run's last bin
+        std::size_t widest = 0;
         for (std::size_t i = 0; i < nbins;) {
             const uint32_t b0 = sorted[i];
             std::size_t j = i + 1;
             while (j < nbins && sorted[j] < b0 + kWindow && sorted[j] - sorted[j - 1] <= kGap)
                 ++j;
             run_end.push_back(j);
+            widest = std::max<std::size_t>(widest, sorted[j - 1] - b0 + 1);
             i = j;
         }
-        std::vector<double> window(kWindow);
+        std::vector<double> window(widest);
         for (int c = 0; c < 3; ++c) {
             const uint64_t plane = 12 + uint64_t(c) * kMerlBins * sizeof(double);
             const double k = kMerlScale[c];

@@ -14,10 +14,10 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <fcntl.h>
 #include <fstream>
 #include <random>
 #include <string>
-#include <fcntl.h>
 #include <unistd.h>
 #include <vector>
 
@@ -476,6 +476,61 @@ TEST_F(MerlFile, BasisGatherReadsRequestedBinsInAnyOrder)
     ASSERT_EQ(truncate(path("g.binary").c_str(), 1000), 0);
     EXPECT_FALSE(basis->gather(0, bins.data(), bins.size(), out.data(), err));
     EXPECT_NE(err.find("g.binary"), std::string::npos) << err;
+}
+
+// The gather converts four bins at a time, loaded at once when they are
+// consecutive: every shape of run, every lane, missing values and the scalar
+// tail give the values of one bin at a time, and a bad value in any lane is
+// found and named.
+TEST_F(MerlFile, BasisGatherConvertsRunsOfEveryShape)
+{
+    std::vector<double> stored(3 * kMerlBins);
+    for (std::size_t i = 0; i < stored.size(); ++i)
+        stored[i] = i % 11 == 0 ? -1.0 : (i % 13 == 0 ? -0.25 : double(i % 9973) * 0.37);
+    write_raw(path("runs.binary"), {90, 90, 180}, stored);
+    std::string err;
+    auto basis = Basis::open(path("runs.binary"), {}, err);
+    ASSERT_TRUE(basis) << err;
+    auto check = [&](const std::vector<uint32_t>& bins, const char* what) {
+        std::vector<float> out(3 * bins.size());
+        ASSERT_TRUE(basis->gather(0, bins.data(), bins.size(), out.data(), err)) << err;
+        for (int c = 0; c < 3; ++c)
+            for (std::size_t k = 0; k < bins.size(); ++k) {
+                const double v = stored[c * kMerlBins + bins[k]];
+                ASSERT_EQ(out[c * bins.size() + k], v < 0 ? -1.0f : float(v * kMerlScale[c]))
+                    << what << ": channel " << c << " bin " << bins[k];
+            }
+    };
+    for (uint32_t length : {1u, 3u, 4u, 5u, 7u, 1000u, 1003u}) {
+        std::vector<uint32_t> run(length);
+        for (uint32_t k = 0; k < length; ++k)
+            run[k] = 500000 + k;
+        check(run, "consecutive");
+    }
+    for (uint32_t stride : {2u, 3u, 12u, 700u}) {
+        std::vector<uint32_t> strided;
+        for (uint32_t b = 17; strided.size() < 999; b += stride)
+            strided.push_back(b);
+        check(strided, "strided");
+    }
+    std::vector<uint32_t> mixed; // consecutive quads broken at every lane
+    for (uint32_t b = 90000; mixed.size() < 2001; b += 1 + (mixed.size() % 5 == 4))
+        mixed.push_back(b);
+    check(mixed, "mixed");
+
+    // A value overflowing float in each lane of a consecutive quad, and in the tail.
+    for (uint32_t lane = 0; lane < 6; ++lane) {
+        std::vector<double> bad = stored;
+        bad[kMerlBins + 300000 + lane] = 1e300;
+        write_raw(path("bad.binary"), {90, 90, 180}, bad);
+        auto b = Basis::open(path("bad.binary"), {}, err);
+        ASSERT_TRUE(b) << err;
+        std::vector<uint32_t> bins = {300000, 300001, 300002, 300003, 300004, 300005};
+        std::vector<float> out(3 * bins.size());
+        EXPECT_FALSE(b->gather(0, bins.data(), bins.size(), out.data(), err)) << lane;
+        EXPECT_NE(err.find("at channel 1 bin " + std::to_string(300000 + lane)), std::string::npos)
+            << err;
+    }
 }
 
 /// Descriptors this process has open.
