@@ -29,6 +29,10 @@
 #include <functional>
 #include <memory>
 
+#ifdef __AVX__
+#include <immintrin.h>
+#endif
+
 namespace merlfit {
 
 // render_cache.cpp
@@ -113,6 +117,54 @@ void tile_product(const detail::PairSet::Tile& entries, uint32_t first, uint32_t
     sums.next = e;
 }
 
+// Rows [0, n) of the table from one chunk's values of `mcount` materials
+// (channel-planar: vals[(mi·3 + ch)·n + k]); missing values (< 0) and the
+// padding of a short block become 0.
+void interleave_rows(const float* vals, std::size_t n, std::size_t mcount, float* rows)
+{
+    std::size_t k = 0;
+#ifdef __AVX__
+    // Eight rows at a time: each group of 8 planes is an 8×8 transpose (the
+    // rows are 32-byte aligned: 24 floats each from a 64-byte aligned table).
+    // The basis images of a file basis took 0.70–0.91 s instead of 0.76–0.95
+    // with one value at a time (five first fits alternating).
+    const __m256 zero = _mm256_setzero_ps();
+    for (; k + 8 <= n; k += 8)
+        for (int g = 0; g < 3; ++g) {
+            __m256 r[8];
+            for (int i = 0; i < 8; ++i) {
+                const std::size_t plane = std::size_t(8 * g + i);
+                r[i] = plane < 3 * mcount
+                    ? _mm256_max_ps(_mm256_loadu_ps(vals + plane * n + k), zero)
+                    : zero;
+            }
+            __m256 t[8], u[8];
+            for (int i = 0; i < 8; i += 2) {
+                t[i] = _mm256_unpacklo_ps(r[i], r[i + 1]);
+                t[i + 1] = _mm256_unpackhi_ps(r[i], r[i + 1]);
+            }
+            for (int i = 0; i < 8; i += 4) {
+                u[i] = _mm256_shuffle_ps(t[i], t[i + 2], 0x44);
+                u[i + 1] = _mm256_shuffle_ps(t[i], t[i + 2], 0xEE);
+                u[i + 2] = _mm256_shuffle_ps(t[i + 1], t[i + 3], 0x44);
+                u[i + 3] = _mm256_shuffle_ps(t[i + 1], t[i + 3], 0xEE);
+            }
+            for (int i = 0; i < 4; ++i) {
+                _mm256_store_ps(
+                    rows + (k + i) * kRow + 8 * g, _mm256_permute2f128_ps(u[i], u[i + 4], 0x20));
+                _mm256_store_ps(rows + (k + i + 4) * kRow + 8 * g,
+                    _mm256_permute2f128_ps(u[i], u[i + 4], 0x31));
+            }
+        }
+#endif
+    for (; k < n; ++k) {
+        float* row = rows + k * kRow;
+        for (std::size_t mi = 0; mi < std::size_t(kBlock); ++mi)
+            for (std::size_t ch = 0; ch < 3; ++ch)
+                row[mi * 3 + ch] = mi < mcount ? std::max(0.0f, vals[(mi * 3 + ch) * n + k]) : 0.0f;
+    }
+}
+
 // Fills the table's rows [0, r1 − r0) with the values of materials
 // [m0, m0 + mcount) at the compact bins [r0, r1): per chunk of bins (in
 // parallel), the block's materials are gathered into the worker's scratch,
@@ -135,13 +187,7 @@ bool fill_range(const Basis& basis, const std::vector<uint32_t>& bins, std::size
         }
         if (failed)
             return;
-        for (std::size_t k = 0; k < n; ++k) {
-            float* row = table + (b0 - r0 + k) * kRow;
-            for (std::size_t mi = 0; mi < std::size_t(kBlock); ++mi)
-                for (std::size_t ch = 0; ch < 3; ++ch) // missing (< 0) and padding → 0
-                    row[mi * 3 + ch]
-                        = mi < mcount ? std::max(0.0f, vals[(mi * 3 + ch) * n + k]) : 0.0f;
-        }
+        interleave_rows(vals, n, mcount, table + (b0 - r0) * kRow);
     });
     if (failed)
         error = "render_basis_images: " + gather_error;
