@@ -8,6 +8,7 @@
 #include <Eigen/Core>
 
 #include <algorithm>
+#include <cstdlib>
 #include <cstring>
 
 namespace merlfit {
@@ -23,6 +24,23 @@ constexpr std::size_t kPanel = 2048;
 // Independent partial sums of a dot product: enough to hide the latency of
 // the vector FMAs they compile to, so that the loop runs at memory speed.
 constexpr std::size_t kLanes = 16;
+
+// Eigen's rank update allocates its packing workspace (about 0.8 MB for 300
+// columns) at every call and frees it after. glibc maps each block above its
+// mmap threshold afresh, so each such workspace was faulted in again page by
+// page (a first fit: 55 of them, 11k page faults, once the library's large
+// arrays no longer went through malloc); once a mapped block is freed, glibc
+// raises the threshold to its size (mallopt(3)). Freeing one block of 2 MB
+// once makes the workspaces come from the heap and be reused.
+void keep_workspaces_in_heap()
+{
+    static const bool done = [] {
+        void* volatile block = std::malloc(std::size_t(2) << 20); // volatile: kept as written
+        std::free(block);
+        return true;
+    }();
+    (void)done;
+}
 
 } // namespace
 
@@ -97,6 +115,7 @@ void gram_from_columns(
     if (k == 0 || m == 0)
         return;
     using Eigen::MatrixXd;
+    keep_workspaces_in_heap();
     const std::size_t panels = (m + kPanel - 1) / kPanel;
     const int workers = detail::worker_count(panels, nthreads);
     // Groups of `workers` panels run at once, each into its own partial;

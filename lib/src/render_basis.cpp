@@ -234,8 +234,10 @@ bool render_part(const Basis& basis, const Probe& probe, const ReflectanceMap& p
     const std::size_t nblocks = (nmat + kBlock - 1) / kBlock;
     for (std::size_t blk = 0; blk < nblocks; ++blk) {
         const std::size_t m0 = blk * kBlock, mcount = std::min<std::size_t>(kBlock, nmat - m0);
-        for (std::size_t tile = 0; tile < ntiles; ++tile)
-            sums[tile] = {std::vector<double>(tile_slots(tile) * kAccWidth, 0.0), 0};
+        for (std::size_t tile = 0; tile < ntiles; ++tile) { // the same memory for every block
+            sums[tile].total.assign(tile_slots(tile) * kAccWidth, 0.0);
+            sums[tile].next = 0;
+        }
         for (std::size_t r = 0; r + 1 < pairs.range_start.size(); ++r) {
             const std::size_t r0 = pairs.range_start[r], r1 = pairs.range_start[r + 1];
             if (r0 == r1)
