@@ -108,8 +108,8 @@ void rhs_range(
         b[j] = dot(Y + j * m, y, m);
 }
 
-void gram_from_columns(
-    const float* Y, std::size_t m, int k, std::vector<double>& gram, int nthreads)
+void gram_from_columns(const float* Y, std::size_t m, int k, std::vector<double>& gram,
+    int nthreads, GramScratch* scratch)
 {
     gram.assign(std::size_t(k) * k, 0.0);
     if (k == 0 || m == 0)
@@ -122,14 +122,18 @@ void gram_from_columns(
     // the partials are then added in panel order, so the sums (and so the
     // bits of G) are those of one thread.
     std::vector<MatrixXd> partial(std::size_t(workers), MatrixXd(k, k));
-    std::vector<MatrixXd> rows(static_cast<std::size_t>(workers));
+    GramScratch local;
+    std::vector<std::vector<double>>& rows = (scratch ? *scratch : local).panels;
+    if (rows.size() < std::size_t(workers))
+        rows.resize(std::size_t(workers));
     MatrixXd total = MatrixXd::Zero(k, k);
     for (std::size_t first = 0; first < panels; first += std::size_t(workers)) {
         const std::size_t group = std::min(panels - first, std::size_t(workers));
         detail::parallel_for_each(group, nthreads, [&](std::size_t i, int) {
             const std::size_t r0 = (first + i) * kPanel, n = std::min(kPanel, m - r0);
-            MatrixXd& Yd = rows[i];
-            Yd.resize(Eigen::Index(n), k);
+            if (rows[i].size() < n * std::size_t(k))
+                rows[i].resize(kPanel * std::size_t(k));
+            Eigen::Map<MatrixXd> Yd(rows[i].data(), Eigen::Index(n), k);
             for (int j = 0; j < k; ++j)
                 Yd.col(j) = Eigen::Map<const Eigen::VectorXf>(
                     Y + std::size_t(j) * m + r0, Eigen::Index(n))

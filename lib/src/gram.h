@@ -14,10 +14,18 @@
 namespace merlfit {
 namespace solver {
 
+/// The panels of rows in double of gram_from_columns, kept for the next call:
+/// the three channels' Grams of one set of basis images share them (fresh
+/// memory for each cost a one-shot fit 15–20 ms on a virtual machine).
+struct GramScratch {
+    std::vector<std::vector<double>> panels;
+};
+
 /// G = YᵀY (k×k, symmetric, row-major): Eigen's symmetric rank update
-/// (a blocked GEMM) of each panel of rows converted to double.
-void gram_from_columns(
-    const float* Y, std::size_t m, int k, std::vector<double>& gram, int nthreads = 0);
+/// (a blocked GEMM) of each panel of rows converted to double; `scratch`
+/// (optional) holds the panels from call to call.
+void gram_from_columns(const float* Y, std::size_t m, int k, std::vector<double>& gram,
+    int nthreads = 0, GramScratch* scratch = nullptr);
 
 /// aᵀb of m floats and m doubles (in lanes of partial sums, at memory speed).
 double dot(const float* a, const double* b, std::size_t m);

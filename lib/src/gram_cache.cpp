@@ -154,9 +154,10 @@ std::shared_ptr<GramSet> gram_for(const BasisImages& images, GramCache* cache,
     if (!loaded && !cache_dir.empty() && build_lock.acquire(cache_dir, "gram", disk_key))
         loaded = cache_read(cache_dir, "gram", disk_key, blob) && gram_from_blob(blob, *g);
     if (!loaded) {
+        solver::GramScratch scratch; // one set of panels for the three channels
         for (int c = 0; c < 3; ++c)
-            solver::gram_from_columns(
-                images.column(c, 0), images.pixels, int(images.brdfs), g->gram[c], nthreads);
+            solver::gram_from_columns(images.column(c, 0), images.pixels, int(images.brdfs),
+                g->gram[c], nthreads, &scratch);
         if (!cache_dir.empty()) {
             std::string e;
             cache_write(cache_dir, "gram", disk_key, gram_blob(*g), e); // best effort
