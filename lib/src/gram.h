@@ -16,7 +16,8 @@ namespace solver {
 
 /// The panels of rows in double of gram_from_columns, kept for the next call:
 /// the three channels' Grams of one set of basis images share them (fresh
-/// memory for each cost a one-shot fit 15–20 ms on a virtual machine).
+/// panels for each cost a one-shot merltool estimate about 7 ms on a
+/// virtual machine).
 struct GramScratch {
     std::vector<std::vector<double>> panels;
 };
