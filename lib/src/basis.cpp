@@ -316,7 +316,9 @@ public:
                 if (convert_run(window.data(), b0, sorted + i, j - i, k, plane_out + i))
                     for (std::size_t q = i; q < j; ++q) {
                         const double v = file_double(window[sorted[q] - b0]);
-                        if (!(v < 0 ? v > -HUGE_VAL : v * k <= FLT_MAX)) {
+                        int bad = 0;
+                        convert_value(v, k, bad);
+                        if (bad) {
                             error = "Basis::gather \"" + path
                                 + "\": " + merl_check_value(c, sorted[q], v);
                             return false;

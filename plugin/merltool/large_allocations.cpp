@@ -12,29 +12,19 @@
 // which is what releases malloc()'s blocks. Not in sanitizer builds (their
 // runtime replaces operator new itself).
 
+#include "huge_pages.h" // the library's advice, shared (header only)
+
 #include <cstddef>
-#include <cstdint>
 #include <cstdlib>
 #include <new>
-#include <sys/mman.h>
 
 namespace {
-
-constexpr std::size_t kHugePage = std::size_t(2) << 20;
 
 void* allocate(std::size_t n)
 {
     void* p = std::malloc(n ? n : 1);
-#ifdef MADV_HUGEPAGE
-    if (p && n >= kHugePage) {
-        // The 4 KB pages wholly inside the block: the kernel backs the
-        // 2 MB-aligned stretches among them with huge pages (a hint).
-        const std::uintptr_t first = (reinterpret_cast<std::uintptr_t>(p) + 4095) & ~std::uintptr_t(4095);
-        const std::uintptr_t end = (reinterpret_cast<std::uintptr_t>(p) + n) & ~std::uintptr_t(4095);
-        if (end > first)
-            madvise(reinterpret_cast<void*>(first), end - first, MADV_HUGEPAGE);
-    }
-#endif
+    if (p)
+        merlfit::detail::advise_huge_pages(p, n); // blocks of 2 MB and more
     return p;
 }
 
