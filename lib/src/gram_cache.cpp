@@ -73,9 +73,12 @@ std::vector<char> gram_blob(const GramSet& g)
     return std::move(w.bytes());
 }
 
-// Reads a Gram entry and checks it is one: k×k per channel, finite, a
-// non-negative diagonal and |g_ij| <= sqrt(g_ii g_jj) (Cauchy-Schwarz).
-bool gram_from_blob(const std::vector<char>& b, GramSet& g)
+} // namespace
+
+// A Gram entry is used only when it could be one: k×k per channel, finite,
+// symmetric, a non-negative diagonal and |g_ij| <= sqrt(g_ii g_jj)
+// (Cauchy-Schwarz); anything else is rebuilt.
+bool gram_set_from_blob(const std::vector<char>& b, GramSet& g)
 {
     BlobReader r(b, "merlfit-gram", kGramFormat);
     if (std::size_t(r.i64()) != g.pixels || std::size_t(r.i64()) != g.brdfs)
@@ -89,14 +92,17 @@ bool gram_from_blob(const std::vector<char>& b, GramSet& g)
             if (!(m[i * k + i] >= 0))
                 return false;
             for (std::size_t j = 0; j < i; ++j)
-                if (std::fabs(m[i * k + j])
-                    > 1.000001 * std::sqrt(m[i * k + i] * m[j * k + j]) + 1e-300)
+                if (m[i * k + j] != m[j * k + i]
+                    || std::fabs(m[i * k + j])
+                        > 1.000001 * std::sqrt(m[i * k + i] * m[j * k + j]) + 1e-300)
                     return false;
         }
         g.gram[c] = std::move(m);
     }
     return r.done();
 }
+
+namespace {
 
 // Images without a digest (rendered without a cache) are keyed by their
 // values: hashing 3·k·P floats costs far less than the k²·P Gram.
@@ -149,10 +155,10 @@ std::shared_ptr<GramSet> gram_for(const BasisImages& images, GramCache* cache,
     const std::string disk_key = key + "-v" + std::to_string(kGramFormat);
     std::vector<char> blob;
     bool loaded = !cache_dir.empty() && cache_read(cache_dir, "gram", disk_key, blob)
-        && gram_from_blob(blob, *g);
+        && gram_set_from_blob(blob, *g);
     CacheLock build_lock; // concurrent builders take turns (cache.h)
     if (!loaded && !cache_dir.empty() && build_lock.acquire(cache_dir, "gram", disk_key))
-        loaded = cache_read(cache_dir, "gram", disk_key, blob) && gram_from_blob(blob, *g);
+        loaded = cache_read(cache_dir, "gram", disk_key, blob) && gram_set_from_blob(blob, *g);
     if (!loaded) {
         solver::GramScratch scratch; // one set of panels for the three channels
         for (int c = 0; c < 3; ++c)

@@ -48,6 +48,11 @@ struct GramStore {
     std::list<std::pair<std::string, std::shared_ptr<GramSet>>> entries;
 };
 
+/// Reads a disk entry of Gram matrices into `g`, whose pixels and brdfs say
+/// what it must hold; false when the bytes are not such an entry (the caller
+/// builds the matrices then).
+bool gram_set_from_blob(const std::vector<char>& bytes, GramSet& g);
+
 /// The Gram matrices of `images`: from `cache` (the process-wide one when
 /// null), else from the disk cache `cache_dir` (when not empty), else built
 /// on `nthreads` workers and kept in both. `seconds` receives the time spent

@@ -298,7 +298,8 @@ void report_fit(State& st, const merlfit::FitResult& fit, const std::vector<FitI
     const std::string input = joint ? format("{} maps", inputs.size()) : inputs[0].name;
     nlohmann::json entry = {{"input", input}, {"probe", rec.probe}, {"method", rec.method},
         {"class", rec.class_name}, {"class_index", rec.class_index}, {"lambda", est.lambda},
-        {"noise", est.noise}, {"rmse", est.rmse}, {"seconds", est.seconds}, {"joint", joint},
+        {"noise", est.noise}, {"rmse", est.rmse}, {"seconds", est.seconds},
+        {"seconds_gram", est.seconds_gram}, {"joint", joint},
         {"maps", maps}, {"class_probabilities", est.class_probabilities},
         {"basis",
             {{"source", basis.source()}, {"materials", basis.materials()}, {"brdfs", basis.brdfs()},
@@ -319,6 +320,7 @@ void cmd_estimate(State& st, const Invocation& inv)
     std::vector<FitInput> inputs = fit_inputs(st, cmd, joint);
     merlfit::EstimateOptions opt = estimate_options(inv);
     opt.nthreads = st.settings.threads;
+    opt.cache_dir = st.settings.cache_dir; // the Gram matrices too, not only the images
     const int quality = quality_of(st, inv);
     auto basis = st.shared->basis(cmd, st.settings.basis_spec, st.settings.exclude, st.settings);
     auto fit = std::make_shared<FitContext>();

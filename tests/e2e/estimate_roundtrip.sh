@@ -53,6 +53,19 @@ expect_exit 0 "$MERLTOOL" -q --json given.json "${common[@]}" -i map.exr \
   --probe builtin:sky --estimate:noise=0.02 -o est_given.exr
 [ "$(jq '.estimates[0].noise' given.json)" = 0.02 ] || fail "a given :noise= is the noise used"
 
+# The cache keeps the Gram matrices beside the basis images, and the next
+# process reads both (test_cache_entries shows the Gram entry is read, not
+# rebuilt): the same weights.
+for run in 1 2; do
+  expect_exit 0 "$MERLTOOL" -q --cache gcache --json gram$run.json "${common[@]}" -i map.exr \
+    --probe builtin:sky --estimate -o gram$run.exr
+done
+[ "$(ls gcache/gram-*.bin | wc -l)" = 1 ] || fail "--estimate left no Gram entry in --cache"
+[ "$(jq '.estimates[0].counts.cache_hit' gram2.json)" = true ] || fail "the second fit rendered"
+jq -e '.estimates[0].seconds_gram >= 0' gram2.json >/dev/null || fail "no seconds_gram in --json"
+[ "$(attr gram1.exr merlfit:weights:R)" = "$(attr gram2.exr merlfit:weights:R)" ] \
+  || fail "the fit with a cached Gram has other weights"
+
 # Baselines are methods of the same command; their images say so.
 for method in lsq tikhonov nnls; do
   expect_exit 0 mt "${common[@]}" -i map.exr --probe builtin:sky \

@@ -1,15 +1,16 @@
 // libFuzzer target: cache entries. The input is the file of an entry (its
 // 32-byte header and checksum included) read by cache_read, and also, as a
-// payload whose checksum is right by construction, the class-model and
-// basis-image readers with their content checks: whatever the bytes, a
-// reader either refuses the entry or returns one whose indices and sizes are
-// safe to use.
+// payload whose checksum is right by construction, the class-model,
+// basis-image and Gram readers with their content checks: whatever the
+// bytes, a reader either refuses the entry or returns one whose indices and
+// sizes are safe to use.
 
 #include <merlfit/merlfit.h>
 
 #include "../../lib/src/cache.h"
 
 #include "../../lib/src/blob.h"
+#include "../../lib/src/gram_cache.h"
 #include "scratch.h"
 
 #include <cmath>
@@ -62,6 +63,20 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size)
         for (float v : images.values)
             if (!(std::isfinite(v) && v >= 0))
                 __builtin_trap();
+    }
+    detail::GramSet gram;
+    gram.pixels = pixels;
+    gram.brdfs = brdfs;
+    if (detail::gram_set_from_blob(bytes, gram)) {
+        // What the solvers rely on: k×k, finite, symmetric.
+        for (const std::vector<double>& g : gram.gram) {
+            if (g.size() != brdfs * brdfs)
+                __builtin_trap();
+            for (std::size_t i = 0; i < brdfs; ++i)
+                for (std::size_t j = 0; j < brdfs; ++j)
+                    if (!std::isfinite(g[i * brdfs + j]) || g[i * brdfs + j] != g[j * brdfs + i])
+                        __builtin_trap();
+        }
     }
     return 0;
 }

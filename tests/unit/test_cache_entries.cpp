@@ -1,7 +1,9 @@
 // Cache entries with a valid checksum but forged content are misses: the
-// entry is rebuilt, replaced, and the result is the one of a cold run.
+// entry is rebuilt, replaced, and the result is the one of a cold run. A
+// good Gram entry serves the next process.
 
 #include "cache.h"
+#include "estimation_util.h"
 #include <merlfit/merlfit.h>
 
 #include <gtest/gtest.h>
@@ -139,4 +141,72 @@ TEST(CacheEntries, NonFiniteBasisImagesAreRebuilt)
     EXPECT_TRUE(stats.cache_hit);
     EXPECT_EQ(warm.values, cold.values);
     fs::remove_all(options.cache_dir);
+}
+
+// A fit with a cache directory leaves its Gram matrices there, and a fit in
+// a new process (a GramCache of its own) reads them instead of building
+// them; forged entries are rebuilt and replaced.
+TEST(CacheEntries, GramEntryServesTheNextProcessAndForgedOnesAreRebuilt)
+{
+    auto basis = merlfit_test::synth(4);
+    const ClassModel model = merlfit_test::model_of(*basis);
+    const ReflectanceMap geo = sphere_geometry(16);
+    const BasisImages img = merlfit_test::images_of(*basis, merlfit_test::builtin("sky", 64), geo, 0);
+    const ReflectanceMap map = merlfit_test::map_of(*basis, img, geo, 2);
+    EstimateOptions o;
+    o.cache_dir = scratch("test_cache_entries_gram");
+    auto fit = [&]() { // as a new process: nothing in memory
+        GramCache fresh;
+        o.gram_cache = &fresh;
+        Estimate e;
+        Error err;
+        EXPECT_TRUE(estimate_brdf(img, map, model, o, e, err)) << err;
+        return e;
+    };
+    const Estimate cold = fit();
+    const std::string key = only_key(o.cache_dir, "gram");
+    ASSERT_FALSE(key.empty()) << "the fit left no Gram entry";
+    std::vector<char> good;
+    ASSERT_TRUE(cache_read(o.cache_dir, "gram", key, good));
+    // Payload: tag, version, pixels, brdfs, then per channel a count and k² doubles.
+    const std::size_t k = img.brdfs, first = after_tag(good) + 24;
+    ASSERT_EQ(i64_at(good, first - 8), int64_t(k * k));
+    auto value = [&](std::vector<char>& b, std::size_t i, std::size_t j) {
+        return reinterpret_cast<double*>(b.data() + first) + i * k + j;
+    };
+    auto write = [&](const std::vector<char>& b) {
+        std::string err;
+        ASSERT_TRUE(cache_write(o.cache_dir, "gram", key, b, err)) << err;
+    };
+
+    // Read, not rebuilt: an entry scaled by 4 (still a Gram matrix) changes the fit.
+    std::vector<char> scaled = good;
+    for (int c = 0; c < 3; ++c)
+        for (std::size_t i = 0; i < k * k; ++i)
+            value(scaled, 0, 0)[std::size_t(c) * (k * k + 1) + i] *= 4;
+    write(scaled);
+    const Estimate read = fit();
+    EXPECT_NE(read.weights[0], cold.weights[0]) << "the next process did not read the entry";
+
+    // Forged: not finite, not symmetric, beyond Cauchy-Schwarz.
+    const double g00 = *value(good, 0, 0), g11 = *value(good, 1, 1);
+    ASSERT_GT(g00 * g11, 0);
+    ASSERT_NE(*value(good, 0, 1), 0.0);
+    for (int forgery = 0; forgery < 3; ++forgery) {
+        std::vector<char> forged = good;
+        if (forgery == 0)
+            *value(forged, 0, 1) = std::nan("");
+        else if (forgery == 1)
+            *value(forged, 0, 1) *= 0.5;
+        else
+            *value(forged, 0, 1) = *value(forged, 1, 0) = 2 * std::sqrt(g00 * g11);
+        write(forged);
+        const Estimate again = fit();
+        for (int c = 0; c < 3; ++c)
+            EXPECT_EQ(again.weights[c], cold.weights[c]) << "forgery " << forgery << " was trusted";
+        std::vector<char> now;
+        ASSERT_TRUE(cache_read(o.cache_dir, "gram", key, now));
+        EXPECT_EQ(now, good) << "forgery " << forgery << " was not replaced";
+    }
+    fs::remove_all(o.cache_dir);
 }
