@@ -50,7 +50,11 @@ bool mixture_table(const Basis& basis, const MixtureWeights& weights,
             used.push_back(m);
     }
     // Blocks of bins in parallel, each summing every used material over its
-    // own rows of the table (so one material still uses every core).
+    // own rows of the table (so one material still uses every core). Per
+    // material one pass over the block: each bin's three values times the
+    // 3×3 weights into the three channel planes (nine passes, one per weight,
+    // over interleaved sums made a dense mixture's relight 1.9 s instead of
+    // about 0.6 s from 99 MERL files), in the same order of additions.
     constexpr std::size_t kBlockBins = 16384;
     const std::size_t nblocks = (nbins + kBlockBins - 1) / kBlockBins;
     const int threads = detail::worker_count(nblocks, nthreads);
@@ -66,25 +70,32 @@ bool mixture_table(const Basis& basis, const MixtureWeights& weights,
         auto& v = vals[worker];
         auto& a = acc[worker];
         v.resize(3 * nb);
-        a.assign(3 * nb, 0.0);
+        a.assign(3 * nb, 0.0); // channel-planar: a[c·nb + b]
+        double* const ar = a.data();
+        double* const ag = ar + nb;
+        double* const ab = ag + nb;
         for (const std::size_t m : used) {
             if (!basis.gather(m, bins.data() + b0, nb, v.data(), errs[worker])) {
                 failed = true;
                 return;
             }
-            for (int ch = 0; ch < 3; ++ch) {
-                const float* src = v.data() + ch * nb;
-                for (int c = 0; c < 3; ++c) {
-                    const double w = weights[c][3 * m + ch];
-                    if (w == 0)
-                        continue;
-                    for (std::size_t b = 0; b < nb; ++b)
-                        a[b * 3 + c] += w * std::max(0.0f, src[b]); // missing → 0
-                }
+            double w[3][3]; // w[c][ch]: channel ch of material m into output c
+            for (int c = 0; c < 3; ++c)
+                for (int ch = 0; ch < 3; ++ch)
+                    w[c][ch] = weights[c][3 * m + ch];
+            const float *s0 = v.data(), *s1 = s0 + nb, *s2 = s1 + nb;
+            for (std::size_t b = 0; b < nb; ++b) {
+                const double x0 = std::max(0.0f, s0[b]); // missing → 0
+                const double x1 = std::max(0.0f, s1[b]);
+                const double x2 = std::max(0.0f, s2[b]);
+                ar[b] = ar[b] + w[0][0] * x0 + w[0][1] * x1 + w[0][2] * x2;
+                ag[b] = ag[b] + w[1][0] * x0 + w[1][1] * x1 + w[1][2] * x2;
+                ab[b] = ab[b] + w[2][0] * x0 + w[2][1] * x1 + w[2][2] * x2;
             }
         }
-        for (std::size_t k = 0; k < 3 * nb; ++k)
-            table[3 * b0 + k] = float(a[k]);
+        for (std::size_t b = 0; b < nb; ++b)
+            for (int c = 0; c < 3; ++c)
+                table[3 * (b0 + b) + std::size_t(c)] = float(a[std::size_t(c) * nb + b]);
     });
     if (failed) {
         for (auto& e : errs)
@@ -110,7 +121,7 @@ bool below_horizon(uint32_t bin)
 } // namespace
 
 bool flat_distances(const Basis& basis, const MixtureWeights& weights, int nthreads,
-    std::vector<float>& scratch, std::vector<float>& out, std::string& error)
+    std::vector<float>& scratch, std::vector<float>& out, std::string& error, const float* whole)
 {
     // Profiles along θh from the mirror (θh index 0) at every 5th θd and
     // four φd; each channel of each profile bounds the distance by the first
@@ -125,8 +136,14 @@ bool flat_distances(const Basis& basis, const MixtureWeights& weights, int nthre
         for (int kp : {0, 45, 90, 135})
             for (int kh = 0; kh < kMerlThetaH; ++kh)
                 bins.push_back(merl_bin_index(kh, kd, kp));
-    if (!mixture_table(basis, weights, bins, nthreads, scratch, error))
+    if (whole) {
+        scratch.resize(3 * bins.size());
+        for (std::size_t k = 0; k < bins.size(); ++k)
+            for (int c = 0; c < 3; ++c)
+                scratch[3 * k + std::size_t(c)] = whole[3 * std::size_t(bins[k]) + std::size_t(c)];
+    } else if (!mixture_table(basis, weights, bins, nthreads, scratch, error)) {
         return false;
+    }
     const std::size_t per_kd = bins.size() / ((kMerlThetaD + kStep - 1) / kStep);
     std::vector<double> theta((kMerlThetaD + kStep - 1) / kStep, kPi / 2);
     for (std::size_t p0 = 0; p0 < bins.size(); p0 += kMerlThetaH)
@@ -172,13 +189,14 @@ constexpr std::size_t kChunkPixels = 1024;
 constexpr std::size_t kFirstChunkPixels = 64;
 constexpr std::size_t kChunkLeaves = std::size_t(1) << 18;
 
-// Bins of a basis read by the page (MERL files: Basis::bins_per_read) are
-// gathered in whole aligned runs. Each chunk's new bins lie scattered over
-// the whole table: reading only them cost every chunk thousands of small
-// reads (m_paper_blue at 128²: 18 chunks of 1.4–3.6 ms of reads, 50 ms in
-// all). The table keeps every bin of a run read, so later chunks find theirs
-// there. Measured (bench_transport, single render of a file): runs of 128 or
-// 256 bins 33 ms, 512 36 ms, 2048 43 ms, 8192 56 ms; bins one by one 59 ms.
+// A mixture of MERL files and materials evaluated bin by bin (a list
+// basis) gathers its bins as the chunks reach them, those of materials read
+// by the page (Basis::bins_per_read) in whole aligned runs: each chunk's new
+// bins lie scattered over the whole table, and reading only them cost every
+// chunk thousands of small reads. The table keeps every bin of a run read,
+// so later chunks find theirs there. Measured (bench_transport, single
+// render of a file, before paged_mixture): runs of 128 or 256 bins 33 ms,
+// 512 36 ms, 2048 43 ms, 8192 56 ms; bins one by one 59 ms.
 
 /// The run of bins gathered together for the used materials (the longest
 /// any of them reads at once).
@@ -191,6 +209,30 @@ uint32_t read_run(const Basis& basis, const MixtureWeights& weights)
                 if (weights[c][3 * m + ch] != 0.0f)
                     run = std::max(run, basis.bins_per_read(m));
     return std::clamp<uint32_t>(run, 1, 1u << 16);
+}
+
+/// Whether every material the mixture uses is read by the page (MERL files).
+/// Their whole table is then read before the walk, in whole windows: the
+/// bins a render reaches are half the table, spread all over it, and reading
+/// them (and the profiles of flat_distances, a bin per read) chunk by chunk
+/// cost a read per run of bins per material and channel. Measured, 128²
+/// under builtin:indoor: a fitted mixture of 99 MERL files (signed weights)
+/// relit in 1.76–1.80 s (670k reads), and in 0.48–0.49 s whole; a single
+/// material (m_paper_blue under builtin:sky) rendered in 0.15 s, and in
+/// 0.12 s whole (merltool --runstats, render stage).
+bool paged_mixture(const Basis& basis, const MixtureWeights& weights)
+{
+    bool any = false;
+    for (std::size_t m = 0; m < basis.materials(); ++m) {
+        bool used = false;
+        for (int c = 0; c < 3; ++c)
+            for (int ch = 0; ch < 3; ++ch)
+                used = used || weights[c][3 * m + ch] != 0.0f;
+        if (used && basis.bins_per_read(m) <= 1)
+            return false;
+        any = any || used;
+    }
+    return any;
 }
 
 /// `fresh` (increasing, each bin once, none marked 1 in `filled` yet) becomes
@@ -243,23 +285,41 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     std::vector<float> values;
     if (!detail::mixture_table(basis, weights, {}, options.nthreads, values, error))
         return false;
+    // MERL files: the whole table first (see paged_mixture), else the bins
+    // as the chunks reach them.
+    const bool whole = paged_mixture(basis, weights);
+    std::vector<float> whole_table;
+    if (whole) {
+        st.seconds_pairs += timer.lap(); // the environment hierarchy
+        std::vector<uint32_t> all(kMerlBins);
+        for (uint32_t b = 0; b < kMerlBins; ++b)
+            all[b] = b;
+        detail::reserve_huge(whole_table, 3 * std::size_t(kMerlBins));
+        if (!detail::mixture_table(basis, weights, all, options.nthreads, whole_table, error))
+            return false;
+        st.bins += kMerlBins;
+        st.seconds_gather += timer.lap();
+    }
     if (options.env_width <= 0) {
         std::vector<float> flat;
-        if (!detail::flat_distances(basis, weights, options.nthreads, values, flat, error))
+        if (!detail::flat_distances(basis, weights, options.nthreads, values, flat, error,
+                whole ? whole_table.data() : nullptr))
             return false;
         lights.set_flat_distances(std::move(flat));
-        st.bins += values.size() / 3;
+        if (!whole)
+            st.bins += values.size() / 3;
     }
     const std::size_t n = geometry.size();
     st.pixels = n;
     st.texels = lights.lit_cells();
     st.env_width = lights.env_width();
-    st.seconds_pairs = timer.lap();
+    st.seconds_pairs += timer.lap();
 
     // Pixel chunks end to end: leaves of the chunk, the mixture at the bins
     // not seen before (one 3-channel table over all MERL bins, filled as the
     // chunks reach new bins), then each pixel's sum.
-    detail::HugeVector<float> table(3 * kMerlBins, 0.0f);
+    detail::HugeVector<float> table(whole ? 0 : 3 * kMerlBins, 0.0f);
+    const float* const tab = whole ? whole_table.data() : table.data();
     std::unique_ptr<std::atomic<uint8_t>[]> filled(new std::atomic<uint8_t>[kMerlBins]());
     const std::vector<uint32_t> order = detail::tile_order(geometry);
     const int threads = thread_count(options.nthreads);
@@ -297,7 +357,7 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
             const std::size_t at = w.leaves.size();
             lights.leaves(geometry.normals[order[p0 + k]], w.leaves, w.walk);
             spans[k] = {at, uint32_t(w.leaves.size() - at), worker};
-            for (std::size_t i = at; i < w.leaves.size(); ++i) {
+            for (std::size_t i = whole ? w.leaves.size() : at; i < w.leaves.size(); ++i) {
                 const uint32_t bin = w.leaves[i].bin;
                 // A plain store, not an exchange (a locked instruction per
                 // new bin, and both cores fight over the lines): a bin that
@@ -347,7 +407,7 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
             const Span& sp = spans[k];
             const detail::Leaf* first = workers[sp.worker].leaves.data() + sp.offset;
             for (const detail::Leaf* l = first; l != first + sp.count; ++l) {
-                const float* row = &table[std::size_t(l->bin) * 3];
+                const float* row = tab + std::size_t(l->bin) * 3;
                 for (int c = 0; c < 3; ++c)
                     acc[c] += double(l->w[c]) * row[c];
             }

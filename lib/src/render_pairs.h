@@ -233,9 +233,12 @@ bool mixture_table(const Basis& basis, const MixtureWeights& weights,
 /// direction within which the mixture varies by less than 30% of its mirror
 /// value along θh, for every φd and channel sampled at θd within 10° of k:
 /// PixelLights::set_flat_distances of a render of that mixture. False (with
-/// `error`) when its values cannot be read; `scratch` holds them.
+/// `error`) when its values cannot be read; `scratch` holds them. `whole`
+/// (when not null): the mixture's table at every MERL bin (3 per bin), read
+/// from there instead of the basis.
 bool flat_distances(const Basis& basis, const MixtureWeights& weights, int nthreads,
-    std::vector<float>& scratch, std::vector<float>& out, std::string& error);
+    std::vector<float>& scratch, std::vector<float>& out, std::string& error,
+    const float* whole = nullptr);
 
 } // namespace detail
 } // namespace merlfit

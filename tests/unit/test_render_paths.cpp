@@ -361,10 +361,11 @@ TEST(RenderPaths, MixtureReadsOnlyItsMaterial)
     EXPECT_LT(rel_rms(rgb, expect), 5e-3);
 }
 
-// MERL files are read by the page: a mixture over files gathers whole runs
-// of Basis::bins_per_read bins (more bins than its pixels reach) and renders
-// the same image, bit for bit, as over the same tables in memory.
-TEST(RenderPaths, MixtureOfFilesReadsWholeRuns)
+// MERL files are read by the page: a mixture over files reads each of its
+// tables whole, once (more bins than its pixels reach, in a few large reads),
+// and renders the same image, bit for bit, as over the same tables in memory,
+// whose bins are gathered as the pixels reach them.
+TEST(RenderPaths, MixtureOfFilesReadsTheWholeTables)
 {
     const std::string dir = scratch_dir("runs");
     std::filesystem::create_directories(dir);
@@ -390,8 +391,12 @@ TEST(RenderPaths, MixtureOfFilesReadsWholeRuns)
     ASSERT_TRUE(render_mixture(counted_files, w, probe, map, opt, from_files, err, &sf)) << err;
     ASSERT_TRUE(render_mixture(counted_memory, w, probe, map, opt, from_memory, err, &sm)) << err;
     EXPECT_EQ(from_files, from_memory);
-    EXPECT_GT(counted_files.gathered(0), counted_memory.gathered(0));
-    EXPECT_GT(sf.bins, sm.bins);
+    for (std::size_t m = 0; m < 2; ++m) {
+        EXPECT_EQ(counted_files.gathered(m), std::size_t(kMerlBins)) << "material " << m;
+        EXPECT_LT(counted_memory.gathered(m), std::size_t(kMerlBins)) << "material " << m;
+    }
+    EXPECT_EQ(sf.bins, std::size_t(kMerlBins));
+    EXPECT_LT(sm.bins, sf.bins);
     std::filesystem::remove_all(dir);
 }
 
