@@ -178,9 +178,31 @@ void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& t
         L.height = (F.height + 1) / 2;
         L.cells.resize(std::size_t(L.width) * L.height);
         const int span = 1 << level;
+        // The centres are separable in (φ, θ), and a row shares its cone
+        // radius (but for a narrower last column) and its band of solid
+        // angle: their sines and cosines once per column and row, the same
+        // values as per cell.
+        std::vector<double> sin_phi(std::size_t(L.width)), cos_phi(std::size_t(L.width));
+        for (int a = 0; a < L.width; ++a) {
+            const double u0 = double(a * span) / w0, u1 = double(std::min((a + 1) * span, w0)) / w0;
+            const double phi = 2.0 * kPi * (0.5 * (u0 + u1) - 0.5);
+            sin_phi[std::size_t(a)] = std::sin(phi);
+            cos_phi[std::size_t(a)] = std::cos(phi);
+        }
         parallel_for_chunks(std::size_t(L.height), 4, threads, [&](std::size_t b0, std::size_t b1) {
             for (int b = int(b0); b < int(b1); ++b) {
-                double row_radius = -1, row_radius_last = -1;
+                const double v0 = double(b * span) / h0,
+                             v1 = double(std::min((b + 1) * span, h0)) / h0;
+                const double theta = kPi * (0.5 * (v0 + v1));
+                const double sin_theta = std::sin(theta), cos_theta = std::cos(theta);
+                const double band = std::cos(kPi * v0) - std::cos(kPi * v1);
+                // Per cone radius (the row's, the last column's): its sine and
+                // the focus cosines of bright and dim cells.
+                struct Cone {
+                    double radius = -1;
+                    float sin_radius = 0, focus_cos[2] = {0, 0};
+                };
+                Cone row_cone, last_cone;
                 for (int a = 0; a < L.width; ++a) {
                     EnvCell& c = L.cells[std::size_t(b) * L.width + a];
                     double power[3] = {0, 0, 0}, lum = 0;
@@ -203,27 +225,33 @@ void build_env_tree(const Probe& probe, const RenderOptions& options, EnvTree& t
                     // Geometry of the covered texel rectangle, in (u, v).
                     double u0 = double(a * span) / w0,
                            u1 = double(std::min((a + 1) * span, w0)) / w0;
-                    double v0 = double(b * span) / h0,
-                           v1 = double(std::min((b + 1) * span, h0)) / h0;
-                    Vec3 centre = latlong_dir(0.5 * (u0 + u1), 0.5 * (v0 + v1));
+                    const Vec3 centre = {sin_theta * sin_phi[std::size_t(a)], cos_theta,
+                        -sin_theta * cos_phi[std::size_t(a)]};
                     // Cells of a row differ by a turn about the pole: one cone
                     // radius per row (and one for a narrower last column).
                     const bool last = (a + 1) * span > w0;
-                    double& radius = last ? row_radius_last : row_radius;
-                    if (radius < 0)
-                        radius = cone_radius(u1 - u0, v0, v1);
+                    Cone& cone = last ? last_cone : row_cone;
+                    if (cone.radius < 0) {
+                        const double radius = cone_radius(u1 - u0, v0, v1);
+                        cone.radius = radius;
+                        cone.sin_radius = radius >= kPi / 2 ? 1.0f : float(std::sin(radius));
+                        for (int dim = 0; dim < 2; ++dim) {
+                            const double k = dim ? q.dim_kappa : kappa;
+                            cone.focus_cos[dim]
+                                = float(std::cos(std::min(kPi, radius * (1.0 + 1.0 / k))));
+                        }
+                    }
                     store3(c.centre, world(centre));
-                    c.sin_radius = radius >= kPi / 2 ? 1.0f : float(std::sin(radius));
+                    c.sin_radius = cone.sin_radius;
                     // Mirror focus: refine while the cell is large compared with its
                     // distance to the mirror direction (see Traversal).
                     // Dim cells (radiance below dim_radiance × the probe's mean)
                     // carry little of any pixel: they take the looser dim_kappa.
-                    double omega = 2 * kPi * (u1 - u0) * (std::cos(kPi * v0) - std::cos(kPi * v1));
+                    double omega = 2 * kPi * (u1 - u0) * band;
                     bool dim = lum < q.dim_radiance * mean_radiance * omega;
                     double k = dim ? q.dim_kappa : kappa;
-                    double focus = std::min(kPi, radius * (1.0 + 1.0 / k));
-                    c.focus_cos = tree.uniform ? -2.0f : float(std::cos(focus));
-                    c.reach = tree.uniform ? HUGE_VALF : float(radius / k);
+                    c.focus_cos = tree.uniform ? -2.0f : cone.focus_cos[dim ? 1 : 0];
+                    c.reach = tree.uniform ? HUGE_VALF : float(cone.radius / k);
                 }
             }
         });
