@@ -52,9 +52,9 @@ bool mixture_table(const Basis& basis, const MixtureWeights& weights,
     // Blocks of bins in parallel, each summing every used material over its
     // own rows of the table (so one material still uses every core). Per
     // material one pass over the block: each bin's three values times the
-    // 3×3 weights into the three channel planes (nine passes, one per weight,
-    // over interleaved sums made a dense mixture's relight 1.9 s instead of
-    // about 0.6 s from 99 MERL files), in the same order of additions.
+    // 3×3 weights into the three channel planes, in the same order of
+    // additions as nine passes, one per weight, over interleaved sums (which
+    // cost a relight of 99 MERL files with dense weights 0.25 s more).
     constexpr std::size_t kBlockBins = 16384;
     const std::size_t nblocks = (nbins + kBlockBins - 1) / kBlockBins;
     const int threads = detail::worker_count(nblocks, nthreads);
@@ -214,8 +214,8 @@ uint32_t read_run(const Basis& basis, const MixtureWeights& weights)
 /// Whether every material the mixture uses is read by the page (MERL files).
 /// Their whole table is then read before the walk, in whole windows: the
 /// bins a render reaches are half the table, spread all over it, and reading
-/// them (and the profiles of flat_distances, a bin per read) chunk by chunk
-/// cost a read per run of bins per material and channel. Measured, 128²
+/// them chunk by chunk cost a read per run of bins, material and channel
+/// (and the profiles of flat_distances one per θh plane and θd). Measured, 128²
 /// under builtin:indoor: a fitted mixture of 99 MERL files (signed weights)
 /// relit in 1.76–1.80 s (670k reads), and in 0.48–0.49 s whole; a single
 /// material (m_paper_blue under builtin:sky) rendered in 0.15 s, and in
@@ -357,7 +357,9 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
             const std::size_t at = w.leaves.size();
             lights.leaves(geometry.normals[order[p0 + k]], w.leaves, w.walk);
             spans[k] = {at, uint32_t(w.leaves.size() - at), worker};
-            for (std::size_t i = whole ? w.leaves.size() : at; i < w.leaves.size(); ++i) {
+            if (whole)
+                return; // every bin is in the table already
+            for (std::size_t i = at; i < w.leaves.size(); ++i) {
                 const uint32_t bin = w.leaves[i].bin;
                 // A plain store, not an exchange (a locked instruction per
                 // new bin, and both cores fight over the lines): a bin that
