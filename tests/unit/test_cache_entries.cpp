@@ -171,8 +171,17 @@ TEST(CacheEntries, GramEntryServesTheNextProcessAndForgedOnesAreRebuilt)
     // Payload: tag, version, pixels, brdfs, then per channel a count and k² doubles.
     const std::size_t k = img.brdfs, first = after_tag(good) + 24;
     ASSERT_EQ(i64_at(good, first - 8), int64_t(k * k));
-    auto value = [&](std::vector<char>& b, std::size_t i, std::size_t j) {
-        return reinterpret_cast<double*>(b.data() + first) + i * k + j;
+    // Entry (i, j) of channel c (the payload's doubles are not 8-byte aligned).
+    auto offset = [&](int c, std::size_t i, std::size_t j) {
+        return first + std::size_t(c) * (8 + 8 * k * k) + 8 * (i * k + j);
+    };
+    auto get = [&](const std::vector<char>& b, int c, std::size_t i, std::size_t j) {
+        double v;
+        std::memcpy(&v, b.data() + offset(c, i, j), 8);
+        return v;
+    };
+    auto set = [&](std::vector<char>& b, int c, std::size_t i, std::size_t j, double v) {
+        std::memcpy(b.data() + offset(c, i, j), &v, 8);
     };
     auto write = [&](const std::vector<char>& b) {
         std::string err;
@@ -182,24 +191,27 @@ TEST(CacheEntries, GramEntryServesTheNextProcessAndForgedOnesAreRebuilt)
     // Read, not rebuilt: an entry scaled by 4 (still a Gram matrix) changes the fit.
     std::vector<char> scaled = good;
     for (int c = 0; c < 3; ++c)
-        for (std::size_t i = 0; i < k * k; ++i)
-            value(scaled, 0, 0)[std::size_t(c) * (k * k + 1) + i] *= 4;
+        for (std::size_t i = 0; i < k; ++i)
+            for (std::size_t j = 0; j < k; ++j)
+                set(scaled, c, i, j, 4 * get(good, c, i, j));
     write(scaled);
     const Estimate read = fit();
     EXPECT_NE(read.weights[0], cold.weights[0]) << "the next process did not read the entry";
 
     // Forged: not finite, not symmetric, beyond Cauchy-Schwarz.
-    const double g00 = *value(good, 0, 0), g11 = *value(good, 1, 1);
+    const double g00 = get(good, 0, 0, 0), g11 = get(good, 0, 1, 1), g01 = get(good, 0, 0, 1);
     ASSERT_GT(g00 * g11, 0);
-    ASSERT_NE(*value(good, 0, 1), 0.0);
+    ASSERT_NE(g01, 0.0);
     for (int forgery = 0; forgery < 3; ++forgery) {
         std::vector<char> forged = good;
-        if (forgery == 0)
-            *value(forged, 0, 1) = std::nan("");
-        else if (forgery == 1)
-            *value(forged, 0, 1) *= 0.5;
-        else
-            *value(forged, 0, 1) = *value(forged, 1, 0) = 2 * std::sqrt(g00 * g11);
+        if (forgery == 0) {
+            set(forged, 0, 0, 1, std::nan(""));
+        } else if (forgery == 1) {
+            set(forged, 0, 0, 1, 0.5 * g01);
+        } else {
+            set(forged, 0, 0, 1, 2 * std::sqrt(g00 * g11));
+            set(forged, 0, 1, 0, 2 * std::sqrt(g00 * g11));
+        }
         write(forged);
         const Estimate again = fit();
         for (int c = 0; c < 3; ++c)
