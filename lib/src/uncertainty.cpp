@@ -7,10 +7,12 @@
 #include "cache.h"
 #include "estimate_problem.h"
 #include "gram.h"
+#include "parallel.h"
 #include "random.h"
 #include "solver.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <numeric>
 #include <sstream>
@@ -257,6 +259,16 @@ bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, bool plausi
     const std::size_t k = sys.index.size();
     const std::size_t rows = model.lattice.size() / std::max<std::size_t>(k3, 1);
     const std::vector<double> share = material_shares(sys);
+    // The lattice rows over all k members once; each held-out material's
+    // rows are these without its columns (copied in runs between them).
+    const bool lattice = !nonneg && plausible && rows > 0;
+    std::vector<float> all_rows;
+    if (lattice) {
+        all_rows.resize(rows * k);
+        for (std::size_t b = 0; b < rows; ++b)
+            for (std::size_t a = 0; a < k; ++a)
+                all_rows[b * k + a] = model.lattice[b * k3 + std::size_t(sys.index[a])];
+    }
     for (std::size_t t = 0; t < k; ++t) {
         const int target = sys.index[t];
         const double gtt = sys.gram[t * k + t];
@@ -285,12 +297,16 @@ bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, bool plausi
         bool ok = true;
         if (nonneg)
             ok = solver::solve_nonnegative(ns, reg, w, rep, error);
-        else if (plausible && rows > 0) {
+        else if (lattice) {
             solver::Inequalities q;
             q.rows = int(rows);
-            for (std::size_t b = 0; b < rows; ++b)
+            q.values.resize(rows * r);
+            for (std::size_t b = 0; b < rows; ++b) {
+                const float* src = all_rows.data() + b * k;
+                float* dst = q.values.data() + b * r;
                 for (std::size_t i = 0; i < r; ++i)
-                    q.values.push_back(model.lattice[b * k3 + std::size_t(sys.index[rest[i]])]);
+                    dst[i] = src[rest[i]];
+            }
             ok = solver::solve_constrained(ns, reg, q, w, rep, error);
         } else
             ok = solver::solve_regularised(ns, reg, w, rep, error);
@@ -496,39 +512,54 @@ std::vector<float> pixel_sigma(const BasisImages& images, const WeightPosterior&
     double misfit_scale, double jackknife_scale)
 {
     const std::size_t P = images.pixels;
-    std::vector<double> var(3 * P, 0.0), acc(P);
-    // acc = the image of weights f in channel c
-    auto image_of = [&](int c, const std::vector<float>& f) {
-        std::fill(acc.begin(), acc.end(), 0.0);
-        for (std::size_t k = 0; k < images.brdfs && k < f.size(); ++k) {
-            if (f[k] == 0.0f)
-                continue;
-            const double fk = f[k];
-            const float* col = images.column(c, k);
-            for (std::size_t p = 0; p < P; ++p)
-                acc[p] += fk * col[p];
-        }
+    std::vector<double> var(3 * P, 0.0);
+    // Per channel the weight vectors and the scale² of their squared images.
+    struct Term {
+        const std::vector<float>* f;
+        double scale2;
     };
+    std::array<std::vector<Term>, 3> terms;
+    const double j2 = jackknife_scale * jackknife_scale;
     for (int c = 0; c < 3; ++c) {
-        for (const std::vector<float>& f : posterior.factors[c]) {
-            image_of(c, f);
-            for (std::size_t p = 0; p < P; ++p)
-                var[3 * p + c] += acc[p] * acc[p];
-        }
-        const double j2 = jackknife_scale * jackknife_scale;
-        for (const std::vector<float>& f :
-            j2 > 0 ? posterior.jackknife[c] : std::vector<std::vector<float>>()) {
-            image_of(c, f);
-            for (std::size_t p = 0; p < P; ++p)
-                var[3 * p + c] += j2 * acc[p] * acc[p];
-        }
+        for (const std::vector<float>& f : posterior.factors[c])
+            terms[c].push_back({&f, 1.0});
+        if (j2 > 0)
+            for (const std::vector<float>& f : posterior.jackknife[c])
+                terms[c].push_back({&f, j2});
         const double e = misfit_scale * posterior.misfit[c];
-        if (e > 0) {
-            image_of(c, posterior.mean[c]);
-            for (std::size_t p = 0; p < P; ++p)
-                var[3 * p + c] += e * e * acc[p] * acc[p];
-        }
+        if (e > 0)
+            terms[c].push_back({&posterior.mean[c], e * e});
     }
+    // Blocks of pixels in parallel, every term's image of a block at once:
+    // each basis column's block is read once for all terms (per term, a pass
+    // over all 3n columns read the 46 MB of basis images again), and every
+    // pixel's sums run in the same order as one term at a time.
+    constexpr std::size_t kBlockPixels = 512;
+    detail::parallel_for_chunks(P, kBlockPixels, 0, [&](std::size_t p0, std::size_t p1) {
+        const std::size_t n = p1 - p0;
+        std::vector<double> acc;
+        for (int c = 0; c < 3; ++c) {
+            const std::vector<Term>& ts = terms[std::size_t(c)];
+            acc.assign(ts.size() * n, 0.0); // acc[t·n + q]: term t at pixel p0 + q
+            for (std::size_t k = 0; k < images.brdfs; ++k) {
+                const float* col = images.column(c, k) + p0;
+                for (std::size_t t = 0; t < ts.size(); ++t) {
+                    const std::vector<float>& f = *ts[t].f;
+                    if (k >= f.size() || f[k] == 0.0f)
+                        continue;
+                    const double fk = f[k];
+                    double* a = acc.data() + t * n;
+                    for (std::size_t q = 0; q < n; ++q)
+                        a[q] += fk * col[q];
+                }
+            }
+            for (std::size_t t = 0; t < ts.size(); ++t) {
+                const double* a = acc.data() + t * n;
+                for (std::size_t q = 0; q < n; ++q)
+                    var[3 * (p0 + q) + std::size_t(c)] += ts[t].scale2 * a[q] * a[q];
+            }
+        }
+    });
     std::vector<float> out(3 * P);
     for (std::size_t i = 0; i < out.size(); ++i)
         out[i] = float(std::sqrt(var[i]));
