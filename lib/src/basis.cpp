@@ -408,6 +408,12 @@ public:
         return m < m_keep.size() ? m_inner->bins_per_read(m_keep[m]) : 1;
     }
 
+    const Basis* subset_of(std::vector<std::size_t>& kept) const override
+    {
+        kept = m_keep;
+        return m_inner.get();
+    }
+
 private:
     std::shared_ptr<Basis> m_inner;
     std::vector<std::size_t> m_keep;

@@ -42,6 +42,39 @@ bool basis_images_write(const std::string& dir, const BasisImages& images, std::
 
 namespace {
 
+// The images of a basis that keeps part of another one's materials
+// (Basis::subset_of, at any depth) from that basis's cached images: their
+// columns, bit for bit what a render of the part gives (each BRDF's column
+// is summed alone). Leave-one-out fits (--exclude) after a fit of the whole
+// basis need no render.
+bool columns_of_cached_superset(const Basis& basis, const Probe& probe,
+    const ReflectanceMap& geometry, const RenderOptions& options, BasisImages& images)
+{
+    std::vector<std::size_t> kept(basis.materials()), up;
+    for (std::size_t m = 0; m < kept.size(); ++m)
+        kept[m] = m;
+    for (const Basis* whole = basis.subset_of(up); whole; whole = whole->subset_of(up)) {
+        for (std::size_t& m : kept)
+            m = up.at(m); // index in `whole`
+        BasisImages all;
+        if (!basis_images_read(options.cache_dir, basis_images_key(*whole, probe, geometry, options),
+                geometry.size(), whole->brdfs(), all))
+            continue;
+        images = BasisImages();
+        images.pixels = all.pixels;
+        images.brdfs = basis.brdfs();
+        detail::reserve_huge(images.values, 3 * images.brdfs * images.pixels);
+        images.values.resize(3 * images.brdfs * images.pixels);
+        for (int c = 0; c < 3; ++c)
+            for (std::size_t m = 0; m < kept.size(); ++m)
+                for (std::size_t ch = 0; ch < 3; ++ch)
+                    std::copy_n(all.column(c, 3 * kept[m] + ch), all.pixels,
+                        images.column(c, 3 * m + ch));
+        return true;
+    }
+    return false;
+}
+
 constexpr int kBlock = 8; // materials per block
 constexpr int kRow = 3 * kBlock; // floats per bin row (24 = three 8-wide vectors)
 constexpr std::size_t kGatherChunk = 4096; // bins per gather task (its scratch and rows stay in L2)
@@ -341,9 +374,12 @@ bool render_basis_images(const Basis& basis, const Probe& probe, const Reflectan
     // take turns: the second waits for the first and reads what it wrote.
     CacheLock build_lock;
     if (!options.cache_dir.empty()) {
-        bool hit = basis_images_read(options.cache_dir, key, npix, brdfs, images);
+        bool hit = basis_images_read(options.cache_dir, key, npix, brdfs, images)
+            || columns_of_cached_superset(basis, probe, geometry, options, images);
         if (!hit && build_lock.acquire(options.cache_dir, "basis-images", key))
             hit = basis_images_read(options.cache_dir, key, npix, brdfs, images);
+        if (hit)
+            images.digest = key;
         st.seconds_cache += timer.lap();
         if (hit) {
             st.cache_hit = true;

@@ -57,6 +57,17 @@ public:
         return check_material(m, error) && m_parent.gather(m_index[m], bins, nbins, out, error);
     }
 
+    uint32_t bins_per_read(std::size_t m) const override
+    {
+        return m < m_index.size() ? m_parent.bins_per_read(m_index[m]) : 1;
+    }
+
+    const Basis* subset_of(std::vector<std::size_t>& kept) const override
+    {
+        kept = m_index;
+        return &m_parent;
+    }
+
 private:
     const Basis& m_parent;
     std::vector<std::size_t> m_index;

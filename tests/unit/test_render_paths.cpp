@@ -509,6 +509,40 @@ TEST(RenderPaths, CacheHitsAndMisses)
     std::filesystem::remove_all(opt.cache_dir);
 }
 
+// A basis opened with `exclude` takes its images from the whole basis's
+// cached ones (a leave-one-out fit after a fit of the whole basis renders
+// nothing), bit for bit what rendering the exclusion gives.
+TEST(RenderPaths, ExclusionTakesTheWholeBasisCachedColumns)
+{
+    std::string err;
+    auto whole = Basis::open("builtin:synth:count=8", {}, err);
+    ASSERT_TRUE(whole) << err;
+    const std::vector<std::string> out = {whole->names()[1], whole->names()[6]};
+    auto part = Basis::open("builtin:synth:count=8", out, err);
+    ASSERT_TRUE(part) << err;
+    ReflectanceMap map = sphere_geometry(24);
+    Probe probe = builtin_spec("indoor:width=128");
+    RenderOptions opt;
+    BasisImages direct, from_whole, all;
+    ASSERT_TRUE(render_basis_images(*part, probe, map, opt, direct, err)) << err;
+
+    opt.cache_dir = scratch_dir("exclusion");
+    RenderStats st;
+    ASSERT_TRUE(render_basis_images(*part, probe, map, opt, from_whole, err, &st)) << err;
+    EXPECT_FALSE(st.cache_hit) << "nothing cached yet: rendered";
+    std::filesystem::remove_all(opt.cache_dir);
+    ASSERT_TRUE(render_basis_images(*whole, probe, map, opt, all, err, &st)) << err;
+    EXPECT_FALSE(st.cache_hit);
+    from_whole = BasisImages();
+    ASSERT_TRUE(render_basis_images(*part, probe, map, opt, from_whole, err, &st)) << err;
+    EXPECT_TRUE(st.cache_hit) << "the whole basis's images were not used";
+    EXPECT_EQ(st.pairs, 0u) << "rendered again";
+    EXPECT_EQ(from_whole.brdfs, part->brdfs());
+    EXPECT_EQ(from_whole.values, direct.values);
+    EXPECT_EQ(from_whole.digest, direct.digest) << "keyed as the exclusion";
+    std::filesystem::remove_all(opt.cache_dir);
+}
+
 // The digest keys the estimator's caches: set with or without a cache
 // directory, equal to the cached rendering's, different for another probe.
 // Bands of pixels (each with its own pairs and table) give the images of one

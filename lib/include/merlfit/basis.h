@@ -60,6 +60,16 @@ public:
         return 1;
     }
 
+    /// The basis whose materials this one keeps a part of (a basis opened
+    /// with `exclude`), with their indices in it in `kept`; null for any
+    /// other. Results made per material of that basis hold for this one: the
+    /// basis images of the whole basis, cached, serve an exclusion of it.
+    virtual const Basis* subset_of(std::vector<std::size_t>& kept) const
+    {
+        (void)kept;
+        return nullptr;
+    }
+
 protected:
     /// False with a message naming m and the material count when m is out of range.
     bool check_material(std::size_t m, std::string& error) const;
