@@ -270,11 +270,11 @@ bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, bool plausi
     const std::size_t k = sys.index.size();
     const std::size_t rows = model.lattice.size() / std::max<std::size_t>(k3, 1);
     const std::vector<double> share = material_shares(sys);
-    // The lattice rows over all k members once; each held-out material's
-    // rows are these without its columns (copied in runs between them).
-    const bool lattice = !nonneg && plausible && rows > 0;
+    // The lattice rows over all k members, gathered once; each held-out
+    // material's rows are picked from these (without its own columns).
+    const bool with_rows = !nonneg && plausible && rows > 0;
     std::vector<float> all_rows;
-    if (lattice) {
+    if (with_rows) {
         all_rows.resize(rows * k);
         for (std::size_t b = 0; b < rows; ++b)
             for (std::size_t a = 0; a < k; ++a)
@@ -308,7 +308,7 @@ bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, bool plausi
         bool ok = true;
         if (nonneg)
             ok = solver::solve_nonnegative(ns, reg, w, rep, error);
-        else if (lattice) {
+        else if (with_rows) {
             solver::Inequalities q;
             q.rows = int(rows);
             q.values.resize(rows * r);
