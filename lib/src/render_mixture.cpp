@@ -287,7 +287,7 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
         return false;
     // MERL files: the whole table first (see paged_mixture), else the bins
     // as the chunks reach them.
-    const bool whole = paged_mixture(basis, weights);
+    const bool whole = !geometry.pixels.empty() && paged_mixture(basis, weights);
     std::vector<float> whole_table;
     if (whole) {
         st.seconds_pairs += timer.lap(); // the environment hierarchy
