@@ -137,6 +137,10 @@ bool class_model_from_blob(
     const std::vector<char>& blob, int dims, std::size_t brdfs, ClassModel& model);
 bool basis_images_from_blob(
     const std::vector<char>& blob, std::size_t pixels, std::size_t brdfs, BasisImages& images);
+/// The class model's lattice values of a whole basis (classes.cpp): `brdfs`
+/// planes of `bins` finite values.
+bool lattice_from_blob(
+    const std::vector<char>& blob, std::size_t brdfs, std::size_t bins, std::vector<float>& values);
 
 } // namespace detail
 

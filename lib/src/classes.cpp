@@ -55,6 +55,7 @@ namespace {
 // member lists); 4: the plausibility lattice; 5, 6: that lattice dense at
 // the specular peak, sparse elsewhere
 constexpr int kFormatVersion = 6;
+constexpr int kLatticeFormat = 1; // the lattice values' cache entries (lattice_values)
 constexpr int kThetaDStep = 3;
 constexpr int kPhiDStep = 12;
 constexpr double kCovFloor = 1e-3;
@@ -483,6 +484,19 @@ std::string model_key(const Basis& basis, const ClassModelOptions& o)
 
 } // namespace
 
+bool detail::lattice_from_blob(
+    const std::vector<char>& blob, std::size_t brdfs, std::size_t bins, std::vector<float>& values)
+{
+    BlobReader r(blob, "merlfit-lattice", kLatticeFormat);
+    if (std::size_t(r.i64()) != brdfs || std::size_t(r.i64()) != bins)
+        return false;
+    std::vector<float> v = r.vec<float>();
+    if (!r.done() || v.size() != brdfs * bins || !all_finite(v.data(), v.size()))
+        return false;
+    values = std::move(v);
+    return true;
+}
+
 bool detail::class_model_from_blob(
     const std::vector<char>& blob, int dims, std::size_t brdfs, ClassModel& model)
 {
@@ -549,6 +563,60 @@ bool gather_lattice(const Basis& basis, const BinSet& lat, int nthreads, std::ve
         error = "build_class_model: " + first_error;
         return false;
     }
+    return true;
+}
+
+/// Cache key of the lattice values of `basis`.
+std::string lattice_key(const Basis& basis, const BinSet& lat)
+{
+    Digest d;
+    d.update(std::string("merlfit-lattice"));
+    d.update_int(kLatticeFormat);
+    d.update(basis.digest());
+    d.update_int(int64_t(basis.brdfs()));
+    d.update(lat.bins.data(), lat.bins.size() * sizeof(uint32_t));
+    return d.hex();
+}
+
+std::vector<char> lattice_blob(const std::vector<float>& raw, std::size_t brdfs, std::size_t bins)
+{
+    BlobWriter w("merlfit-lattice", kLatticeFormat);
+    w.i64(int64_t(brdfs));
+    w.i64(int64_t(bins));
+    w.vec(raw);
+    return std::move(w.bytes());
+}
+
+/// The lattice values of `basis` (raw, as gather_lattice). An exclusion
+/// (Basis::subset_of) with a cache directory takes its materials' planes of
+/// the whole basis's values, kept in the cache by the first exclusion, which
+/// gathers the whole basis (it falls back to its own materials when a
+/// material it leaves out cannot be read): every leave-one-out class model
+/// after it reads no MERL file.
+bool lattice_values(const Basis& basis, const BinSet& lat, const ClassModelOptions& options,
+    std::vector<float>& raw, std::string& error)
+{
+    std::vector<std::size_t> kept;
+    const Basis* whole = options.cache_dir.empty() ? nullptr : basis.subset_of(kept);
+    if (!whole)
+        return gather_lattice(basis, lat, options.nthreads, raw, error);
+    const std::size_t nb = lat.bins.size(), plane = 3 * nb;
+    const std::string key = lattice_key(*whole, lat);
+    std::vector<float> all;
+    std::vector<char> blob;
+    if (!cache_read(options.cache_dir, "lattice", key, blob)
+        || !detail::lattice_from_blob(blob, whole->brdfs(), nb, all)) {
+        std::string whole_error;
+        if (!gather_lattice(*whole, lat, options.nthreads, all, whole_error))
+            return gather_lattice(basis, lat, options.nthreads, raw, error);
+        std::string e;
+        cache_write(options.cache_dir, "lattice", key, lattice_blob(all, whole->brdfs(), nb),
+            e); // best effort
+    }
+    detail::reserve_huge(raw, kept.size() * plane);
+    raw.resize(kept.size() * plane);
+    for (std::size_t m = 0; m < kept.size(); ++m)
+        std::copy_n(all.data() + kept[m] * plane, plane, raw.data() + m * plane);
     return true;
 }
 
@@ -855,7 +923,7 @@ bool build_class_model(
     // Lattice → features (statistics, reduced coordinates) → mixture → names.
     const BinSet lat = lattice();
     std::vector<float> raw;
-    if (!gather_lattice(basis, lat, options.nthreads, raw, error))
+    if (!lattice_values(basis, lat, options, raw, error))
         return false;
     const std::vector<std::size_t> kept = measured_everywhere(raw, lat.bins.size());
     if (kept.size() < std::size_t(N) * 4) {

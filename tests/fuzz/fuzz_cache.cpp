@@ -1,7 +1,7 @@
 // libFuzzer target: cache entries. The input is the file of an entry (its
 // 32-byte header and checksum included) read by cache_read, and also, as a
 // payload whose checksum is right by construction, the class-model,
-// basis-image and Gram readers with their content checks: whatever the
+// basis-image, Gram and lattice readers with their content checks: whatever the
 // bytes, a reader either refuses the entry or returns one whose indices and
 // sizes are safe to use.
 
@@ -62,6 +62,14 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size)
             __builtin_trap();
         for (float v : images.values)
             if (!(std::isfinite(v) && v >= 0))
+                __builtin_trap();
+    }
+    std::vector<float> lattice;
+    if (detail::lattice_from_blob(bytes, brdfs, pixels, lattice)) {
+        if (lattice.size() != brdfs * pixels)
+            __builtin_trap();
+        for (float v : lattice)
+            if (!std::isfinite(v))
                 __builtin_trap();
     }
     detail::GramSet gram;

@@ -222,3 +222,94 @@ TEST(CacheEntries, GramEntryServesTheNextProcessAndForgedOnesAreRebuilt)
     }
     fs::remove_all(o.cache_dir);
 }
+
+namespace {
+
+void remove_entries(const std::string& dir, const std::string& kind)
+{
+    for (const auto& e : fs::directory_iterator(dir))
+        if (e.path().filename().string().rfind(kind + "-", 0) == 0)
+            fs::remove(e.path());
+}
+
+} // namespace
+
+// The first exclusion of a basis with a cache directory leaves the whole
+// basis's lattice values there, and later exclusions take their materials'
+// values from it: the same class model as from the basis itself. Forged
+// entries are rebuilt; a material left out that cannot be read is not read.
+TEST(CacheEntries, ExclusionsShareTheWholeBasisLattice)
+{
+    std::string err;
+    const std::string spec = "builtin:synth:count=12";
+    auto whole = Basis::open(spec, {}, err);
+    ASSERT_TRUE(whole) << err;
+    auto ex1 = Basis::open(spec, {whole->names()[2]}, err);
+    auto ex2 = Basis::open(spec, {whole->names()[5]}, err);
+    ASSERT_TRUE(ex1 && ex2) << err;
+    const ClassModel cold1 = build(*ex1, ""), cold2 = build(*ex2, "");
+    const std::string dir = scratch("test_cache_entries_lattice");
+    const ClassModel warm1 = build(*ex1, dir);
+    EXPECT_EQ(warm1.projection, cold1.projection);
+    EXPECT_EQ(warm1.assignment, cold1.assignment);
+    const std::string key = only_key(dir, "lattice");
+    ASSERT_FALSE(key.empty()) << "the exclusion left no lattice entry";
+    std::vector<char> good;
+    ASSERT_TRUE(cache_read(dir, "lattice", key, good));
+    const ClassModel warm2 = build(*ex2, dir);
+    EXPECT_EQ(warm2.projection, cold2.projection);
+    EXPECT_EQ(warm2.assignment, cold2.assignment);
+
+    // Read, not gathered again: values scaled by 2 (still values) change the model.
+    const std::size_t first = after_tag(good) + 24; // brdfs, bins, value count
+    const std::size_t count = std::size_t(i64_at(good, first - 8));
+    ASSERT_EQ(count, whole->brdfs() * ((good.size() - first) / 4 / whole->brdfs()));
+    std::vector<char> scaled = good;
+    for (std::size_t i = 0; i < count; ++i) {
+        float v;
+        std::memcpy(&v, scaled.data() + first + 4 * i, 4);
+        v *= 2;
+        std::memcpy(scaled.data() + first + 4 * i, &v, 4);
+    }
+    ASSERT_TRUE(cache_write(dir, "lattice", key, scaled, err)) << err;
+    remove_entries(dir, "classes");
+    EXPECT_NE(build(*ex2, dir).projection, cold2.projection) << "the lattice entry was not read";
+
+    // A non-finite value: rebuilt from the basis and replaced.
+    std::vector<char> forged = good;
+    const float nan = std::nanf("");
+    std::memcpy(forged.data() + first + 4 * 7, &nan, 4);
+    ASSERT_TRUE(cache_write(dir, "lattice", key, forged, err)) << err;
+    remove_entries(dir, "classes");
+    EXPECT_EQ(build(*ex2, dir).projection, cold2.projection) << "a forged entry was trusted";
+    std::vector<char> now;
+    ASSERT_TRUE(cache_read(dir, "lattice", key, now));
+    EXPECT_EQ(now, good) << "the forged entry was not replaced";
+    fs::remove_all(dir);
+
+    // MERL files, one of them with bad values and left out: its exclusion
+    // builds (the whole basis cannot be gathered, so neither is it cached).
+    const std::string files = scratch("test_cache_entries_lattice_files");
+    ASSERT_TRUE(write_synth_basis(files, 6, err)) << err;
+    auto all = Basis::open(files, {}, err);
+    ASSERT_TRUE(all) << err;
+    const std::string bad = all->names()[3];
+    {
+        std::FILE* f = std::fopen((files + "/" + bad + ".binary").c_str(), "r+b");
+        ASSERT_TRUE(f);
+        const double nan = std::nan("");
+        std::fseek(f, 12, SEEK_SET);
+        for (int i = 0; i < 200000; ++i)
+            std::fwrite(&nan, sizeof nan, 1, f);
+        std::fclose(f);
+    }
+    ClassModel broken;
+    ClassModelOptions bo;
+    EXPECT_FALSE(build_class_model(*all, bo, broken, err)) << "the bad values were read";
+    auto rest = Basis::open(files, {bad}, err);
+    ASSERT_TRUE(rest) << err;
+    const std::string cache = scratch("test_cache_entries_lattice_cache");
+    EXPECT_EQ(build(*rest, cache).projection, build(*rest, "").projection);
+    fs::remove_all(files);
+    fs::remove_all(cache);
+}
