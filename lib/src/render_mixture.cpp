@@ -198,16 +198,24 @@ constexpr std::size_t kChunkLeaves = std::size_t(1) << 18;
 // render of a file, before paged_mixture): runs of 128 or 256 bins 33 ms,
 // 512 36 ms, 2048 43 ms, 8192 56 ms; bins one by one 59 ms.
 
+/// Whether any of material m's channels has a weight in any channel.
+bool uses_material(const MixtureWeights& weights, std::size_t m)
+{
+    for (int c = 0; c < 3; ++c)
+        for (int ch = 0; ch < 3; ++ch)
+            if (weights[c][3 * m + ch] != 0.0f)
+                return true;
+    return false;
+}
+
 /// The run of bins gathered together for the used materials (the longest
 /// any of them reads at once).
 uint32_t read_run(const Basis& basis, const MixtureWeights& weights)
 {
     uint32_t run = 1;
     for (std::size_t m = 0; m < basis.materials(); ++m)
-        for (int c = 0; c < 3; ++c)
-            for (int ch = 0; ch < 3; ++ch)
-                if (weights[c][3 * m + ch] != 0.0f)
-                    run = std::max(run, basis.bins_per_read(m));
+        if (uses_material(weights, m))
+            run = std::max(run, basis.bins_per_read(m));
     return std::clamp<uint32_t>(run, 1, 1u << 16);
 }
 
@@ -224,10 +232,7 @@ bool paged_mixture(const Basis& basis, const MixtureWeights& weights)
 {
     bool any = false;
     for (std::size_t m = 0; m < basis.materials(); ++m) {
-        bool used = false;
-        for (int c = 0; c < 3; ++c)
-            for (int ch = 0; ch < 3; ++ch)
-                used = used || weights[c][3 * m + ch] != 0.0f;
+        const bool used = uses_material(weights, m);
         if (used && basis.bins_per_read(m) <= 1)
             return false;
         any = any || used;
