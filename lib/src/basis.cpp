@@ -103,6 +103,16 @@ __attribute__((noinline)) bool convert_run(const double* __restrict window, uint
     return bad != 0;
 }
 
+/// Whether bins are in non-decreasing order: one pass without an early exit,
+/// so that it vectorises (a whole table's bins are tested at every gather).
+bool ascending(const uint32_t* bins, std::size_t n)
+{
+    unsigned descents = 0;
+    for (std::size_t k = 1; k < n; ++k)
+        descents |= unsigned(bins[k] < bins[k - 1]);
+    return descents == 0;
+}
+
 std::string file_stem(const std::string& path)
 {
     std::string s = path;
@@ -266,7 +276,7 @@ public:
         float* dst = out;
         std::vector<uint32_t> order, sorted_bins;
         std::vector<float> scratch;
-        if (!std::is_sorted(bins, bins + nbins)) {
+        if (!ascending(bins, nbins)) {
             order.resize(nbins);
             for (std::size_t k = 0; k < nbins; ++k)
                 order[k] = uint32_t(k);
@@ -289,18 +299,35 @@ public:
         // windows (system calls in a virtual machine cost microseconds). The
         // runs are the same in the three channels' planes.
         constexpr std::size_t kWindow = 32768, kGap = 512;
-        std::vector<std::size_t> run_end; // one past each run's last bin
+        // Per thread, reused: a gather of a render's chunk of bins is short,
+        // and a fresh window was zeroed at every call.
+        thread_local std::vector<std::size_t> run_end; // one past each run's last bin
+        thread_local std::vector<double> window;
+        run_end.clear();
         std::size_t widest = 0;
+        constexpr std::size_t kStride = 64; // bins a dense run takes in one step
         for (std::size_t i = 0; i < nbins;) {
             const uint32_t b0 = sorted[i];
             std::size_t j = i + 1;
-            while (j < nbins && sorted[j] < b0 + kWindow && sorted[j] - sorted[j - 1] <= kGap)
+            while (j < nbins) {
+                // kStride bins spanning at most kGap past the last one taken
+                // have no gap wider than kGap: they join at once (the same
+                // runs as bin by bin, without a test per bin of a dense run).
+                const std::size_t e = j + kStride - 1;
+                if (e < nbins && sorted[e] - sorted[j - 1] <= kGap && sorted[e] < b0 + kWindow) {
+                    j = e + 1;
+                    continue;
+                }
+                if (sorted[j] >= b0 + kWindow || sorted[j] - sorted[j - 1] > kGap)
+                    break;
                 ++j;
+            }
             run_end.push_back(j);
             widest = std::max<std::size_t>(widest, sorted[j - 1] - b0 + 1);
             i = j;
         }
-        std::vector<double> window(widest);
+        if (window.size() < widest)
+            window.resize(widest);
         for (int c = 0; c < 3; ++c) {
             const uint64_t plane = 12 + uint64_t(c) * kMerlBins * sizeof(double);
             const double k = kMerlScale[c];

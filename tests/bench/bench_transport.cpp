@@ -10,7 +10,8 @@
 // under $TMPDIR); any other value is opened as a basis.
 //
 // Prints the floor (one streaming read of every touched bin of every
-// material in the source's layout: mapped doubles of a file, or float rows),
+// material in the source's layout: a file's doubles, mapped and through
+// pread, the faster counting; or float rows),
 // wall and CPU time per stage at the default quality (median of R runs) with
 // each stage's ratio to the floor, the cache write and hit, peak RSS, the
 // error of every quality level against the converged reference (the probe's
@@ -134,12 +135,9 @@ std::shared_ptr<Basis> open_bench_basis(const std::string& which, int count, std
     return Basis::open(which, {}, err);
 }
 
-// Floor: one streaming read of the touched bins of every material, in
-// parallel over materials. File bases read the mapped doubles of their files
-// (from the page cache after a first pass); other bases a float table of the
-// same size in memory, one block of rows at a time as the product does.
-double floor_seconds(
-    const Basis& basis, const std::vector<uint32_t>& bins, int threads, double& checksum)
+// The MERL files of a file basis, in the basis's (sorted) order; empty for
+// other bases.
+std::vector<std::string> basis_files(const Basis& basis)
 {
     const std::string& src = basis.source();
     std::vector<std::string> files;
@@ -148,31 +146,98 @@ double floor_seconds(
             if (e.path().extension() == ".binary")
                 files.push_back(e.path().string());
     std::sort(files.begin(), files.end());
+    if (files.size() != basis.materials())
+        files.clear();
+    return files;
+}
+
+// The sum of the doubles at bytes + 8 (b − b0) over n bins (any alignment),
+// in four chains of additions (one chain would bind the floor to the latency
+// of an addition).
+double touched_sum(const char* bytes, uint32_t b0, const uint32_t* bins, std::size_t n)
+{
+    auto at = [&](uint32_t b) {
+        double v;
+        std::memcpy(&v, bytes + std::size_t(b - b0) * sizeof(double), sizeof v);
+        return v;
+    };
+    double s[4] = {0, 0, 0, 0};
+    std::size_t q = 0;
+    for (; q + 4 <= n; q += 4)
+        for (int k = 0; k < 4; ++k)
+            s[k] += at(bins[q + k]);
+    for (; q < n; ++q)
+        s[0] += at(bins[q]);
+    return (s[0] + s[1]) + (s[2] + s[3]);
+}
+
+// A file's touched bins read from its mapped doubles (the page cache's pages
+// mapped into the process): the sum of their values.
+double mapped_sum(const std::string& path, const std::vector<uint32_t>& bins)
+{
+    int fd = ::open(path.c_str(), O_RDONLY);
+    if (fd < 0)
+        return 0;
+    std::size_t bytes = 12 + 3 * kMerlBins * sizeof(double);
+    void* map = mmap(nullptr, bytes, PROT_READ, MAP_PRIVATE, fd, 0);
+    ::close(fd);
+    if (map == MAP_FAILED)
+        return 0;
+    const char* base = static_cast<const char*>(map) + 12;
+    double s = 0;
+    for (int c = 0; c < 3; ++c) {
+        const char* plane = base + std::size_t(c) * kMerlBins * sizeof(double);
+        s += touched_sum(plane, 0, bins.data(), bins.size());
+    }
+    munmap(map, bytes);
+    return s;
+}
+
+// A file's touched bins read through pread into one reused 256 KiB window
+// (it stays in L2): every window of 32768 bins that holds a touched bin is
+// read up to its last touched bin, whole pages, the fewest system calls.
+double pread_sum(const std::string& path, const std::vector<uint32_t>& bins, std::vector<double>& window)
+{
+    constexpr uint32_t kWindowBins = 32768;
+    window.resize(kWindowBins);
+    int fd = ::open(path.c_str(), O_RDONLY);
+    if (fd < 0)
+        return 0;
+    double s = 0;
+    for (int c = 0; c < 3; ++c) {
+        const uint64_t plane = 12 + uint64_t(c) * kMerlBins * sizeof(double);
+        for (std::size_t i = 0; i < bins.size();) {
+            const uint32_t w0 = bins[i] / kWindowBins * kWindowBins;
+            std::size_t j = i;
+            while (j < bins.size() && bins[j] < w0 + kWindowBins)
+                ++j;
+            const std::size_t span = bins[j - 1] - w0 + 1;
+            if (::pread(fd, window.data(), span * sizeof(double), off_t(plane + uint64_t(w0) * 8))
+                != ssize_t(span * sizeof(double)))
+                break;
+            s += touched_sum(reinterpret_cast<const char*>(window.data()), w0, bins.data() + i, j - i);
+            i = j;
+        }
+    }
+    ::close(fd);
+    return s;
+}
+
+// Floor: one streaming read of the touched bins of every material, in
+// parallel over materials. File bases read their files either mapped or
+// through pread (`mapped`); other bases a float table of the same size in
+// memory, one block of rows at a time as the product does.
+double floor_seconds(const Basis& basis, const std::vector<uint32_t>& bins, int threads,
+    bool mapped, double& checksum)
+{
+    const std::vector<std::string> files = basis_files(basis);
     const int nt = threads > 0 ? threads : int(std::thread::hardware_concurrency());
     std::vector<double> sums(nt, 0.0);
+    std::vector<std::vector<double>> windows(nt);
     OIIO::Timer t;
-    if (files.size() == basis.materials()) {
+    if (!files.empty()) {
         detail::parallel_for_each(files.size(), nt, [&](std::size_t m, int w) {
-            int fd = ::open(files[m].c_str(), O_RDONLY);
-            if (fd < 0)
-                return;
-            std::size_t bytes = 12 + 3 * kMerlBins * sizeof(double);
-            void* map = mmap(nullptr, bytes, PROT_READ, MAP_PRIVATE, fd, 0);
-            ::close(fd);
-            if (map == MAP_FAILED)
-                return;
-            const char* base = static_cast<const char*>(map) + 12;
-            double s = 0;
-            for (int c = 0; c < 3; ++c) {
-                const char* plane = base + std::size_t(c) * kMerlBins * sizeof(double);
-                for (uint32_t b : bins) {
-                    double v;
-                    std::memcpy(&v, plane + std::size_t(b) * sizeof(double), sizeof v);
-                    s += v;
-                }
-            }
-            munmap(map, bytes);
-            sums[w] += s;
+            sums[w] += mapped ? mapped_sum(files[m], bins) : pread_sum(files[m], bins, windows[w]);
         });
     } else {
         const std::size_t row = 24, blocks = (basis.materials() + 7) / 8;
@@ -378,22 +443,31 @@ int main(int argc, char** argv)
         o.nthreads = threads;
         if (!detail::build_pairs(probe, map, o, pairs, err))
             fail("pairs", err);
+        // Files: the faster of a mapped and a pread read (which one wins
+        // depends on the machine's cost of page faults and system calls).
+        const bool files = !basis_files(*basis).empty();
         double sum = 0;
-        floor_seconds(*basis, pairs.bins, threads, sum); // warms the page cache
-        std::vector<double> f, fc;
-        for (int r = 0; r < std::max(3, reps); ++r) {
-            double c0 = cpu_seconds();
-            f.push_back(floor_seconds(*basis, pairs.bins, threads, sum));
-            fc.push_back(cpu_seconds() - c0);
+        floor_seconds(*basis, pairs.bins, threads, false, sum); // warms the page cache
+        for (int way = 0; way < (files ? 2 : 1); ++way) {
+            const bool mapped = way == 1;
+            std::vector<double> f, fc;
+            for (int r = 0; r < std::max(3, reps); ++r) {
+                double c0 = cpu_seconds();
+                f.push_back(floor_seconds(*basis, pairs.bins, threads, mapped, sum));
+                fc.push_back(cpu_seconds() - c0);
+            }
+            std::printf("floor%s: streaming read of %zu touched bins × 3 channels × %zu materials "
+                        "(%.0f MB): %.3f s wall, %.3f s CPU (checksum %.3g)\n",
+                files ? (mapped ? " (mapped files)" : " (pread, 256 KiB windows)") : "",
+                pairs.bins.size(), basis->materials(),
+                pairs.bins.size() * 3.0 * basis->materials() * (files ? 8 : 4) / 1e6, median(f),
+                median(fc), sum);
+            if (floor_s == 0 || median(f) < floor_s) {
+                floor_s = median(f);
+                floor_cpu = median(fc);
+            }
         }
-        floor_s = median(f);
-        floor_cpu = median(fc);
-        std::printf("floor: streaming read of %zu touched bins × 3 channels × %zu materials "
-                    "(%.0f MB): %.3f s wall, %.3f s CPU (checksum %.3g)\n\n",
-            pairs.bins.size(), basis->materials(),
-            pairs.bins.size() * 3.0 * basis->materials()
-                * (basis->source().rfind("builtin:", 0) == 0 ? 4 : 8) / 1e6,
-            floor_s, floor_cpu, sum);
+        std::printf("\n");
     }
 
     // Stage timings at the default quality.

@@ -517,6 +517,17 @@ TEST_F(MerlFile, BasisGatherConvertsRunsOfEveryShape)
     for (uint32_t b = 90000; mixed.size() < 2001; b += 1 + (mixed.size() % 5 == 4))
         mixed.push_back(b);
     check(mixed, "mixed");
+    std::vector<uint32_t> all(kMerlBins); // dense runs cross every read window
+    for (uint32_t b = 0; b < kMerlBins; ++b)
+        all[b] = b;
+    check(all, "whole table");
+    std::vector<uint32_t> gaps; // dense stretches parted by gaps of 512 and 513 bins
+    for (uint32_t b = 1000; gaps.size() < 5000; ++b) {
+        gaps.push_back(b);
+        if (gaps.size() % 100 == 0)
+            b += gaps.size() % 200 == 0 ? 512 : 511;
+    }
+    check(gaps, "gaps");
 
     // A value overflowing float in each lane of a consecutive quad, and in the tail.
     for (uint32_t lane = 0; lane < 6; ++lane) {
