@@ -6,6 +6,7 @@
 #include "bin_trig.h"
 #include "memory.h"
 #include "render_pairs.h"
+#include "simd4.h"
 
 #include <OpenImageIO/parallel.h>
 #include <OpenImageIO/strutil.h>
@@ -15,6 +16,7 @@
 #include <array>
 #include <atomic>
 #include <cmath>
+#include <cstring>
 #include <memory>
 
 namespace merlfit {
@@ -84,7 +86,28 @@ bool mixture_table(const Basis& basis, const MixtureWeights& weights,
                 for (int ch = 0; ch < 3; ++ch)
                     w[c][ch] = weights[c][3 * m + ch];
             const float *s0 = v.data(), *s1 = s0 + nb, *s2 = s1 + nb;
-            for (std::size_t b = 0; b < nb; ++b) {
+            std::size_t b = 0;
+            // Four bins at a time, the same operations as one at a time (the
+            // compiler left this loop scalar: 15% of a relight of 99 files).
+            const Double4 zero = {};
+            Double4 w4[3][3];
+            for (int c = 0; c < 3; ++c)
+                for (int ch = 0; ch < 3; ++ch)
+                    w4[c][ch] = zero + w[c][ch];
+            for (; b + 4 <= nb; b += 4) {
+                Double4 x0 = load4(s0 + b), x1 = load4(s1 + b), x2 = load4(s2 + b);
+                x0 = x0 > zero ? x0 : zero; // missing → 0
+                x1 = x1 > zero ? x1 : zero;
+                x2 = x2 > zero ? x2 : zero;
+                double* const out[3] = {ar + b, ag + b, ab + b};
+                for (int c = 0; c < 3; ++c) {
+                    Double4 sum;
+                    std::memcpy(&sum, out[c], sizeof sum);
+                    sum = sum + w4[c][0] * x0 + w4[c][1] * x1 + w4[c][2] * x2;
+                    std::memcpy(out[c], &sum, sizeof sum);
+                }
+            }
+            for (; b < nb; ++b) {
                 const double x0 = std::max(0.0f, s0[b]); // missing → 0
                 const double x1 = std::max(0.0f, s1[b]);
                 const double x2 = std::max(0.0f, s2[b]);
