@@ -264,8 +264,8 @@ std::vector<double> material_shares(const ChannelSystem& sys)
 /// there were that material missing from the basis — what a material near
 /// the basis but not in it shows.
 bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, bool plausible, double ridge,
-    const ClassModel& model, double energy, std::size_t k3, std::vector<std::vector<double>>& out,
-    std::string& error)
+    const ClassModel& model, double energy, std::size_t k3, int nthreads,
+    std::vector<std::vector<double>>& out, std::string& error)
 {
     const std::size_t k = sys.index.size();
     const std::size_t rows = model.lattice.size() / std::max<std::size_t>(k3, 1);
@@ -280,17 +280,31 @@ bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, bool plausi
             for (std::size_t a = 0; a < k; ++a)
                 all_rows[b * k + a] = model.lattice[b * k3 + std::size_t(sys.index[a])];
     }
+    // The held-out materials, then their solves in parallel (each is
+    // independent and single-threaded, so the factors are the same on any
+    // thread count), kept in the order of the held-out materials.
+    std::vector<std::size_t> targets;
     for (std::size_t t = 0; t < k; ++t) {
         const int target = sys.index[t];
         const double gtt = sys.gram[t * k + t];
         if (target % 3 != c || !(gtt > 0) || !(share[t] >= kMinJackknifeShare))
             continue;
+        bool rest = false;
+        for (std::size_t a = 0; a < k && !rest; ++a)
+            rest = sys.index[a] / 3 != target / 3;
+        if (rest)
+            targets.push_back(t);
+    }
+    std::vector<std::vector<double>> factors(targets.size());
+    std::vector<std::string> errors(targets.size());
+    detail::parallel_for_each(targets.size(), nthreads, [&](std::size_t n, int) {
+        const std::size_t t = targets[n];
+        const int target = sys.index[t];
+        const double gtt = sys.gram[t * k + t];
         std::vector<std::size_t> rest;
         for (std::size_t a = 0; a < k; ++a)
             if (sys.index[a] / 3 != target / 3)
                 rest.push_back(a);
-        if (rest.empty())
-            continue;
         const std::size_t r = rest.size();
         solver::NormalSystem ns;
         ns.k = int(r);
@@ -305,9 +319,10 @@ bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, bool plausi
         reg.diag.assign(r, ridge);
         std::vector<double> w;
         solver::SolveReport rep;
+        std::string& e = errors[n];
         bool ok = true;
         if (nonneg)
-            ok = solver::solve_nonnegative(ns, reg, w, rep, error);
+            ok = solver::solve_nonnegative(ns, reg, w, rep, e);
         else if (with_rows) {
             solver::Inequalities q;
             q.rows = int(rows);
@@ -318,20 +333,31 @@ bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, bool plausi
                 for (std::size_t i = 0; i < r; ++i)
                     dst[i] = src[rest[i]];
             }
-            ok = solver::solve_constrained(ns, reg, q, w, rep, error);
+            ok = solver::solve_constrained(ns, reg, q, w, rep, e);
         } else
-            ok = solver::solve_regularised(ns, reg, w, rep, error);
-        if (!ok)
-            return false;
+            ok = solver::solve_regularised(ns, reg, w, rep, e);
+        if (!ok) {
+            if (e.empty())
+                e = "the solve of material " + std::to_string(target / 3) + " failed";
+            return;
+        }
         const double s = std::sqrt(share[t] * energy / gtt);
-        std::vector<double> f(k, 0.0);
+        std::vector<double>& f = factors[n];
+        f.assign(k, 0.0);
         f[t] = s;
         for (std::size_t i = 0; i < r; ++i)
             f[rest[i]] = -s * w[i];
-        out.push_back(std::move(f));
+    });
+    for (std::size_t n = 0; n < targets.size(); ++n) {
+        if (!errors[n].empty()) {
+            error = errors[n];
+            return false;
+        }
+        out.push_back(std::move(factors[n]));
     }
     return true;
 }
+
 
 } // namespace
 
@@ -496,7 +522,7 @@ bool weight_posterior(const std::vector<JointView>& views, const Estimate& estim
         }
         std::vector<std::vector<double>> jk;
         if (!jackknife_factors(sys, c, nonneg(c), classes && options.plausible, ridge, model, yy_c,
-                k3, jk, error)) {
+                k3, options.nthreads, jk, error)) {
             error
                 = "weight_posterior: channel " + std::string(1, "RGB"[c]) + ", jackknife: " + error;
             return false;

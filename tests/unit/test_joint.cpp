@@ -278,6 +278,30 @@ TEST(Uncertainty, SigmaShrinksWithLessNoise)
     }
 }
 
+TEST(Uncertainty, TheSameOnAnyThreadCount)
+{
+    // The basis jackknife solves its held-out materials in parallel: the
+    // factors must not depend on how many threads ran them.
+    const World& w = world();
+    const auto [map, e, post] = sky_fit(0.02, 9);
+    std::size_t jackknifed = 0;
+    for (int c = 0; c < 3; ++c)
+        jackknifed += post.jackknife[c].size();
+    ASSERT_GT(jackknifed, 1u);
+    for (int threads : {1, 3}) {
+        EstimateOptions o;
+        o.nthreads = threads;
+        std::string err;
+        WeightPosterior other;
+        ASSERT_TRUE(weight_posterior(w.sky, map, e, w.model, o, other, err)) << err;
+        for (int c = 0; c < 3; ++c) {
+            EXPECT_EQ(other.jackknife[c], post.jackknife[c]) << threads << " threads, channel " << c;
+            EXPECT_EQ(other.factors[c], post.factors[c]) << threads << " threads, channel " << c;
+        }
+        EXPECT_EQ(other.relative_sigma, post.relative_sigma) << threads << " threads";
+    }
+}
+
 TEST(Uncertainty, RelitSigmaMatchesTheFullBasisImages)
 {
     const World& w = world();
