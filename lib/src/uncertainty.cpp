@@ -297,6 +297,7 @@ bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, bool plausi
     }
     std::vector<std::vector<double>> factors(targets.size());
     std::vector<std::string> errors(targets.size());
+    std::vector<char> solved(targets.size(), 0);
     detail::parallel_for_each(targets.size(), nthreads, [&](std::size_t n, int) {
         const std::size_t t = targets[n];
         const int target = sys.index[t];
@@ -336,11 +337,9 @@ bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, bool plausi
             ok = solver::solve_constrained(ns, reg, q, w, rep, e);
         } else
             ok = solver::solve_regularised(ns, reg, w, rep, e);
-        if (!ok) {
-            if (e.empty())
-                e = "the solve of material " + std::to_string(target / 3) + " failed";
+        if (!ok)
             return;
-        }
+        solved[n] = 1;
         const double s = std::sqrt(share[t] * energy / gtt);
         std::vector<double>& f = factors[n];
         f.assign(k, 0.0);
@@ -349,7 +348,7 @@ bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, bool plausi
             f[rest[i]] = -s * w[i];
     });
     for (std::size_t n = 0; n < targets.size(); ++n) {
-        if (!errors[n].empty()) {
+        if (!solved[n]) {
             error = errors[n];
             return false;
         }
@@ -357,7 +356,6 @@ bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, bool plausi
     }
     return true;
 }
-
 
 } // namespace
 
