@@ -348,7 +348,9 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     // chunks reach new bins), then each pixel's sum.
     detail::HugeVector<float> table(whole ? 0 : 3 * kMerlBins, 0.0f);
     const float* const tab = whole ? whole_table.data() : table.data();
-    std::unique_ptr<std::atomic<uint8_t>[]> filled(new std::atomic<uint8_t>[kMerlBins]());
+    // Which bins the table holds (not needed when it holds them all).
+    std::unique_ptr<std::atomic<uint8_t>[]> filled(
+        whole ? nullptr : new std::atomic<uint8_t>[kMerlBins]());
     const std::vector<uint32_t> order = detail::tile_order(geometry);
     const int threads = thread_count(options.nthreads);
     // Each worker appends its pixels' leaves to one buffer of its own, kept

@@ -287,12 +287,7 @@ bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, bool plausi
     for (std::size_t t = 0; t < k; ++t) {
         const int target = sys.index[t];
         const double gtt = sys.gram[t * k + t];
-        if (target % 3 != c || !(gtt > 0) || !(share[t] >= kMinJackknifeShare))
-            continue;
-        bool rest = false;
-        for (std::size_t a = 0; a < k && !rest; ++a)
-            rest = sys.index[a] / 3 != target / 3;
-        if (rest)
+        if (target % 3 == c && gtt > 0 && share[t] >= kMinJackknifeShare)
             targets.push_back(t);
     }
     std::vector<std::vector<double>> factors(targets.size());
@@ -306,6 +301,9 @@ bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, bool plausi
         for (std::size_t a = 0; a < k; ++a)
             if (sys.index[a] / 3 != target / 3)
                 rest.push_back(a);
+        solved[n] = rest.empty(); // nothing to fit it from: no factor
+        if (rest.empty())
+            return;
         const std::size_t r = rest.size();
         solver::NormalSystem ns;
         ns.k = int(r);
@@ -352,7 +350,8 @@ bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, bool plausi
             error = errors[n];
             return false;
         }
-        out.push_back(std::move(factors[n]));
+        if (!factors[n].empty())
+            out.push_back(std::move(factors[n]));
     }
     return true;
 }
