@@ -706,17 +706,18 @@ bool reduced_projection(const std::vector<float>& raw, const BinSet& lat,
     std::vector<double> scale(nk);
     for (std::size_t a = 0; a < nk; ++a)
         scale[a] = lat.geo[kept[a]] / std::pow(mean_bin[a] + eps, kCompression);
-    std::vector<float> X;
-    detail::reserve_huge(X, std::size_t(n3) * nk);
-    X.resize(std::size_t(n3) * nk);
-    detail::parallel_for_each(std::size_t(n3), nthreads, [&](std::size_t k, int) {
-        const float* col = raw.data() + k * nb;
-        float* dst = X.data() + k * nk;
-        for (std::size_t a = 0; a < nk; ++a)
-            dst[a] = float(col[kept[a]] * scale[a]);
-    });
+    // The weighted columns x = float(ρ · scale) are made panel by panel as
+    // the Gram needs them, never stored whole (37 MB of fresh memory for 100
+    // materials).
     std::vector<double> gram;
-    solver::gram_from_columns(X.data(), nk, n3, gram);
+    solver::gram_from_rows(
+        nk, n3,
+        [&](int k, std::size_t r0, std::size_t n, double* out) {
+            const float* col = raw.data() + std::size_t(k) * nb;
+            for (std::size_t a = r0; a < r0 + n; ++a)
+                out[a - r0] = double(float(col[kept[a]] * scale[a]));
+        },
+        gram, nthreads);
     solver::Spectrum spec;
     if (!solver::spectrum(gram, n3, spec, error)) {
         error = "build_class_model: " + error;

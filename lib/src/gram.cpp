@@ -108,7 +108,7 @@ void rhs_range(
         b[j] = dot(Y + j * m, y, m);
 }
 
-void gram_from_columns(const float* Y, std::size_t m, int k, std::vector<double>& gram,
+void gram_from_rows(std::size_t m, int k, const ColumnRows& column_rows, std::vector<double>& gram,
     int nthreads, GramScratch* scratch)
 {
     gram.assign(std::size_t(k) * k, 0.0);
@@ -135,9 +135,7 @@ void gram_from_columns(const float* Y, std::size_t m, int k, std::vector<double>
                 rows[i].resize(kPanel * std::size_t(k));
             Eigen::Map<MatrixXd> Yd(rows[i].data(), Eigen::Index(n), k);
             for (int j = 0; j < k; ++j)
-                Yd.col(j) = Eigen::Map<const Eigen::VectorXf>(
-                    Y + std::size_t(j) * m + r0, Eigen::Index(n))
-                                .cast<double>();
+                column_rows(j, r0, n, Yd.col(j).data());
             partial[i].setZero();
             partial[i].selfadjointView<Eigen::Lower>().rankUpdate(Yd.transpose());
         });
@@ -150,6 +148,19 @@ void gram_from_columns(const float* Y, std::size_t m, int k, std::vector<double>
             gram[std::size_t(i) * k + j] = v;
             gram[std::size_t(j) * k + i] = v;
         }
+}
+
+void gram_from_columns(const float* Y, std::size_t m, int k, std::vector<double>& gram,
+    int nthreads, GramScratch* scratch)
+{
+    gram_from_rows(
+        m, k,
+        [&](int j, std::size_t r0, std::size_t n, double* out) {
+            const float* col = Y + std::size_t(j) * m + r0;
+            for (std::size_t r = 0; r < n; ++r)
+                out[r] = double(col[r]);
+        },
+        gram, nthreads, scratch);
 }
 
 void rhs_from_columns(

@@ -9,6 +9,7 @@
 /// order, b column by column.
 
 #include <cstddef>
+#include <functional>
 #include <vector>
 
 namespace merlfit {
@@ -26,6 +27,15 @@ struct GramScratch {
 /// (a blocked GEMM) of each panel of rows converted to double; `scratch`
 /// (optional) holds the panels from call to call.
 void gram_from_columns(const float* Y, std::size_t m, int k, std::vector<double>& gram,
+    int nthreads = 0, GramScratch* scratch = nullptr);
+
+/// Writes rows [r0, r0 + n) of column j of Y, in double, to out[0, n).
+using ColumnRows = std::function<void(int j, std::size_t r0, std::size_t n, double* out)>;
+
+/// gram_from_columns of a Y (m rows, k columns) that is never stored whole:
+/// each panel's columns come from `rows` (a scaled selection of another
+/// array's entries, say), called concurrently for different panels.
+void gram_from_rows(std::size_t m, int k, const ColumnRows& rows, std::vector<double>& gram,
     int nthreads = 0, GramScratch* scratch = nullptr);
 
 /// aᵀb of m floats and m doubles (in lanes of partial sums, at memory speed).

@@ -1,5 +1,5 @@
-// merltool's operator new: blocks of 2 MB and more are advised to huge
-// pages. A run touches each page of its large arrays (basis images, pairs,
+// merltool's operator new: blocks of 2 MB and more are 2 MB-aligned and
+// advised to huge pages. A run touches each page of its large arrays (basis images, pairs,
 // tables, the class model's lattice) once, freshly mapped, and on a virtual
 // machine each 4 KB page fault costs microseconds: a first fit took 102k
 // faults, and 40k with this (2.13 → 1.73 s, peak 298 → 300 MB). glibc's
@@ -22,7 +22,12 @@ namespace {
 
 void* allocate(std::size_t n)
 {
-    void* p = std::malloc(n ? n : 1);
+    // Large blocks start on a 2 MB boundary: malloc's start at any 4 KB page,
+    // and the stretch before the first boundary stayed in 4 KB pages (up to
+    // 512 faults per block; a first fit took 4.4k fewer faults). C17 and
+    // glibc take any size here, not only multiples of the alignment.
+    constexpr std::size_t huge = merlfit::detail::kHugePage;
+    void* p = n >= huge ? std::aligned_alloc(huge, n) : std::malloc(n ? n : 1);
     if (p)
         merlfit::detail::advise_huge_pages(p, n); // blocks of 2 MB and more
     return p;

@@ -1,6 +1,7 @@
 // Gram matrices (gram.h, gram_cache.h): G = YᵀY and b = Yᵀy of float columns
 // against long double sums, the same bits on any number of threads, and the
-// cache a caller owns (built once, reused, bounded, cleared).
+// cache a caller owns (built once, reused, bounded, cleared), and the Gram of
+// columns made panel by panel against the same columns stored whole.
 
 #include "estimation_util.h"
 #include "gram.h"
@@ -8,6 +9,7 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <thread>
 #include <vector>
 
@@ -79,6 +81,40 @@ TEST(Gram, SameBitsOnAnyThreadCount)
             EXPECT_EQ(G1[std::size_t(i) * c.k + j], G1[std::size_t(j) * c.k + i]);
 }
 
+
+TEST(Gram, RowsMadePerPanelGiveTheStoredColumnsBits)
+{
+    // The class model's weighted columns: a scaled selection of every other
+    // row of a larger array, made panel by panel, against the same columns
+    // stored whole (several panels, on 1 and 3 threads).
+    const Columns src = random_columns(9001, 23, 11);
+    const std::size_t m = (src.m + 1) / 2;
+    std::vector<double> scale(m);
+    Rng rng(12);
+    for (double& s : scale)
+        s = 0.5 + rng.uniform();
+    std::vector<float> X(m * std::size_t(src.k));
+    for (int j = 0; j < src.k; ++j)
+        for (std::size_t a = 0; a < m; ++a)
+            X[std::size_t(j) * m + a] = float(src.Y[std::size_t(j) * src.m + 2 * a] * scale[a]);
+    std::vector<double> stored;
+    solver::gram_from_columns(X.data(), m, src.k, stored, 1);
+    for (int t : {1, 3}) {
+        std::atomic<std::size_t> calls{0};
+        std::vector<double> made;
+        solver::gram_from_rows(
+            m, src.k,
+            [&](int j, std::size_t r0, std::size_t n, double* out) {
+                ++calls;
+                const float* col = src.Y.data() + std::size_t(j) * src.m;
+                for (std::size_t a = r0; a < r0 + n; ++a)
+                    out[a - r0] = double(float(col[2 * a] * scale[a]));
+            },
+            made, t);
+        EXPECT_EQ(made, stored) << t << " threads";
+        EXPECT_GT(calls.load(), std::size_t(src.k)) << "one call per column and panel";
+    }
+}
 TEST(Gram, EmptyColumns)
 {
     std::vector<double> G{1.0}, b{1.0};
