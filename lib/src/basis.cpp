@@ -21,6 +21,7 @@
 #include <OpenImageIO/strutil.h>
 
 #include "basis_nbrdf.h"
+#include "basis_subset.h"
 #include "cache.h"
 #include "file_util.h"
 #include "merl_file.h"
@@ -407,7 +408,7 @@ private:
 /// A basis with some materials of another one dropped.
 class SubsetBasis final : public Basis {
 public:
-    SubsetBasis(std::shared_ptr<Basis> inner, std::vector<std::size_t> keep)
+    SubsetBasis(std::shared_ptr<const Basis> inner, std::vector<std::size_t> keep)
         : m_inner(std::move(inner))
         , m_keep(std::move(keep))
     {
@@ -442,7 +443,7 @@ public:
     }
 
 private:
-    std::shared_ptr<Basis> m_inner;
+    std::shared_ptr<const Basis> m_inner;
     std::vector<std::size_t> m_keep;
 };
 
@@ -693,7 +694,13 @@ std::shared_ptr<Basis> Basis::open(
             + " materials are excluded";
         return nullptr;
     }
-    return std::make_shared<SubsetBasis>(basis, std::move(keep));
+    return detail::subset_basis(basis, std::move(keep));
+}
+
+std::shared_ptr<Basis> detail::subset_basis(
+    std::shared_ptr<const Basis> whole, std::vector<std::size_t> keep)
+{
+    return std::make_shared<SubsetBasis>(std::move(whole), std::move(keep));
 }
 
 std::vector<std::string> split_names(const std::string& list)

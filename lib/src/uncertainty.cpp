@@ -4,6 +4,7 @@
 
 #include <merlfit/estimate.h>
 
+#include "basis_subset.h"
 #include "cache.h"
 #include "estimate_problem.h"
 #include "gram.h"
@@ -31,47 +32,6 @@ constexpr int kThinSweeps = 10;
 // Materials carrying less of the estimate's image than this are not held
 // out by the basis jackknife (their term is that small; it saves solves).
 constexpr double kMinJackknifeShare = 0.01;
-
-/// The materials `index` of `parent`, in that order (for rendering only the
-/// basis images a posterior touches).
-class SubsetBasis : public Basis {
-public:
-    SubsetBasis(const Basis& parent, std::vector<std::size_t> index)
-        : m_parent(parent)
-        , m_index(std::move(index))
-    {
-        Digest d;
-        d.update(std::string("merlfit-subset-basis"));
-        d.update(parent.digest());
-        for (std::size_t m : m_index) {
-            m_names.push_back(parent.names()[m]);
-            d.update_int(int64_t(m));
-        }
-        m_digest = d.hex();
-        m_source = parent.source() + " (subset)";
-    }
-
-    bool gather(std::size_t m, const uint32_t* bins, std::size_t nbins, float* out,
-        std::string& error) const override
-    {
-        return check_material(m, error) && m_parent.gather(m_index[m], bins, nbins, out, error);
-    }
-
-    uint32_t bins_per_read(std::size_t m) const override
-    {
-        return m < m_index.size() ? m_parent.bins_per_read(m_index[m]) : 1;
-    }
-
-    const Basis* subset_of(std::vector<std::size_t>& kept) const override
-    {
-        kept = m_index;
-        return &m_parent;
-    }
-
-private:
-    const Basis& m_parent;
-    std::vector<std::size_t> m_index;
-};
 
 /// The weighted normal equations of one channel over a member set (members
 /// with a black basis image in every view dropped), and the estimate there.
@@ -643,9 +603,12 @@ bool relit_sigma(const Basis& basis, const WeightPosterior& posterior, const Pro
         sub.mean[c] = restrict(posterior.mean[c]);
         sub.misfit[c] = posterior.misfit[c];
     }
-    SubsetBasis subset(basis, mats);
+    // Only the materials the posterior touches; `basis` outlives the render,
+    // so the subset does not own it.
+    const std::shared_ptr<Basis> subset = detail::subset_basis(
+        std::shared_ptr<const Basis>(std::shared_ptr<const Basis>(), &basis), mats);
     BasisImages img;
-    if (!render_basis_images(subset, probe, geometry, options, img, error)) {
+    if (!render_basis_images(*subset, probe, geometry, options, img, error)) {
         error = "relit_sigma: " + error;
         return false;
     }
