@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Set-up for a new user on Debian 12: installs what is missing (as root) or
 # prints the exact apt line, builds into ./build, then
-#   bash samples/setup.sh demo   runs the demo job (synthetic basis, built-in probe)
-#   bash samples/setup.sh test   builds everything and runs the test suite
+#   bash samples/setup.sh demo      runs the demo job (synthetic basis, built-in probe)
+#   bash samples/setup.sh test      builds everything and runs the test suite
+#   bash samples/setup.sh sanitize  the same with ASan and UBSan, in ./build-asan (CI runs it too)
 set -euo pipefail
 mode=${1:-demo}
 top=$(cd "$(dirname "$0")/.." && pwd)
@@ -31,18 +32,25 @@ if ((${#missing[@]})); then
 fi
 
 jobs=$(nproc 2>/dev/null || echo 2)
-cmake -S "$top" -B "$build" -DCMAKE_BUILD_TYPE=Release >/dev/null
 case "$mode" in
   demo)
+    cmake -S "$top" -B "$build" -DCMAKE_BUILD_TYPE=Release >/dev/null
     cmake --build "$build" -j "$jobs" --target merltool merl.imageio
     exec bash "$top/samples/demo.sh" "$build/plugin/merltool/merltool" "${2:-$top/out/demo}"
     ;;
   test)
+    cmake -S "$top" -B "$build" -DCMAKE_BUILD_TYPE=Release >/dev/null
     cmake --build "$build" -j "$jobs"
     cd "$build" && exec ctest --output-on-failure -j "$jobs"
     ;;
+  sanitize)
+    asan=${MERLFIT_ASAN_BUILD_DIR:-$top/build-asan}
+    cmake -S "$top" -B "$asan" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMERLFIT_SANITIZE=ON >/dev/null
+    cmake --build "$asan" -j "$jobs"
+    cd "$asan" && exec ctest --output-on-failure -j "$jobs"
+    ;;
   *)
-    echo "usage: samples/setup.sh demo|test" >&2
+    echo "usage: samples/setup.sh demo|test|sanitize" >&2
     exit 1
     ;;
 esac

@@ -33,9 +33,9 @@ void gram_from_columns(const float* Y, std::size_t m, int k, std::vector<double>
 using ColumnRows = std::function<void(int j, std::size_t r0, std::size_t n, double* out)>;
 
 /// gram_from_columns of a Y (m rows, k columns) that is never stored whole:
-/// each panel's columns come from `rows` (a scaled selection of another
-/// array's entries, say), called concurrently for different panels.
-void gram_from_rows(std::size_t m, int k, const ColumnRows& rows, std::vector<double>& gram,
+/// each panel's columns come from `column_rows` (a scaled selection of
+/// another array's entries, say), called concurrently for different panels.
+void gram_from_rows(std::size_t m, int k, const ColumnRows& column_rows, std::vector<double>& gram,
     int nthreads = 0, GramScratch* scratch = nullptr);
 
 /// aᵀb of m floats and m doubles (in lanes of partial sums, at memory speed).

@@ -1,10 +1,11 @@
 // merltool's operator new: blocks of 2 MB and more are 2 MB-aligned and
-// advised to huge pages. A run touches each page of its large arrays (basis images, pairs,
-// tables, the class model's lattice) once, freshly mapped, and on a virtual
-// machine each 4 KB page fault costs microseconds: a first fit took 102k
-// faults, and 40k with this (2.13 → 1.73 s, peak 298 → 300 MB). glibc's
-// glibc.malloc.hugetlb=1 tunable does the same, but only the environment
-// can set it, before a process starts. The library itself leaves the
+// advised to huge pages. A run touches each page of its large arrays (basis
+// images, pairs, tables, the class model's lattice) once, freshly mapped,
+// and on a virtual machine each 4 KB page fault costs microseconds (8.6 µs
+// here: 2.2 ms per MB first touched, against 0.1–0.65 ms per MB in 2 MB
+// pages): a first fit took 102k faults, and 40k with this (2.13 → 1.73 s,
+// peak 298 → 300 MB). glibc's glibc.malloc.hugetlb=1 tunable does the same,
+// but only the environment can set it, before a process starts. The library itself leaves the
 // process's allocator alone (Python, host applications): its largest arrays
 // advise their own blocks (lib/src/huge_pages.h), this catches the rest.
 //
