@@ -67,7 +67,7 @@ inline float convert_value(double v, double k, int& bad)
     return v < 0 ? -1.0f : float(p);
 }
 
-/// The values of n increasing bins from a window of file doubles that starts
+/// The values of n non-decreasing bins from a window of file doubles that starts
 /// at bin b0, scaled by k into floats (missing values, < 0, become −1),
 /// branch-free; true when one is NaN, infinite or beyond float. Four bins at
 /// a time, loaded at once where they are consecutive (most runs of a render
@@ -87,7 +87,9 @@ __attribute__((noinline)) bool convert_run(const double* __restrict window, uint
     for (; q + 4 <= n; q += 4) {
         const double* at = window + (bins[q] - b0);
         Double4 v;
-        if (bins[q + 3] - bins[q] == 3) // increasing and distinct: consecutive
+        // Each one step on (a span of 3 alone lets a repeat hide a gap:
+        // b, b, b + 2, b + 3).
+        if (bins[q + 1] == bins[q] + 1 && bins[q + 2] == bins[q] + 2 && bins[q + 3] == bins[q] + 3)
             std::memcpy(&v, at, sizeof v);
         else
             v = Double4{

@@ -8,7 +8,7 @@ set(MERLFIT_FUZZ_SECONDS 5 CACHE STRING "Seconds each fuzz target runs under cte
 set(merltool_dir ${PROJECT_SOURCE_DIR}/plugin/merltool)
 set(fuzz_args_sources ${merltool_dir}/args.cpp)
 set(fuzz_batch_list_sources ${merltool_dir}/args.cpp ${merltool_dir}/batch_list.cpp)
-foreach(target merl cache image args batch_list)
+foreach(target merl cache image args batch_list gather)
   add_executable(fuzz_${target} fuzz_${target}.cpp ${fuzz_${target}_sources})
   target_link_libraries(fuzz_${target} PRIVATE merlfit::merlfit)
   target_link_options(fuzz_${target} PRIVATE -fsanitize=fuzzer)

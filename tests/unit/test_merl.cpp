@@ -528,6 +528,11 @@ TEST_F(MerlFile, BasisGatherConvertsRunsOfEveryShape)
             b += gaps.size() % 200 == 0 ? 512 : 511;
     }
     check(gaps, "gaps");
+    std::vector<uint32_t> repeats; // repeated bins, one hiding a gap in a quad: b, b, b+2, b+3
+    for (uint32_t b = 70000; repeats.size() < 1000; b += 4)
+        for (uint32_t d : {0u, 0u, 2u, 3u})
+            repeats.push_back(b + d);
+    check(repeats, "repeats");
 
     // A value overflowing float in each lane of a consecutive quad, and in the tail.
     for (uint32_t lane = 0; lane < 6; ++lane) {
