@@ -60,10 +60,15 @@ extern "C" int LLVMFuzzerInitialize(int*, char***)
         __builtin_trap();
     std::string error;
     basis = Basis::open(path, {}, error);
-    if (!basis) {
+    const uint32_t first = 0;
+    float values[3];
+    if (!basis || !basis->gather(0, &first, 1, values, error)) {
         std::fprintf(stderr, "fuzz_gather: %s\n", error.c_str());
         __builtin_trap();
     }
+    // The basis keeps the file open from its first gather on: the 35 MB
+    // need not stay behind in the scratch directory.
+    std::remove(path.c_str());
     return 0;
 }
 
