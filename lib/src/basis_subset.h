@@ -11,7 +11,7 @@
 namespace merlfit {
 namespace detail {
 
-/// The materials `keep` of `whole` (indices into it, in that order); its
+/// The materials `keep` of `whole` (increasing indices into it); its
 /// subset_of names `whole`, so results cached per material of `whole` (its
 /// basis images) serve it.
 std::shared_ptr<Basis> subset_basis(

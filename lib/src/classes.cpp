@@ -613,10 +613,17 @@ bool lattice_values(const Basis& basis, const BinSet& lat, const ClassModelOptio
         cache_write(options.cache_dir, "lattice", key, lattice_blob(all, whole->brdfs(), nb),
             e); // best effort
     }
-    detail::reserve_huge(raw, kept.size() * plane);
-    raw.resize(kept.size() * plane);
-    for (std::size_t m = 0; m < kept.size(); ++m)
-        std::copy_n(all.data() + kept[m] * plane, plane, raw.data() + m * plane);
+    // The kept planes move to the front in place (a subset keeps its whole
+    // basis's order, so each plane lands on one already moved or left out):
+    // no second 37 MB array.
+    for (std::size_t m = 0; m < kept.size(); ++m) {
+        if (kept[m] < m || kept[m] >= whole->materials() || (m > 0 && kept[m] <= kept[m - 1]))
+            return gather_lattice(basis, lat, options.nthreads, raw, error);
+        if (kept[m] != m)
+            std::copy_n(all.data() + kept[m] * plane, plane, all.data() + m * plane);
+    }
+    all.resize(kept.size() * plane);
+    raw = std::move(all);
     return true;
 }
 
