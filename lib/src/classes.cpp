@@ -617,7 +617,7 @@ bool lattice_values(const Basis& basis, const BinSet& lat, const ClassModelOptio
     // basis's order, so each plane lands on one already moved or left out):
     // no second 37 MB array.
     for (std::size_t m = 0; m < kept.size(); ++m) {
-        if (kept[m] < m || kept[m] >= whole->materials() || (m > 0 && kept[m] <= kept[m - 1]))
+        if (kept[m] >= whole->materials() || (m > 0 && kept[m] <= kept[m - 1]))
             return gather_lattice(basis, lat, options.nthreads, raw, error);
         if (kept[m] != m)
             std::copy_n(all.data() + kept[m] * plane, plane, all.data() + m * plane);
