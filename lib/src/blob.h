@@ -130,7 +130,7 @@ struct BasisImages;
 
 namespace detail {
 
-/// The readers of cache entries (classes.cpp, render_cache.cpp): true only
+/// The readers of cache entries (classes.cpp, render_cache.cpp, …): true only
 /// for a well-formed payload whose content is valid for `dims` reduced
 /// dimensions and `brdfs` basis BRDFs (resp. `pixels` × `brdfs` images).
 bool class_model_from_blob(
@@ -141,6 +141,8 @@ bool basis_images_from_blob(
 /// planes of `bins` finite values.
 bool lattice_from_blob(
     const std::vector<char>& blob, std::size_t brdfs, std::size_t bins, std::vector<float>& values);
+/// A mixture's whole table (mixture_cache.cpp): 3 finite values per MERL bin.
+bool mixture_table_from_blob(const std::vector<char>& blob, std::vector<float>& table);
 
 } // namespace detail
 

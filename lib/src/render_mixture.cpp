@@ -5,6 +5,7 @@
 
 #include "bin_trig.h"
 #include "memory.h"
+#include "mixture_cache.h"
 #include "render_pairs.h"
 #include "simd4.h"
 
@@ -263,6 +264,32 @@ bool paged_mixture(const Basis& basis, const MixtureWeights& weights)
     return any;
 }
 
+/// The mixture's table at every MERL bin (paged_mixture): from the cache of
+/// options.cache_dir when it holds it (`hit`), else gathered from the files
+/// and stored there. Reading 99 files whole was most of a relight of a
+/// fitted estimate (0.2 of 0.32 s); the entry is 17.5 MB.
+bool whole_mixture_table(const Basis& basis, const MixtureWeights& weights,
+    const RenderOptions& options, std::vector<float>& table, bool& hit, std::string& error)
+{
+    std::string key;
+    if (!options.cache_dir.empty()) {
+        key = detail::mixture_table_key(basis, weights);
+        hit = detail::mixture_table_read(options.cache_dir, key, table);
+        if (hit)
+            return true;
+    }
+    std::vector<uint32_t> all(kMerlBins);
+    for (uint32_t b = 0; b < kMerlBins; ++b)
+        all[b] = b;
+    if (!detail::mixture_table(basis, weights, all, options.nthreads, table, error))
+        return false;
+    if (!key.empty()) {
+        std::string ignored; // best effort: a full or read-only cache costs time only
+        detail::mixture_table_write(options.cache_dir, key, table, ignored);
+    }
+    return true;
+}
+
 /// `fresh` (increasing, each bin once, none marked 1 in `filled` yet) becomes
 /// every bin of the runs of `run` bins it touches, all marked 1. The runs are
 /// new: every bin reached before was filled with its whole run.
@@ -319,11 +346,8 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     std::vector<float> whole_table;
     if (whole) {
         st.seconds_pairs += timer.lap(); // the environment hierarchy
-        std::vector<uint32_t> all(kMerlBins);
-        for (uint32_t b = 0; b < kMerlBins; ++b)
-            all[b] = b;
         detail::reserve_huge(whole_table, 3 * std::size_t(kMerlBins));
-        if (!detail::mixture_table(basis, weights, all, options.nthreads, whole_table, error))
+        if (!whole_mixture_table(basis, weights, options, whole_table, st.cache_hit, error))
             return false;
         st.bins += kMerlBins;
         st.seconds_gather += timer.lap();

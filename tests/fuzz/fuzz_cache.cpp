@@ -1,7 +1,7 @@
 // libFuzzer target: cache entries. The input is the file of an entry (its
 // 32-byte header and checksum included) read by cache_read, and also, as a
 // payload whose checksum is right by construction, the class-model,
-// basis-image, Gram and lattice readers with their content checks: whatever the
+// basis-image, Gram, lattice and mixture-table readers with their content checks: whatever the
 // bytes, a reader either refuses the entry or returns one whose indices and
 // sizes are safe to use.
 
@@ -69,6 +69,14 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size)
         if (lattice.size() != brdfs * pixels)
             __builtin_trap();
         for (float v : lattice)
+            if (!std::isfinite(v))
+                __builtin_trap();
+    }
+    std::vector<float> mixture;
+    if (detail::mixture_table_from_blob(bytes, mixture)) {
+        if (mixture.size() != 3 * std::size_t(kMerlBins))
+            __builtin_trap();
+        for (float v : mixture)
             if (!std::isfinite(v))
                 __builtin_trap();
     }

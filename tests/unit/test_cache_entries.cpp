@@ -1,6 +1,7 @@
 // Cache entries with a valid checksum but forged content are misses: the
 // entry is rebuilt, replaced, and the result is the one of a cold run. A
-// good Gram entry serves the next process.
+// good Gram entry serves the next process, a good mixture table the next
+// relight.
 
 #include "cache.h"
 #include "estimation_util.h"
@@ -312,4 +313,90 @@ TEST(CacheEntries, ExclusionsShareTheWholeBasisLattice)
     EXPECT_EQ(build(*rest, cache).projection, build(*rest, "").projection);
     fs::remove_all(files);
     fs::remove_all(cache);
+}
+
+TEST(CacheEntries, MixtureTableServesTheNextRelightAndForgedOnesAreRebuilt)
+{
+    // A mixture of MERL files is read whole before its walk; with a cache
+    // directory the table is kept, and a relight of the same weights reads
+    // it instead of the files: the image is the same bit for bit.
+    std::string err;
+    const std::string files = scratch("test_cache_entries_mixture_files");
+    ASSERT_TRUE(write_synth_basis(files, 4, err)) << err;
+    auto basis = Basis::open(files, {}, err);
+    ASSERT_TRUE(basis) << err;
+    MixtureWeights weights;
+    for (int c = 0; c < 3; ++c) {
+        weights[std::size_t(c)].assign(basis->brdfs(), 0.0f);
+        weights[std::size_t(c)][std::size_t(c)] = 0.7f; // material 0
+        weights[std::size_t(c)][std::size_t(6 + c)] = 0.25f; // material 2
+    }
+    ColorContext colors("");
+    ASSERT_TRUE(colors.ok()) << colors.error();
+    Probe probe;
+    Error perr;
+    ASSERT_TRUE(load_probe("builtin:sky", ProbeOptions(), colors, probe, perr)) << perr;
+    const ReflectanceMap geometry = sphere_geometry(16);
+    RenderOptions options;
+    options.quality = 0;
+    std::vector<float> cold, warm;
+    RenderStats stats;
+    ASSERT_TRUE(render_mixture(*basis, weights, probe, geometry, options, cold, err)) << err;
+    options.cache_dir = scratch("test_cache_entries_mixture");
+    ASSERT_TRUE(render_mixture(*basis, weights, probe, geometry, options, warm, err, &stats))
+        << err;
+    EXPECT_FALSE(stats.cache_hit);
+    EXPECT_EQ(warm, cold);
+    const std::string key = only_key(options.cache_dir, "mixture-table");
+    ASSERT_FALSE(key.empty()) << "the relight left no mixture-table entry";
+    std::vector<char> good;
+    ASSERT_TRUE(cache_read(options.cache_dir, "mixture-table", key, good));
+    ASSERT_TRUE(render_mixture(*basis, weights, probe, geometry, options, warm, err, &stats))
+        << err;
+    EXPECT_TRUE(stats.cache_hit);
+    EXPECT_EQ(warm, cold);
+
+    // Other weights are another entry.
+    MixtureWeights other = weights;
+    other[1][6 + 1] = 0.5f;
+    ASSERT_TRUE(render_mixture(*basis, other, probe, geometry, options, warm, err, &stats)) << err;
+    EXPECT_FALSE(stats.cache_hit) << "another mixture took this one's table";
+    EXPECT_NE(warm, cold);
+
+    // A non-finite value or a wrong count: rebuilt from the files and replaced.
+    const std::size_t count_at = after_tag(good), first = count_at + 8;
+    ASSERT_EQ(std::size_t(i64_at(good, count_at)), 3 * std::size_t(kMerlBins));
+    for (int forge = 0; forge < 2; ++forge) {
+        std::vector<char> forged = good;
+        if (forge == 0) {
+            const float inf = float(HUGE_VAL);
+            std::memcpy(forged.data() + first + 4 * 12345, &inf, 4);
+        } else {
+            forged.resize(forged.size() - 4);
+        }
+        ASSERT_TRUE(cache_write(options.cache_dir, "mixture-table", key, forged, err)) << err;
+        ASSERT_TRUE(render_mixture(*basis, weights, probe, geometry, options, warm, err, &stats))
+            << err;
+        EXPECT_FALSE(stats.cache_hit) << "a forged entry was trusted";
+        EXPECT_EQ(warm, cold);
+        std::vector<char> now;
+        ASSERT_TRUE(cache_read(options.cache_dir, "mixture-table", key, now));
+        EXPECT_EQ(now, good) << "the forged entry was not replaced";
+    }
+
+    // Read, not gathered: a basis opened before one of the mixture's files
+    // is truncated still relights from the cache, and fails without it.
+    auto later = Basis::open(files, {}, err);
+    ASSERT_TRUE(later) << err;
+    fs::resize_file(files + "/" + later->names()[2] + ".binary", 4096);
+    ASSERT_TRUE(render_mixture(*later, weights, probe, geometry, options, warm, err, &stats))
+        << err;
+    EXPECT_TRUE(stats.cache_hit);
+    EXPECT_EQ(warm, cold);
+    RenderOptions uncached = options;
+    uncached.cache_dir.clear();
+    EXPECT_FALSE(render_mixture(*later, weights, probe, geometry, uncached, warm, err));
+    EXPECT_NE(err.find(later->names()[2]), std::string::npos) << err;
+    fs::remove_all(files);
+    fs::remove_all(options.cache_dir);
 }
