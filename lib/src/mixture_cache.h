@@ -2,7 +2,7 @@
 /// \file mixture_cache.h
 /// Private. The on-disk cache of a mixture's whole table (render_mixture of
 /// MERL files reads every bin of every file it uses, 35 MB each, before the
-/// walk): the three channels of Σ weights × values at every MERL bin, missing
+/// walk; stored for mixtures of two materials or more): the three channels of Σ weights × values at every MERL bin, missing
 /// bins 0, as render_mixture uses it, keyed by the basis digest and the
 /// weights' bits. A relight of the same estimate under another probe, later
 /// or in another process, then reads 17.5 MB instead of the files.

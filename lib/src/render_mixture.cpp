@@ -267,12 +267,18 @@ bool paged_mixture(const Basis& basis, const MixtureWeights& weights)
 /// The mixture's table at every MERL bin (paged_mixture): from the cache of
 /// options.cache_dir when it holds it (`hit`), else gathered from the files
 /// and stored there. Reading 99 files whole was most of a relight of a
-/// fitted estimate (0.2 of 0.32 s); the entry is 17.5 MB.
+/// fitted estimate (0.34 of its 0.35 s took 0.12 s from the cache). A
+/// single material is not stored: its file (35 MB) reads as fast as the
+/// entry (17.5 MB), so entries of renders of materials would only fill the
+/// cache.
 bool whole_mixture_table(const Basis& basis, const MixtureWeights& weights,
     const RenderOptions& options, std::vector<float>& table, bool& hit, std::string& error)
 {
+    std::size_t used = 0;
+    for (std::size_t m = 0; m < basis.materials(); ++m)
+        used += uses_material(weights, m);
     std::string key;
-    if (!options.cache_dir.empty()) {
+    if (!options.cache_dir.empty() && used > 1) {
         key = detail::mixture_table_key(basis, weights);
         hit = detail::mixture_table_read(options.cache_dir, key, table);
         if (hit)

@@ -362,6 +362,15 @@ TEST(CacheEntries, MixtureTableServesTheNextRelightAndForgedOnesAreRebuilt)
     ASSERT_TRUE(render_mixture(*basis, other, probe, geometry, options, warm, err, &stats)) << err;
     EXPECT_FALSE(stats.cache_hit) << "another mixture took this one's table";
     EXPECT_NE(warm, cold);
+    // One material is read from its file (as fast as from an entry): no entry.
+    const MixtureWeights one = material_weights(*basis, 1);
+    ASSERT_TRUE(render_mixture(*basis, one, probe, geometry, options, warm, err, &stats)) << err;
+    ASSERT_TRUE(render_mixture(*basis, one, probe, geometry, options, warm, err, &stats)) << err;
+    EXPECT_FALSE(stats.cache_hit);
+    std::size_t entries = 0;
+    for (const auto& e : fs::directory_iterator(options.cache_dir))
+        entries += e.path().filename().string().rfind("mixture-table-", 0) == 0;
+    EXPECT_EQ(entries, 2u) << "a single material's table was stored";
 
     // A non-finite value or a wrong count: rebuilt from the files and replaced.
     const std::size_t count_at = after_tag(good), first = count_at + 8;
