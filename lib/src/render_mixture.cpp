@@ -289,7 +289,7 @@ bool whole_mixture_table(const Basis& basis, const MixtureWeights& weights,
         all[b] = b;
     if (!detail::mixture_table(basis, weights, all, options.nthreads, table, error))
         return false;
-    if (!key.empty()) {
+    if (!key.empty() && options.store_mixture_table) {
         std::string ignored; // best effort: a full or read-only cache costs time only
         detail::mixture_table_write(options.cache_dir, key, table, ignored);
     }

@@ -377,8 +377,12 @@ void cmd_relight(State& st, const Invocation& inv)
     merlfit::RenderStats stats;
     {
         StageTimer timer(*st.shared, "relight");
+        merlfit::RenderOptions options = render_options(st, quality);
+        // Each map of a batch has weights of its own, fitted there: their
+        // table would only fill the cache (17.5 MB per map).
+        options.store_mixture_table = !(st.item.active && st.estimate.fit);
         if (!merlfit::render_mixture(*basis, st.estimate.record.weights, *probe, geometry,
-                render_options(st, quality), rgb, error, &stats)) {
+                options, rgb, error, &stats)) {
             st.shared->end_progress();
             throw ToolError(ExitCode::Input, cmd, error);
         }

@@ -32,6 +32,21 @@ expect_exit 0 mt "${common[@]}" -i maps/synth-paint-red.exr --probe builtin:sky 
 expect_same out/synth-paint-red_est.exr alone.exr 1e-6
 expect_same out/2_synth-paint-red_indoor.exr alone_indoor.exr 1e-6
 
+# A relight of MERL files keeps its mixture's table in the cache for the next
+# relight of the same weights; the maps of a batch, each fitted there, do not.
+expect_exit 0 mt --synth-basis files:count=12
+m=synth-silver-rough # left out of the basis: its fit mixes several materials
+files=(--cache mcache --basis files --exclude $m --quality 0)
+mixture_entries() { ls mcache/mixture-table-*.bin 2>/dev/null | wc -l; }
+expect_exit 0 mt "${files[@]}" --probe builtin:sky --batch maps/$m.exr,maps/synth-paint-red.exr \
+  --estimate -o out/{stem}_files.exr --relight builtin:indoor -o out/{stem}_files_indoor.exr
+[ "$(mixture_entries)" = 0 ] || fail "a batch stored the mixture tables of its maps"
+for k in 1 2; do
+  expect_exit 0 mt "${files[@]}" -i out/${m}_files.exr --relight builtin:indoor -o again_$k.exr
+  [ "$(mixture_entries)" = 1 ] || fail "a relight of a stored estimate left $(mixture_entries) tables"
+  expect_same out/${m}_files_indoor.exr again_$k.exr 0
+done
+
 # Comma lists; the worst exit code wins (all-black map: 3, beats missing: 2).
 oiiotool --pattern constant:color=0,0,0,1 32x32 4 -d float -o maps/black.exr
 expect_exit 3 mt "${common[@]}" --probe builtin:sky \

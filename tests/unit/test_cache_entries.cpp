@@ -362,6 +362,19 @@ TEST(CacheEntries, MixtureTableServesTheNextRelightAndForgedOnesAreRebuilt)
     ASSERT_TRUE(render_mixture(*basis, other, probe, geometry, options, warm, err, &stats)) << err;
     EXPECT_FALSE(stats.cache_hit) << "another mixture took this one's table";
     EXPECT_NE(warm, cold);
+    // Without storing, a new mixture leaves no entry; a stored one is still read.
+    RenderOptions no_store = options;
+    no_store.store_mixture_table = false;
+    MixtureWeights third = weights;
+    third[2][2] = 0.4f;
+    ASSERT_TRUE(render_mixture(*basis, third, probe, geometry, no_store, warm, err)) << err;
+    ASSERT_TRUE(render_mixture(*basis, third, probe, geometry, no_store, warm, err, &stats))
+        << err;
+    EXPECT_FALSE(stats.cache_hit) << "a table was stored against store_mixture_table";
+    ASSERT_TRUE(render_mixture(*basis, weights, probe, geometry, no_store, warm, err, &stats))
+        << err;
+    EXPECT_TRUE(stats.cache_hit);
+    EXPECT_EQ(warm, cold);
     // One material is read from its file (as fast as from an entry): no entry.
     const MixtureWeights one = material_weights(*basis, 1);
     ASSERT_TRUE(render_mixture(*basis, one, probe, geometry, options, warm, err, &stats)) << err;

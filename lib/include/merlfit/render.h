@@ -45,6 +45,10 @@ struct RenderOptions {
     int env_width = 0; ///< > 0 forces this lat-long grid width instead
     int nthreads = 0; ///< 0: all cores
     std::string cache_dir; ///< per-probe precomputation cache; empty = none
+    /// render_mixture of MERL files (two materials or more) with a cache_dir:
+    /// store the mixture's table at every bin there (17.5 MB), so the next
+    /// relight of the same weights reads no file. Entries are read either way.
+    bool store_mixture_table = true;
     /// Progress of long stages: (stage name, fraction 0..1). May be empty.
     std::function<void(const char*, double)> progress;
 };
