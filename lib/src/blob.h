@@ -56,16 +56,21 @@ class BlobReader {
 public:
     /// Reads the tag and version; `ok` is false unless both match.
     BlobReader(const std::vector<char>& bytes, const std::string& tag, int64_t version)
-        : m_bytes(bytes)
+        : BlobReader(bytes.data(), bytes.size(), tag, version)
+    {
+    }
+    BlobReader(const char* data, std::size_t size, const std::string& tag, int64_t version)
+        : m_data(data)
+        , m_size(size)
     {
         ok = str() == tag && i64() == version && ok;
     }
     bool raw(void* p, std::size_t n)
     {
-        if (!ok || n > m_bytes.size() - m_pos)
+        if (!ok || n > m_size - m_pos)
             return ok = false;
         if (n)
-            std::memcpy(p, m_bytes.data() + m_pos, n);
+            std::memcpy(p, m_data + m_pos, n);
         m_pos += n;
         return true;
     }
@@ -96,7 +101,9 @@ public:
         return v;
     }
     /// True when every byte was read and nothing failed.
-    bool done() const { return ok && m_pos == m_bytes.size(); }
+    bool done() const { return ok && m_pos == m_size; }
+    /// Bytes read so far.
+    std::size_t position() const { return m_pos; }
 
     bool ok = true;
 
@@ -105,14 +112,15 @@ private:
     std::size_t count(std::size_t elem)
     {
         int64_t n = i64();
-        if (!ok || n < 0 || uint64_t(n) > (m_bytes.size() - m_pos) / elem) {
+        if (!ok || n < 0 || uint64_t(n) > (m_size - m_pos) / elem) {
             ok = false;
             return 0;
         }
         return std::size_t(n);
     }
 
-    const std::vector<char>& m_bytes;
+    const char* m_data;
+    std::size_t m_size;
     std::size_t m_pos = 0;
 };
 

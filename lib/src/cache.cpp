@@ -10,8 +10,10 @@
 
 #include <merlfit/merlfit.h>
 
+#include "blob.h"
 #include "cache.h"
 #include "file_util.h"
+#include "huge_pages.h"
 
 #include <cerrno>
 #include <cstdio>
@@ -129,8 +131,12 @@ bool make_dirs(const std::string& dir, std::string& error)
 
 } // namespace
 
-bool cache_read(const std::string& dir, const std::string& kind, const std::string& key,
-    std::vector<char>& blob)
+namespace {
+
+/// Reads the payload of entry `kind`-`key` of `dir` into the memory that
+/// `buffer(bytes)` gives once its size is known (checksum verified).
+bool read_entry(const std::string& dir, const std::string& kind, const std::string& key,
+    const std::function<char*(std::size_t)>& buffer)
 {
     if (dir.empty() || !valid_component(kind) || !valid_component(key))
         return false;
@@ -147,11 +153,9 @@ bool cache_read(const std::string& dir, const std::string& kind, const std::stri
         && h.payload_bytes <= uint64_t(st.st_size)
         && uint64_t(st.st_size) == sizeof(EntryHeader) + h.payload_bytes;
     if (ok) {
-        std::vector<char> data(h.payload_bytes);
-        ok = pread_exact(fd, data.data(), data.size(), sizeof h, path, "cache_read", err)
-            && XXH3_64bits(data.data(), data.size()) == h.payload_hash;
-        if (ok)
-            blob.swap(data);
+        char* data = buffer(std::size_t(h.payload_bytes));
+        ok = pread_exact(fd, data, std::size_t(h.payload_bytes), sizeof h, path, "cache_read", err)
+            && XXH3_64bits(data, std::size_t(h.payload_bytes)) == h.payload_hash;
     }
     if (ok) {
         // The modification time is the time of last use (cache_limit.cpp).
@@ -159,6 +163,49 @@ bool cache_read(const std::string& dir, const std::string& kind, const std::stri
         futimens(fd, times);
     }
     return ok;
+}
+
+} // namespace
+
+bool cache_read(const std::string& dir, const std::string& kind, const std::string& key,
+    std::vector<char>& blob)
+{
+    std::vector<char> data;
+    if (!read_entry(dir, kind, key, [&](std::size_t n) {
+            data.resize(n);
+            return data.data();
+        }))
+        return false;
+    blob.swap(data);
+    return true;
+}
+
+bool cache_read_floats(const std::string& dir, const std::string& kind, const std::string& key,
+    const std::string& tag, int64_t version, const std::function<int64_t(BlobReader&)>& head,
+    std::vector<float>& values)
+{
+    std::size_t bytes = 0;
+    values.clear();
+    if (!read_entry(dir, kind, key, [&](std::size_t n) {
+            bytes = n;
+            const std::size_t words = (n + sizeof(float) - 1) / sizeof(float);
+            detail::reserve_huge(values, words);
+            values.resize(words);
+            return reinterpret_cast<char*>(values.data());
+        }))
+        return false;
+    const char* data = reinterpret_cast<const char*>(values.data());
+    BlobReader r(data, bytes, tag, version);
+    const int64_t want = head(r);
+    const int64_t count = r.i64();
+    if (!r.ok || want < 0 || count != want
+        || uint64_t(count) != (bytes - r.position()) / sizeof(float)
+        || (bytes - r.position()) % sizeof(float) != 0)
+        return false;
+    // The array moves to the front of the block it was read into.
+    std::memmove(values.data(), data + r.position(), std::size_t(count) * sizeof(float));
+    values.resize(std::size_t(count));
+    return true;
 }
 
 bool cache_write(const std::string& dir, const std::string& kind, const std::string& key,

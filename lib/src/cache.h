@@ -5,6 +5,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <type_traits>
 #include <vector>
@@ -45,6 +46,18 @@ private:
 /// Reads entry `kind`-`key` of `dir`; false if absent or unreadable (never an error).
 bool cache_read(const std::string& dir, const std::string& kind, const std::string& key,
                 std::vector<char>& blob);
+class BlobReader;
+
+/// Reads entry `kind`-`key` of `dir` whose payload (blob.h, tagged `tag`,
+/// `version`) ends in an array of floats, straight into `values`: no second
+/// copy of a large array (the basis images, 46 MB for 100 materials, were
+/// held twice at a warm fit's peak). `head` reads the fields before the
+/// array's count and returns the count they call for; the entry is absent
+/// (false) unless that is the count stored and the array ends the payload.
+/// `values` is unspecified after a false return.
+bool cache_read_floats(const std::string& dir, const std::string& kind, const std::string& key,
+    const std::string& tag, int64_t version, const std::function<int64_t(BlobReader&)>& head,
+    std::vector<float>& values);
 /// Writes entry `kind`-`key` of `dir` whole or not at all (creates `dir`),
 /// then evicts least-recently-used entries while the directory holds more than
 /// cache_size_limit() bytes (never the entry just written). An entry larger than

@@ -484,14 +484,27 @@ std::string model_key(const Basis& basis, const ClassModelOptions& o)
 
 } // namespace
 
+namespace {
+
+constexpr const char* kLatticeTag = "merlfit-lattice";
+
+// The fields of a lattice entry before its values: the count they call for, or -1.
+int64_t lattice_head(BlobReader& r, std::size_t brdfs, std::size_t bins)
+{
+    if (std::size_t(r.i64()) != brdfs || std::size_t(r.i64()) != bins)
+        return -1;
+    return int64_t(brdfs * bins);
+}
+
+} // namespace
+
 bool detail::lattice_from_blob(
     const std::vector<char>& blob, std::size_t brdfs, std::size_t bins, std::vector<float>& values)
 {
-    BlobReader r(blob, "merlfit-lattice", kLatticeFormat);
-    if (std::size_t(r.i64()) != brdfs || std::size_t(r.i64()) != bins)
-        return false;
+    BlobReader r(blob, kLatticeTag, kLatticeFormat);
+    const int64_t want = lattice_head(r, brdfs, bins);
     std::vector<float> v = r.vec<float>();
-    if (!r.done() || v.size() != brdfs * bins || !all_finite(v.data(), v.size()))
+    if (!r.done() || int64_t(v.size()) != want || !all_finite(v.data(), v.size()))
         return false;
     values = std::move(v);
     return true;
@@ -580,7 +593,7 @@ std::string lattice_key(const Basis& basis, const BinSet& lat)
 
 std::vector<char> lattice_blob(const std::vector<float>& raw, std::size_t brdfs, std::size_t bins)
 {
-    BlobWriter w("merlfit-lattice", kLatticeFormat);
+    BlobWriter w(kLatticeTag, kLatticeFormat);
     w.i64(int64_t(brdfs));
     w.i64(int64_t(bins));
     w.vec(raw);
@@ -603,9 +616,11 @@ bool lattice_values(const Basis& basis, const BinSet& lat, const ClassModelOptio
     const std::size_t nb = lat.bins.size(), plane = 3 * nb;
     const std::string key = lattice_key(*whole, lat);
     std::vector<float> all;
-    std::vector<char> blob;
-    if (!cache_read(options.cache_dir, "lattice", key, blob)
-        || !detail::lattice_from_blob(blob, whole->brdfs(), nb, all)) {
+    // Read straight into `all` (one 37 MB array, not the entry's bytes and a copy).
+    if (!cache_read_floats(options.cache_dir, "lattice", key, kLatticeTag, kLatticeFormat,
+            [&](BlobReader& r) { return lattice_head(r, whole->brdfs(), nb); }, all)
+        || !all_finite(all.data(), all.size())) {
+        all.clear();
         std::string whole_error;
         if (!gather_lattice(*whole, lat, options.nthreads, all, whole_error))
             return gather_lattice(basis, lat, options.nthreads, raw, error);

@@ -36,19 +36,21 @@ std::string mixture_table_key(const Basis& basis, const MixtureWeights& weights)
 bool mixture_table_from_blob(const std::vector<char>& blob, std::vector<float>& table)
 {
     BlobReader r(blob, kTag, kFormatVersion);
-    if (r.i64() != int64_t(kValues))
+    std::vector<float> values = r.vec<float>();
+    if (!r.done() || values.size() != kValues || !all_finite(values.data(), values.size()))
         return false;
-    table.resize(kValues); // into the caller's reserved (huge-page) block
-    // Sums of finite weights times measured values are finite: anything else
-    // is not an entry of ours.
-    return r.raw(table.data(), kValues * sizeof(float)) && r.done()
-        && all_finite(table.data(), table.size());
+    table = std::move(values);
+    return true;
 }
 
 bool mixture_table_read(const std::string& dir, const std::string& key, std::vector<float>& table)
 {
-    std::vector<char> blob;
-    return cache_read(dir, kKind, key, blob) && mixture_table_from_blob(blob, table);
+    // Sums of finite weights times measured values are finite: anything
+    // else is not an entry of ours.
+    return cache_read_floats(
+               dir, kKind, key, kTag, kFormatVersion,
+               [](BlobReader&) { return int64_t(kValues); }, table)
+        && all_finite(table.data(), table.size());
 }
 
 bool mixture_table_write(const std::string& dir, const std::string& key,

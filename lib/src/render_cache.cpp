@@ -43,17 +43,32 @@ std::string basis_images_key(const Basis& basis, const Probe& probe, const Refle
     return d.hex();
 }
 
+namespace {
+
+// The fields before the values: the count they call for, or -1.
+int64_t images_head(BlobReader& r, std::size_t pixels, std::size_t brdfs)
+{
+    if (uint64_t(r.i64()) != pixels || uint64_t(r.i64()) != brdfs)
+        return -1;
+    return int64_t(3 * brdfs * pixels);
+}
+
+// Rendered light is finite and non-negative: anything else is not an entry
+// of ours (a NaN would fail every later solve).
+bool valid_values(const std::vector<float>& values)
+{
+    return all_finite(values.data(), values.size(), 0.0);
+}
+
+} // namespace
+
 bool detail::basis_images_from_blob(
     const std::vector<char>& blob, std::size_t pixels, std::size_t brdfs, BasisImages& images)
 {
     BlobReader r(blob, kKind, kFormatVersion);
-    if (uint64_t(r.i64()) != pixels || uint64_t(r.i64()) != brdfs)
-        return false;
+    const int64_t want = images_head(r, pixels, brdfs);
     std::vector<float> values = r.vec<float>();
-    // Rendered light is finite and non-negative: anything else is not an
-    // entry of ours (a NaN would fail every later solve).
-    if (!r.done() || values.size() != 3 * brdfs * pixels
-        || !all_finite(values.data(), values.size(), 0.0))
+    if (!r.done() || int64_t(values.size()) != want || !valid_values(values))
         return false;
     images = BasisImages();
     images.pixels = pixels;
@@ -65,10 +80,15 @@ bool detail::basis_images_from_blob(
 bool basis_images_read(const std::string& dir, const std::string& key, std::size_t pixels,
     std::size_t brdfs, BasisImages& images)
 {
-    std::vector<char> blob;
-    if (!cache_read(dir, kKind, key, blob)
-        || !detail::basis_images_from_blob(blob, pixels, brdfs, images))
+    std::vector<float> values;
+    if (!cache_read_floats(dir, kKind, key, kKind, kFormatVersion,
+            [&](BlobReader& r) { return images_head(r, pixels, brdfs); }, values)
+        || !valid_values(values))
         return false;
+    images = BasisImages();
+    images.pixels = pixels;
+    images.brdfs = brdfs;
+    images.values = std::move(values);
     images.digest = key;
     return true;
 }

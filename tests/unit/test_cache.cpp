@@ -1,7 +1,9 @@
 // Digests (streaming XXH3-128 against the one-shot function) and the on-disk
-// cache: round trip, absent, corrupt and truncated entries, atomic writes,
+// cache: round trip, absent, corrupt and truncated entries, arrays of floats
+// read in place, atomic writes,
 // the size limit with LRU eviction and the build lock across threads and processes.
 
+#include "blob.h"
 #include "cache.h"
 
 #include <merlfit/merlfit.h>
@@ -152,6 +154,56 @@ TEST(Cache, RoundTripAndBadEntries)
     EXPECT_FALSE(cache_write(dir, "basis", "", blob, err));
     EXPECT_FALSE(cache_write(path + "/sub", "basis", "k", blob, err)); // under a file
     EXPECT_NE(err.find("basis-k.bin"), std::string::npos) << err;
+    std::system(("rm -rf '" + root + "'").c_str());
+}
+
+TEST(Cache, FloatArraysReadInPlaceAndOtherShapesAreAbsent)
+{
+    // cache_read_floats: a payload of blob.h fields whose last field is an
+    // array of floats, read once into the array's own vector. Tags of any
+    // length put the array at any byte offset; a wrong tag, version, head
+    // field or count, bytes after the array or a short array read as absent.
+    const std::string root = temp_dir(), dir = root + "/c";
+    std::vector<float> values(70001);
+    for (std::size_t i = 0; i < values.size(); ++i)
+        values[i] = float(i) * 0.25f - 7.0f;
+    auto payload = [&](const std::string& tag, int64_t version, int64_t field, int64_t count,
+                       std::size_t floats, std::size_t extra) {
+        BlobWriter w(tag, version);
+        w.i64(field);
+        w.i64(count);
+        w.raw(values.data(), floats * sizeof(float));
+        for (std::size_t i = 0; i < extra; ++i)
+            w.bytes().push_back('z');
+        return w.bytes();
+    };
+    auto read = [&](const std::string& tag, std::vector<float>& got) {
+        return cache_read_floats(dir, "floats", "k", tag, 3,
+            [](BlobReader& r) { return r.i64() == 42 ? int64_t(70001) : int64_t(-1); }, got);
+    };
+    std::string err;
+    for (const std::string tag : {"t", "tag-of-15-chars", "a-tag-of-sixteen", "merlfit-lattice"}) {
+        ASSERT_TRUE(cache_write(dir, "floats", "k", payload(tag, 3, 42, 70001, 70001, 0), err))
+            << err;
+        std::vector<float> got = {1.0f};
+        ASSERT_TRUE(read(tag, got)) << tag;
+        EXPECT_EQ(got, values) << tag;
+        EXPECT_FALSE(read(tag + "x", got)) << "another tag";
+    }
+    const struct {
+        int64_t version, field, count;
+        std::size_t floats, extra;
+        const char* what;
+    } bad[] = {{4, 42, 70001, 70001, 0, "version"}, {3, 41, 70001, 70001, 0, "head field"},
+        {3, 42, 70000, 70000, 0, "count"}, {3, 42, 70001, 70000, 0, "short array"},
+        {3, 42, 70001, 70001, 1, "a byte after"}, {3, 42, 70001, 70001, 4, "a float after"},
+        {3, 42, -1, 0, 0, "negative count"}};
+    for (const auto& b : bad) {
+        ASSERT_TRUE(cache_write(dir, "floats", "k",
+            payload("t", b.version, b.field, b.count, b.floats, b.extra), err)) << err;
+        std::vector<float> got;
+        EXPECT_FALSE(read("t", got)) << b.what;
+    }
     std::system(("rm -rf '" + root + "'").c_str());
 }
 
