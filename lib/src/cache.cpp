@@ -14,7 +14,9 @@
 #include "cache.h"
 #include "file_util.h"
 #include "huge_pages.h"
+#include "memory.h"
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdio>
 #include <cstdlib>
@@ -133,9 +135,17 @@ bool make_dirs(const std::string& dir, std::string& error)
 
 namespace {
 
+/// Bytes of a payload read before it is accepted: enough for the fields
+/// before an array (cache_read_floats).
+constexpr std::size_t kPrefixBytes = 4096;
+
 /// Reads the payload of entry `kind`-`key` of `dir` into the memory that
-/// `buffer(bytes)` gives once its size is known (checksum verified).
+/// `buffer(bytes)` gives (checksum verified), once `accept(prefix, n,
+/// bytes)` has approved its first n bytes and its size: an entry is refused
+/// before anything of its claimed size is allocated (a sparse file of a
+/// terabyte is a valid file).
 bool read_entry(const std::string& dir, const std::string& kind, const std::string& key,
+    const std::function<bool(const char*, std::size_t, uint64_t)>& accept,
     const std::function<char*(std::size_t)>& buffer)
 {
     if (dir.empty() || !valid_component(kind) || !valid_component(key))
@@ -151,7 +161,14 @@ bool read_entry(const std::string& dir, const std::string& kind, const std::stri
     bool ok = pread_exact(fd, &h, sizeof h, 0, path, "cache_read", err)
         && std::memcmp(h.magic, kMagic, 8) == 0 && h.version == kFormatVersion
         && h.payload_bytes <= uint64_t(st.st_size)
-        && uint64_t(st.st_size) == sizeof(EntryHeader) + h.payload_bytes;
+        && uint64_t(st.st_size) == sizeof(EntryHeader) + h.payload_bytes
+        && h.payload_bytes <= memory_available_bytes();
+    if (ok) {
+        char prefix[kPrefixBytes];
+        const std::size_t n = std::size_t(std::min<uint64_t>(h.payload_bytes, kPrefixBytes));
+        ok = pread_exact(fd, prefix, n, sizeof h, path, "cache_read", err)
+            && accept(prefix, n, h.payload_bytes);
+    }
     if (ok) {
         char* data = buffer(std::size_t(h.payload_bytes));
         ok = pread_exact(fd, data, std::size_t(h.payload_bytes), sizeof h, path, "cache_read", err)
@@ -165,16 +182,30 @@ bool read_entry(const std::string& dir, const std::string& kind, const std::stri
     return ok;
 }
 
+/// Where the array of floats of a payload starts and its count, from the
+/// fields before it (`head`); false unless the count is the one they call for.
+bool float_array_at(const char* data, std::size_t n, const std::string& tag, int64_t version,
+    const std::function<int64_t(BlobReader&)>& head, std::size_t& at, int64_t& count)
+{
+    BlobReader r(data, n, tag, version);
+    const int64_t want = head(r);
+    count = r.i64();
+    at = r.position();
+    return r.ok && want >= 0 && count == want;
+}
+
 } // namespace
 
 bool cache_read(const std::string& dir, const std::string& kind, const std::string& key,
     std::vector<char>& blob)
 {
     std::vector<char> data;
-    if (!read_entry(dir, kind, key, [&](std::size_t n) {
-            data.resize(n);
-            return data.data();
-        }))
+    if (!read_entry(
+            dir, kind, key, [](const char*, std::size_t, uint64_t) { return true; },
+            [&](std::size_t n) {
+                data.resize(n);
+                return data.data();
+            }))
         return false;
     blob.swap(data);
     return true;
@@ -184,9 +215,16 @@ bool cache_read_floats(const std::string& dir, const std::string& kind, const st
     const std::string& tag, int64_t version, const std::function<int64_t(BlobReader&)>& head,
     std::vector<float>& values)
 {
-    std::size_t bytes = 0;
+    std::size_t at = 0, bytes = 0;
+    int64_t count = 0;
+    // The array must end the payload exactly, as its fields say.
+    auto accept = [&](const char* prefix, std::size_t n, uint64_t payload) {
+        return float_array_at(prefix, n, tag, version, head, at, count) && payload >= at
+            && (payload - at) % sizeof(float) == 0
+            && (payload - at) / sizeof(float) == uint64_t(count);
+    };
     values.clear();
-    if (!read_entry(dir, kind, key, [&](std::size_t n) {
+    if (!read_entry(dir, kind, key, accept, [&](std::size_t n) {
             bytes = n;
             const std::size_t words = (n + sizeof(float) - 1) / sizeof(float);
             detail::reserve_huge(values, words);
@@ -194,16 +232,15 @@ bool cache_read_floats(const std::string& dir, const std::string& kind, const st
             return reinterpret_cast<char*>(values.data());
         }))
         return false;
+    // The fields again from the bytes the checksum covers.
     const char* data = reinterpret_cast<const char*>(values.data());
-    BlobReader r(data, bytes, tag, version);
-    const int64_t want = head(r);
-    const int64_t count = r.i64();
-    if (!r.ok || want < 0 || count != want
-        || uint64_t(count) != (bytes - r.position()) / sizeof(float)
-        || (bytes - r.position()) % sizeof(float) != 0)
+    std::size_t at_read = 0;
+    int64_t count_read = 0;
+    if (!float_array_at(data, bytes, tag, version, head, at_read, count_read) || at_read != at
+        || count_read != count)
         return false;
     // The array moves to the front of the block it was read into.
-    std::memmove(values.data(), data + r.position(), std::size_t(count) * sizeof(float));
+    std::memmove(values.data(), data + at, std::size_t(count) * sizeof(float));
     values.resize(std::size_t(count));
     return true;
 }

@@ -43,7 +43,8 @@ private:
     void* m_state;
 };
 
-/// Reads entry `kind`-`key` of `dir`; false if absent or unreadable (never an error).
+/// Reads entry `kind`-`key` of `dir`; false if absent or unreadable (never an
+/// error), or larger than this process may allocate (memory.h).
 bool cache_read(const std::string& dir, const std::string& kind, const std::string& key,
                 std::vector<char>& blob);
 class BlobReader;
@@ -52,9 +53,11 @@ class BlobReader;
 /// `version`) ends in an array of floats, straight into `values`: no second
 /// copy of a large array (the basis images, 46 MB for 100 materials, were
 /// held twice at a warm fit's peak). `head` reads the fields before the
-/// array's count and returns the count they call for; the entry is absent
-/// (false) unless that is the count stored and the array ends the payload.
-/// `values` is unspecified after a false return.
+/// array's count (within the payload's first 4 KiB) and returns the count
+/// they call for; the entry is absent (false) unless that is the count
+/// stored and the array ends the payload, which is checked before anything
+/// of the entry's size is allocated. `values` is unspecified after a false
+/// return.
 bool cache_read_floats(const std::string& dir, const std::string& kind, const std::string& key,
     const std::string& tag, int64_t version, const std::function<int64_t(BlobReader&)>& head,
     std::vector<float>& values);

@@ -207,6 +207,50 @@ TEST(Cache, FloatArraysReadInPlaceAndOtherShapesAreAbsent)
     std::system(("rm -rf '" + root + "'").c_str());
 }
 
+TEST(Cache, EntriesClaimingMoreThanMemoryAreAbsentWithoutAllocating)
+{
+    // A sparse file of a terabyte with a valid header is a valid file: it is
+    // refused by its size (more than this process may allocate), and an
+    // array entry by the size its fields call for, before any allocation.
+    const std::string root = temp_dir(), dir = root + "/c";
+    std::string err;
+    BlobWriter w("t", 3);
+    w.i64(42);
+    w.i64(70001);
+    w.raw(std::vector<float>(70001, 1.0f).data(), 70001 * sizeof(float));
+    for (const char* kind : {"generic", "floats"}) {
+        ASSERT_TRUE(cache_write(dir, kind, "k", w.bytes(), err)) << err;
+        const std::string path = dir + "/" + kind + "-k.bin";
+        const uint64_t claimed = uint64_t(1) << 40;
+        {
+            std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
+            f.seekp(16);
+            f.write(reinterpret_cast<const char*>(&claimed), sizeof claimed);
+        }
+        ASSERT_EQ(truncate(path.c_str(), off_t(claimed + 32)), 0);
+    }
+    std::vector<char> got;
+    EXPECT_FALSE(cache_read(dir, "generic", "k", got));
+    std::vector<float> values;
+    EXPECT_FALSE(cache_read_floats(dir, "floats", "k", "t", 3,
+        [](BlobReader& r) { return r.i64() == 42 ? int64_t(70001) : int64_t(-1); }, values));
+    EXPECT_LT(values.capacity(), std::size_t(1) << 20);
+    // The same for a claim this process could allocate: refused by the
+    // array's count, not read.
+    const uint64_t claimed = uint64_t(64) << 20;
+    const std::string path = dir + "/floats-k.bin";
+    {
+        std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
+        f.seekp(16);
+        f.write(reinterpret_cast<const char*>(&claimed), sizeof claimed);
+    }
+    ASSERT_EQ(truncate(path.c_str(), off_t(claimed + 32)), 0);
+    EXPECT_FALSE(cache_read_floats(dir, "floats", "k", "t", 3,
+        [](BlobReader& r) { return r.i64() == 42 ? int64_t(70001) : int64_t(-1); }, values));
+    EXPECT_LT(values.capacity(), std::size_t(1) << 20);
+    std::system(("rm -rf '" + root + "'").c_str());
+}
+
 TEST(Cache, ByteSizes)
 {
     uint64_t b = 0;
