@@ -1,9 +1,9 @@
 // libFuzzer target: cache entries. The input is the file of an entry (its
-// 32-byte header and checksum included) read by cache_read, and also, as a
-// payload whose checksum is right by construction, the class-model,
-// basis-image, Gram, lattice and mixture-table readers with their content checks: whatever the
-// bytes, a reader either refuses the entry or returns one whose indices and
-// sizes are safe to use.
+// 32-byte header and checksum included) read by cache_read and
+// cache_read_floats, and also, as a payload whose checksum is right by
+// construction, the class-model, basis-image, Gram, lattice and mixture-table
+// readers with their content checks: whatever the bytes, a reader either
+// refuses the entry or returns one whose indices and sizes are safe to use.
 
 #include <merlfit/merlfit.h>
 
@@ -40,6 +40,14 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size)
     }
     std::vector<char> blob;
     (void)cache_read(fuzz_scratch_dir(), "classes", "fuzz", blob);
+    // And as an entry ending in an array of `pixels` floats after one field
+    // (its fields are checked before the checksum, from the first bytes).
+    std::vector<float> floats;
+    if (cache_read_floats(fuzz_scratch_dir(), "classes", "fuzz", "merlfit-fuzz", 1,
+            [&](BlobReader& r) { return r.i64() == dims ? int64_t(pixels) : int64_t(-1); },
+            floats)
+        && floats.size() != pixels)
+        __builtin_trap();
 
     // As payloads of that shape.
     ClassModel model;
