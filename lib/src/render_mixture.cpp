@@ -266,11 +266,11 @@ bool paged_mixture(const Basis& basis, const MixtureWeights& weights)
 
 /// The mixture's table at every MERL bin (paged_mixture): from the cache of
 /// options.cache_dir when it holds it (`hit`), else gathered from the files
-/// and stored there. Reading 99 files whole was most of a relight of a
-/// fitted estimate (0.34 of its 0.35 s took 0.12 s from the cache). A
-/// single material is not stored: its file (35 MB) reads as fast as the
-/// entry (17.5 MB), so entries of renders of materials would only fill the
-/// cache.
+/// and stored there (unless options.store_mixture_table is false). Reading
+/// 99 files whole was most of a relight of a fitted estimate: its stage
+/// takes 0.12 s from the cache instead of 0.34 s. A single material is not
+/// stored: its file (35 MB) reads as fast as the entry (17.5 MB), so entries
+/// of renders of materials would only fill the cache.
 bool whole_mixture_table(const Basis& basis, const MixtureWeights& weights,
     const RenderOptions& options, std::vector<float>& table, bool& hit, std::string& error)
 {

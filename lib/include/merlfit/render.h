@@ -59,7 +59,7 @@ struct RenderStats {
     double seconds_gather = 0; ///< basis values at the used bins
     double seconds_product = 0; ///< weights × values
     double seconds_cache = 0; ///< cache lookup / store
-    bool cache_hit = false;
+    bool cache_hit = false; ///< basis images, or a mixture's table, read from the cache
     std::size_t pixels = 0, texels = 0, pairs = 0, bins = 0;
     int env_width = 0;
 };
