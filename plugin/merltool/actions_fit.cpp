@@ -398,7 +398,8 @@ void cmd_relight(State& st, const Invocation& inv)
     relit_metadata(st, key);
     st.shared->report_append("relights",
         {{"image", from}, {"probe", key}, {"resolution", geometry.width}, {"pixels", stats.pixels},
-            {"texels", stats.texels}, {"env_width", stats.env_width}, {"quality", quality}});
+            {"texels", stats.texels}, {"env_width", stats.env_width}, {"quality", quality},
+            {"cache_hit", stats.cache_hit}});
     if (st.settings.verbose)
         std::printf(
             "merltool: --relight \"%s\": %dx%d\n", key.c_str(), geometry.width, geometry.width);

@@ -42,10 +42,14 @@ expect_exit 0 mt "${files[@]}" --probe builtin:sky --batch maps/$m.exr,maps/synt
   --estimate -o out/{stem}_files.exr --relight builtin:indoor -o out/{stem}_files_indoor.exr
 [ "$(mixture_entries)" = 0 ] || fail "a batch stored the mixture tables of its maps"
 for k in 1 2; do
-  expect_exit 0 mt "${files[@]}" -i out/${m}_files.exr --relight builtin:indoor -o again_$k.exr
+  expect_exit 0 mt "${files[@]}" --json again_$k.json -i out/${m}_files.exr \
+    --relight builtin:indoor -o again_$k.exr
   [ "$(mixture_entries)" = 1 ] || fail "a relight of a stored estimate left $(mixture_entries) tables"
   expect_same out/${m}_files_indoor.exr again_$k.exr 0
 done
+[ "$(jq '.relights[0].cache_hit' again_1.json)" = false ] || fail "the first relight found a table"
+[ "$(jq '.relights[0].cache_hit' again_2.json)" = true ] || fail "the second relight read the files"
+
 
 # Comma lists; the worst exit code wins (all-black map: 3, beats missing: 2).
 oiiotool --pattern constant:color=0,0,0,1 32x32 4 -d float -o maps/black.exr
