@@ -68,16 +68,21 @@ jq -e '.estimates[0].seconds_gram >= 0' gram2.json >/dev/null || fail "no second
 
 # Entries whose header claims a terabyte (sparse files, so valid files of
 # that size) are rebuilt like any other bad entry, not allocated.
+sparse=1
 for entry in gcache/basis-images-*.bin gcache/gram-*.bin; do
   printf '\x00\x00\x00\x00\x00\x01\x00\x00' | dd of="$entry" bs=1 seek=16 conv=notrunc status=none
-  truncate -s $(((1 << 40) + 32)) "$entry"
+  truncate -s $(((1 << 40) + 32)) "$entry" 2>/dev/null || sparse=0
 done
-expect_exit 0 "$MERLTOOL" -q --cache gcache --json gram3.json "${common[@]}" -i map.exr \
-  --probe builtin:sky --estimate -o gram3.exr
-[ "$(jq '.estimates[0].counts.cache_hit' gram3.json)" = false ] || fail "a forged entry was a hit"
-[ "$(attr gram1.exr merlfit:weights:R)" = "$(attr gram3.exr merlfit:weights:R)" ] \
-  || fail "the fit after forged entries has other weights"
-[ "$(stat -c %s gcache/basis-images-*.bin)" -lt 100000000 ] || fail "the forged entry was not replaced"
+if [ $sparse = 0 ]; then
+  echo "estimate_roundtrip: skipped the terabyte entries (no sparse file of that size here)" >&2
+else
+  expect_exit 0 "$MERLTOOL" -q --cache gcache --json gram3.json "${common[@]}" -i map.exr \
+    --probe builtin:sky --estimate -o gram3.exr
+  [ "$(jq '.estimates[0].counts.cache_hit' gram3.json)" = false ] || fail "a forged entry was a hit"
+  [ "$(attr gram1.exr merlfit:weights:R)" = "$(attr gram3.exr merlfit:weights:R)" ] \
+    || fail "the fit after forged entries has other weights"
+  [ "$(stat -c %s gcache/basis-images-*.bin)" -lt 100000000 ] || fail "the forged entry was not replaced"
+fi
 
 # Baselines are methods of the same command; their images say so.
 for method in lsq tikhonov nnls; do

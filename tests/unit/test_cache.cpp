@@ -11,6 +11,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -227,7 +228,9 @@ TEST(Cache, EntriesClaimingMoreThanMemoryAreAbsentWithoutAllocating)
             f.seekp(16);
             f.write(reinterpret_cast<const char*>(&claimed), sizeof claimed);
         }
-        ASSERT_EQ(truncate(path.c_str(), off_t(claimed + 32)), 0);
+        if (truncate(path.c_str(), off_t(claimed + 32)) != 0)
+            GTEST_SKIP() << "this file system holds no sparse file of a terabyte: "
+                         << std::strerror(errno);
     }
     std::vector<char> got;
     EXPECT_FALSE(cache_read(dir, "generic", "k", got));
