@@ -4,6 +4,7 @@
 #include "file_util.h"
 #include "memory.h"
 
+#include <OpenImageIO/filesystem.h>
 #include <OpenImageIO/imagebuf.h>
 #include <OpenImageIO/imageio.h>
 #include <OpenImageIO/strutil.h>
@@ -19,9 +20,25 @@ bool read_image_file(
     if (!check_input_file(path, func, error))
         return false;
     const std::string where = format("{} \"{}\": ", func, path);
-    auto in = OIIO::ImageInput::open(path);
+    // The reader its extension names, alone. OIIO's open of a path tries
+    // every other reader when that one fails, and some read a whole file
+    // looking for a header: DCMTK read a sparse terabyte "map.exr" of zeros
+    // for minutes. A misnamed image is an error naming the format tried.
+    const std::string ext
+        = OIIO::Strutil::lower(OIIO::Filesystem::extension(path, /*include_dot=*/false));
+    std::unique_ptr<OIIO::ImageInput> in;
+    if (!ext.empty())
+        in = OIIO::ImageInput::create(ext);
     if (!in) {
-        const std::string msg = OIIO::geterror();
+        OIIO::geterror(); // the reader search's message; ours names the extension
+        error = where
+            + (ext.empty() ? std::string("the name has no extension to choose an image format by")
+                           : format("no image format reads the extension \".{}\"", ext));
+        return false;
+    }
+    OIIO::ImageSpec opened;
+    if (!in->open(path, opened)) {
+        const std::string msg = in->geterror();
         error = where + (msg.empty() ? "cannot read it" : msg);
         return false;
     }

@@ -35,6 +35,13 @@ cp huge.binary huge_basis/a.binary && cp good.binary huge_basis/b.binary && cp g
 long300=$(printf 'n%.0s' $(seq 300))
 deep=$(printf 'd/%.0s' $(seq 2100))x.exr
 printf 'fifo.exr\n' >list_fifo.txt
+# A sparse terabyte of zeros named as an image (OIIO's search of every reader
+# read it for minutes), a misnamed PNG and an image without an extension.
+sparse_ok=1
+truncate -s 1T zeros.exr 2>/dev/null || sparse_ok=0
+oiiotool keep.exr -d uint8 -o png_named.png && mv png_named.png png_named.exr
+cp keep.exr no_extension
+cp keep.exr keep.qqq
 
 # Numbers.
 oiiotool --pattern constant:color=0,0,0,1 16x16 4 -d float -o black.exr
@@ -81,6 +88,15 @@ case_ 2 '"loop.exr": a symbolic link loop' "${M[@]}" -i loop.exr -o keep.exr
 case_ 2 'name too long' "${M[@]}" -i "$long300.exr" -o keep.exr
 case_ 2 'name too long' "${M[@]}" "${P[@]}" --render "$long300.binary" -o keep.exr
 case_ 2 'name too long' "${M[@]}" -i "$deep" -o keep.exr
+if [ $sparse_ok = 1 ]; then
+  case_ 2 '-i : .*"zeros.exr": "zeros.exr" is not an OpenEXR file' "${M[@]}" -i zeros.exr -o keep.exr
+  case_ 2 'read_probe "zeros.exr": "zeros.exr" is not an OpenEXR file' "${M[@]}" --probe zeros.exr --render good.binary -o keep.exr
+else
+  echo "hostile: skipped the sparse terabyte image (no sparse file of that size here)" >&2
+fi
+case_ 2 '"png_named.exr": "png_named.exr" is not an OpenEXR file' "${M[@]}" -i png_named.exr -o keep.exr
+case_ 2 '"no_extension": the name has no extension to choose an image format by' "${M[@]}" -i no_extension -o keep.exr
+case_ 2 '"keep.qqq": no image format reads the extension ".qqq"' "${M[@]}" -i keep.qqq -o keep.exr
 # The plugin never blocks; OIIO itself tries every other reader on a failed
 # open, and libtiff would wait on a FIFO, hence try_all_readers=0.
 case_ 1 'is a FIFO' env OPENIMAGEIO_OPTIONS=try_all_readers=0 iinfo fifo.binary
