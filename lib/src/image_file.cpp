@@ -1,5 +1,6 @@
 /// \file image_file.cpp
-/// Reading a whole image file (files.h): probes, maps and merltool's -i.
+/// Opening and reading whole image files (files.h): probes, maps, merltool's -i
+/// and the estimates Python reads.
 
 #include "file_util.h"
 #include "memory.h"
@@ -13,17 +14,14 @@ namespace merlfit {
 
 using OIIO::Strutil::fmt::format;
 
-bool read_image_file(
-    const std::string& path, const std::string& func, OIIO::ImageBuf& image, std::string& error)
+std::unique_ptr<OIIO::ImageInput> open_image_file(
+    const std::string& path, const std::string& func, std::string& error)
 {
     // Checked before OIIO opens it: a FIFO would block the read.
     if (!check_input_file(path, func, error))
-        return false;
+        return nullptr;
     const std::string where = format("{} \"{}\": ", func, path);
-    // The reader its extension names, alone. OIIO's open of a path tries
-    // every other reader when that one fails, and some read a whole file
-    // looking for a header: DCMTK read a sparse terabyte "map.exr" of zeros
-    // for minutes. A misnamed image is an error naming the format tried.
+    // The reader its extension names, alone (files.h).
     const std::string ext
         = OIIO::Strutil::lower(OIIO::Filesystem::extension(path, /*include_dot=*/false));
     std::unique_ptr<OIIO::ImageInput> in;
@@ -34,14 +32,24 @@ bool read_image_file(
         error = where
             + (ext.empty() ? std::string("the name has no extension to choose an image format by")
                            : format("no image format reads the extension \".{}\"", ext));
-        return false;
+        return nullptr;
     }
     OIIO::ImageSpec opened;
     if (!in->open(path, opened)) {
         const std::string msg = in->geterror();
         error = where + (msg.empty() ? "cannot read it" : msg);
-        return false;
+        return nullptr;
     }
+    return in;
+}
+
+bool read_image_file(
+    const std::string& path, const std::string& func, OIIO::ImageBuf& image, std::string& error)
+{
+    auto in = open_image_file(path, func, error);
+    if (!in)
+        return false;
+    const std::string where = format("{} \"{}\": ", func, path);
     OIIO::ImageSpec spec = in->spec();
     if (spec.deep || spec.depth > 1) {
         error = where

@@ -5,6 +5,8 @@
 
 #include "scene.h"
 
+#include <merlfit/files.h>
+
 #include <OpenImageIO/imageio.h>
 #include <OpenImageIO/strutil.h>
 
@@ -316,9 +318,10 @@ void write_image(const std::string& path, const FloatArray& array, const PyEstim
 
 PyEstimate read_estimate(const std::string& path)
 {
-    auto in = OIIO::ImageInput::open(path);
+    std::string why;
+    auto in = merlfit::open_image_file(path, "read_estimate", why);
     if (!in)
-        fail(ErrorKind::InvalidInput, format("cannot read \"{}\": {}", path, OIIO::geterror()));
+        fail(ErrorKind::InvalidInput, why);
     PyEstimate e;
     const OIIO::ImageSpec& spec = in->spec();
     if (!merlfit::has_estimate_metadata(spec))

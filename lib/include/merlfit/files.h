@@ -9,10 +9,12 @@
 
 #include <cstddef>
 #include <functional>
+#include <memory>
 #include <string>
 
 OIIO_NAMESPACE_BEGIN
 class ImageBuf;
+class ImageInput;
 OIIO_NAMESPACE_END
 
 namespace merlfit {
@@ -28,9 +30,18 @@ bool check_input_file(const std::string& path, const std::string& func, std::str
 bool read_text_file(const std::string& path, const std::string& func, std::size_t max_bytes,
     std::string& content, std::string& error);
 
+/// Opens the image file `path` (a regular file, checked first) with the one
+/// reader its extension names, in any case. Never OIIO's search of every
+/// reader: some read a whole file looking for a header (a sparse terabyte
+/// named .exr kept the DICOM reader busy for minutes). A misnamed image, a
+/// name without an extension or with one no reader takes is an error.
+/// Null on failure, with `error` = `<func> "<path>": <reason>`.
+std::unique_ptr<OIIO::ImageInput> open_image_file(
+    const std::string& path, const std::string& func, std::string& error);
+
 /// Reads subimage 0 of the image file `path` whole, as float, into `image`
-/// (its spec and metadata kept). Checks first that `path` is a regular file
-/// and that its pixels fit in memory. Reads through ImageInput, not OIIO's
+/// (its spec and metadata kept), opened by open_image_file. Checks first
+/// that its pixels fit in memory. Reads through ImageInput, not OIIO's
 /// shared ImageCache: the cache would give the old size of a file rewritten
 /// since this process last read it, and the read would overflow the pixels.
 /// On failure `error` is `<func> "<path>": <reason>`.

@@ -78,6 +78,14 @@ def test_image_metadata_roundtrip(tmp_path, fit):
     other = merlfit.Basis(BASIS)
     with pytest.raises(merlfit.InputError):
         merlfit.relight(back, merlfit.Probe("builtin:indoor"), basis=other)
+    # Read like every image: a FIFO is named, never waited on; the reader is
+    # the one its extension names.
+    os.mkfifo(tmp_path / "fifo.exr")
+    with pytest.raises(merlfit.InputError, match='"[^"]*fifo.exr": is a FIFO'):
+        merlfit.read_estimate(str(tmp_path / "fifo.exr"))
+    (tmp_path / "no_extension").write_bytes(open(path, "rb").read())
+    with pytest.raises(merlfit.InputError, match="no extension"):
+        merlfit.read_estimate(str(tmp_path / "no_extension"))
 
 
 def test_relight_directional_and_merl(tmp_path, fit):
