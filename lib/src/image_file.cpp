@@ -28,7 +28,7 @@ std::unique_ptr<OIIO::ImageInput> open_image_file(
     if (!ext.empty())
         in = OIIO::ImageInput::create(ext);
     if (!in) {
-        OIIO::geterror(); // the reader search's message; ours names the extension
+        OIIO::geterror(); // clears OIIO's message: ours names the extension
         error = where
             + (ext.empty() ? std::string("the name has no extension to choose an image format by")
                            : format("no image format reads the extension \".{}\"", ext));
