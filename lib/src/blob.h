@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <cstring>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace merlfit {
@@ -130,6 +131,23 @@ template <class T> bool all_finite(const T* p, std::size_t n, double lo = -HUGE_
     for (std::size_t i = 0; i < n; ++i)
         if (!(std::isfinite(p[i]) && p[i] >= lo))
             return false;
+    return true;
+}
+
+/// The array of floats that ends a payload (BlobWriter::array or vec), the
+/// fields before it read by `head`, which returns the count they call for
+/// (< 0: not an entry of ours); false, `values` untouched, for any other
+/// shape. cache_read_floats (cache.h) reads such an entry from its file.
+template <class Head>
+bool floats_from_blob(const std::vector<char>& blob, const std::string& tag, int64_t version,
+    Head head, std::vector<float>& values)
+{
+    BlobReader r(blob, tag, version);
+    const int64_t want = head(r);
+    std::vector<float> v = r.vec<float>();
+    if (!r.done() || want < 0 || int64_t(v.size()) != want)
+        return false;
+    values = std::move(v);
     return true;
 }
 

@@ -501,10 +501,10 @@ int64_t lattice_head(BlobReader& r, std::size_t brdfs, std::size_t bins)
 bool detail::lattice_from_blob(
     const std::vector<char>& blob, std::size_t brdfs, std::size_t bins, std::vector<float>& values)
 {
-    BlobReader r(blob, kLatticeTag, kLatticeFormat);
-    const int64_t want = lattice_head(r, brdfs, bins);
-    std::vector<float> v = r.vec<float>();
-    if (!r.done() || int64_t(v.size()) != want || !all_finite(v.data(), v.size()))
+    std::vector<float> v;
+    if (!floats_from_blob(blob, kLatticeTag, kLatticeFormat,
+            [&](BlobReader& r) { return lattice_head(r, brdfs, bins); }, v)
+        || !all_finite(v.data(), v.size()))
         return false;
     values = std::move(v);
     return true;

@@ -33,11 +33,16 @@ std::string mixture_table_key(const Basis& basis, const MixtureWeights& weights)
     return d.hex();
 }
 
+namespace {
+// No field before the values: their count is the only one possible.
+int64_t mixture_head(BlobReader&) { return int64_t(kValues); }
+} // namespace
+
 bool mixture_table_from_blob(const std::vector<char>& blob, std::vector<float>& table)
 {
-    BlobReader r(blob, kTag, kFormatVersion);
-    std::vector<float> values = r.vec<float>();
-    if (!r.done() || values.size() != kValues || !all_finite(values.data(), values.size()))
+    std::vector<float> values;
+    if (!floats_from_blob(blob, kTag, kFormatVersion, mixture_head, values)
+        || !all_finite(values.data(), values.size()))
         return false;
     table = std::move(values);
     return true;
@@ -47,9 +52,7 @@ bool mixture_table_read(const std::string& dir, const std::string& key, std::vec
 {
     // Sums of finite weights times measured values are finite: anything
     // else is not an entry of ours.
-    return cache_read_floats(
-               dir, kKind, key, kTag, kFormatVersion,
-               [](BlobReader&) { return int64_t(kValues); }, table)
+    return cache_read_floats(dir, kKind, key, kTag, kFormatVersion, mixture_head, table)
         && all_finite(table.data(), table.size());
 }
 

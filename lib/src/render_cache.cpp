@@ -62,18 +62,28 @@ bool valid_values(const std::vector<float>& values)
 
 } // namespace
 
-bool detail::basis_images_from_blob(
-    const std::vector<char>& blob, std::size_t pixels, std::size_t brdfs, BasisImages& images)
+namespace {
+
+BasisImages images_of(std::size_t pixels, std::size_t brdfs, std::vector<float> values)
 {
-    BlobReader r(blob, kKind, kFormatVersion);
-    const int64_t want = images_head(r, pixels, brdfs);
-    std::vector<float> values = r.vec<float>();
-    if (!r.done() || int64_t(values.size()) != want || !valid_values(values))
-        return false;
-    images = BasisImages();
+    BasisImages images;
     images.pixels = pixels;
     images.brdfs = brdfs;
     images.values = std::move(values);
+    return images;
+}
+
+} // namespace
+
+bool detail::basis_images_from_blob(
+    const std::vector<char>& blob, std::size_t pixels, std::size_t brdfs, BasisImages& images)
+{
+    std::vector<float> values;
+    if (!floats_from_blob(blob, kKind, kFormatVersion,
+            [&](BlobReader& r) { return images_head(r, pixels, brdfs); }, values)
+        || !valid_values(values))
+        return false;
+    images = images_of(pixels, brdfs, std::move(values));
     return true;
 }
 
@@ -85,10 +95,7 @@ bool basis_images_read(const std::string& dir, const std::string& key, std::size
             [&](BlobReader& r) { return images_head(r, pixels, brdfs); }, values)
         || !valid_values(values))
         return false;
-    images = BasisImages();
-    images.pixels = pixels;
-    images.brdfs = brdfs;
-    images.values = std::move(values);
+    images = images_of(pixels, brdfs, std::move(values));
     images.digest = key;
     return true;
 }
