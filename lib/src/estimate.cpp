@@ -669,11 +669,15 @@ const char* estimate_method_name(EstimateMethod m)
     return "?";
 }
 
-std::vector<float> rerender(const BasisImages& images, const MixtureWeights& weights)
+namespace {
+
+/// rerender at n pixels, pixel i read from the images' pixel row(i).
+template <class Row>
+std::vector<float> rerender_at(
+    const BasisImages& images, const MixtureWeights& weights, std::size_t n, Row row)
 {
-    const std::size_t P = images.pixels;
-    std::vector<float> out(3 * P, 0.0f);
-    std::vector<double> acc(P);
+    std::vector<float> out(3 * n, 0.0f);
+    std::vector<double> acc(n);
     for (int c = 0; c < 3; ++c) {
         std::fill(acc.begin(), acc.end(), 0.0);
         const std::vector<float>& w = weights[c];
@@ -682,13 +686,29 @@ std::vector<float> rerender(const BasisImages& images, const MixtureWeights& wei
             if (wk == 0)
                 continue;
             const float* col = images.column(c, k);
-            for (std::size_t p = 0; p < P; ++p)
-                acc[p] += wk * col[p];
+            for (std::size_t p = 0; p < n; ++p)
+                acc[p] += wk * col[row(p)];
         }
-        for (std::size_t p = 0; p < P; ++p)
+        for (std::size_t p = 0; p < n; ++p)
             out[3 * p + c] = float(acc[p]);
     }
     return out;
+}
+
+} // namespace
+
+std::vector<float> rerender(const BasisImages& images, const MixtureWeights& weights)
+{
+    return rerender_at(images, weights, images.pixels, [](std::size_t p) { return p; });
+}
+
+std::vector<float> rerender(
+    const BasisImages& images, const MixtureWeights& weights, const std::vector<uint32_t>& rows)
+{
+    for (uint32_t r : rows)
+        if (r >= images.pixels)
+            return {};
+    return rerender_at(images, weights, rows.size(), [&](std::size_t p) { return rows[p]; });
 }
 
 namespace {

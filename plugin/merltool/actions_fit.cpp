@@ -357,6 +357,41 @@ void cmd_estimate(State& st, const Invocation& inv)
         counts);
 }
 
+namespace {
+
+/// A batch of at least this many maps relights each map under a probe named
+/// without a per-map token as the weighted sum of that probe's basis images
+/// over the whole disk of the map's width: they are rendered (or read from the
+/// cache) once, and each map then costs a few milliseconds instead of a render
+/// of its mixture. The choice follows the command line alone, never what the
+/// cache holds, so a map relights the same on every machine of a farm.
+constexpr int kBatchMapsForImages = 8;
+
+/// The basis images a batch relights from (kBatchMapsForImages), and in `rows`
+/// where the pixels of `geometry` lie among theirs; null when the relight
+/// renders its mixture.
+std::shared_ptr<const merlfit::BasisImages> batch_relight_images(State& st, const Invocation& inv,
+    const merlfit::Basis& basis, const merlfit::Probe& probe,
+    const merlfit::ReflectanceMap& geometry, int quality, std::vector<uint32_t>& rows)
+{
+    if (!st.item.active || st.item.count < kBatchMapsForImages
+        || has_pattern_token(inv.args.at(0)) || geometry.pixels.empty())
+        return nullptr;
+    const merlfit::ReflectanceMap disk = merlfit::sphere_geometry(geometry.width);
+    std::vector<int32_t> row_of(std::size_t(geometry.width) * std::size_t(geometry.width), -1);
+    for (std::size_t i = 0; i < disk.pixels.size(); ++i)
+        row_of[disk.pixels[i]] = int32_t(i);
+    rows.clear();
+    for (uint32_t p : geometry.pixels) {
+        if (p >= row_of.size() || row_of[p] < 0)
+            return nullptr; // not a pixel of the disk: render the mixture
+        rows.push_back(uint32_t(row_of[p]));
+    }
+    return st.shared->basis_images(inv.name(), basis, probe, disk, quality, st.settings, nullptr);
+}
+
+} // namespace
+
 void cmd_relight(State& st, const Invocation& inv)
 {
     const std::string cmd = inv.name();
@@ -375,18 +410,25 @@ void cmd_relight(State& st, const Invocation& inv)
     std::vector<float> rgb;
     std::string error;
     merlfit::RenderStats stats;
+    std::vector<uint32_t> rows;
+    const auto images = batch_relight_images(st, inv, *basis, *probe, geometry, quality, rows);
     {
         StageTimer timer(*st.shared, "relight");
-        merlfit::RenderOptions options = render_options(st, quality);
-        // Each map of a batch has weights of its own, fitted there: their
-        // table would only fill the cache (17.5 MB per map).
-        options.store_mixture_table = !(st.item.active && st.estimate.fit);
-        if (!merlfit::render_mixture(*basis, st.estimate.record.weights, *probe, geometry,
-                options, rgb, error, &stats)) {
+        if (images) {
+            rgb = merlfit::rerender(*images, st.estimate.record.weights, rows);
+            stats.pixels = geometry.size();
+        } else {
+            merlfit::RenderOptions options = render_options(st, quality);
+            // Each map of a batch has weights of its own, fitted there: their
+            // table would only fill the cache (17.5 MB per map).
+            options.store_mixture_table = !(st.item.active && st.estimate.fit);
+            if (!merlfit::render_mixture(*basis, st.estimate.record.weights, *probe, geometry,
+                    options, rgb, error, &stats)) {
+                st.shared->end_progress();
+                throw ToolError(ExitCode::Input, cmd, error);
+            }
             st.shared->end_progress();
-            throw ToolError(ExitCode::Input, cmd, error);
         }
-        st.shared->end_progress();
     }
     if (!space.empty())
         convert_triples(st, rgb, space, working, cmd);
@@ -399,7 +441,7 @@ void cmd_relight(State& st, const Invocation& inv)
     st.shared->report_append("relights",
         {{"image", from}, {"probe", key}, {"resolution", geometry.width}, {"pixels", stats.pixels},
             {"texels", stats.texels}, {"env_width", stats.env_width}, {"quality", quality},
-            {"cache_hit", stats.cache_hit}});
+            {"cache_hit", stats.cache_hit}, {"basis_images", images != nullptr}});
     if (st.settings.verbose)
         std::printf(
             "merltool: --relight \"%s\": %dx%d\n", key.c_str(), geometry.width, geometry.width);

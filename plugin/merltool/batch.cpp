@@ -83,6 +83,7 @@ struct BatchPlan {
         it.active = true;
         it.index = int(k);
         it.path = joint_item_maps(items[k]).at(0); // tokens of outputs: the first map
+        it.count = int(items.size());
         return it;
     }
 };
@@ -173,6 +174,7 @@ int run_item(const BatchPlan& plan, const State& base, const Settings& settings,
     st.item.active = true;
     st.item.index = int(k);
     st.item.path = plan.items[k];
+    st.item.count = int(plan.items.size());
     Invocation in = plan.input;
     in.args = {plan.items[k]};
     try {

@@ -41,6 +41,7 @@ struct BatchItem {
     bool active = false;
     int index = 0;
     std::string path; ///< the map as listed
+    int count = 0; ///< maps in the batch's list (all shards)
 };
 
 /// What the uncertainty of an estimate fitted in this run needs: its maps,

@@ -32,6 +32,34 @@ expect_exit 0 mt "${common[@]}" -i maps/synth-paint-red.exr --probe builtin:sky 
 expect_same out/synth-paint-red_est.exr alone.exr 1e-6
 expect_same out/2_synth-paint-red_indoor.exr alone_indoor.exr 1e-6
 
+# A batch of 8 maps or more relights each from the relight probe's basis
+# images over the whole disk, rendered once, and gives the light of a render of
+# each map's mixture (within quality 0's render error): also a masked map,
+# whose pixels are picked among the disk's. A probe named with a token renders
+# each mixture, as a shorter list does.
+oiiotool --pattern constant:color=0,0,0,0 12x32 4 maps/synth-paint-red.exr --paste +0+0 \
+  -o maps/masked.exr
+expect_exit 0 mt "${common[@]}" -i maps/masked.exr --probe builtin:sky --estimate \
+  --relight builtin:indoor -o masked_alone.exr
+printf '%s\n' synth-paint-red.exr masked.exr synth-diffuse-red.exr synth-silver-rough.exr \
+  synth-paint-red.exr synth-diffuse-red.exr synth-silver-rough.exr synth-paint-red.exr \
+  >maps/eight.txt
+expect_exit 0 "$MERLTOOL" -q --runstats --json eight.json "${common[@]}" --probe builtin:sky \
+  --batch maps/eight.txt --estimate --relight builtin:indoor -o out/{index}_eight.exr
+[ "$(jq '[.relights[] | select(.basis_images)] | length' eight.json)" = 8 ] \
+  || fail "a batch of 8 maps did not relight from basis images"
+# Rendered once each: the fits' under the sky (the disk, the masked map), the relights'.
+grep -Eq '^  basis images +3 ' out.txt || { cat out.txt >&2; fail "expected three sets of images"; }
+expect_lt "$(rel_rmse out/0_eight.exr alone_indoor.exr)" 0.01 "paint relit from basis images"
+expect_lt "$(rel_rmse out/1_eight.exr masked_alone.exr)" 0.01 "masked map relit from basis images"
+oiiotool --pattern constant:color=0.5,0.6,0.7 64x32 3 -d float -o maps/probe.hdr
+expect_exit 0 mt --json eight_token.json "${common[@]}" --probe builtin:sky \
+  --batch maps/eight.txt --estimate --relight '{dir}/probe.hdr' -o out/{index}_token.exr
+[ "$(jq '[.relights[] | select(.basis_images)] | length' eight_token.json)" = 0 ] \
+  || fail "a per-map relight probe relit from basis images"
+[ "$(jq '[.relights[] | select(.basis_images)] | length' batch.json)" = 0 ] \
+  || fail "a batch of 4 maps relit from basis images"
+
 # A relight of MERL files keeps its mixture's table in the cache for the next
 # relight of the same weights; the maps of a batch, each fitted there, do not.
 expect_exit 0 mt --synth-basis files:count=12

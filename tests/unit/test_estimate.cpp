@@ -220,6 +220,16 @@ TEST(Estimate, RerenderMatchesRenderMixture)
     ro.quality = 1;
     ASSERT_TRUE(render_mixture(*w.basis, e.weights, builtin("sky"), w.geo, ro, direct, err)) << err;
     EXPECT_LT(rel_rmse(rerender(w.sky, e.weights), direct), 1e-3);
+    // At some of the pixels (as a batch relights a masked map): the same
+    // values, in the order of `rows`; a row out of range gives nothing.
+    const std::vector<float> all = rerender(w.sky, e.weights);
+    const std::vector<uint32_t> rows = {7, 0, uint32_t(w.sky.pixels - 1), 7};
+    const std::vector<float> some = rerender(w.sky, e.weights, rows);
+    ASSERT_EQ(some.size(), 3 * rows.size());
+    for (std::size_t i = 0; i < rows.size(); ++i)
+        for (int c = 0; c < 3; ++c)
+            EXPECT_EQ(some[3 * i + c], all[3 * rows[i] + c]) << i;
+    EXPECT_TRUE(rerender(w.sky, e.weights, {0, uint32_t(w.sky.pixels)}).empty());
 }
 
 TEST(Estimate, ClearFailures)

@@ -240,6 +240,12 @@ constexpr double kNoiseRefitFloor = 2.5e-3;
 /// Re-rendering of an estimate from its basis images: 3 per used pixel.
 std::vector<float> rerender(const BasisImages& images, const MixtureWeights& weights);
 
+/// The same at some of the images' pixels: 3 per entry of `rows`, each an
+/// index into the images' pixels (a masked map's pixels among those of its
+/// whole disk). Empty if an index is out of range.
+std::vector<float> rerender(
+    const BasisImages& images, const MixtureWeights& weights, const std::vector<uint32_t>& rows);
+
 // ---- The estimate carried by an image (SPEC §5) -------------------------------
 
 /// Everything SPEC §5 stores about an estimate.
