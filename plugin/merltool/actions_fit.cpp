@@ -437,6 +437,8 @@ void cmd_relight(State& st, const Invocation& inv)
     st.image.sigma.kind = SigmaSource::Relight;
     st.image.sigma.probe = probe;
     st.image.sigma.quality = quality;
+    st.image.sigma.images = images;
+    st.image.sigma.rows = std::move(rows);
     relit_metadata(st, key);
     st.shared->report_append("relights",
         {{"image", from}, {"probe", key}, {"resolution", geometry.width}, {"pixels", stats.pixels},

@@ -107,6 +107,13 @@ OIIO::ImageBuf with_sigma_channels(
         bool ok = true;
         if (src.kind == SigmaSource::Fit) {
             sigma = merlfit::pixel_sigma(*st.estimate.fit->images.at(std::size_t(src.view)), post);
+        } else if (src.kind == SigmaSource::Relight && src.images) {
+            // The images the relight summed: the σ of their pixels at its rows.
+            const std::vector<float> disk = merlfit::pixel_sigma(*src.images, post);
+            sigma.resize(3 * src.rows.size());
+            for (std::size_t i = 0; i < src.rows.size(); ++i)
+                for (std::size_t c = 0; c < 3; ++c)
+                    sigma[3 * i + c] = disk[3 * std::size_t(src.rows[i]) + c];
         } else if (src.kind == SigmaSource::Relight) {
             ok = merlfit::relit_sigma(*st.estimate.basis, post, *src.probe, geo,
                 render_options(st, src.quality), sigma, error);

@@ -73,6 +73,10 @@ struct SigmaSource {
     int view = 0; ///< Fit: the map of the fit this image re-renders
     std::shared_ptr<const merlfit::Probe> probe; ///< Relight
     int quality = 0; ///< Relight
+    /// Relight of a batch from basis images (batch_relight_images): those
+    /// images and where the image's pixels lie among theirs; else null.
+    std::shared_ptr<const merlfit::BasisImages> images;
+    std::vector<uint32_t> rows;
     merlfit::Vec3 light{0, 0, 1}; ///< Directional
     double intensity = 0; ///< Directional
 };

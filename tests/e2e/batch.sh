@@ -40,18 +40,23 @@ expect_same out/2_synth-paint-red_indoor.exr alone_indoor.exr 1e-6
 oiiotool --pattern constant:color=0,0,0,0 12x32 4 maps/synth-paint-red.exr --paste +0+0 \
   -o maps/masked.exr
 expect_exit 0 mt "${common[@]}" -i maps/masked.exr --probe builtin:sky --estimate \
-  --relight builtin:indoor -o masked_alone.exr
+  --relight builtin:indoor -o masked_alone.exr:uncertainty=1
 printf '%s\n' synth-paint-red.exr masked.exr synth-diffuse-red.exr synth-silver-rough.exr \
   synth-paint-red.exr synth-diffuse-red.exr synth-silver-rough.exr synth-paint-red.exr \
   >maps/eight.txt
 expect_exit 0 "$MERLTOOL" -q --runstats --json eight.json "${common[@]}" --probe builtin:sky \
-  --batch maps/eight.txt --estimate --relight builtin:indoor -o out/{index}_eight.exr
+  --batch maps/eight.txt --estimate --relight builtin:indoor -o out/{index}_eight.exr:uncertainty=1
 [ "$(jq '[.relights[] | select(.basis_images)] | length' eight.json)" = 8 ] \
   || fail "a batch of 8 maps did not relight from basis images"
 # Rendered once each: the fits' under the sky (the disk, the masked map), the relights'.
 grep -Eq '^  basis images +3 ' out.txt || { cat out.txt >&2; fail "expected three sets of images"; }
 expect_lt "$(rel_rmse out/0_eight.exr alone_indoor.exr)" 0.01 "paint relit from basis images"
 expect_lt "$(rel_rmse out/1_eight.exr masked_alone.exr)" 0.01 "masked map relit from basis images"
+# Its σ from the same images: the images of its materials alone, as without them.
+sigma() { oiiotool "$1" --ch R=sigma.R,G=sigma.G,B=sigma.B -o "$2"; }
+sigma out/1_eight.exr sigma_batch.exr
+sigma masked_alone.exr sigma_alone.exr
+expect_lt "$(rel_rmse sigma_batch.exr sigma_alone.exr)" 1e-4 "σ of the masked map from basis images"
 oiiotool --pattern constant:color=0.5,0.6,0.7 64x32 3 -d float -o maps/probe.hdr
 expect_exit 0 mt --json eight_token.json "${common[@]}" --probe builtin:sky \
   --batch maps/eight.txt --estimate --relight '{dir}/probe.hdr' -o out/{index}_token.exr
