@@ -425,7 +425,8 @@ bool solve_regularised(const NormalSystem& sys, const Regulariser& reg, std::vec
 }
 
 bool solve_nonnegative(const NormalSystem& sys, const Regulariser& reg, std::vector<double>& w,
-    SolveReport& report, std::string& error, std::vector<std::vector<double>>* path)
+    SolveReport& report, std::string& error, std::vector<std::vector<double>>* path,
+    const std::vector<double>* start)
 {
     if (path)
         path->clear();
@@ -444,19 +445,10 @@ bool solve_nonnegative(const NormalSystem& sys, const Regulariser& reg, std::vec
     SolveReport sub;
     bool any_fallback = false;
     double last_cond = 1;
-    int outer = 0;
-    for (; outer < max_outer && rmax > 0; ++outer) {
-        VectorXd g = e.r - e.A * x;
-        int j = -1;
-        double best = tol;
-        for (int i = 0; i < n; ++i)
-            if (!passive[i] && i != blocked && g[i] > best) {
-                best = g[i];
-                j = i;
-            }
-        if (j < 0)
-            break;
-        passive[j] = 1;
+    // Solves on the passive set, stepping back toward x while a passive
+    // variable would turn negative (Lawson–Hanson's inner loop); x stays
+    // feasible throughout.
+    auto settle = [&]() {
         for (int inner = 0; inner < 3 * n + 10; ++inner) {
             std::vector<int> P;
             for (int i = 0; i < n; ++i)
@@ -508,6 +500,35 @@ bool solve_nonnegative(const NormalSystem& sys, const Regulariser& reg, std::vec
                 }
             }
         }
+    };
+    // A warm start: its positive entries are the first passive set.
+    if (start && start->size() == std::size_t(sys.k)) {
+        bool any = false;
+        for (int a = 0; a < n; ++a) {
+            const double v = (*start)[std::size_t(e.keep[a])];
+            if (v > 0 && std::isfinite(v)) {
+                x[a] = v / e.scale[a];
+                passive[a] = 1;
+                any = true;
+            }
+        }
+        if (any)
+            settle();
+    }
+    int outer = 0;
+    for (; outer < max_outer && rmax > 0; ++outer) {
+        VectorXd g = e.r - e.A * x;
+        int j = -1;
+        double best = tol;
+        for (int i = 0; i < n; ++i)
+            if (!passive[i] && i != blocked && g[i] > best) {
+                best = g[i];
+                j = i;
+            }
+        if (j < 0)
+            break;
+        passive[j] = 1;
+        settle();
         if (!passive[j]) {
             // j could not stay positive: skip it until another variable enters.
             blocked = j;
@@ -762,8 +783,13 @@ bool RidgeFactor::solve_constrained(
             for (int j = 0; j < s; ++j)
                 dual.gram[std::size_t(i) * s + j] = Q(i, j);
         }
+        // From the last round's multipliers (the new rows at 0): its optimum
+        // is feasible here and its passive set mostly stays, so the dual
+        // enters only what the new rows change.
+        std::vector<double> start = lambda;
+        start.resize(std::size_t(s), 0.0);
         SolveReport dual_report;
-        if (!solve_nonnegative(dual, Regulariser(), lambda, dual_report, error)) {
+        if (!solve_nonnegative(dual, Regulariser(), lambda, dual_report, error, nullptr, &start)) {
             error = "solve_constrained: dual: " + error;
             return false;
         }

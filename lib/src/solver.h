@@ -65,8 +65,13 @@ bool solve_regularised(const NormalSystem& sys, const Regulariser& reg, std::vec
 /// `path`, when given, receives the feasible iterate after every outer
 /// iteration (one variable entered, w ≥ 0, original units): a nested sequence
 /// of supports from the empty one to the optimum, for early stopping.
+/// `start`, when given (sys.k values), is a warm start: its positive entries
+/// are the first passive set, solved on before any variable enters (the path
+/// then begins there). solve_constrained starts each round's dual from the
+/// round before's multipliers.
 bool solve_nonnegative(const NormalSystem& sys, const Regulariser& reg, std::vector<double>& w,
-    SolveReport& report, std::string& error, std::vector<std::vector<double>>* path = nullptr);
+    SolveReport& report, std::string& error, std::vector<std::vector<double>>* path = nullptr,
+    const std::vector<double>* start = nullptr);
 
 /// Effective number of parameters of the regularised solve: tr((G + D)⁻¹G),
 /// in [0, k] (k when G + D is singular).

@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 using namespace merlfit::solver;
@@ -657,6 +658,38 @@ TEST(Solver, NnlsMatchesBruteForceAndKkt)
                     EXPECT_LE(g, 1e-9 * gmax);
             }
         }
+    }
+}
+
+TEST(Solver, NnlsWarmStartEndsAtTheSameOptimum)
+{
+    // solve_constrained starts each round's dual from the last round's
+    // multipliers. From any start (the optimum, a wrong support, entries
+    // that are negative, NaN or of the wrong count, which are ignored) the
+    // solve ends at the optimum of a cold start; from the optimum it enters
+    // nothing.
+    for (uint64_t seed = 30; seed < 36; ++seed) {
+        Problem pr = random_problem(30, 8, seed, 1.0);
+        const Regulariser reg = ridge(pr.k, 0.3, 0.05);
+        std::vector<double> cold, w;
+        SolveReport rep;
+        std::string err;
+        ASSERT_TRUE(solve_nonnegative(pr.sys, reg, cold, rep, err)) << err;
+        const std::vector<double> ref = nnls_brute(pr, reg);
+        ASSERT_LT(rel_diff(cold, ref), 1e-9) << "seed " << seed;
+        ASSERT_TRUE(solve_nonnegative(pr.sys, reg, w, rep, err, nullptr, &cold)) << err;
+        EXPECT_LT(rel_diff(w, cold), 1e-12) << "seed " << seed;
+        EXPECT_EQ(rep.iterations, 0) << "seed " << seed;
+        std::vector<double> wrong(std::size_t(pr.k));
+        for (int i = 0; i < pr.k; ++i)
+            wrong[std::size_t(i)] = cold[std::size_t(i)] > 0 ? 0.0 : 1.0 + i;
+        wrong[0] = -1.0;
+        wrong[1] = std::numeric_limits<double>::quiet_NaN();
+        ASSERT_TRUE(solve_nonnegative(pr.sys, reg, w, rep, err, nullptr, &wrong)) << err;
+        EXPECT_LT(rel_diff(w, ref), 1e-9) << "seed " << seed;
+        const std::vector<double> short_start(std::size_t(pr.k - 1), 1.0);
+        ASSERT_TRUE(solve_nonnegative(pr.sys, reg, w, rep, err, nullptr, &short_start)) << err;
+        EXPECT_EQ(w, cold) << "seed " << seed;
     }
 }
 
