@@ -1262,7 +1262,8 @@ bool estimate_brdf(const BasisImages& images, const ReflectanceMap& map, const C
         || !detail::build_fit_problem(images, map, options, problem, estimate.seconds_gram, error)
         || !detail::solve_fit_problem(problem, model, options, estimate, error))
         return false;
-    std::vector<float> re = rerender(images, estimate.weights);
+    estimate.rerendered = rerender(images, estimate.weights);
+    const std::vector<float>& re = estimate.rerendered;
     double num = 0;
     for (std::size_t i = 0; i < re.size(); ++i) {
         double d = double(re[i]) - map.rgb[i];

@@ -156,6 +156,8 @@ bool estimate_brdf_joint(const std::vector<JointView>& views, const ClassModel& 
             double d = double(re[i]) - views[v].map->rgb[i];
             num += alpha[v] * d * d;
         }
+        if (v + 1 == views.size())
+            estimate.rerendered = std::move(re);
     }
     estimate.rmse = std::sqrt(num / sum.yy_all);
     estimate.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

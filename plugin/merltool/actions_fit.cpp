@@ -347,7 +347,7 @@ void cmd_estimate(State& st, const Invocation& inv)
     st.probe_unused = false;
     // The current image: the re-rendering of the last map under its probe.
     set_rendered_image(st, "estimate of " + inputs.back().name, inputs.back().map,
-        merlfit::rerender(*fit->images.back(), result.estimate.weights), true);
+        result.estimate.rerendered, true);
     st.image.sigma.kind = SigmaSource::Fit;
     st.image.sigma.view = int(inputs.size()) - 1;
     relit_metadata(st, inputs.back().probe_spec);

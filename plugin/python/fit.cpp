@@ -123,7 +123,7 @@ PyEstimate fit_views(const std::vector<std::pair<const PyMap*, const PyProbe*>>&
         if (ok) {
             ok = merlfit::fit_estimate(maps, joint, *basis, *model, opt, working, fit, error);
             if (ok)
-                out.rgb = merlfit::rerender(images.back(), fit.estimate.weights);
+                out.rgb = fit.estimate.rerendered;
         }
     }
     check(render_error.empty(), render_error);

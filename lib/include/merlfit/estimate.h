@@ -211,6 +211,10 @@ struct Estimate {
     double seconds = 0;
     ChannelSolve channel[3]; ///< solves of the returned weights (per observed channel)
     double seconds_gram = 0; ///< part of `seconds` spent on Gram matrices (0 when cached)
+    /// The re-rendering of the (last) map from its basis images with `weights`
+    /// (rerender), 3 per used pixel: what `rmse` measures, kept so that its
+    /// image needs no second pass over the basis images.
+    std::vector<float> rerendered;
 };
 
 /// Fits `map.rgb` given basis images rendered at the same used pixels.
