@@ -94,9 +94,12 @@ rendered=$(jq -r '.estimates[]? | select(.counts.cache_hit == false) | .probe' f
 [ "$(echo $rendered)" = "a/probe.exr b/probe.exr" ] || fail "basis images rendered for: $rendered (expected once per probe)"
 
 # --- 2. a new array; one task is cancelled while it runs; the resubmission
-# redoes only the maps without outputs.
+# redoes only the maps without outputs. Each map relights under its own
+# probe, so that each renders its mixture and the task is still running when
+# cancelled (under one probe, 12 maps relight from its basis images: every
+# map after the first would take milliseconds).
 job2=(-q "${common[@]}" --resolution 64 --batch list.txt --probe '{dir}/probe.exr' --estimate
-      --relight builtin:indoor -o 'out2/{index}_{stem}_indoor.exr')
+      --relight '{dir}/probe.exr' -o 'out2/{index}_{stem}_indoor.exr')
 submit --tasks 3 --cpus 1 --mem 600 --cache "$WORK/cache" --work "$WORK/farm2" -- "$MERLTOOL" "${job2[@]}"
 # Task 1 (maps 1, 3, 8, 10) is cancelled once its first map is written.
 for _ in $(seq 400); do
