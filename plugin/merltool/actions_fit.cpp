@@ -378,14 +378,12 @@ std::shared_ptr<const merlfit::BasisImages> batch_relight_images(State& st, cons
         || has_pattern_token(inv.args.at(0)) || geometry.pixels.empty())
         return nullptr;
     const merlfit::ReflectanceMap disk = merlfit::sphere_geometry(geometry.width);
-    std::vector<int32_t> row_of(std::size_t(geometry.width) * std::size_t(geometry.width), -1);
-    for (std::size_t i = 0; i < disk.pixels.size(); ++i)
-        row_of[disk.pixels[i]] = int32_t(i);
     rows.clear();
-    for (uint32_t p : geometry.pixels) {
-        if (p >= row_of.size() || row_of[p] < 0)
+    for (uint32_t p : geometry.pixels) { // the disk's pixels are in increasing order
+        const auto at = std::lower_bound(disk.pixels.begin(), disk.pixels.end(), p);
+        if (at == disk.pixels.end() || *at != p)
             return nullptr; // not a pixel of the disk: render the mixture
-        rows.push_back(uint32_t(row_of[p]));
+        rows.push_back(uint32_t(at - disk.pixels.begin()));
     }
     return st.shared->basis_images(inv.name(), basis, probe, disk, quality, st.settings, nullptr);
 }
