@@ -124,7 +124,28 @@ void trim(GramStore& s)
         s.entries.pop_back();
 }
 
+/// The entry of `key` with images of this size, moved to the front; null
+/// when absent. The store's mutex must be held.
+std::shared_ptr<GramSet> find_entry(GramStore& store, const std::string& key, const BasisImages& images)
+{
+    for (auto it = store.entries.begin(); it != store.entries.end(); ++it)
+        if (it->first == key && it->second->pixels == images.pixels
+            && it->second->brdfs == images.brdfs) {
+            store.entries.splice(store.entries.begin(), store.entries, it);
+            return it->second;
+        }
+    return nullptr;
+}
+
 } // namespace
+
+std::shared_ptr<GramSet> gram_held(const BasisImages& images, GramCache* cache)
+{
+    GramStore& store = (cache ? *cache : default_gram_cache()).store();
+    const std::string key = images_key(images);
+    std::lock_guard<std::mutex> lock(store.mutex);
+    return find_entry(store, key, images);
+}
 
 std::shared_ptr<GramSet> gram_for(const BasisImages& images, GramCache* cache,
     const std::string& cache_dir, int nthreads, double& seconds)
@@ -132,16 +153,7 @@ std::shared_ptr<GramSet> gram_for(const BasisImages& images, GramCache* cache,
     auto t0 = std::chrono::steady_clock::now();
     GramStore& store = (cache ? *cache : default_gram_cache()).store();
     const std::string key = images_key(images);
-    // The entry of these images, moved to the front; null when absent.
-    auto find = [&]() -> std::shared_ptr<GramSet> {
-        for (auto it = store.entries.begin(); it != store.entries.end(); ++it)
-            if (it->first == key && it->second->pixels == images.pixels
-                && it->second->brdfs == images.brdfs) {
-                store.entries.splice(store.entries.begin(), store.entries, it);
-                return it->second;
-            }
-        return nullptr;
-    };
+    auto find = [&]() { return find_entry(store, key, images); };
     {
         std::lock_guard<std::mutex> lock(store.mutex);
         if (auto found = find()) {

@@ -53,6 +53,10 @@ struct GramStore {
 /// builds the matrices then).
 bool gram_set_from_blob(const std::vector<char>& bytes, GramSet& g);
 
+/// The Gram matrices of `images` when `cache` (the process-wide one when
+/// null) holds them, else null: nothing is read or built.
+std::shared_ptr<GramSet> gram_held(const BasisImages& images, GramCache* cache);
+
 /// The Gram matrices of `images`: from `cache` (the process-wide one when
 /// null), else from the disk cache `cache_dir` (when not empty), else built
 /// on `nthreads` workers and kept in both. `seconds` receives the time spent

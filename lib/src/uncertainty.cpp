@@ -8,6 +8,7 @@
 #include "cache.h"
 #include "estimate_problem.h"
 #include "gram.h"
+#include "gram_cache.h"
 #include "parallel.h"
 #include "random.h"
 #include "solver.h"
@@ -42,8 +43,8 @@ struct ChannelSystem {
 };
 
 bool channel_system(const std::vector<JointView>& views, const std::vector<double>& alpha, int c,
-    const std::vector<int>& members, const std::vector<float>& weights, ChannelSystem& out,
-    std::string& error)
+    const std::vector<int>& members, const std::vector<float>& weights, GramCache* grams,
+    ChannelSystem& out, std::string& error)
 {
     const std::size_t m = members.size();
     std::vector<double> gram(m * m, 0.0), rhs(m, 0.0);
@@ -57,7 +58,18 @@ bool channel_system(const std::vector<JointView>& views, const std::vector<doubl
         std::vector<double> y(P), fit(P, 0.0), g, b;
         for (std::size_t p = 0; p < P; ++p)
             y[p] = views[v].map->rgb[3 * p + std::size_t(c)];
-        solver::gram_from_columns(cols.data(), P, int(m), g);
+        // The members' block of the fit's Gram matrix when it is still held
+        // (every fit of this process keeps its set), else their own.
+        if (const auto held = detail::gram_held(img, grams)) {
+            const std::vector<double>& full = held->gram[c];
+            const std::size_t k3 = img.brdfs;
+            g.resize(m * m);
+            for (std::size_t i = 0; i < m; ++i)
+                for (std::size_t j = 0; j < m; ++j)
+                    g[i * m + j] = full[std::size_t(members[i]) * k3 + std::size_t(members[j])];
+        } else {
+            solver::gram_from_columns(cols.data(), P, int(m), g);
+        }
         solver::rhs_from_columns(cols.data(), P, int(m), y.data(), b);
         for (std::size_t i = 0; i < m; ++i) {
             const double wi = weights[std::size_t(members[i])];
@@ -230,16 +242,11 @@ bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, bool plausi
     const std::size_t k = sys.index.size();
     const std::size_t rows = model.lattice.size() / std::max<std::size_t>(k3, 1);
     const std::vector<double> share = material_shares(sys);
-    // The lattice rows over all k members, gathered once; each held-out
-    // material's rows are picked from these (without its own columns).
+    // The lattice rows over all k members, gathered once with their block
+    // bounds and shared by every held-out material: its own columns are
+    // left out of its system instead (a zero column without a ridge is not
+    // an unknown of the solve, so its rows' values there count for nothing).
     const bool with_rows = !nonneg && plausible && rows > 0;
-    std::vector<float> all_rows;
-    if (with_rows) {
-        all_rows.resize(rows * k);
-        for (std::size_t b = 0; b < rows; ++b)
-            for (std::size_t a = 0; a < k; ++a)
-                all_rows[b * k + a] = model.lattice[b * k3 + std::size_t(sys.index[a])];
-    }
     // The held-out materials, then their solves in parallel (each is
     // independent and single-threaded, so the factors are the same on any
     // thread count), kept in the order of the held-out materials.
@@ -250,6 +257,15 @@ bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, bool plausi
         if (target % 3 == c && gtt > 0 && share[t] >= kMinJackknifeShare)
             targets.push_back(t);
     }
+    solver::Inequalities all_rows;
+    if (with_rows && !targets.empty()) {
+        all_rows.rows = int(rows);
+        all_rows.values.resize(rows * k);
+        for (std::size_t b = 0; b < rows; ++b)
+            for (std::size_t a = 0; a < k; ++a)
+                all_rows.values[b * k + a] = model.lattice[b * k3 + std::size_t(sys.index[a])];
+        solver::bound_blocks(all_rows);
+    }
     std::vector<std::vector<double>> factors(targets.size());
     std::vector<std::string> errors(targets.size());
     std::vector<char> solved(targets.size(), 0);
@@ -257,43 +273,42 @@ bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, bool plausi
         const std::size_t t = targets[n];
         const int target = sys.index[t];
         const double gtt = sys.gram[t * k + t];
-        std::vector<std::size_t> rest;
-        for (std::size_t a = 0; a < k; ++a)
-            if (sys.index[a] / 3 != target / 3)
-                rest.push_back(a);
-        solved[n] = rest.empty(); // nothing to fit it from: no factor
-        if (rest.empty())
-            return;
-        const std::size_t r = rest.size();
-        solver::NormalSystem ns;
-        ns.k = int(r);
-        ns.yy = gtt;
-        ns.gram.resize(r * r);
-        for (std::size_t i = 0; i < r; ++i) {
-            ns.rhs.push_back(sys.gram[rest[i] * k + t]);
-            for (std::size_t j = 0; j < r; ++j)
-                ns.gram[i * r + j] = sys.gram[rest[i] * k + rest[j]];
+        // The members of other materials fit the held-out image; the held-out
+        // material's own columns are zero, without a ridge.
+        std::vector<char> rest(k, 0);
+        bool any = false;
+        for (std::size_t a = 0; a < k; ++a) {
+            rest[a] = sys.index[a] / 3 != target / 3;
+            any = any || rest[a];
         }
+        solved[n] = !any; // nothing to fit it from: no factor
+        if (!any)
+            return;
+        solver::NormalSystem ns;
+        ns.k = int(k);
+        ns.yy = gtt;
+        ns.gram.assign(k * k, 0.0);
+        ns.rhs.assign(k, 0.0);
         solver::Regulariser reg;
-        reg.diag.assign(r, ridge);
+        reg.diag.assign(k, 0.0);
+        for (std::size_t i = 0; i < k; ++i) {
+            if (!rest[i])
+                continue;
+            ns.rhs[i] = sys.gram[i * k + t];
+            reg.diag[i] = ridge;
+            for (std::size_t j = 0; j < k; ++j)
+                if (rest[j])
+                    ns.gram[i * k + j] = sys.gram[i * k + j];
+        }
         std::vector<double> w;
         solver::SolveReport rep;
         std::string& e = errors[n];
         bool ok = true;
         if (nonneg)
             ok = solver::solve_nonnegative(ns, reg, w, rep, e);
-        else if (with_rows) {
-            solver::Inequalities q;
-            q.rows = int(rows);
-            q.values.resize(rows * r);
-            for (std::size_t b = 0; b < rows; ++b) {
-                const float* src = all_rows.data() + b * k;
-                float* dst = q.values.data() + b * r;
-                for (std::size_t i = 0; i < r; ++i)
-                    dst[i] = src[rest[i]];
-            }
-            ok = solver::solve_constrained(ns, reg, q, w, rep, e);
-        } else
+        else if (with_rows)
+            ok = solver::solve_constrained(ns, reg, all_rows, w, rep, e);
+        else
             ok = solver::solve_regularised(ns, reg, w, rep, e);
         if (!ok)
             return;
@@ -302,8 +317,9 @@ bool jackknife_factors(const ChannelSystem& sys, int c, bool nonneg, bool plausi
         std::vector<double>& f = factors[n];
         f.assign(k, 0.0);
         f[t] = s;
-        for (std::size_t i = 0; i < r; ++i)
-            f[rest[i]] = -s * w[i];
+        for (std::size_t i = 0; i < k; ++i)
+            if (rest[i])
+                f[i] = -s * w[i];
     });
     for (std::size_t n = 0; n < targets.size(); ++n) {
         if (!solved[n]) {
@@ -448,7 +464,8 @@ bool weight_posterior(const std::vector<JointView>& views, const Estimate& estim
         posterior.mean[c] = estimate.weights[c];
         posterior.noise_sigma[c] = std::sqrt(sigma0);
         ChannelSystem sys;
-        if (!channel_system(views, alpha, c, members, estimate.weights[c], sys, error))
+        if (!channel_system(
+                views, alpha, c, members, estimate.weights[c], options.gram_cache, sys, error))
             return false;
         const int k = int(sys.index.size());
         posterior.active[c] = k;
