@@ -5,6 +5,7 @@
 // material missing from the basis gets wrong.
 
 #include "estimation_util.h"
+#include "gram_cache.h"
 
 #include <merlfit/estimate.h>
 
@@ -489,6 +490,25 @@ TEST(Uncertainty, JackknifeOfSignedSolves)
         EXPECT_FALSE(post.jackknife[0].empty()) << plausible;
         const double rel = jackknife_rms(w.indoor, post, w.truth_indoor);
         EXPECT_TRUE(rel > 0 && std::isfinite(rel)) << plausible << " " << rel;
+        // The members' Gram block comes from the Gram matrices the fit left
+        // in its cache; without them (an empty cache) from the columns: the
+        // same posterior up to the order of the sums.
+        ASSERT_NE(detail::gram_held(w.sky, nullptr), nullptr);
+        GramCache empty;
+        ASSERT_EQ(detail::gram_held(w.sky, &empty), nullptr);
+        EstimateOptions cold = o;
+        cold.gram_cache = &empty;
+        WeightPosterior own;
+        ASSERT_TRUE(weight_posterior(w.sky, map, e, w.model, cold, own, err)) << err;
+        EXPECT_NEAR(own.relative_sigma, post.relative_sigma, 1e-9 * post.relative_sigma);
+        for (int c = 0; c < 3; ++c) {
+            ASSERT_EQ(own.jackknife[c].size(), post.jackknife[c].size()) << c;
+            for (std::size_t i = 0; i < own.jackknife[c].size(); ++i)
+                for (std::size_t k = 0; k < own.jackknife[c][i].size(); ++k)
+                    EXPECT_NEAR(own.jackknife[c][i][k], post.jackknife[c][i][k],
+                        1e-6 * (1 + std::abs(post.jackknife[c][i][k])))
+                        << c << " " << i << " " << k;
+        }
     }
 }
 
