@@ -366,6 +366,11 @@ namespace {
 /// of its mixture. The choice follows the command line alone, never what the
 /// cache holds, so a map relights the same on every machine of a farm.
 constexpr int kBatchMapsForImages = 8;
+/// …and when those images take at most this many bytes (46 MB for 300 BRDFs
+/// at 128²; a 512² map would need 741 MB): larger maps render their mixtures,
+/// which hold one table of the bins instead. A fixed size, not the memory of
+/// the machine, so that the choice is the same everywhere.
+constexpr std::size_t kMaxBatchImagesBytes = std::size_t(512) << 20;
 
 /// The basis images a batch relights from (kBatchMapsForImages), and in `rows`
 /// where the pixels of `geometry` lie among theirs; null when the relight
@@ -378,6 +383,8 @@ std::shared_ptr<const merlfit::BasisImages> batch_relight_images(State& st, cons
         || has_pattern_token(inv.args.at(0)) || geometry.pixels.empty())
         return nullptr;
     const merlfit::ReflectanceMap disk = merlfit::sphere_geometry(geometry.width);
+    if (3 * basis.brdfs() * disk.pixels.size() * sizeof(float) > kMaxBatchImagesBytes)
+        return nullptr;
     rows.clear();
     for (uint32_t p : geometry.pixels) { // the disk's pixels are in increasing order
         const auto at = std::lower_bound(disk.pixels.begin(), disk.pixels.end(), p);

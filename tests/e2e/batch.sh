@@ -64,6 +64,12 @@ expect_exit 0 mt --json eight_token.json "${common[@]}" --probe builtin:sky \
   || fail "a per-map relight probe relit from basis images"
 [ "$(jq '[.relights[] | select(.basis_images)] | length' batch.json)" = 0 ] \
   || fail "a batch of 4 maps relit from basis images"
+# Relit at 440² with 300 basis BRDFs, the images would take 547 MB (over 512
+# MiB): each map renders its mixture.
+expect_exit 0 mt --json eight_big.json --basis builtin:synth --quality 0 --probe builtin:sky \
+  --batch maps/eight.txt --estimate --resolution 440 --relight builtin:indoor -o out/{index}_big.exr
+[ "$(jq '[.relights[] | select(.basis_images)] | length' eight_big.json)" = 0 ] \
+  || fail "a batch relit at 440² from basis images of 547 MB"
 
 # A relight of MERL files keeps its mixture's table in the cache for the next
 # relight of the same weights; the maps of a batch, each fitted there, do not.
