@@ -60,10 +60,6 @@ bool valid_values(const std::vector<float>& values)
     return all_finite(values.data(), values.size(), 0.0);
 }
 
-} // namespace
-
-namespace {
-
 BasisImages images_of(std::size_t pixels, std::size_t brdfs, std::vector<float> values)
 {
     BasisImages images;
