@@ -1,9 +1,11 @@
 // Material classes (classes.h): a lighting-independent clustering of the 3n
 // single-channel basis BRDFs.
 //
-// 1. Bins: a fixed lattice of MERL bins (every θh index, every 3rd θd index,
-//    every 12th φd index), keeping only bins above both horizons and measured
-//    in every material and channel (one missing value drops the bin for all).
+// 1. Bins: a fixed lattice of MERL bins (at the specular peak every θh index
+//    with every 3rd θd and 12th φd index; away from it every 3rd θh and θd
+//    index with every 4th φd index), keeping only bins above both horizons
+//    and measured in every material and channel (one missing value drops the
+//    bin for all).
 // 2. Weighting (linear in ρ, so reduced coordinates stay linear in the
 //    weights): x_kb = ρ_kb · sqrt(cosθi cosθo · J_b) / sqrt(ρ̄_b + ε), where J_b
 //    is the Rusinkiewicz measure cosθd sinθh sinθd dθh of the bin (the 4-D
@@ -53,11 +55,23 @@ namespace {
 
 // 2: names from cosine-weighted grazing statistics; 3: blob.h fields (int32
 // member lists); 4: the plausibility lattice; 5, 6: that lattice dense at
-// the specular peak, sparse elsewhere
-constexpr int kFormatVersion = 6;
+// the specular peak, sparse elsewhere; 7: the class lattice in whole θh
+// slices away from the peak
+constexpr int kFormatVersion = 7;
 constexpr int kLatticeFormat = 1; // the lattice values' cache entries (lattice_values)
+/// θh indices below this (θh < 0.7°) are the specular peak: the class
+/// lattice takes each of them, and the plausibility lattice all their bins.
+constexpr int kPeak = 8;
 constexpr int kThetaDStep = 3;
-constexpr int kPhiDStep = 12;
+constexpr int kPhiDStepAtPeak = 12;
+/// Away from the peak every 3rd θh index, with φd three times as dense: each
+/// bin stands for the same measure as at the peak (3·3·4 = 1·3·12 index
+/// steps) and each region keeps its number of bins. A θh index is one
+/// contiguous slice of 16 200 bins of a MERL file, so the lattice's read
+/// covers 35 of the 90 slices; with every θh index it read every page
+/// (a first class model of 99 MERL files: 0.32 → 0.20 s, README.md).
+constexpr int kThetaHStepAway = 3;
+constexpr int kPhiDStepAway = 4;
 constexpr double kCovFloor = 1e-3;
 constexpr int kRestarts = 8;
 /// Exponent p of the per-bin compression ρ / (ρ̄_b + ε)^p (see the top).
@@ -83,26 +97,29 @@ struct BinSet {
 };
 
 /// The plausibility lattice (ClassModel::lattice): at the specular peak
-/// (θh index below 8, θh < 0.7°), where a signed mixture of sharp lobes dips
+/// (θh index below kPeak), where a signed mixture of sharp lobes dips
 /// first, every bin of the class lattice (every 3rd θd, every 12th φd);
 /// elsewhere every 6th θh, every 6th θd and every 24th φd index: 4791 rows
-/// over the bins above both horizons, a sixth of the class lattice's.
+/// over the bins above both horizons, a sixth of the class lattice's, and
+/// all of them bins of it.
 /// Measured on the neural-BRDF set (bench_accuracy --measured, relit median
 /// over all 51): 3.65% against 3.79% with every θh index below 12 and every
 /// 3rd after away from the peak (6407 rows): the rows away from the peak bind
 /// the clear coats' relighting more than they guard their BRDF.
 bool plausibility_bin(int i, int j, int k)
 {
-    constexpr int kPeak = 8;
     return i < kPeak || (i % 6 == 0 && j % 6 == 0 && k % 24 == 0);
 }
 
 BinSet lattice()
 {
     BinSet s;
-    for (int i = 0; i < kMerlThetaH; ++i)
+    for (int i = 0; i < kMerlThetaH; ++i) {
+        if (i >= kPeak && i % kThetaHStepAway != 0)
+            continue;
+        const int phi_step = i < kPeak ? kPhiDStepAtPeak : kPhiDStepAway;
         for (int j = 0; j < kMerlThetaD; j += kThetaDStep)
-            for (int k = 0; k < kMerlPhiD; k += kPhiDStep) {
+            for (int k = 0; k < kMerlPhiD; k += phi_step) {
                 uint32_t bin = merl_bin_index(i, j, k);
                 double th, td, pd;
                 merl_bin_center(bin, th, td, pd);
@@ -122,6 +139,7 @@ BinSet lattice()
                 s.theta_d.push_back(td);
                 s.plausibility.push_back(plausibility_bin(i, j, k) ? 1 : 0);
             }
+    }
     return s;
 }
 
@@ -477,8 +495,11 @@ std::string model_key(const Basis& basis, const ClassModelOptions& o)
     d.update(basis.digest());
     d.update_int(o.dims);
     d.update_int(o.components);
+    d.update_int(kPeak);
     d.update_int(kThetaDStep);
-    d.update_int(kPhiDStep);
+    d.update_int(kPhiDStepAtPeak);
+    d.update_int(kThetaHStepAway);
+    d.update_int(kPhiDStepAway);
     return d.hex();
 }
 
