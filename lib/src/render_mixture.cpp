@@ -219,7 +219,7 @@ constexpr std::size_t kChunkLeaves = std::size_t(1) << 18;
 // bins lie scattered over the whole table, and reading only them cost every
 // chunk thousands of small reads. The table keeps every bin of a run read,
 // so later chunks find theirs there. Measured (bench_transport, single
-// render of a file, before paged_mixture): runs of 128 or 256 bins 33 ms,
+// render of a file, before whole_table_first): runs of 128 or 256 bins 33 ms,
 // 512 36 ms, 2048 43 ms, 8192 56 ms; bins one by one 59 ms.
 
 /// Whether any of material m's channels has a weight in any channel.
@@ -243,28 +243,37 @@ uint32_t read_run(const Basis& basis, const MixtureWeights& weights)
     return std::clamp<uint32_t>(run, 1, 1u << 16);
 }
 
-/// Whether every material the mixture uses is read by the page (MERL files).
-/// Their whole table is then read before the walk, in whole windows: the
-/// bins a render reaches are half the table, spread all over it, and reading
-/// them chunk by chunk cost a read per run of bins, material and channel
-/// (and the profiles of flat_distances one per θh plane and θd). Measured, 128²
-/// under builtin:indoor: a fitted mixture of 99 MERL files (signed weights)
-/// relit in 1.76–1.80 s (670k reads), and in 0.48–0.49 s whole; a single
-/// material (m_paper_blue under builtin:sky) rendered in 0.15 s, and in
-/// 0.12 s whole (merltool --runstats, render stage).
-bool paged_mixture(const Basis& basis, const MixtureWeights& weights)
+/// Whether the mixture's whole table is made before the walk, rather than
+/// its values at the bins as the chunks reach them:
+/// - when every material it uses is read by the page (MERL files), read in
+///   whole windows: the bins a render reaches are half the table, spread all
+///   over it, and reading them chunk by chunk cost a read per run of bins,
+///   material and channel (and the profiles of flat_distances one per θh
+///   plane and θd). Measured, 128² under builtin:indoor: a fitted mixture of
+///   99 MERL files (signed weights) relit in 1.76–1.80 s (670k reads), and in
+///   0.48–0.49 s whole; a single material (m_paper_blue under builtin:sky)
+///   rendered in 0.15 s, and in 0.12 s whole (merltool --runstats, render
+///   stage);
+/// - when it is one material (a --render of a procedural one): evaluating
+///   every bin in one parallel pass costs less than marking and collecting
+///   the bins each chunk reaches. Measured (render stage, 128² under
+///   builtin:sky): synth-gold-glossy 0.18–0.21 → 0.11–0.12 s,
+///   synth-diffuse-blue 0.084–0.090 → 0.067 s. Mixtures of several evaluated
+///   materials keep the chunks' bins: a fitted estimate of the synthetic
+///   basis relit in 0.23 s that way, 0.28 s whole.
+bool whole_table_first(const Basis& basis, const MixtureWeights& weights)
 {
-    bool any = false;
-    for (std::size_t m = 0; m < basis.materials(); ++m) {
-        const bool used = uses_material(weights, m);
-        if (used && basis.bins_per_read(m) <= 1)
-            return false;
-        any = any || used;
-    }
-    return any;
+    std::size_t used = 0;
+    bool paged = true;
+    for (std::size_t m = 0; m < basis.materials(); ++m)
+        if (uses_material(weights, m)) {
+            ++used;
+            paged = paged && basis.bins_per_read(m) > 1;
+        }
+    return used == 1 || (used > 1 && paged);
 }
 
-/// The mixture's table at every MERL bin (paged_mixture): from the cache of
+/// The mixture's table at every MERL bin (whole_table_first): from the cache of
 /// options.cache_dir when it holds it (`hit`), else gathered from the files
 /// and stored there (unless options.store_mixture_table is false). Reading
 /// 99 files whole was most of a relight of a fitted estimate: its stage
@@ -346,9 +355,9 @@ bool render_mixture(const Basis& basis, const MixtureWeights& weights, const Pro
     std::vector<float> values;
     if (!detail::mixture_table(basis, weights, {}, options.nthreads, values, error))
         return false;
-    // MERL files: the whole table first (see paged_mixture), else the bins
-    // as the chunks reach them.
-    const bool whole = !geometry.pixels.empty() && paged_mixture(basis, weights);
+    // MERL files or one material: the whole table first (see
+    // whole_table_first), else the bins as the chunks reach them.
+    const bool whole = !geometry.pixels.empty() && whole_table_first(basis, weights);
     std::vector<float> whole_table;
     if (whole) {
         st.seconds_pairs += timer.lap(); // the environment hierarchy

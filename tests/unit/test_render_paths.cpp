@@ -79,6 +79,30 @@ private:
     mutable std::vector<std::atomic<std::size_t>> m_bins;
 };
 
+// A basis holding each material of another twice: material m and m + n
+// are the same (a mixture of both at half weight has the same table, to
+// the bit, as either alone).
+class DoubledBasis final : public Basis {
+public:
+    explicit DoubledBasis(std::shared_ptr<Basis> inner)
+        : m_inner(std::move(inner))
+    {
+        m_names = m_inner->names();
+        for (const std::string& name : m_inner->names())
+            m_names.push_back(name + "-again");
+        m_digest = m_inner->digest() + "-doubled";
+        m_source = m_inner->source();
+    }
+    bool gather(std::size_t m, const uint32_t* bins, std::size_t nbins, float* out,
+        std::string& error) const override
+    {
+        return m_inner->gather(m % m_inner->materials(), bins, nbins, out, error);
+    }
+
+private:
+    std::shared_ptr<Basis> m_inner;
+};
+
 } // namespace
 
 // The renderer's bin computation (edges as comparisons) against merl_bin on
@@ -333,8 +357,9 @@ TEST(RenderPaths, FlatDistanceFollowsTheLobe)
         EXPECT_FLOAT_EQ(f, float(kPi));
 }
 
-// A single render reads only its material, each touched bin once, and
-// agrees with the basis images.
+// A single render reads only its material, each bin once (its whole table:
+// cheaper than collecting the bins each chunk reaches), and agrees with the
+// basis images.
 TEST(RenderPaths, MixtureReadsOnlyItsMaterial)
 {
     std::string err;
@@ -348,17 +373,46 @@ TEST(RenderPaths, MixtureReadsOnlyItsMaterial)
     RenderStats st;
     ASSERT_TRUE(render_mixture(basis, material_weights(basis, 4), probe, map, opt, rgb, err, &st))
         << err;
+    EXPECT_EQ(st.bins, std::size_t(kMerlBins));
     for (std::size_t m = 0; m < basis.materials(); ++m)
         EXPECT_EQ(basis.gathered(m), m == 4 ? st.bins : 0u) << "material " << m;
     BasisImages images;
-    RenderStats bs;
-    ASSERT_TRUE(render_basis_images(*synth, probe, map, opt, images, err, &bs)) << err;
-    EXPECT_LE(st.bins, bs.bins + kMerlThetaH * kMerlThetaD); // + the lobe's profiles
+    ASSERT_TRUE(render_basis_images(*synth, probe, map, opt, images, err)) << err;
     std::vector<float> expect(rgb.size());
     for (std::size_t p = 0; p < map.size(); ++p)
         for (int c = 0; c < 3; ++c)
             expect[p * 3 + c] = images.column(c, 12 + c)[p];
     EXPECT_LT(rel_rms(rgb, expect), 5e-3);
+}
+
+// The two ways of making a mixture's table agree bit for bit: a material
+// alone, whose whole table is made first, and the same material as two
+// materials at half weight, whose bins are gathered as the chunks reach
+// them (fewer than all of them: a diffuse material reaches few).
+TEST(RenderPaths, WholeTableMatchesTheChunksBins)
+{
+    std::string err;
+    auto synth = Basis::open("builtin:synth:count=6", {}, err);
+    ASSERT_TRUE(synth) << err;
+    const auto doubled = std::make_shared<DoubledBasis>(synth);
+    const ReflectanceMap map = sphere_geometry(48); // several chunks
+    const Probe probe = builtin_spec("sky:width=256");
+    for (std::size_t m = 0; m < synth->materials(); ++m) {
+        const MixtureWeights one = material_weights(*doubled, m);
+        MixtureWeights halves = one;
+        for (int c = 0; c < 3; ++c)
+            for (int ch = 0; ch < 3; ++ch) {
+                const std::size_t a = 3 * m + std::size_t(ch), b = a + 3 * synth->materials();
+                halves[c][a] = halves[c][b] = 0.5f * one[c][a];
+            }
+        std::vector<float> alone, split;
+        RenderStats sa, ss;
+        ASSERT_TRUE(render_mixture(*doubled, one, probe, map, {}, alone, err, &sa)) << err;
+        ASSERT_TRUE(render_mixture(*doubled, halves, probe, map, {}, split, err, &ss)) << err;
+        EXPECT_EQ(alone, split) << synth->names()[m];
+        EXPECT_EQ(sa.bins, std::size_t(kMerlBins));
+        EXPECT_LT(ss.bins, sa.bins) << synth->names()[m];
+    }
 }
 
 // MERL files are read by the page: a mixture over files reads each of its
