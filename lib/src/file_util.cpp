@@ -10,6 +10,8 @@
 #include <cstring>
 #include <ctime>
 #include <dirent.h>
+#include <map>
+#include <mutex>
 #include <fcntl.h>
 #include <signal.h>
 #include <unistd.h>
@@ -164,6 +166,27 @@ void clean_stale_temporaries(const std::string& dir, unsigned host)
     closedir(d);
 }
 
+/// Whether `dir` is due a sweep for stale temporaries: at a process's first
+/// write into it, then at most once a minute. A sweep reads the whole
+/// directory, and a batch writing each of thousands of outputs there read
+/// it for every one (20 000 entries: 3.9 ms more per output, measured in
+/// README.md); a long-lived process still sweeps now and then.
+bool sweep_due(const std::string& dir)
+{
+    constexpr time_t kSweepInterval = 60;
+    static std::mutex mu;
+    static std::map<std::string, time_t> last;
+    const time_t now = std::time(nullptr);
+    std::lock_guard<std::mutex> lock(mu);
+    auto [at, fresh] = last.try_emplace(dir, now);
+    if (fresh)
+        return true;
+    if (now - at->second < kSweepInterval && now >= at->second)
+        return false;
+    at->second = now;
+    return true;
+}
+
 } // namespace
 
 std::string describe_file_type(const struct stat& st)
@@ -285,7 +308,8 @@ bool write_file_atomic(const std::string& path, const std::string& func,
     static std::atomic<unsigned long> counter{0};
     const unsigned host = host_tag();
     const std::string dir = dir_of(target);
-    clean_stale_temporaries(dir, host);
+    if (sweep_due(dir))
+        clean_stale_temporaries(dir, host);
     std::string tmp;
     int fd = -1;
     for (int attempt = 0; attempt < 100 && fd < 0; ++attempt) {

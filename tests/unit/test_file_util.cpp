@@ -211,12 +211,13 @@ TEST_F(FileUtil, TemporariesOfKilledRunsAreCleaned)
         _exit(0);
     ASSERT_GT(child, 0);
     waitpid(child, nullptr, 0);
-    ASSERT_TRUE(write(path("first.txt"), "1", error)) << error;
-    // Learn this host's tag from the name pattern by writing through a body
-    // that records the temporary's name.
+    // Learn this host's tag from the name pattern by writing, in another
+    // directory, through a body that records the temporary's name.
+    const std::string other = path("other");
+    ASSERT_EQ(mkdir(other.c_str(), 0700), 0);
     std::string tmp_name;
     ASSERT_TRUE(write_file_atomic(
-        path("second.txt"), "test",
+        other + "/first.txt", "test",
         [&](const std::string& tmp, std::string&) {
             tmp_name = tmp.substr(tmp.find_last_of('/') + 1);
             return true;
@@ -224,12 +225,23 @@ TEST_F(FileUtil, TemporariesOfKilledRunsAreCleaned)
         error));
     // ".mft-<host>-<pid>-<n>.tmp"
     const std::string host = tmp_name.substr(5, 8);
-    put(".mft-" + host + "-" + std::to_string(child) + "-7.tmp", "stale");
-    put(".mft-" + host + "-" + std::to_string(getppid()) + "-7.tmp", "alive");
+    const std::string stale = ".mft-" + host + "-" + std::to_string(child) + "-7.tmp";
+    const std::string alive = ".mft-" + host + "-" + std::to_string(getppid()) + "-7.tmp";
+    put(stale, "stale");
+    put(alive, "alive");
     put("unrelated.tmp", "mine");
+    // The process's first write into the directory sweeps it.
+    ASSERT_TRUE(write(path("second.txt"), "2", error)) << error;
+    std::vector<std::string> want = {alive, "other", "second.txt", "unrelated.tmp"};
+    std::sort(want.begin(), want.end());
+    EXPECT_EQ(entries(), want);
+    // The next writes within the minute do not read the directory again (a
+    // batch writes thousands of outputs into one): a temporary left meanwhile
+    // waits for a later sweep.
+    put(stale, "stale");
     ASSERT_TRUE(write(path("third.txt"), "3", error)) << error;
-    std::vector<std::string> want = {".mft-" + host + "-" + std::to_string(getppid()) + "-7.tmp",
-        "first.txt", "second.txt", "third.txt", "unrelated.tmp"};
+    want.push_back(stale);
+    want.push_back("third.txt");
     std::sort(want.begin(), want.end());
     EXPECT_EQ(entries(), want);
 }

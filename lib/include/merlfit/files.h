@@ -54,7 +54,8 @@ bool read_image_file(
 /// temporary is then synced and renamed over the target. An existing target
 /// keeps its file mode, and a symbolic link keeps pointing where it did (its
 /// target is replaced). Temporaries left by killed runs in that directory are
-/// removed. On failure the target is untouched and `error` is
+/// removed (at the process's first write into it, then at most once a
+/// minute). On failure the target is untouched and `error` is
 /// `<func> "<path>": <reason>`.
 bool write_file_atomic(const std::string& path, const std::string& func,
     const std::function<bool(const std::string& tmp_path, std::string& why)>& write,
