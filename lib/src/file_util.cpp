@@ -10,9 +10,9 @@
 #include <cstring>
 #include <ctime>
 #include <dirent.h>
+#include <fcntl.h>
 #include <map>
 #include <mutex>
-#include <fcntl.h>
 #include <signal.h>
 #include <unistd.h>
 

@@ -254,13 +254,13 @@ uint32_t read_run(const Basis& basis, const MixtureWeights& weights)
 ///   0.48–0.49 s whole; a single material (m_paper_blue under builtin:sky)
 ///   rendered in 0.15 s, and in 0.12 s whole (merltool --runstats, render
 ///   stage);
-/// - when it is one material (a --render of a procedural one): evaluating
-///   every bin in one parallel pass costs less than marking and collecting
-///   the bins each chunk reaches. Measured (render stage, 128² under
-///   builtin:sky): synth-gold-glossy 0.18–0.21 → 0.11–0.12 s,
-///   synth-diffuse-blue 0.084–0.090 → 0.067 s. Mixtures of several evaluated
-///   materials keep the chunks' bins: a fitted estimate of the synthetic
-///   basis relit in 0.23 s that way, 0.28 s whole.
+/// - when it is one material (a --render of a procedural or neural-BRDF
+///   one): evaluating every bin in one parallel pass costs less than marking
+///   and collecting the bins each chunk reaches. Measured (render stage, 128²
+///   under builtin:sky): synth-gold-glossy 0.157–0.162 → 0.112–0.116 s,
+///   synth-diffuse-blue 0.083–0.085 → 0.067–0.070 s. Mixtures of several
+///   evaluated materials keep the chunks' bins: a fitted estimate of the
+///   synthetic basis relit in 0.23 s that way, 0.28 s whole.
 bool whole_table_first(const Basis& basis, const MixtureWeights& weights)
 {
     std::size_t used = 0;

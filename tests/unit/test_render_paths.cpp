@@ -388,7 +388,7 @@ TEST(RenderPaths, MixtureReadsOnlyItsMaterial)
 // The two ways of making a mixture's table agree bit for bit: a material
 // alone, whose whole table is made first, and the same material as two
 // materials at half weight, whose bins are gathered as the chunks reach
-// them (fewer than all of them: a diffuse material reaches few).
+// them (fewer than all of them).
 TEST(RenderPaths, WholeTableMatchesTheChunksBins)
 {
     std::string err;
