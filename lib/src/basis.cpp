@@ -296,12 +296,13 @@ public:
             error = "Basis::gather: bin " + std::to_string(sorted[nbins - 1]) + " out of range";
             return false;
         }
-        // One read covers a run of bins less than 4 KiB apart (reading a
-        // page costs about a system call), within a 256 KiB window: the class
-        // model's lattice reads whole planes, 6% faster than in 64 KiB
-        // windows (system calls in a virtual machine cost microseconds). The
-        // runs are the same in the three channels' planes.
-        constexpr std::size_t kWindow = 32768, kGap = 512;
+        // One read covers a run of bins less than 16 KiB apart within a
+        // 512 KiB window: a system call costs microseconds in a virtual
+        // machine, as much as copying several pages. The basis images'
+        // gather took 0.388 s with these, 0.410 s with gaps of 4 KiB and
+        // 0.39–0.40 s in 256 KiB windows (bench_transport, files); gaps of
+        // 1 KiB doubled it. The runs are the same in the three channels' planes.
+        constexpr std::size_t kWindow = 65536, kGap = 2048;
         // Per thread, reused: a gather of a render's chunk of bins is short,
         // and a fresh window was zeroed at every call.
         thread_local std::vector<std::size_t> run_end; // one past each run's last bin
@@ -376,8 +377,9 @@ public:
 private:
     /// A material's file, opened and checked (regular, MERL header, size) at
     /// its first gather and kept open: the basis images gather each material
-    /// about 200 times (chunks of 4096 bins), and opening, checking and
-    /// closing it every time cost more system calls than the reads. Reads go through pread, so a
+    /// about 50 times (two parts of each range of bins), and opening,
+    /// checking and closing it every time cost more system calls than the
+    /// reads. Reads go through pread, so a
     /// file truncated meanwhile is an error, where a memory map would fault;
     /// a file replaced meanwhile is still read whole from the one opened.
     struct OpenFile {

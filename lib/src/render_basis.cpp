@@ -1,7 +1,7 @@
 // Basis images: the shared pairs times the basis values at the used bins.
 //
 // Materials go in blocks of kBlock: the block's values at the used bins are
-// gathered (in parallel over chunks of bins) into one bin-major float table of
+// gathered (one part of the bins per worker) into one bin-major float table of
 // 3·kBlock values per bin, filled and used one range of 2^16 MERL bins at a
 // time: the range's rows (≤ 6 MB) stay in cache, and the memory does not grow
 // with the bins. The pairs come in tiles of positions, sorted by range and
@@ -77,7 +77,7 @@ bool columns_of_cached_superset(const Basis& basis, const Probe& probe,
 
 constexpr int kBlock = 8; // materials per block
 constexpr int kRow = 3 * kBlock; // floats per bin row (24 = three 8-wide vectors)
-constexpr std::size_t kGatherChunk = 4096; // bins per gather task (its scratch and rows stay in L2)
+constexpr std::size_t kPartBins = 16384; // most bins of one gather task (fill_range)
 constexpr uint64_t kGroupBytes = uint64_t(1) << 30; // estimated memory of one band of pixels
 
 typedef float v8f __attribute__((vector_size(32)));
@@ -199,28 +199,38 @@ void interleave_rows(const float* vals, std::size_t n, std::size_t mcount, float
 }
 
 // Fills the table's rows [0, r1 − r0) with the values of materials
-// [m0, m0 + mcount) at the compact bins [r0, r1): per chunk of bins (in
-// parallel), the block's materials are gathered into the worker's scratch,
-// then interleaved into the rows while both are in L2.
+// [m0, m0 + mcount) at the compact bins [r0, r1): the bins are split in
+// parts, as few as the workers allow, whose block of materials is gathered
+// into the worker's scratch, then interleaved into the rows. Long parts make
+// long reads: the gather of a file basis took 0.38–0.39 s in one or two
+// parts per worker, against 0.44–0.47 s in parts of 4096 bins (more, shorter
+// system calls) and 0.44 s in parts of 16384 without the rounding to the
+// workers (three parts on two). Parts of at most kPartBins keep the scratch
+// at 1.5 MB per worker.
 bool fill_range(const Basis& basis, const std::vector<uint32_t>& bins, std::size_t r0,
     std::size_t r1, std::size_t m0, std::size_t mcount, std::vector<std::vector<float>>& scratch,
     float* table, std::string& error)
 {
     std::string gather_error;
     std::atomic<bool> failed{false};
-    const std::size_t nchunks = (r1 - r0 + kGatherChunk - 1) / kGatherChunk;
-    detail::parallel_for_each(nchunks, int(scratch.size()), [&](std::size_t chunk, int worker) {
-        const std::size_t b0 = r0 + chunk * kGatherChunk, n = std::min(kGatherChunk, r1 - b0);
-        float* vals = scratch[std::size_t(worker)].data();
+    const std::size_t workers = scratch.size();
+    const std::size_t nparts
+        = (r1 - r0 + workers * kPartBins - 1) / (workers * kPartBins) * workers;
+    const std::size_t part = (r1 - r0 + nparts - 1) / nparts;
+    detail::parallel_for_each(nparts, int(workers), [&](std::size_t p, int worker) {
+        const std::size_t b0 = std::min(r1, r0 + p * part), n = std::min(part, r1 - b0);
+        if (n == 0)
+            return;
+        std::vector<float>& vals = scratch[std::size_t(worker)];
         for (std::size_t mi = 0; mi < mcount && !failed; ++mi) {
             std::string err;
-            if (!basis.gather(m0 + mi, bins.data() + b0, n, vals + mi * 3 * n, err)
+            if (!basis.gather(m0 + mi, bins.data() + b0, n, vals.data() + mi * 3 * n, err)
                 && !failed.exchange(true))
                 gather_error = err;
         }
         if (failed)
             return;
-        interleave_rows(vals, n, mcount, table + (b0 - r0) * kRow);
+        interleave_rows(vals.data(), n, mcount, table + (b0 - r0) * kRow);
     });
     if (failed)
         error = "render_basis_images: " + gather_error;
@@ -262,8 +272,8 @@ bool render_part(const Basis& basis, const Probe& probe, const ReflectanceMap& p
         const std::size_t p0 = std::min(npix, tile * pairs.tile_size);
         return std::min(npix, p0 + pairs.tile_size) - p0;
     };
-    // Per worker: one chunk's values of every material of a block (channel-planar).
-    std::vector<std::vector<float>> scratch(threads, std::vector<float>(kBlock * 3 * kGatherChunk));
+    // Per worker: a part's values of every material of a block (channel-planar).
+    std::vector<std::vector<float>> scratch(std::size_t(threads), std::vector<float>(kBlock * 3 * kPartBins));
     const std::size_t nblocks = (nmat + kBlock - 1) / kBlock;
     for (std::size_t blk = 0; blk < nblocks; ++blk) {
         const std::size_t m0 = blk * kBlock, mcount = std::min<std::size_t>(kBlock, nmat - m0);
