@@ -681,11 +681,34 @@ std::vector<float> rerender_at(
     for (int c = 0; c < 3; ++c) {
         std::fill(acc.begin(), acc.end(), 0.0);
         const std::vector<float>& w = weights[c];
-        for (std::size_t k = 0; k < images.brdfs && k < w.size(); ++k) {
-            double wk = w[k];
-            if (wk == 0)
-                continue;
-            const float* col = images.column(c, k);
+        std::vector<std::size_t> used;
+        for (std::size_t k = 0; k < images.brdfs && k < w.size(); ++k)
+            if (w[k] != 0)
+                used.push_back(k);
+        // kColumns columns per pass over acc (not one pass per column), each
+        // pixel's terms added in column order: the bits of one column at a
+        // time. A batch's estimates took 13.3–13.6 ms per map so, against
+        // 14.3–14.5 (four or eight columns alike).
+        constexpr std::size_t kColumns = 4;
+        std::size_t u = 0;
+        for (; u + kColumns <= used.size(); u += kColumns) {
+            double wq[kColumns];
+            const float* cq[kColumns];
+            for (std::size_t q = 0; q < kColumns; ++q) {
+                wq[q] = w[used[u + q]];
+                cq[q] = images.column(c, used[u + q]);
+            }
+            for (std::size_t p = 0; p < n; ++p) {
+                const std::size_t r = row(p);
+                double a = acc[p];
+                for (std::size_t q = 0; q < kColumns; ++q)
+                    a += wq[q] * cq[q][r];
+                acc[p] = a;
+            }
+        }
+        for (; u < used.size(); ++u) {
+            const double wk = w[used[u]];
+            const float* col = images.column(c, used[u]);
             for (std::size_t p = 0; p < n; ++p)
                 acc[p] += wk * col[row(p)];
         }
