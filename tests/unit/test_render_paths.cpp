@@ -454,6 +454,48 @@ TEST(RenderPaths, MixtureOfFilesReadsTheWholeTables)
     std::filesystem::remove_all(dir);
 }
 
+// The basis images of MERL files are those of the same tables in memory, bit
+// for bit, on any number of workers: each range of bins is gathered in one
+// part per worker (some of them empty when a range has fewer bins than
+// workers), and every part must land in its rows. Across worker counts the
+// pairs are tiled differently, so the images agree to round-off only.
+TEST(RenderPaths, BasisImagesOfFilesMatchTablesOnAnyWorkers)
+{
+    const std::string dir = scratch_dir("parts");
+    std::filesystem::create_directories(dir);
+    std::vector<MerlTable> tables = two_tables();
+    std::string err;
+    for (const MerlTable& t : tables)
+        ASSERT_TRUE(write_merl(dir + "/" + t.name + ".binary", t, err)) << err;
+    auto files = Basis::open(dir, {}, err);
+    ASSERT_TRUE(files) << err;
+    auto memory = Basis::from_tables({tables[1], tables[0]}); // the files' order
+    const ReflectanceMap map = sphere_geometry(32);
+    const Probe probe = builtin_spec("sky:width=256");
+    BasisImages first;
+    for (int workers : {1, 2, 3, 7}) {
+        RenderOptions opt;
+        opt.nthreads = workers;
+        BasisImages from_files, from_memory;
+        ASSERT_TRUE(render_basis_images(*files, probe, map, opt, from_files, err)) << err;
+        ASSERT_TRUE(render_basis_images(*memory, probe, map, opt, from_memory, err)) << err;
+        EXPECT_EQ(from_files.values, from_memory.values) << workers << " workers";
+        if (first.values.empty()) {
+            first = from_files;
+            continue;
+        }
+        float peak = 0;
+        for (float v : first.values)
+            peak = std::max(peak, v);
+        ASSERT_GT(peak, 0.0f);
+        ASSERT_EQ(from_files.values.size(), first.values.size());
+        for (std::size_t k = 0; k < first.values.size(); ++k)
+            ASSERT_NEAR(from_files.values[k], first.values[k], 1e-5 * peak)
+                << k << ", " << workers << " workers";
+    }
+    std::filesystem::remove_all(dir);
+}
+
 // One lit texel of radiance L and solid angle Δω is a directional light of
 // intensity L·Δω toward its centre.
 TEST(RenderPaths, DirectionalMatchesOneTexelProbe)
