@@ -273,7 +273,8 @@ bool render_part(const Basis& basis, const Probe& probe, const ReflectanceMap& p
         return std::min(npix, p0 + pairs.tile_size) - p0;
     };
     // Per worker: a part's values of every material of a block (channel-planar).
-    std::vector<std::vector<float>> scratch(std::size_t(threads), std::vector<float>(kBlock * 3 * kPartBins));
+    std::vector<std::vector<float>> scratch(
+        std::size_t(threads), std::vector<float>(kBlock * 3 * kPartBins));
     const std::size_t nblocks = (nmat + kBlock - 1) / kBlock;
     for (std::size_t blk = 0; blk < nblocks; ++blk) {
         const std::size_t m0 = blk * kBlock, mcount = std::min<std::size_t>(kBlock, nmat - m0);
