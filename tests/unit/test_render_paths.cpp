@@ -415,6 +415,28 @@ TEST(RenderPaths, WholeTableMatchesTheChunksBins)
     }
 }
 
+namespace {
+
+// `tables` written as MERL files into the new directory `dir`, opened as a
+// basis (null, with a test failure, when that fails).
+std::shared_ptr<Basis> open_as_files(
+    const std::vector<MerlTable>& tables, const std::string& dir)
+{
+    std::filesystem::create_directories(dir);
+    std::string err;
+    for (const MerlTable& t : tables)
+        if (!write_merl(dir + "/" + t.name + ".binary", t, err)) {
+            ADD_FAILURE() << err;
+            return nullptr;
+        }
+    auto files = Basis::open(dir, {}, err);
+    if (!files)
+        ADD_FAILURE() << err;
+    return files;
+}
+
+} // namespace
+
 // MERL files are read by the page: a mixture over files reads each of its
 // tables whole, once (more bins than its pixels reach, in a few large reads),
 // and renders the same image, bit for bit, as over the same tables in memory,
@@ -422,13 +444,10 @@ TEST(RenderPaths, WholeTableMatchesTheChunksBins)
 TEST(RenderPaths, MixtureOfFilesReadsTheWholeTables)
 {
     const std::string dir = scratch_dir("runs");
-    std::filesystem::create_directories(dir);
-    std::vector<MerlTable> tables = two_tables();
+    const std::vector<MerlTable> tables = two_tables();
     std::string err;
-    for (const MerlTable& t : tables)
-        ASSERT_TRUE(write_merl(dir + "/" + t.name + ".binary", t, err)) << err;
-    auto files = Basis::open(dir, {}, err);
-    ASSERT_TRUE(files) << err;
+    auto files = open_as_files(tables, dir);
+    ASSERT_TRUE(files);
     ASSERT_EQ(files->names(), (std::vector<std::string>{"ggx", "lambert"}));
     EXPECT_EQ(files->bins_per_read(0), 256u);
     auto memory = Basis::from_tables({tables[1], tables[0]}); // the files' order
@@ -455,20 +474,18 @@ TEST(RenderPaths, MixtureOfFilesReadsTheWholeTables)
 }
 
 // The basis images of MERL files are those of the same tables in memory, bit
-// for bit, on any number of workers: each range of bins is gathered in one
-// part per worker (some of them empty when a range has fewer bins than
-// workers), and every part must land in its rows. Across worker counts the
-// pairs are tiled differently, so the images agree to round-off only.
+// for bit, on any number of workers: each range of bins is gathered in
+// parts, a multiple of the worker count (some of them empty when a range has
+// fewer bins than workers), and every part must land in its rows. Across
+// worker counts the pairs are tiled differently, so the images agree to
+// round-off only.
 TEST(RenderPaths, BasisImagesOfFilesMatchTablesOnAnyWorkers)
 {
     const std::string dir = scratch_dir("parts");
-    std::filesystem::create_directories(dir);
-    std::vector<MerlTable> tables = two_tables();
+    const std::vector<MerlTable> tables = two_tables();
     std::string err;
-    for (const MerlTable& t : tables)
-        ASSERT_TRUE(write_merl(dir + "/" + t.name + ".binary", t, err)) << err;
-    auto files = Basis::open(dir, {}, err);
-    ASSERT_TRUE(files) << err;
+    auto files = open_as_files(tables, dir);
+    ASSERT_TRUE(files);
     auto memory = Basis::from_tables({tables[1], tables[0]}); // the files' order
     const ReflectanceMap map = sphere_geometry(32);
     const Probe probe = builtin_spec("sky:width=256");
