@@ -96,8 +96,9 @@ AlignedFloats aligned_floats(std::size_t n)
 
 constexpr std::size_t kAccWidth = 3 * kRow; // light channels × row
 // Pairs ahead whose table row is fetched: a range's table (up to 6 MB) does
-// not stay in L2. The product took 0.16 s with 96 (64 to 128
-// alike), 0.21–0.22 s with 24 and 0.28 s with 12 (bench_transport, both bases).
+// not stay in L2. The product took 0.16 s with 96 (64 to 128 alike) and
+// 0.21–0.22 s with 24 on both of bench_transport's bases, 0.28 s with 12 on
+// the synthetic one.
 constexpr std::size_t kPrefetch = 96;
 using Entry = detail::PairSet::Entry;
 
