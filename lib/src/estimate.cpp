@@ -468,11 +468,24 @@ const solver::Inequalities* subset_rows(const SubsetPrep& p, const solver::Inequ
     return rows;
 }
 
-/// One solve of a prepared subset at relative λ `l`: non-negative (with the
-/// early stop on its path), or signed (kept ≥ 0 at `rows` when there are
-/// any; then `factor`, of the same system and regulariser, when given).
-bool attempt_subset(const SubsetPrep& p, const SubsetSolve& how, bool nonneg, double l,
-    const solver::Inequalities* rows, double pixels, Attempt& t, std::string& error,
+/// The factor of G + D of a signed solve of `p` under `reg` (ridge_for):
+/// through the Gram set of channel c, shared by every map fitted against it,
+/// where λ is fixed; its own where GCV chooses λ per map (a new ridge each
+/// time), or without a Gram set.
+std::shared_ptr<const solver::RidgeFactor> signed_factor(
+    GramSet* gs, int c, const SubsetPrep& p, const SubsetSolve& how, const solver::Regulariser& reg)
+{
+    if (gs && !how.lambda_auto)
+        return gs->ridge_factor(c, p.in.idx, p.in.sub, reg);
+    return std::make_shared<const solver::RidgeFactor>(p.in.sub, reg);
+}
+
+/// One solve of a prepared subset of channel c at relative λ `l`:
+/// non-negative (with the early stop on its path), or signed (kept ≥ 0 at
+/// `rows` when there are any, through `factor` when given, else
+/// signed_factor's).
+bool attempt_subset(GramSet* gs, int c, const SubsetPrep& p, const SubsetSolve& how, bool nonneg,
+    double l, const solver::Inequalities* rows, double pixels, Attempt& t, std::string& error,
     const solver::RidgeFactor* factor = nullptr)
 {
     const solver::NormalSystem& sub = p.in.sub;
@@ -482,10 +495,14 @@ bool attempt_subset(const SubsetPrep& p, const SubsetSolve& how, bool nonneg, do
     t.plausible = !nonneg && rows && rows->rows > 0;
     const bool early = nonneg && how.stop != SparseStop::None;
     std::vector<std::vector<double>> path;
+    std::shared_ptr<const solver::RidgeFactor> own;
+    if (t.plausible && !factor) {
+        own = signed_factor(gs, c, p, how, t.reg);
+        factor = own.get();
+    }
     bool ok = nonneg
         ? solver::solve_nonnegative(sub, t.reg, t.w, t.rep, error, early ? &path : nullptr)
-        : t.plausible ? (factor ? factor->solve_constrained(*rows, t.w, t.rep, error)
-                                : solver::solve_constrained(sub, t.reg, *rows, t.w, t.rep, error))
+        : t.plausible ? factor->solve_constrained(sub, t.reg, *rows, t.w, t.rep, error)
                       : solver::solve_regularised(sub, t.reg, t.w, t.rep, error);
     if (!ok)
         return false;
@@ -535,17 +552,17 @@ double aic_of_nonnegative(const SubsetPrep& p, const SubsetSolve& how, double pi
 /// The signed alternative: its dof (known before its solve), then, unless
 /// the non-negative solve's criterion is given (`aic_nonneg`) and 2·dof alone
 /// reaches it (RSS ≥ 0: e.g. a noise-free map fitted exactly), the solve.
-void signed_alternative(const SubsetPrep& p, const SubsetSolve& how,
+void signed_alternative(GramSet* gs, int c, const SubsetPrep& p, const SubsetSolve& how,
     const solver::Inequalities* rows, double pixels, const double* aic_nonneg, SignedAlternative& s)
 {
     const double l = signed_lambda_of(p, how);
     const solver::Regulariser reg = ridge_for(p.in, p.prior, p.sigma2, l, p.foreign);
     // One factor of G + D for the dof and the solve.
-    const solver::RidgeFactor factor(p.in.sub, reg);
-    s.dof = factor.dof();
+    const std::shared_ptr<const solver::RidgeFactor> factor = signed_factor(gs, c, p, how, reg);
+    s.dof = factor->dof();
     s.solved = !aic_nonneg || 2 * s.dof < *aic_nonneg;
     if (s.solved)
-        s.ok = attempt_subset(p, how, false, l, rows, pixels, s.t, s.error, &factor);
+        s.ok = attempt_subset(gs, c, p, how, false, l, rows, pixels, s.t, s.error, factor.get());
 }
 
 /// The subset's result: the non-negative (or only) solve `best`, or the
@@ -617,14 +634,14 @@ bool solve_subset(GramSet* gs, int c, const solver::NormalSystem& full,
     solver::Inequalities own;
     const solver::Inequalities* rows = subset_rows(p, how.lattice, members.size(), own);
     Attempt best;
-    if (!attempt_subset(p, how, how.nonnegative, p.lam, rows, pixels, best, error))
+    if (!attempt_subset(gs, c, p, how, how.nonnegative, p.lam, rows, pixels, best, error))
         return false;
     SignedAlternative alt;
     const bool with_alt = how.nonnegative && how.signed_alternative;
     if (with_alt) {
         double s2 = 0;
         const double aic_nonneg = aic_of_nonnegative(p, how, pixels, best, s2);
-        signed_alternative(p, how, rows, pixels, &aic_nonneg, alt);
+        signed_alternative(gs, c, p, how, rows, pixels, &aic_nonneg, alt);
     }
     return finish_subset(
         full, members, p, how, pixels, best, with_alt ? &alt : nullptr, out, error);
@@ -1022,8 +1039,8 @@ bool solve_classes(const FitProblem& pb, const ClassModel& model, const Estimate
             rows = subset_rows(cw.prep, cs.how.lattice, cs.members.size(), own);
         }
         if (task.step == Step::Primary) {
-            cw.primary_ok = attempt_subset(cw.prep, cs.how, cs.how.nonnegative, cw.prep.lam, rows,
-                pixels, cw.primary, cw.primary_error);
+            cw.primary_ok = attempt_subset(pb.gram.get(), int(t % 3), cw.prep, cs.how,
+                cs.how.nonnegative, cw.prep.lam, rows, pixels, cw.primary, cw.primary_error);
             cw.primary_done.store(true, std::memory_order_release);
         } else {
             // The non-negative solve's criterion, when it is done (always on
@@ -1033,7 +1050,8 @@ bool solve_classes(const FitProblem& pb, const ClassModel& model, const Estimate
             if (known && cw.primary_ok)
                 aic = aic_of_nonnegative(cw.prep, cs.how, pixels, cw.primary, s2);
             if (!known || cw.primary_ok)
-                signed_alternative(cw.prep, cs.how, rows, pixels, known ? &aic : nullptr, cw.alt);
+                signed_alternative(pb.gram.get(), int(t % 3), cw.prep, cs.how, rows, pixels,
+                    known ? &aic : nullptr, cw.alt);
         }
     });
     std::vector<ChannelResult> solved(3 * classes);

@@ -59,6 +59,25 @@ std::shared_ptr<const solver::Inequalities> GramSet::lattice_rows(
         [&]() { return std::make_shared<const solver::Inequalities>(make()); });
 }
 
+std::shared_ptr<const solver::RidgeFactor> GramSet::ridge_factor(int c, const std::vector<int>& idx,
+    const solver::NormalSystem& sub, const solver::Regulariser& reg)
+{
+    std::string key(1, char('0' + c));
+    key.append(reinterpret_cast<const char*>(idx.data()), idx.size() * sizeof(int));
+    key.append(reinterpret_cast<const char*>(reg.diag.data()), reg.diag.size() * sizeof(double));
+    {
+        std::lock_guard<std::mutex> lock(m_mutex);
+        auto it = m_factors.find(key);
+        if (it != m_factors.end())
+            return it->second;
+    }
+    auto made = std::make_shared<const solver::RidgeFactor>(sub, reg);
+    std::lock_guard<std::mutex> lock(m_mutex);
+    if (m_factors.size() >= kMaxRidgeFactors && !m_factors.count(key))
+        m_factors.clear();
+    return m_factors.emplace(key, std::move(made)).first->second;
+}
+
 namespace {
 
 constexpr int kGramFormat = 2; // 2: blob.h fields

@@ -21,7 +21,8 @@ namespace detail {
 
 /// Gram matrices of one set of basis images, plus what every map of a batch
 /// fitted against them needs again, made on first use: eigen-decompositions
-/// of member blocks (for GCV) and a class model's lattice rows over a class.
+/// of member blocks (for GCV), a class model's lattice rows over a class, and
+/// the factors of the signed class solves.
 struct GramSet {
     std::size_t pixels = 0, brdfs = 0;
     std::vector<double> gram[3];
@@ -35,10 +36,19 @@ struct GramSet {
     std::shared_ptr<const solver::Inequalities> lattice_rows(
         const std::string& key, const std::function<solver::Inequalities()>& make);
 
+    /// The RidgeFactor of the block `idx` (system `sub`) of channel c under
+    /// the ridge reg.diag, made once. At most kMaxRidgeFactors are kept (each
+    /// holds k² doubles); one more replaces them all, as a new setting of λ
+    /// makes a new set.
+    std::shared_ptr<const solver::RidgeFactor> ridge_factor(int c, const std::vector<int>& idx,
+        const solver::NormalSystem& sub, const solver::Regulariser& reg);
+    static constexpr std::size_t kMaxRidgeFactors = 24;
+
 private:
     std::mutex m_mutex;
     std::unordered_map<std::string, std::shared_ptr<const solver::Spectrum>> m_spectra;
     std::unordered_map<std::string, std::shared_ptr<const solver::Inequalities>> m_rows;
+    std::unordered_map<std::string, std::shared_ptr<const solver::RidgeFactor>> m_factors;
 };
 
 /// What a GramCache holds: sets by key, most recently used first.

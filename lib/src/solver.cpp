@@ -17,6 +17,7 @@
 #include <cstring>
 #include <limits>
 #include <memory>
+#include <mutex>
 #include <sstream>
 
 namespace merlfit {
@@ -48,7 +49,9 @@ struct Equilibrated {
     VectorXd r;
 };
 
-Equilibrated equilibrate(const NormalSystem& sys, const Regulariser& reg, int& excluded)
+/// The kept unknowns, their scales and Ã of equilibrate(): what depends on
+/// G and D alone (r̃ is left empty).
+Equilibrated equilibrate_matrix(const NormalSystem& sys, const Regulariser& reg, int& excluded)
 {
     const int k = sys.k;
     std::vector<double> diag(k);
@@ -66,15 +69,8 @@ Equilibrated equilibrate(const NormalSystem& sys, const Regulariser& reg, int& e
     const int n = int(e.keep.size());
     e.scale.resize(n);
     e.A.resize(n, n);
-    e.r.resize(n);
     for (int a = 0; a < n; ++a)
         e.scale[a] = 1.0 / std::sqrt(diag[e.keep[a]]);
-    for (int a = 0; a < n; ++a) {
-        int i = e.keep[a];
-        double d = reg.diag.empty() ? 0.0 : reg.diag[i];
-        double mu = reg.mean.empty() ? 0.0 : reg.mean[i];
-        e.r[a] = (sys.rhs[i] + d * mu) * e.scale[a];
-    }
     // In tiles: G is read by rows and Ã (column-major) written by columns,
     // each a few cache lines per tile instead of one per value.
     constexpr int kTile = 16;
@@ -90,6 +86,28 @@ Equilibrated equilibrate(const NormalSystem& sys, const Regulariser& reg, int& e
                     e.A(a, c) = v * e.scale[a] * e.scale[c];
                 }
             }
+    return e;
+}
+
+/// r̃ of the kept unknowns `keep` (scales `scale`): (b + Dμ) scaled.
+VectorXd equilibrated_rhs(const std::vector<int>& keep, const VectorXd& scale,
+    const NormalSystem& sys, const Regulariser& reg)
+{
+    const int n = int(keep.size());
+    VectorXd r(n);
+    for (int a = 0; a < n; ++a) {
+        int i = keep[a];
+        double d = reg.diag.empty() ? 0.0 : reg.diag[i];
+        double mu = reg.mean.empty() ? 0.0 : reg.mean[i];
+        r[a] = (sys.rhs[i] + d * mu) * scale[a];
+    }
+    return r;
+}
+
+Equilibrated equilibrate(const NormalSystem& sys, const Regulariser& reg, int& excluded)
+{
+    Equilibrated e = equilibrate_matrix(sys, reg, excluded);
+    e.r = equilibrated_rhs(e.keep, e.scale, sys, reg);
     return e;
 }
 
@@ -306,30 +324,55 @@ std::string fmt(double v)
     return s.str();
 }
 
-bool check_input(
+bool sizes_error(
+    const char* fn, const NormalSystem& sys, const Regulariser& reg, std::string& error)
+{
+    error = std::string(fn) + ": inconsistent sizes (k " + std::to_string(std::max(sys.k, 0))
+        + ", gram " + std::to_string(sys.gram.size()) + ", rhs " + std::to_string(sys.rhs.size())
+        + ", mean " + std::to_string(reg.mean.size()) + ", diag " + std::to_string(reg.diag.size())
+        + ")";
+    return false;
+}
+
+bool non_finite_error(const char* fn, std::string& error)
+{
+    error = std::string(fn) + ": non-finite value in the normal equations";
+    return false;
+}
+
+/// What check_input asks of G and D (all a RidgeFactor depends on).
+bool check_factor_input(
     const char* fn, const NormalSystem& sys, const Regulariser& reg, std::string& error)
 {
     const std::size_t k = std::size_t(std::max(sys.k, 0));
-    if (sys.gram.size() != k * k || sys.rhs.size() != k
-        || (!reg.mean.empty() && reg.mean.size() != k)
-        || (!reg.diag.empty() && reg.diag.size() != k)) {
-        error = std::string(fn) + ": inconsistent sizes (k " + std::to_string(k) + ", gram "
-            + std::to_string(sys.gram.size()) + ", rhs " + std::to_string(sys.rhs.size())
-            + ", mean " + std::to_string(reg.mean.size()) + ", diag "
-            + std::to_string(reg.diag.size()) + ")";
-        return false;
-    }
-    if (!all_finite(sys.gram) || !all_finite(sys.rhs) || !std::isfinite(sys.yy)
-        || !all_finite(reg.mean) || !all_finite(reg.diag)) {
-        error = std::string(fn) + ": non-finite value in the normal equations";
-        return false;
-    }
+    if (sys.gram.size() != k * k || (!reg.diag.empty() && reg.diag.size() != k))
+        return sizes_error(fn, sys, reg, error);
+    if (!all_finite(sys.gram) || !all_finite(reg.diag))
+        return non_finite_error(fn, error);
     for (double d : reg.diag)
         if (d < 0) {
             error = std::string(fn) + ": negative regulariser weight " + fmt(d);
             return false;
         }
     return true;
+}
+
+/// What check_input asks of b, yᵀy and μ (what each map brings).
+bool check_map_input(
+    const char* fn, const NormalSystem& sys, const Regulariser& reg, std::string& error)
+{
+    const std::size_t k = std::size_t(std::max(sys.k, 0));
+    if (sys.rhs.size() != k || (!reg.mean.empty() && reg.mean.size() != k))
+        return sizes_error(fn, sys, reg, error);
+    if (!all_finite(sys.rhs) || !std::isfinite(sys.yy) || !all_finite(reg.mean))
+        return non_finite_error(fn, error);
+    return true;
+}
+
+bool check_input(
+    const char* fn, const NormalSystem& sys, const Regulariser& reg, std::string& error)
+{
+    return check_factor_input(fn, sys, reg, error) && check_map_input(fn, sys, reg, error);
 }
 
 } // namespace
@@ -592,24 +635,54 @@ double ridge_dof(const NormalSystem& sys, const Regulariser& reg)
 }
 
 struct RidgeFactor::Impl {
-    const NormalSystem& sys;
-    const Regulariser& reg;
-    bool valid = false; // check_input passed
+    int k = 0;
+    bool valid = false; // check_factor_input passed
     std::string error; // its message otherwise
     int excluded = 0;
-    Equilibrated e;
-    Eigen::LLT<MatrixXd> llt; // of e.A (when e keeps an unknown)
+    std::vector<int> keep; // of equilibrate()
+    VectorXd scale;
+    std::vector<double> diag; // D
+    Eigen::LLT<MatrixXd> llt; // of Ã (when an unknown is kept)
+    // Ã with a ridge of 1e-10 where Ã is singular or nearly (no ridge): the
+    // smallest that makes the problem strictly convex, so its optimum is unique.
+    bool ridged_used = false;
+    Eigen::LLT<MatrixXd> ridged;
+    double rcond = 0; // of the factor solves use
+    // dof(): made on first use where it needs llt alone, else here.
+    mutable std::once_flag dof_made;
+    mutable double dof = NAN;
+    bool dof_from_llt = false;
 
-    Impl(const NormalSystem& s, const Regulariser& r)
-        : sys(s)
-        , reg(r)
+    Impl(const NormalSystem& sys, const Regulariser& reg)
+        : k(sys.k)
+        , diag(reg.diag)
     {
-        valid = check_input("solve_constrained", sys, reg, error);
-        if (!valid)
-            return;
-        e = equilibrate(sys, reg, excluded);
-        if (!e.keep.empty())
-            llt.compute(e.A);
+        valid = check_factor_input("solve_constrained", sys, reg, error);
+        const std::size_t kk = std::size_t(std::max(k, 0));
+        const bool sizes
+            = sys.gram.size() == kk * kk && (reg.diag.empty() || reg.diag.size() == kk);
+        if (valid) {
+            Equilibrated e = equilibrate_matrix(sys, reg, excluded);
+            keep = std::move(e.keep);
+            scale = std::move(e.scale);
+            if (!keep.empty()) {
+                llt.compute(e.A);
+                rcond = llt.info() == Eigen::Success ? llt.rcond() : 0.0;
+                if (!(rcond * kMaxCondition >= 1)) {
+                    ridged_used = true;
+                    e.A.diagonal().array() += 1e-10;
+                    ridged.compute(e.A);
+                    rcond = ridged.info() == Eigen::Success ? ridged.rcond() : 0.0;
+                }
+            }
+        }
+        // ridge_dof's matrix is the equilibrated one when no unknown is
+        // excluded (its scale is 1/sqrt(H_ii) too): then its factor is this
+        // one, bit for bit.
+        dof_from_llt
+            = !reg.diag.empty() && valid && int(keep.size()) == k && llt.info() == Eigen::Success;
+        if (!dof_from_llt)
+            dof = reg.diag.empty() || !sizes ? double(k) : ridge_dof(sys, reg);
     }
 };
 
@@ -623,37 +696,42 @@ RidgeFactor::~RidgeFactor() = default;
 double RidgeFactor::dof() const
 {
     const Impl& m = *m_impl;
-    const int k = m.sys.k;
-    if (m.reg.diag.empty())
-        return double(k);
-    // ridge_dof's matrix is the equilibrated one when no unknown is excluded
-    // (its scale is 1/sqrt(H_ii) too): then its factor is this one, bit for bit.
-    if (!m.valid || int(m.e.keep.size()) != k || m.llt.info() != Eigen::Success)
-        return ridge_dof(m.sys, m.reg);
-    const MatrixXd Linv = m.llt.matrixL().solve(MatrixXd::Identity(k, k));
-    double dof = double(k);
-    for (int i = 0; i < k; ++i)
-        dof -= m.reg.diag[std::size_t(i)] * m.e.scale[i] * m.e.scale[i] * Linv.col(i).squaredNorm();
-    return std::isfinite(dof) ? std::min(std::max(dof, 0.0), double(k)) : double(k);
+    if (!m.dof_from_llt)
+        return m.dof;
+    std::call_once(m.dof_made, [&m]() {
+        const int k = m.k;
+        const MatrixXd Linv = m.llt.matrixL().solve(MatrixXd::Identity(k, k));
+        double dof = double(k);
+        for (int i = 0; i < k; ++i)
+            dof -= m.diag[std::size_t(i)] * m.scale[i] * m.scale[i] * Linv.col(i).squaredNorm();
+        m.dof = std::isfinite(dof) ? std::min(std::max(dof, 0.0), double(k)) : double(k);
+    });
+    return m.dof;
 }
 
 bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const Inequalities& ineq,
     std::vector<double>& w, SolveReport& report, std::string& error)
 {
-    return RidgeFactor(sys, reg).solve_constrained(ineq, w, report, error);
+    return RidgeFactor(sys, reg).solve_constrained(sys, reg, ineq, w, report, error);
 }
 
-bool RidgeFactor::solve_constrained(
+bool RidgeFactor::solve_constrained(const NormalSystem& sys, const Regulariser& reg,
     const Inequalities& ineq, std::vector<double>& w, SolveReport& report, std::string& error) const
 {
     const Impl& m = *m_impl;
-    const Equilibrated& e = m.e;
     report = SolveReport();
     if (!m.valid) {
         error = m.error;
         return false;
     }
-    const int k = m.sys.k;
+    if (sys.k != m.k || reg.diag != m.diag) {
+        error = "solve_constrained: a factor of " + std::to_string(m.k)
+            + " unknowns asked to solve another system (" + std::to_string(sys.k) + " unknowns)";
+        return false;
+    }
+    if (!check_map_input("solve_constrained", sys, reg, error))
+        return false;
+    const int k = m.k;
     auto bad_rows = [&]() {
         error = "solve_constrained: " + std::to_string(ineq.values.size())
             + " finite constraint values expected as " + std::to_string(ineq.rows) + " rows of "
@@ -663,31 +741,22 @@ bool RidgeFactor::solve_constrained(
     if (ineq.rows < 0 || ineq.values.size() != std::size_t(ineq.rows) * std::size_t(k))
         return bad_rows();
     report.excluded = m.excluded;
-    const int n = int(e.keep.size());
+    const int n = int(m.keep.size());
     w.assign(std::size_t(k), 0.0);
     report.path = n == 0 ? "none" : "qp";
     if (n == 0)
         return all_finite(ineq.values) || bad_rows();
-    const Eigen::LLT<MatrixXd>* factor = &m.llt;
-    Eigen::LLT<MatrixXd> ridged;
-    double rc = m.llt.info() == Eigen::Success ? m.llt.rcond() : 0.0;
-    if (!(rc * kMaxCondition >= 1)) {
-        // Singular or nearly (no ridge): the smallest ridge that makes the
-        // problem strictly convex, so its optimum is unique.
-        MatrixXd A = e.A;
-        A.diagonal().array() += 1e-10;
-        ridged.compute(A);
-        factor = &ridged;
+    if (m.ridged_used) {
         report.fell_back = true;
-        if (ridged.info() != Eigen::Success) {
+        if (m.ridged.info() != Eigen::Success) {
             error = "solve_constrained: the system is not positive semi-definite";
             return false;
         }
-        rc = ridged.rcond();
     }
-    const Eigen::LLT<MatrixXd>& llt = *factor;
+    const Eigen::LLT<MatrixXd>& llt = m.ridged_used ? m.ridged : m.llt;
+    const double rc = m.rcond;
     report.condition = rc > 0 ? 1.0 / rc : std::numeric_limits<double>::infinity();
-    const VectorXd xu = llt.solve(e.r);
+    const VectorXd xu = llt.solve(equilibrated_rhs(m.keep, m.scale, sys, reg));
     // The rows stay as given (no copy: a lattice has thousands): a round
     // scans A w in original units, and only a violated row is scaled to
     // equilibrated units and unit norm (the feasible set is the same), to
@@ -699,12 +768,12 @@ bool RidgeFactor::solve_constrained(
     auto scaled_row = [&](int b) {
         VectorXd r(n);
         for (int a = 0; a < n; ++a)
-            r[a] = row(b)[e.keep[a]] * e.scale[a];
+            r[a] = row(b)[m.keep[a]] * m.scale[a];
         return r;
     };
     VectorXd x = xu, wk = VectorXd::Zero(k), scale = VectorXd::Zero(k);
     for (int a = 0; a < n; ++a)
-        scale[e.keep[a]] = e.scale[a];
+        scale[m.keep[a]] = m.scale[a];
     // Norms of the rows of scaled_row, made when a row is first violated (< 0: not yet).
     std::vector<double> norms(std::size_t(ineq.rows), -1.0);
     MatrixXd V(n, 0), Q(0, 0); // over the working set (below)
@@ -723,7 +792,7 @@ bool RidgeFactor::solve_constrained(
         && bound_values > 0 && std::isfinite(ineq.abs_max);
     for (;;) {
         for (int a = 0; a < n; ++a)
-            wk[e.keep[a]] = x[a] * e.scale[a];
+            wk[m.keep[a]] = x[a] * m.scale[a];
         VectorXd v(ineq.rows);
         row_products(ineq.values.data(), ineq.rows, std::size_t(k), wk.data(), v.data(),
             bounds ? ineq.block_lo.data() : nullptr, bounds ? ineq.block_hi.data() : nullptr,
@@ -800,7 +869,7 @@ bool RidgeFactor::solve_constrained(
     }
     report.rank = int(std::count_if(lambda.begin(), lambda.end(), [](double l) { return l > 0; }));
     for (int a = 0; a < n; ++a)
-        w[e.keep[a]] = x[a] * e.scale[a];
+        w[m.keep[a]] = x[a] * m.scale[a];
     if (!all_finite(w)) {
         error = "solve_constrained: non-finite solution (condition " + fmt(report.condition) + ")";
         return false;

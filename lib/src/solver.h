@@ -114,11 +114,13 @@ void bound_blocks(Inequalities& ineq);
 bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const Inequalities& ineq,
     std::vector<double>& w, SolveReport& report, std::string& error);
 
-/// G + D of one system and regulariser, equilibrated and Cholesky-factored
-/// once for the two questions a signed class solve asks of it: its ridge_dof,
-/// then its solve_constrained (the free function is one of these), dof()
-/// with the bits of ridge_dof, which factors the same matrix on its own.
-/// Refers to `sys` and `reg`, which must outlive it.
+/// G + D of one system's Gram and one ridge, equilibrated and Cholesky-factored
+/// once for the two questions a signed class solve asks of it: its ridge_dof
+/// (dof(), the bits of ridge_dof, which factors the same matrix on its own),
+/// then its solve_constrained (the free function is one of these). It keeps
+/// what it needs of G and D and depends on nothing else: every map fitted
+/// against one set of basis images (each its own b, yᵀy and prior mean μ)
+/// can share one. Safe to use from several threads at once.
 class RidgeFactor {
 public:
     RidgeFactor(const NormalSystem& sys, const Regulariser& reg);
@@ -126,10 +128,12 @@ public:
     RidgeFactor(const RidgeFactor&) = delete;
     RidgeFactor& operator=(const RidgeFactor&) = delete;
 
-    /// ridge_dof(sys, reg).
+    /// ridge_dof(sys, reg) of the system and regulariser it was made from.
     double dof() const;
-    /// solve_constrained(sys, reg, ineq, w, report, error).
-    bool solve_constrained(const Inequalities& ineq, std::vector<double>& w, SolveReport& report,
+    /// solve_constrained(sys, reg, ineq, w, report, error), where sys.gram and
+    /// reg.diag must be those it was made from (a different k or D is an error).
+    bool solve_constrained(const NormalSystem& sys, const Regulariser& reg,
+        const Inequalities& ineq, std::vector<double>& w, SolveReport& report,
         std::string& error) const;
 
 private:

@@ -458,6 +458,46 @@ TEST(Estimate, LatticeRowsKeptWithTheGramFollowTheLattice)
     EXPECT_EQ(fit_with(w.model, shared).weights, first.weights);
 }
 
+TEST(Estimate, SignedFactorsKeptWithTheGramServeEveryMap)
+{
+    // The factors of the signed solves are kept with the Gram matrices for
+    // the next map (they depend on G and the ridge alone): maps of other
+    // materials and other λ fitted one after another against one cache give
+    // the bits of fits against fresh caches, the default (non-negative with
+    // signed alternatives) and signed solves alike.
+    const World& w = world();
+    std::vector<ReflectanceMap> maps;
+    uint64_t seed = 11;
+    for (const char* name :
+        {"synth-plastic-red-rough", "synth-gold-glossy", "synth-plastic-red-rough"}) {
+        maps.push_back(map_of(*w.basis, w.sky, w.geo, std::size_t(material_index(*w.basis, name))));
+        add_noise(maps.back().rgb, 0.02, seed++);
+    }
+    auto fit_with = [&](const ReflectanceMap& map, bool nonneg, double lambda, GramCache& cache) {
+        EstimateOptions o;
+        o.nonnegative = nonneg;
+        o.lambda = lambda;
+        o.gram_cache = &cache;
+        Estimate e;
+        Error err;
+        EXPECT_TRUE(estimate_brdf(w.sky, map, w.model, o, e, err)) << err;
+        return e;
+    };
+    GramCache shared;
+    for (bool nonneg : {true, false})
+        for (double lambda : {double(NAN), 1e-6, double(NAN)})
+            for (const ReflectanceMap& map : maps) {
+                const Estimate kept = fit_with(map, nonneg, lambda, shared);
+                GramCache fresh;
+                const Estimate alone = fit_with(map, nonneg, lambda, fresh);
+                EXPECT_EQ(kept.weights, alone.weights) << nonneg << " " << lambda;
+                ASSERT_EQ(kept.candidates.size(), alone.candidates.size());
+                for (std::size_t j = 0; j < kept.candidates.size(); ++j)
+                    EXPECT_EQ(kept.candidates[j].error, alone.candidates[j].error);
+                EXPECT_EQ(kept.class_name, alone.class_name);
+            }
+}
+
 TEST(Estimate, SignedSolveKeepsTheSpecularPeakNonNegativeAtEveryBin)
 {
     // The plausibility lattice holds every bin of the class lattice (every

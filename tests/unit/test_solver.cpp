@@ -585,7 +585,7 @@ TEST(Solver, RidgeFactorGivesTheBitsOfTheFreeFunctions)
             std::vector<double> wf, w;
             SolveReport rf, r;
             std::string ef, e;
-            const bool okf = f.solve_constrained(A, wf, rf, ef);
+            const bool okf = f.solve_constrained(pr.sys, reg, A, wf, rf, ef);
             ASSERT_EQ(okf, solve_constrained(pr.sys, reg, A, w, r, e)) << ef << " / " << e;
             EXPECT_EQ(wf, w) << "seed " << seed << " t " << t;
             EXPECT_EQ(rf.iterations, r.iterations);
@@ -593,6 +593,49 @@ TEST(Solver, RidgeFactorGivesTheBitsOfTheFreeFunctions)
             EXPECT_EQ(rf.fell_back, r.fell_back);
         }
     }
+}
+
+TEST(Solver, RidgeFactorServesEveryMapOfItsGram)
+{
+    // A factor depends on G and D alone: made from one map's system, it
+    // solves another map's (its own b, yᵀy and prior mean) with the bits of
+    // the free function; a map with a non-finite b is an error that leaves
+    // the factor good for the next; another D is an error.
+    Problem pr = random_problem(60, 9, 120, 1.0);
+    const Regulariser reg = ridge(pr.k, 1e-2, 0.1);
+    const RidgeFactor f(pr.sys, reg);
+    Inequalities A = random_rows(300, pr.k, 121, 0.4, 1.0);
+    bound_blocks(A);
+    for (uint64_t seed = 122; seed < 126; ++seed) {
+        Problem other = random_problem(60, 9, seed, 1.0);
+        NormalSystem sys = pr.sys; // the same G
+        sys.rhs = other.sys.rhs;
+        sys.yy = other.sys.yy;
+        Regulariser r = reg;
+        for (double& m : r.mean)
+            m = 0.01 * double(seed - 120);
+        std::vector<double> wf, w;
+        SolveReport rf, rr;
+        std::string ef, e;
+        const bool okf = f.solve_constrained(sys, r, A, wf, rf, ef);
+        ASSERT_EQ(okf, solve_constrained(sys, r, A, w, rr, e)) << ef << " / " << e;
+        EXPECT_EQ(wf, w) << "seed " << seed;
+        EXPECT_EQ(rf.iterations, rr.iterations);
+        EXPECT_EQ(rf.condition, rr.condition);
+        EXPECT_EQ(f.dof(), ridge_dof(sys, r));
+        if (seed == 123) {
+            sys.rhs[4] = NAN;
+            EXPECT_FALSE(f.solve_constrained(sys, r, A, wf, rf, ef));
+            EXPECT_NE(ef.find("non-finite"), std::string::npos) << ef;
+        }
+    }
+    Regulariser other_ridge = reg;
+    other_ridge.diag[2] *= 2;
+    std::vector<double> w;
+    SolveReport rep;
+    std::string err;
+    EXPECT_FALSE(f.solve_constrained(pr.sys, other_ridge, A, w, rep, err));
+    EXPECT_NE(err.find("another system"), std::string::npos) << err;
 }
 
 TEST(Solver, ConstrainedRejectsBadRows)
