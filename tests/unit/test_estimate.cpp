@@ -547,6 +547,62 @@ TEST(Estimate, SignedAlternativeSkippedOnlyWhereItCannotWin)
         EXPECT_NE(ed.channel[c].path, "qp");
 }
 
+TEST(Estimate, MapNoiseIsTheMedianOfSecondDifferences)
+{
+    // estimate_map_noise against its definition, with std::nth_element for
+    // the median: noisy maps, a map of few distinct values (many equal
+    // differences, most of them 0) and a map with every other pixel unused.
+    const World& w = world();
+    auto reference = [](const ReflectanceMap& map) {
+        const int W = map.width;
+        std::vector<long> at(std::size_t(W) * W, -1);
+        for (std::size_t p = 0; p < map.size(); ++p)
+            at[map.pixels[p]] = long(p);
+        std::vector<float> d;
+        auto triple = [&](std::size_t a, std::size_t b, std::size_t c) {
+            if (at[a] < 0 || at[b] < 0 || at[c] < 0)
+                return;
+            for (std::size_t ch = 0; ch < 3; ++ch)
+                d.push_back(float(std::abs(double(map.rgb[3 * at[a] + ch])
+                    - 2.0 * map.rgb[3 * at[b] + ch] + map.rgb[3 * at[c] + ch])));
+        };
+        for (int j = 0; j < W; ++j)
+            for (int i = 1; i + 1 < W; ++i) {
+                triple(
+                    std::size_t(j) * W + i - 1, std::size_t(j) * W + i, std::size_t(j) * W + i + 1);
+                triple(
+                    std::size_t(i - 1) * W + j, std::size_t(i) * W + j, std::size_t(i + 1) * W + j);
+            }
+        double ss = 0;
+        for (float v : map.rgb)
+            ss += double(v) * v;
+        std::nth_element(d.begin(), d.begin() + std::ptrdiff_t(d.size() / 2), d.end());
+        return 1.4826 * d[d.size() / 2] / std::sqrt(6.0) / std::sqrt(ss / double(map.rgb.size()));
+    };
+    for (std::size_t m = 0; m < w.basis->materials(); m += 3) {
+        ReflectanceMap map = map_of(*w.basis, w.sky, w.geo, m);
+        add_noise(map.rgb, 0.01 * double(m % 4), 300 + m);
+        EXPECT_EQ(estimate_map_noise(map), reference(map)) << m;
+    }
+    ReflectanceMap coarse = map_of(*w.basis, w.sky, w.geo, 0);
+    for (float& v : coarse.rgb)
+        v = std::round(v * 4) / 4;
+    EXPECT_EQ(estimate_map_noise(coarse), reference(coarse));
+    ReflectanceMap sparse = map_of(*w.basis, w.sky, w.geo, 1);
+    add_noise(sparse.rgb, 0.02, 9);
+    ReflectanceMap half = sparse;
+    half.pixels.clear();
+    half.normals.clear();
+    half.rgb.clear();
+    for (std::size_t p = 0; p < sparse.size(); p += 2) {
+        half.pixels.push_back(sparse.pixels[p]);
+        half.normals.push_back(sparse.normals[p]);
+        half.rgb.insert(half.rgb.end(), sparse.rgb.begin() + std::ptrdiff_t(3 * p),
+            sparse.rgb.begin() + std::ptrdiff_t(3 * p + 3));
+    }
+    EXPECT_EQ(estimate_map_noise(half), reference(half));
+}
+
 TEST(Estimate, NoiseFromTheResidualWhereTheMapOverstatesIt)
 {
     // 32² maps with 1% noise: the map's own differences also see its texture
