@@ -780,12 +780,18 @@ bool RidgeFactor::solve_constrained(const NormalSystem& sys, const Regulariser& 
     VectorXd c(0);
     std::vector<char> in_set(std::size_t(ineq.rows), 0);
     std::vector<double> lambda;
-    const std::size_t add_per_round = std::size_t(std::max(8, n / 4));
+    // The most violated rows join 8 at a time: most of a larger batch never
+    // binds but enlarges every later dual. With max(8, n/4) (up to 48 rows a
+    // round for a class of 192 members) a batch of 200 measured-like maps on
+    // one core estimated in 2.01-2.10 s, with 8 in 1.85-1.91 s (a round
+    // more on average, working sets of at most 152 rows instead of 277 on
+    // the 51 measured materials, the same weights).
+    constexpr std::size_t add_per_round = 8;
     // Each round's dual grows with the working set: rounds enough for a set
     // of 8n + 64 rows, far beyond what any optimum of n unknowns needs (at
-    // most n rows bind; the lattices of real fits end within 11 rounds and
-    // 2n rows). A degenerate set of rows ends there with an error instead of
-    // entering every row.
+    // most n rows bind; the lattices of the measured materials' fits end
+    // within 19 rounds and 152 rows). A degenerate set of rows ends there
+    // with an error instead of entering every row.
     const int max_rounds = 8 + (8 * n + 64) / int(add_per_round);
     const std::size_t bound_values = std::size_t(ineq.rows / kBoundRows) * std::size_t(k);
     const bool bounds = ineq.block_lo.size() == bound_values && ineq.block_hi.size() == bound_values

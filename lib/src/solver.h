@@ -109,7 +109,7 @@ void bound_blocks(Inequalities& ineq);
 /// positive definite after equilibration; a singular one gets a ridge of 1e-10
 /// of its equilibrated diagonal (fell_back). `iterations` counts the rounds,
 /// `rank` the rows with a positive multiplier. False, with the counts, when
-/// 8 + (8n + 64)/max(8, n/4) rounds (n unknowns; the rows a round adds) leave
+/// n + 16 rounds (n unknowns; each round adds up to 8 rows) leave
 /// rows violated: a degenerate set of rows, not a real fit's lattice.
 bool solve_constrained(const NormalSystem& sys, const Regulariser& reg, const Inequalities& ineq,
     std::vector<double>& w, SolveReport& report, std::string& error);
