@@ -23,7 +23,8 @@ namespace {
 /// The k-th smallest (from 0) of `d` (non-negative floats): the value
 /// std::nth_element would place at k. The bits of non-negative floats order as
 /// the floats, so two counting passes over the high and the low 16 bits find
-/// it (a third of nth_element's time on a 128² map).
+/// it (in a batch of 128² maps on one core the noise estimate took 1.3% of
+/// the samples instead of nth_element's 4.2%).
 float kth_smallest(const std::vector<float>& d, std::size_t k)
 {
     auto bits = [](float v) {

@@ -725,8 +725,9 @@ bool RidgeFactor::solve_constrained(const NormalSystem& sys, const Regulariser& 
         return false;
     }
     if (sys.k != m.k || reg.diag != m.diag) {
-        error = "solve_constrained: a factor of " + std::to_string(m.k)
-            + " unknowns asked to solve another system (" + std::to_string(sys.k) + " unknowns)";
+        error = "solve_constrained: a factor made for " + std::to_string(m.k)
+            + " unknowns and its ridge given a system of " + std::to_string(sys.k)
+            + (sys.k == m.k ? " unknowns and another ridge" : " unknowns");
         return false;
     }
     if (!check_map_input("solve_constrained", sys, reg, error))

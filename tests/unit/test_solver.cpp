@@ -635,7 +635,7 @@ TEST(Solver, RidgeFactorServesEveryMapOfItsGram)
     SolveReport rep;
     std::string err;
     EXPECT_FALSE(f.solve_constrained(pr.sys, other_ridge, A, w, rep, err));
-    EXPECT_NE(err.find("another system"), std::string::npos) << err;
+    EXPECT_NE(err.find("another ridge"), std::string::npos) << err;
 }
 
 TEST(Solver, ConstrainedRejectsBadRows)
