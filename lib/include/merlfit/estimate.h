@@ -108,7 +108,9 @@ struct GramStore;
 /// one step of a fit whose cost grows with (3n)² × pixels, shared by every
 /// further map fitted against the same images (keyed by BasisImages::digest,
 /// or by the values when it is empty). Holds at most capacity() sets (3 × 9n²
-/// doubles each), the least recently used dropped first; thread-safe; copies
+/// doubles each, with what their maps reuse: each class model's lattice rows,
+/// eigen-decompositions for GCV, at most 24 factors of the signed class
+/// solves), the least recently used dropped first; thread-safe; copies
 /// share one store. A caller that fits batches owns one and passes it in
 /// EstimateOptions::gram_cache.
 class GramCache {
